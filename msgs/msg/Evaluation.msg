@@ -1,0 +1,11 @@
+# The evaluator's answer for one candidate: performance and robustness, raw and normalised to [0, 1].
+uint32 candidate_id
+float64[4] gains
+float64 performance_raw         # mean return over the performance episodes
+float64 performance             # normalised performance
+float64 robustness_raw          # kappa_min, kappa_max, or delay margin (s); 0 when not nominally stable
+float64 robustness              # normalised robustness
+string robustness_kind          # "gain", "upper-gain", "delay" or "none"
+uint32 episodes                 # episodes run for this evaluation
+bool stable_nominal             # kappa = 1, d = 0 was stable in every run
+bool outlier                    # the long re-check contradicted the margin
