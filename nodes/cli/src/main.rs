@@ -1,1 +1,83 @@
-fn main() {}
+//! `furuta`: the command line of furuta-mobo. Each subcommand builds its context from the
+//! arguments and the parameter files, then hands over to the graph; bad input exits with code 2 and
+//! one line naming the problem, a failure while running with code 1.
+
+// mod bench_mobo; (mounted once the optimiser lands)
+mod bench_sim;
+mod common;
+mod episode;
+mod evaluate;
+mod lqr;
+mod margins;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use common::InputError;
+
+#[derive(Debug, Parser)]
+#[command(name = "furuta", version, about = "Robust model-free control of a Furuta pendulum by multi-objective Bayesian optimisation")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Print the LQR gains θ = −K in the controller's convention (u = θ·x).
+    Lqr(lqr::LqrArgs),
+    /// Evaluate one controller in simulation: performance and one robustness margin.
+    Evaluate(evaluate::EvaluateArgs),
+    /// Analytic margins of the sampled closed loop next to the evaluator's empirical ones.
+    Margins(margins::MarginsArgs),
+    /// Run one episode and write its trajectory as CSV.
+    Episode(episode::EpisodeArgs),
+    /// Benchmarks that print their figures.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Debug, Subcommand)]
+enum BenchCommand {
+    /// Episode, candidate-evaluation and routing speed of the simulated experiment.
+    Sim(bench_sim::BenchSimArgs),
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
+        .init();
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Lqr(args) => lqr::run(args),
+        Command::Evaluate(args) => evaluate::run(args),
+        Command::Margins(args) => margins::run(args),
+        Command::Episode(args) => episode::run(args),
+        Command::Bench(BenchCommand::Sim(args)) => bench_sim::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) if common::is_input_error(&error) => {
+            let what = error.downcast_ref::<InputError>().map_or_else(|| format!("{error:#}"), |e| e.0.clone());
+            eprintln!("error: {what}");
+            ExitCode::from(2)
+        }
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn command_line_is_well_formed() {
+        Cli::command().debug_assert();
+    }
+}

@@ -68,12 +68,13 @@ mod tests {
     #[derive(Deserialize)]
     #[serde(deny_unknown_fields)]
     struct RosNode<T> {
-        ros__parameters: T,
+        #[serde(rename = "ros__parameters")]
+        parameters: T,
     }
 
     fn parse(text: &str) -> Result<ControllerConfig, serde_yaml_ng::Error> {
         let mut nodes: BTreeMap<String, RosNode<ControllerConfig>> = serde_yaml_ng::from_str(text)?;
-        Ok(nodes.remove("controller").expect("a `controller` node").ros__parameters)
+        Ok(nodes.remove("controller").expect("a `controller` node").parameters)
     }
 
     const FILE: &str = include_str!("../../../config/controller.yaml");

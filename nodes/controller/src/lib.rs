@@ -5,6 +5,7 @@
 //! *delayed* angles (so an injected delay delays the whole state estimate, as a slow sensor would).
 //! No transport and no I/O here: the node shell feeds measurements in and publishes what comes out.
 
+pub mod node;
 mod config;
 mod delay;
 mod feedback;

@@ -1,1 +1,97 @@
-//! furuta-runtime
+//! The node machinery shared by every node of the graph: the `Node` trait (a node is a plain
+//! struct fed one message at a time), topic specs with their QoS, the composed (in-process,
+//! lockstep) executor, and ROS 2 parameter files.
+//!
+//! A node never sees the transport: it gets `on_start` once and `on_message` per delivered
+//! message, and publishes through its `Context`. The composed executor and the DDS executor drive
+//! the same node code.
+
+mod composed;
+pub mod params;
+pub mod topics;
+
+pub use composed::{ComposedExecutor, RunStats};
+use furuta_msgs::Message;
+
+/// Reliability of a topic, as in ROS 2 QoS.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reliability {
+    Reliable,
+    BestEffort,
+}
+
+/// Durability of a topic, as in ROS 2 QoS.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Durability {
+    Volatile,
+    TransientLocal,
+}
+
+/// The QoS a topic is offered and requested with (history is always keep-last).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Qos {
+    pub reliability: Reliability,
+    pub durability: Durability,
+    pub depth: usize,
+}
+
+/// One topic a node publishes or subscribes, under the name the node uses for it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TopicSpec {
+    pub name: String,
+    pub type_name: &'static str,
+    pub qos: Qos,
+}
+
+impl TopicSpec {
+    pub fn new(name: &str, type_name: &'static str, qos: Qos) -> Self {
+        Self { name: name.to_string(), type_name, qos }
+    }
+}
+
+/// What a node publishes and subscribes.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Interface {
+    pub publishes: Vec<TopicSpec>,
+    pub subscribes: Vec<TopicSpec>,
+}
+
+/// An error a node reports for one message; the executor logs it, drops the message and goes on.
+#[derive(Debug, thiserror::Error)]
+#[error("{node}: {message}")]
+pub struct NodeError {
+    pub node: String,
+    pub message: String,
+}
+
+impl NodeError {
+    pub fn new(node: &str, message: impl Into<String>) -> Self {
+        Self { node: node.to_string(), message: message.into() }
+    }
+}
+
+/// What a node can do while it handles a message: publish, read the clock, ask to stop.
+pub trait Context {
+    /// Publish on one of the node's declared topics (by the node's own name for it).
+    fn publish(&mut self, topic: &str, message: Message);
+    /// The time of the graph in ns: sim time under lockstep, the system clock otherwise.
+    fn now_ns(&self) -> u64;
+    /// Ask the executor to stop once the messages already published are delivered.
+    fn request_shutdown(&mut self);
+}
+
+/// A node of the graph: a plain struct with no transport in it.
+pub trait Node {
+    /// The node's name (`__node`), e.g. `plant`.
+    fn name(&self) -> &str;
+    /// Topics published and subscribed, by the node's own names.
+    fn interface(&self) -> Interface;
+    /// Called once before any message is delivered.
+    fn on_start(&mut self, _ctx: &mut dyn Context) -> Result<(), NodeError> {
+        Ok(())
+    }
+    /// One message on one of the subscribed topics.
+    fn on_message(&mut self, topic: &str, message: &Message, ctx: &mut dyn Context) -> Result<(), NodeError>;
+    /// Called once when the executor stops (also after a failure elsewhere): make outputs safe.
+    fn on_shutdown(&mut self, _ctx: &mut dyn Context) {}
+}

@@ -1,0 +1,27 @@
+# Optimizer node parameters (ROS 2 parameter-file form), parsed into
+# furuta_optimizer::OptimizerConfig (unknown keys are rejected).
+optimizer:
+  ros__parameters:
+    method: mobo              # mobo | scalar-bo | sobol
+    n_init: 10                # Sobol points before the first model-based suggestion
+    iterations: 200           # model-based iterations (paper: 200)
+    seed: 0
+    objectives: 2             # normalised performance, normalised robustness (both maximised)
+    reference_point: [0.0, 0.0]
+    # PLACEHOLDER box of the 4 gains θ = [k_alpha, k_beta, k_alpha_dot, k_beta_dot];
+    # to be set around the LQR of Q = diag(1, 10, 0, 0), R = 8 (DESIGN §3).
+    bounds: [[-5.0, 5.0], [-60.0, 60.0], [-5.0, 5.0], [-10.0, 10.0]]
+    model: icm                # icm | independent
+    icm_rank: 1               # rank of W in B = W Wᵀ + diag(κ)
+    scalarization: {objective: 0}   # scalar-bo only: {objective: i} or chebyshev
+    fit:
+      restarts: 8             # prior draws screened by log posterior per fit
+      refine: 2               # L-BFGS runs: previous optimum + best draw
+      max_iters: 60
+      min_noise_var: 1.0e-6   # noise floor, standardised units
+    acquisition:
+      correlated: false       # true: QMC EHVI on the joint ICM posterior
+      qmc_samples: 128
+      raw_samples: 1024       # scrambled Sobol candidates
+      num_restarts: 6         # L-BFGS-B refinements from the best candidates
+      max_iters: 40

@@ -1,0 +1,52 @@
+# Simulated Qube Servo 2 (crate furuta-plant). ROS 2 parameter-file form; every key is required except
+# model.jr / model.jp (derived as m L²/12 when absent) and the per-scenario fields (0 / false when absent).
+# Units SI: s, V, kg, m, rad. Unknown keys are rejected.
+plant:
+  ros__parameters:
+    sample_rate_hz: 500.0          # control and sensor rate; Ts = 2 ms
+    substeps: 4                    # RK4 substeps per sample (>= 2)
+    voltage_limit: 10.0            # applied voltage clipped to +-10 V (the Qube's recommended limit)
+    encoder_counts_per_rev: 2048   # both encoders
+    # Divergence: beyond these the plant faults (error + fault flag; its measurement freezes).
+    max_arm_angle: 60.0                # rad, about 9.5 turns
+    max_arm_speed: 200.0               # rad/s
+    max_pendulum_speed: 200.0          # rad/s
+    # Nominal model, Quanser workbook (DESIGN §4).
+    model:
+      rm: 8.4          # armature resistance (ohm)
+      kt: 0.042        # torque constant (N m / A)
+      km: 0.042        # back-EMF constant (V s / rad)
+      mr: 0.095        # arm mass (kg)
+      lr: 0.085        # arm length (m)
+      mp: 0.024        # pendulum mass (kg)
+      lp: 0.129        # pendulum length (m)
+      # jr: 5.72e-5    # arm inertia about its centre; default mr lr^2 / 12
+      # jp: 3.33e-5    # pendulum inertia about its centre; default mp lp^2 / 12
+      dr: 0.0015       # arm damping (N m s / rad)
+      dp: 0.0005       # pendulum damping (N m s / rad)
+      g: 9.81
+    # Hardware twin (profile "twin"): for sim-to-real tests, never for training.
+    twin:
+      dr: 5.0e-6                  # identified arm damping, replaces model.dr
+      dp: 1.0e-6                  # identified pendulum damping, replaces model.dp
+      extra_arm_inertia: 4.6e-6   # rotor and hub, added to J0 (kg m^2)
+      coulomb_friction: 0.0005    # F in tau_f = F tanh(alpha_dot / w) (N m); hardware 0.3e-3 .. 1e-3
+      coulomb_width: 0.01         # w (rad/s)
+      latency_samples: 1          # voltage applied at step k = command of step k-1
+      encoder_offset_counts: [1, 1]   # zero offsets [arm, pendulum] (counts)
+    # Perturbation scenarios, on top of the profile.
+    scenarios:
+      standard: {}
+      motor_noise:
+        motor_noise_std: 0.5      # N(0, 0.5 V) added to the voltage
+      encoder_noise:
+        encoder_noise: true       # k in {-4..4} counts, p(0) = 0.6, 0.05 each else
+      mass_2g:
+        added_mass: 0.002         # kg at the pendulum tip
+      mass_5g:
+        added_mass: 0.005
+      mass_9g:
+        added_mass: 0.009
+      mass_10g_long:
+        added_mass: 0.010
+        added_mass_beyond_tip: 0.08   # pendulum 8 cm longer: the mass sits at L = lp + 0.08

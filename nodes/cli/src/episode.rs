@@ -1,0 +1,85 @@
+//! `furuta episode`: one episode on the simulated plant, its trajectory written as CSV.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::Context as _;
+use clap::Args;
+use furuta_evaluator::EpisodeSpec;
+use furuta_graph::DirectRunner;
+
+use crate::common::{GainsArg, SimArgs, input_error, parse_list};
+
+#[derive(Debug, Args)]
+pub struct EpisodeArgs {
+    #[command(flatten)]
+    gains: GainsArg,
+    /// Gain factor κ.
+    #[arg(long, default_value_t = 1.0)]
+    kappa: f64,
+    /// Injected measurement delay (samples).
+    #[arg(long, default_value_t = 0)]
+    delay: u32,
+    /// Episode length (s); default: the evaluator's episode duration.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Initial true state α, β, α̇, β̇ in degrees and degrees/s.
+    #[arg(long, default_value = "2,2,0,0", allow_hyphen_values = true)]
+    initial: String,
+    /// Perturbation scenario of the plant.
+    #[arg(long, default_value = "standard")]
+    scenario: String,
+    #[command(flatten)]
+    sim: SimArgs,
+    /// Output CSV file.
+    #[arg(long, value_name = "FILE")]
+    csv: PathBuf,
+}
+
+pub fn run(args: &EpisodeArgs) -> anyhow::Result<()> {
+    let configs = args.sim.configs()?;
+    let gains = args.gains.resolve(&configs)?;
+    let initial: [f64; 4] = parse_list(&args.initial, "--initial")?
+        .try_into()
+        .map_err(|v: Vec<f64>| input_error(format!("--initial takes 4 numbers, got {}", v.len())))?;
+    let duration = args.duration.unwrap_or(configs.evaluator.episode_duration);
+    if !(duration.is_finite() && duration > 0.0) {
+        return Err(input_error(format!("--duration must be > 0, got {duration}")));
+    }
+    let spec = EpisodeSpec {
+        episode_id: 0,
+        candidate_id: 0,
+        gains,
+        kappa: args.kappa,
+        delay_steps: args.delay,
+        duration,
+        failure_angle: configs.evaluator.failure_angle_deg.to_radians(),
+        seed: configs.evaluator.seed,
+        scenario: args.scenario.clone(),
+        initial_state: initial.map(f64::to_radians),
+    };
+    let runner = DirectRunner::new(configs, args.sim.plant.as_str())?;
+    let mut rows = Vec::new();
+    let outcome = runner.run_episode(&spec, Some(&mut rows))?;
+    let file = std::fs::File::create(&args.csv).map_err(|e| input_error(format!("cannot create {}: {e}", args.csv.display())))?;
+    let mut out = std::io::BufWriter::new(file);
+    writeln!(out, "t,alpha_true,beta_true,alpha_dot_true,beta_dot_true,alpha_measured,beta_measured,alpha_dot_estimated,beta_dot_estimated,u")?;
+    for r in &rows {
+        writeln!(
+            out,
+            "{},{},{},{},{},{},{},{},{},{}",
+            r.t, r.alpha_true, r.beta_true, r.alpha_dot_true, r.beta_dot_true, r.alpha_measured, r.beta_measured, r.alpha_dot_estimated, r.beta_dot_estimated, r.u
+        )?;
+    }
+    out.flush().with_context(|| format!("writing {}", args.csv.display()))?;
+    println!(
+        "{} samples to {} (angles rad, velocities rad/s, u V); return {:.4}, stable {}, failed {}{}",
+        rows.len(),
+        args.csv.display(),
+        outcome.mean_reward,
+        outcome.stable,
+        outcome.failed,
+        if outcome.failed { format!(" at {:.3} s", outcome.fail_time) } else { String::new() }
+    );
+    Ok(())
+}

@@ -1,0 +1,665 @@
+use serde::Serialize;
+
+use crate::{
+    EpisodeOutcome, EvaluatorConfig, EvaluatorError, MarginResult, MarginSearch, MarginStep, RobustnessKind,
+    SplitMix64, mix,
+};
+
+/// One episode to run (mirrors `EpisodeRequest.msg`; angles in rad).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EpisodeSpec {
+    pub episode_id: u32,
+    pub candidate_id: u32,
+    pub gains: [f64; 4],
+    pub kappa: f64,
+    pub delay_steps: u32,
+    pub duration: f64,
+    /// rad
+    pub failure_angle: f64,
+    pub seed: u64,
+    pub scenario: String,
+    /// [α, β, α̇, β̇] in rad and rad/s.
+    pub initial_state: [f64; 4],
+}
+
+/// The part of the evaluation an episode belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Phase {
+    Performance,
+    Search,
+    Recheck,
+}
+
+/// One episode run for the evaluation, faulted ones included (for the record).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EpisodeRecord {
+    pub phase: Phase,
+    pub spec: EpisodeSpec,
+    pub outcome: EpisodeOutcome,
+}
+
+/// The evaluation of one candidate (mirrors `Evaluation.msg`, plus the record).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EvaluationReport {
+    pub candidate_id: u32,
+    pub gains: [f64; 4],
+    /// Mean return of the performance episodes.
+    pub performance_raw: f64,
+    pub performance: f64,
+    /// κ_min, κ_max, or the delay margin (s); 0 when not nominally stable or kind `none`.
+    pub robustness_raw: f64,
+    pub robustness: f64,
+    pub robustness_kind: RobustnessKind,
+    /// The margin level found (κ, or d* in samples), if any.
+    pub margin_level: Option<f64>,
+    /// Every episode run, faulted re-runs included.
+    pub episodes: u32,
+    /// Episodes that faulted and were re-run.
+    pub faults: u32,
+    /// κ = 1, d = 0 was stable in every run (kind `none`: in every performance episode).
+    pub stable_nominal: bool,
+    /// The long re-check contradicted the margin (which is kept as found).
+    pub outlier: bool,
+    pub records: Vec<EpisodeRecord>,
+}
+
+/// The compact JSON form of a report (no episode records).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EvaluationSummary {
+    pub candidate_id: u32,
+    pub gains: [f64; 4],
+    pub performance_raw: f64,
+    pub performance: f64,
+    pub robustness_raw: f64,
+    pub robustness: f64,
+    pub robustness_kind: RobustnessKind,
+    pub margin_level: Option<f64>,
+    pub episodes: u32,
+    pub faults: u32,
+    pub stable_nominal: bool,
+    pub outlier: bool,
+}
+
+impl EvaluationReport {
+    pub fn summary(&self) -> EvaluationSummary {
+        EvaluationSummary {
+            candidate_id: self.candidate_id,
+            gains: self.gains,
+            performance_raw: self.performance_raw,
+            performance: self.performance,
+            robustness_raw: self.robustness_raw,
+            robustness: self.robustness,
+            robustness_kind: self.robustness_kind,
+            margin_level: self.margin_level,
+            episodes: self.episodes,
+            faults: self.faults,
+            stable_nominal: self.stable_nominal,
+            outlier: self.outlier,
+        }
+    }
+}
+
+/// What the evaluator wants next.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Next {
+    Run(EpisodeSpec),
+    Done(EvaluationReport),
+    /// The evaluation was abandoned (an episode kept faulting); the error says which.
+    Failed(EvaluatorError),
+}
+
+#[derive(Debug, Clone)]
+enum Stage {
+    Performance,
+    Search(MarginSearch),
+    Recheck { level: f64 },
+    Done,
+}
+
+#[derive(Debug, Clone)]
+struct Pending {
+    phase: Phase,
+    spec: EpisodeSpec,
+    attempts: u32,
+}
+
+/// The whole evaluation of one candidate, ask/tell: `next` gives the episode to run, `report` takes
+/// its outcome. Sequence: `performance_episodes` at κ = 1, d = 0; the margin search of `kind`; if
+/// the normalised margin reaches `recheck.threshold`, `recheck.runs` long episodes at the margin level
+/// (stopping at the first unstable one, which flags an outlier).
+///
+/// Randomness, all derived from (cfg.seed, candidate id) so a candidate's specs never depend on what
+/// ran before it: key = mix(seed, candidate_id); initial states come from SplitMix64(mix(key, 2⁶⁴−1)),
+/// four uniforms per new episode in issue order; the plant seed of the i-th new episode (i = 0, 1, …)
+/// is mix(key, i). A faulted episode is re-issued with the same spec (seed, initial state, κ, d) under
+/// a new episode id.
+#[derive(Debug, Clone)]
+pub struct CandidateEvaluator {
+    cfg: EvaluatorConfig,
+    candidate_id: u32,
+    gains: [f64; 4],
+    kind: RobustnessKind,
+    scenario: String,
+    key: u64,
+    initial_rng: SplitMix64,
+    next_id: u32,
+    issued: u64,
+    stage: Stage,
+    pending: Option<Pending>,
+    returns: Vec<f64>,
+    performance_all_stable: bool,
+    margin: Option<MarginResult>,
+    rechecks: u32,
+    outlier: bool,
+    records: Vec<EpisodeRecord>,
+    faults: u32,
+    failure: Option<EvaluatorError>,
+}
+
+impl CandidateEvaluator {
+    pub fn new(
+        cfg: &EvaluatorConfig,
+        candidate_id: u32,
+        gains: [f64; 4],
+        kind: RobustnessKind,
+        scenario: &str,
+    ) -> Result<Self, EvaluatorError> {
+        cfg.validate()?;
+        if let Some((index, &value)) = gains.iter().enumerate().find(|(_, g)| !g.is_finite()) {
+            return Err(EvaluatorError::NonFiniteGain { candidate_id, index, value });
+        }
+        let key = mix(cfg.seed, candidate_id as u64);
+        Ok(Self {
+            cfg: cfg.clone(),
+            candidate_id,
+            gains,
+            kind,
+            scenario: scenario.to_owned(),
+            key,
+            initial_rng: SplitMix64::new(mix(key, u64::MAX)),
+            next_id: 0,
+            issued: 0,
+            stage: Stage::Performance,
+            pending: None,
+            returns: Vec::new(),
+            performance_all_stable: true,
+            margin: None,
+            rechecks: 0,
+            outlier: false,
+            records: Vec::new(),
+            faults: 0,
+            failure: None,
+        })
+    }
+
+    /// Episode ids start here (default 0): give each candidate a fresh range so that late messages of
+    /// an earlier episode can never be mistaken for the current one.
+    pub fn with_first_episode_id(mut self, first: u32) -> Self {
+        self.next_id = first;
+        self
+    }
+
+    pub fn candidate_id(&self) -> u32 {
+        self.candidate_id
+    }
+
+    pub fn gains(&self) -> [f64; 4] {
+        self.gains
+    }
+
+    /// The id the next new or re-issued episode will get (to continue a node-wide counter).
+    pub fn next_episode_id(&self) -> u32 {
+        self.next_id
+    }
+
+    /// The next episode to run (the same one again until its outcome is reported), or the report.
+    #[allow(clippy::should_implement_trait)] // the brief's name; this is no iterator (it never ends by None)
+    pub fn next(&mut self) -> Next {
+        if let Some(error) = &self.failure {
+            return Next::Failed(error.clone());
+        }
+        if let Some(pending) = &self.pending {
+            return Next::Run(pending.spec.clone());
+        }
+        loop {
+            let (phase, kappa, delay_steps, duration) = match &mut self.stage {
+                Stage::Performance if self.returns.len() < self.cfg.performance_episodes as usize => {
+                    (Phase::Performance, 1.0, 0, self.cfg.episode_duration)
+                }
+                Stage::Performance => {
+                    self.stage = match self.cfg.grid(self.kind).expect("validated in new") {
+                        None => Stage::Done,
+                        Some(grid) => Stage::Search(
+                            MarginSearch::new(self.kind, &grid, self.cfg.runs_per_level, self.cfg.sample_period())
+                                .expect("grid validated in new"),
+                        ),
+                    };
+                    continue;
+                }
+                Stage::Search(search) => match search.next() {
+                    MarginStep::Run { level } => {
+                        let (kappa, delay) = self.level_to_kappa_delay(level);
+                        (Phase::Search, kappa, delay, self.cfg.episode_duration)
+                    }
+                    MarginStep::Done(result) => {
+                        let recheck = self.cfg.recheck.enabled
+                            && result.normalised >= self.cfg.recheck.threshold
+                            && result.level.is_some();
+                        self.stage = match result.level {
+                            Some(level) if recheck => Stage::Recheck { level },
+                            _ => Stage::Done,
+                        };
+                        self.margin = Some(result);
+                        continue;
+                    }
+                },
+                Stage::Recheck { level } => {
+                    let level = *level;
+                    if self.outlier || self.rechecks >= self.cfg.recheck.runs {
+                        self.stage = Stage::Done;
+                        continue;
+                    }
+                    let (kappa, delay) = self.level_to_kappa_delay(level);
+                    (Phase::Recheck, kappa, delay, self.cfg.recheck.duration)
+                }
+                Stage::Done => return Next::Done(self.build_report()),
+            };
+            let spec = self.new_spec(kappa, delay_steps, duration);
+            self.pending = Some(Pending { phase, spec: spec.clone(), attempts: 1 });
+            return Next::Run(spec);
+        }
+    }
+
+    /// The outcome of the pending episode. A faulted outcome re-issues the same spec under a new id
+    /// (up to `max_fault_retries` times, then the evaluation fails).
+    pub fn report(&mut self, episode_id: u32, outcome: EpisodeOutcome) -> Result<(), EvaluatorError> {
+        if let Some(error) = &self.failure {
+            return Err(error.clone());
+        }
+        let candidate_id = self.candidate_id;
+        let Some(pending) = &mut self.pending else {
+            return Err(EvaluatorError::NoEpisodePending { candidate_id, got: episode_id });
+        };
+        if pending.spec.episode_id != episode_id {
+            return Err(EvaluatorError::WrongEpisode { candidate_id, expected: pending.spec.episode_id, got: episode_id });
+        }
+        if !outcome.fault && !outcome.mean_reward.is_finite() {
+            return Err(EvaluatorError::InvalidOutcome { candidate_id, episode_id, reason: "non-finite mean reward" });
+        }
+        self.records.push(EpisodeRecord { phase: pending.phase, spec: pending.spec.clone(), outcome: outcome.clone() });
+        if outcome.fault {
+            self.faults += 1;
+            if pending.attempts > self.cfg.max_fault_retries {
+                let error = EvaluatorError::TooManyFaults {
+                    candidate_id,
+                    episode_id,
+                    attempts: pending.attempts,
+                    max_retries: self.cfg.max_fault_retries,
+                };
+                self.failure = Some(error.clone());
+                return Err(error);
+            }
+            pending.attempts += 1;
+            pending.spec.episode_id = self.next_id;
+            self.next_id = self.next_id.wrapping_add(1);
+            return Ok(());
+        }
+        let stable = outcome.stable;
+        match (pending.phase, &mut self.stage) {
+            (Phase::Performance, _) => {
+                self.returns.push(outcome.mean_reward);
+                self.performance_all_stable &= stable;
+            }
+            (Phase::Search, Stage::Search(search)) => search.tell(stable),
+            (Phase::Recheck, _) => {
+                self.rechecks += 1;
+                self.outlier |= !stable;
+            }
+            (Phase::Search, _) => unreachable!("a search episode is only pending during the search"),
+        }
+        self.pending = None;
+        Ok(())
+    }
+
+    fn level_to_kappa_delay(&self, level: f64) -> (f64, u32) {
+        match self.kind {
+            RobustnessKind::Delay => (1.0, level as u32),
+            _ => (level, 0),
+        }
+    }
+
+    fn new_spec(&mut self, kappa: f64, delay_steps: u32, duration: f64) -> EpisodeSpec {
+        let range = self.cfg.initial_state_range_deg;
+        let initial_state = std::array::from_fn(|i| range[i].to_radians() * (2.0 * self.initial_rng.next_f64() - 1.0));
+        let spec = EpisodeSpec {
+            episode_id: self.next_id,
+            candidate_id: self.candidate_id,
+            gains: self.gains,
+            kappa,
+            delay_steps,
+            duration,
+            failure_angle: self.cfg.failure_angle_deg.to_radians(),
+            seed: mix(self.key, self.issued),
+            scenario: self.scenario.clone(),
+            initial_state,
+        };
+        self.next_id = self.next_id.wrapping_add(1);
+        self.issued += 1;
+        spec
+    }
+
+    fn build_report(&self) -> EvaluationReport {
+        let performance_raw = self.returns.iter().sum::<f64>() / self.returns.len() as f64;
+        let (robustness_raw, robustness, margin_level, stable_nominal) = match &self.margin {
+            Some(m) => (m.raw, m.normalised, m.level, m.stable_nominal),
+            None => (0.0, 0.0, None, self.performance_all_stable),
+        };
+        EvaluationReport {
+            candidate_id: self.candidate_id,
+            gains: self.gains,
+            performance_raw,
+            performance: self.cfg.normalise_performance(performance_raw),
+            robustness_raw,
+            robustness,
+            robustness_kind: self.kind,
+            margin_level,
+            episodes: self.records.len() as u32,
+            faults: self.faults,
+            stable_nominal,
+            outlier: self.outlier,
+            records: self.records.clone(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::splitmix64;
+
+    const DEG: f64 = std::f64::consts::PI / 180.0;
+
+    fn outcome(stable: bool, mean_reward: f64) -> EpisodeOutcome {
+        EpisodeOutcome {
+            mean_reward,
+            steps: 2500,
+            stable,
+            failed: false,
+            fail_time: 0.0,
+            fault: false,
+            missed: 0,
+        }
+    }
+
+    /// The scripted plant: stable iff κ ≥ 0.37 and d ≤ 12; the return depends on the initial state.
+    fn oracle(spec: &EpisodeSpec) -> EpisodeOutcome {
+        outcome(spec.kappa >= 0.37 && spec.delay_steps <= 12, scripted_return(spec))
+    }
+    fn scripted_return(spec: &EpisodeSpec) -> f64 {
+        -(5.0 + 100.0 * spec.initial_state[0].abs())
+    }
+
+    /// Runs an evaluation to its end with `plant`; returns the report and every spec issued.
+    fn drive(
+        ev: &mut CandidateEvaluator,
+        mut plant: impl FnMut(&EpisodeSpec) -> EpisodeOutcome,
+    ) -> (EvaluationReport, Vec<EpisodeSpec>) {
+        let mut specs = Vec::new();
+        loop {
+            match ev.next() {
+                Next::Run(spec) => {
+                    let o = plant(&spec);
+                    ev.report(spec.episode_id, o).unwrap();
+                    specs.push(spec);
+                }
+                Next::Done(report) => return (report, specs),
+                Next::Failed(e) => panic!("{e}"),
+            }
+        }
+    }
+
+    fn evaluator(kind: RobustnessKind) -> CandidateEvaluator {
+        CandidateEvaluator::new(&EvaluatorConfig::default(), 7, [-2.0, 30.0, -1.5, 2.5], kind, "standard").unwrap()
+    }
+
+    fn count(specs: &[EpisodeSpec], f: impl Fn(&EpisodeSpec) -> bool) -> usize {
+        specs.iter().filter(|s| f(s)).count()
+    }
+
+    #[test]
+    fn gain_margin_with_recheck() {
+        let (r, specs) = drive(&mut evaluator(RobustnessKind::Gain), oracle);
+        assert_eq!(r.margin_level, Some(0.37));
+        assert_eq!(r.robustness_raw, 0.37);
+        assert!((r.robustness - 0.63).abs() < 1e-12);
+        // Hand-traced bisection over 1.00, 0.99, …, 0.01 (index j ↔ κ = 1 − j/100, stable iff j ≤ 63):
+        // nominal (5 runs); 50 ✓, 75 ✗, 62 ✓, 68 ✗, 65 ✗, 63 ✓, 64 ✗ → 5 + 3·5 + 4·1 = 24 search runs;
+        // 0.63 ≥ 0.5 ⇒ 5 re-checks at κ = 0.37 for 10 s. Total 10 + 24 + 5.
+        assert_eq!(r.episodes, 39);
+        assert_eq!(specs.len(), 39);
+        assert_eq!(count(&specs[..10], |s| s.kappa == 1.0 && s.delay_steps == 0 && s.duration == 5.0), 10);
+        let search: Vec<f64> = specs[10..34].iter().map(|s| s.kappa).collect();
+        let expected: Vec<f64> = [(1.0, 5), (0.5, 5), (0.25, 1), (0.38, 5), (0.32, 1), (0.35, 1), (0.37, 5), (0.36, 1)]
+            .iter()
+            .flat_map(|&(k, n)| std::iter::repeat_n(k, n))
+            .collect();
+        assert_eq!(search, expected);
+        assert_eq!(count(&specs[34..], |s| s.kappa == 0.37 && s.duration == 10.0 && s.delay_steps == 0), 5);
+        assert!(r.stable_nominal && !r.outlier);
+        assert_eq!(r.robustness_kind, RobustnessKind::Gain);
+        // Performance: mean of the ten scripted returns, normalised on [−20, 0] → [0.5, 1].
+        let mean = specs[..10].iter().map(scripted_return).sum::<f64>() / 10.0;
+        assert!((r.performance_raw - mean).abs() < 1e-12);
+        assert!((r.performance - (0.5 + 0.5 * (mean + 20.0) / 20.0)).abs() < 1e-12);
+        assert!(specs.iter().all(|s| s.failure_angle == 20.0 * DEG && s.scenario == "standard" && s.candidate_id == 7));
+        assert_eq!(r.records.len(), 39);
+        assert_eq!(r.records.iter().filter(|x| x.phase == Phase::Recheck).count(), 5);
+    }
+
+    #[test]
+    fn delay_margin_without_recheck() {
+        let (r, specs) = drive(&mut evaluator(RobustnessKind::Delay), oracle);
+        // Bisection over 0…60 (stable iff d ≤ 12): nominal; 30 ✗, 15 ✗, 7 ✓, 11 ✓, 13 ✗, 12 ✓
+        // → 5 + 3·5 + 3·1 = 23; 12/60 = 0.2 < 0.5: no re-check.
+        assert_eq!(r.margin_level, Some(12.0));
+        assert!((r.robustness_raw - 12.0 * 0.002).abs() < 1e-15);
+        assert!((r.robustness - 0.2).abs() < 1e-15);
+        assert_eq!(r.episodes, 33);
+        let delays: Vec<u32> = specs[10..].iter().map(|s| s.delay_steps).collect();
+        let expected: Vec<u32> = [(0, 5), (30, 1), (15, 1), (7, 5), (11, 5), (13, 1), (12, 5)]
+            .iter()
+            .flat_map(|&(d, n)| std::iter::repeat_n(d, n))
+            .collect();
+        assert_eq!(delays, expected);
+        assert!(specs.iter().all(|s| s.kappa == 1.0));
+    }
+
+    #[test]
+    fn upper_gain_margin_at_the_grid_end() {
+        let (r, specs) = drive(&mut evaluator(RobustnessKind::UpperGain), oracle);
+        // Always stable above 1: bisection of 81 levels needs ⌈log₂ 81⌉ = 7 levels after the nominal,
+        // all stable: 10 + 8·5 + 5 re-checks at κ = 5.
+        assert_eq!((r.margin_level, r.robustness), (Some(5.0), 1.0));
+        assert_eq!(r.episodes, 55);
+        assert_eq!(count(&specs, |s| s.duration == 10.0 && s.kappa == 5.0), 5);
+    }
+
+    #[test]
+    fn kind_none_runs_only_the_performance_episodes() {
+        let (r, _) = drive(&mut evaluator(RobustnessKind::None), oracle);
+        assert_eq!((r.episodes, r.robustness, r.robustness_raw, r.margin_level), (10, 0.0, 0.0, None));
+        assert!(r.stable_nominal);
+        let (r, _) = drive(&mut evaluator(RobustnessKind::None), |s| outcome(s.episode_id != 3, -1.0));
+        assert!(!r.stable_nominal);
+    }
+
+    #[test]
+    fn unstable_nominal_gives_zero_robustness() {
+        for kind in [RobustnessKind::Gain, RobustnessKind::UpperGain, RobustnessKind::Delay] {
+            let (r, _) = drive(&mut evaluator(kind), |s| outcome(false, scripted_return(s)));
+            // 10 performance episodes, then the nominal level fails at its first run.
+            assert_eq!(r.episodes, 11, "{kind:?}");
+            assert_eq!((r.robustness, r.robustness_raw, r.stable_nominal, r.outlier), (0.0, 0.0, false, false));
+            assert_eq!(r.robustness_kind, kind);
+        }
+    }
+
+    #[test]
+    fn same_seed_same_specs_and_documented_derivation() {
+        let (_, a) = drive(&mut evaluator(RobustnessKind::Gain), oracle);
+        let (_, b) = drive(&mut evaluator(RobustnessKind::Gain), oracle);
+        assert_eq!(a, b);
+        // Plant seed of the i-th episode = mix(mix(seed, candidate), i), with mix(a, b) =
+        // splitmix64(a ^ splitmix64(b)) written out here.
+        let (config_seed, candidate) = (0u64, 7u64);
+        let key = splitmix64(config_seed ^ splitmix64(candidate));
+        for (i, spec) in a.iter().enumerate() {
+            assert_eq!(spec.seed, splitmix64(key ^ splitmix64(i as u64)));
+            assert_eq!(spec.episode_id, i as u32);
+        }
+        // Initial states inside the box, not all alike.
+        let range = [2.0 * DEG, 2.0 * DEG, 5.0 * DEG, 5.0 * DEG];
+        assert!(a.iter().all(|s| (0..4).all(|i| s.initial_state[i].abs() <= range[i])));
+        assert!(a.windows(2).all(|w| w[0].initial_state != w[1].initial_state));
+        // Another candidate or config seed gives other seeds and states.
+        let cfg = EvaluatorConfig::default();
+        let mut other = CandidateEvaluator::new(&cfg, 8, [-2.0, 30.0, -1.5, 2.5], RobustnessKind::Gain, "standard").unwrap();
+        let (_, c) = drive(&mut other, oracle);
+        assert!(a.iter().zip(&c).all(|(x, y)| x.seed != y.seed && x.initial_state != y.initial_state));
+        let cfg = EvaluatorConfig { seed: 1, ..EvaluatorConfig::default() };
+        let mut other = CandidateEvaluator::new(&cfg, 7, [-2.0, 30.0, -1.5, 2.5], RobustnessKind::Gain, "standard").unwrap();
+        let (_, d) = drive(&mut other, oracle);
+        assert!(a.iter().zip(&d).all(|(x, y)| x.seed != y.seed));
+    }
+
+    #[test]
+    fn initial_states_are_uniform_in_the_range() {
+        // Monte Carlo over many candidates: each component has mean 0 and variance range²/3.
+        let cfg = EvaluatorConfig::default();
+        let mut xs = Vec::new();
+        for candidate in 0..400 {
+            let mut ev = CandidateEvaluator::new(&cfg, candidate, [0.0; 4], RobustnessKind::None, "standard").unwrap();
+            xs.extend(drive(&mut ev, oracle).1.into_iter().map(|s| s.initial_state));
+        }
+        let n = xs.len() as f64;
+        for (i, range) in [2.0 * DEG, 2.0 * DEG, 5.0 * DEG, 5.0 * DEG].into_iter().enumerate() {
+            let mean = xs.iter().map(|x| x[i]).sum::<f64>() / n;
+            let var = xs.iter().map(|x| x[i] * x[i]).sum::<f64>() / n;
+            let se = (range * range / 3.0 / n).sqrt();
+            assert!(mean.abs() < 5.0 * se, "component {i}: mean {mean}");
+            assert!((var / (range * range / 3.0) - 1.0).abs() < 0.05, "component {i}: var {var}");
+        }
+    }
+
+    #[test]
+    fn first_episode_id_is_honoured() {
+        let mut ev = evaluator(RobustnessKind::Delay).with_first_episode_id(1000);
+        let (_, specs) = drive(&mut ev, oracle);
+        assert!(specs.iter().enumerate().all(|(i, s)| s.episode_id == 1000 + i as u32));
+        assert_eq!(ev.next_episode_id(), 1000 + specs.len() as u32);
+    }
+
+    #[test]
+    fn faulted_episode_is_reissued_with_the_same_spec() {
+        let mut ev = evaluator(RobustnessKind::Delay);
+        let (clean, _) = drive(&mut evaluator(RobustnessKind::Delay), oracle);
+        // Fault the 3rd episode issued once, and the 15th three times in a row (attempts 1–3 of 4).
+        let mut issued = Vec::new();
+        let (r, specs) = drive(&mut ev, |s| {
+            issued.push(s.clone());
+            match issued.len() {
+                3 | 15 | 16 | 17 => EpisodeOutcome::faulted(),
+                _ => oracle(s),
+            }
+        });
+        let same_but_id = |a: &EpisodeSpec, b: &EpisodeSpec| EpisodeSpec { episode_id: b.episode_id, ..a.clone() } == *b;
+        assert!(same_but_id(&specs[2], &specs[3]) && specs[3].episode_id == specs[2].episode_id + 1);
+        assert!(same_but_id(&specs[15], &specs[16]) && same_but_id(&specs[15], &specs[17]));
+        assert!(!same_but_id(&specs[3], &specs[4]));
+        // The margins are those of the clean run; the re-runs are counted.
+        assert_eq!((r.margin_level, r.robustness, r.performance_raw), (clean.margin_level, clean.robustness, clean.performance_raw));
+        assert_eq!((r.episodes, r.faults), (clean.episodes + 4, 4));
+        assert_eq!(r.records.iter().filter(|x| x.outcome.fault).count(), 4);
+    }
+
+    #[test]
+    fn too_many_faults_abandon_the_evaluation() {
+        let mut ev = evaluator(RobustnessKind::Gain); // max_fault_retries = 3: 4 attempts
+        for attempt in 1..=4 {
+            let Next::Run(spec) = ev.next() else { panic!("expected an episode") };
+            let result = ev.report(spec.episode_id, EpisodeOutcome::faulted());
+            if attempt < 4 {
+                result.unwrap();
+            } else {
+                let err = result.unwrap_err();
+                assert!(matches!(err, EvaluatorError::TooManyFaults { attempts: 4, max_retries: 3, .. }), "{err}");
+                assert!(matches!(ev.next(), Next::Failed(e) if e == err));
+            }
+        }
+    }
+
+    #[test]
+    fn outlier_is_flagged_and_the_margin_kept() {
+        // Stable in 5 s episodes, unstable in the 10 s re-check.
+        let plant = |s: &EpisodeSpec| outcome(s.kappa >= 0.37 && s.duration <= 5.0, -3.0);
+        let (r, specs) = drive(&mut evaluator(RobustnessKind::Gain), plant);
+        assert!(r.outlier);
+        assert_eq!(r.margin_level, Some(0.37));
+        assert!((r.robustness - 0.63).abs() < 1e-12);
+        assert_eq!(r.episodes, 10 + 24 + 1, "the re-check stops at its first unstable run");
+        assert_eq!(specs.last().unwrap().duration, 10.0);
+        // Below the threshold nothing is re-checked, so nothing is flagged.
+        let cfg = EvaluatorConfig { recheck: crate::RecheckConfig { threshold: 0.7, ..Default::default() }, ..Default::default() };
+        let mut ev = CandidateEvaluator::new(&cfg, 7, [0.0; 4], RobustnessKind::Gain, "standard").unwrap();
+        let (r, _) = drive(&mut ev, plant);
+        assert_eq!((r.outlier, r.episodes), (false, 34));
+    }
+
+    #[test]
+    fn wrong_or_unknown_ids_are_errors() {
+        let mut ev = evaluator(RobustnessKind::Gain);
+        assert_eq!(
+            ev.report(0, outcome(true, -1.0)),
+            Err(EvaluatorError::NoEpisodePending { candidate_id: 7, got: 0 })
+        );
+        let Next::Run(spec) = ev.next() else { panic!() };
+        assert_eq!(ev.next(), Next::Run(spec.clone()), "next repeats the pending episode");
+        assert_eq!(
+            ev.report(spec.episode_id + 5, outcome(true, -1.0)),
+            Err(EvaluatorError::WrongEpisode { candidate_id: 7, expected: spec.episode_id, got: spec.episode_id + 5 })
+        );
+        assert!(matches!(
+            ev.report(spec.episode_id, outcome(true, f64::NAN)),
+            Err(EvaluatorError::InvalidOutcome { .. })
+        ));
+        ev.report(spec.episode_id, outcome(true, -1.0)).unwrap();
+        assert!(matches!(ev.report(spec.episode_id, outcome(true, -1.0)), Err(EvaluatorError::NoEpisodePending { .. })));
+        let Next::Run(second) = ev.next() else { panic!() };
+        assert_eq!(second.episode_id, spec.episode_id + 1);
+    }
+
+    #[test]
+    fn non_finite_gains_are_rejected() {
+        let err = CandidateEvaluator::new(&EvaluatorConfig::default(), 3, [0.0, f64::NAN, 0.0, 0.0], RobustnessKind::Gain, "standard")
+            .unwrap_err();
+        assert!(matches!(err, EvaluatorError::NonFiniteGain { candidate_id: 3, index: 1, .. }));
+        assert!(err.to_string().contains("θ[1]"));
+    }
+
+    #[test]
+    fn summary_serialises_with_the_message_keys() {
+        let (r, _) = drive(&mut evaluator(RobustnessKind::UpperGain), oracle);
+        let json = serde_json::to_value(r.summary()).unwrap();
+        for key in ["performance_raw", "performance", "robustness_raw", "robustness", "robustness_kind", "episodes", "stable_nominal", "outlier"] {
+            assert!(json.get(key).is_some(), "missing {key}: {json}");
+        }
+        assert_eq!(json["robustness_kind"], "upper-gain");
+        assert_eq!(json["episodes"], 55);
+        assert_eq!(json["robustness"], 1.0);
+        // The full report serialises too, records included.
+        let full = serde_json::to_value(&r).unwrap();
+        assert_eq!(full["records"].as_array().unwrap().len(), 55);
+        assert_eq!(full["records"][0]["phase"], "performance");
+    }
+}

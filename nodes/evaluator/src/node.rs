@@ -1,0 +1,271 @@
+//! The evaluator node shell: candidates in, evaluations out. It drives a [`CandidateEvaluator`] per
+//! candidate (in arrival order), requests each episode, pairs every `/qube/state` sample with the
+//! `/qube/command` that answers it, judges the episode and publishes its result.
+
+use std::collections::{BTreeMap, VecDeque};
+
+use furuta_msgs::{Candidate, EpisodeRequest, EpisodeResult, Evaluation, Message, QubeState};
+use furuta_runtime::{Context, Interface, Node, NodeError, TopicSpec, topics};
+use tracing::error;
+
+use crate::{CandidateEvaluator, EpisodeJudge, EpisodeSpec, EvaluationReport, EvaluatorConfig, Next, RobustnessKind};
+
+/// The evaluation message of a report.
+pub fn evaluation_message(report: &EvaluationReport) -> Evaluation {
+    Evaluation {
+        candidate_id: report.candidate_id,
+        gains: report.gains,
+        performance_raw: report.performance_raw,
+        performance: report.performance,
+        robustness_raw: report.robustness_raw,
+        robustness: report.robustness,
+        robustness_kind: report.robustness_kind.as_str().to_string(),
+        episodes: report.episodes,
+        stable_nominal: report.stable_nominal,
+        outlier: report.outlier,
+    }
+}
+
+/// The request message of an episode spec.
+pub fn request_message(spec: &EpisodeSpec) -> EpisodeRequest {
+    EpisodeRequest {
+        episode_id: spec.episode_id,
+        candidate_id: spec.candidate_id,
+        gains: spec.gains,
+        kappa: spec.kappa,
+        delay_steps: spec.delay_steps,
+        duration: spec.duration,
+        failure_angle: spec.failure_angle,
+        seed: spec.seed,
+        scenario: spec.scenario.clone(),
+        initial_state: spec.initial_state,
+    }
+}
+
+struct Episode {
+    spec: EpisodeSpec,
+    judge: EpisodeJudge,
+    /// States not yet answered, by step (DDS does not order across topics).
+    unanswered: BTreeMap<u32, QubeState>,
+    /// State → command latencies and state periods seen (s), for the realised delay and jitter.
+    latency_sum: f64,
+    latency_count: u32,
+    last_state_ns: Option<i64>,
+    periods: Vec<f64>,
+}
+
+struct Current {
+    evaluator: CandidateEvaluator,
+    episode: Option<Episode>,
+}
+
+pub struct EvaluatorNode {
+    name: String,
+    cfg: EvaluatorConfig,
+    kind: RobustnessKind,
+    scenario: String,
+    queue: VecDeque<Candidate>,
+    current: Option<Current>,
+    next_episode_id: u32,
+    /// Reports of every candidate evaluated, for callers that run the node in-process.
+    pub reports: Vec<EvaluationReport>,
+}
+
+impl std::fmt::Debug for EvaluatorNode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("EvaluatorNode").field("name", &self.name).field("queued", &self.queue.len()).finish()
+    }
+}
+
+impl EvaluatorNode {
+    pub fn new(name: &str, cfg: EvaluatorConfig, kind: RobustnessKind, scenario: &str) -> Result<Self, crate::EvaluatorError> {
+        cfg.validate()?;
+        Ok(Self {
+            name: name.to_string(),
+            cfg,
+            kind,
+            scenario: scenario.to_string(),
+            queue: VecDeque::new(),
+            current: None,
+            next_episode_id: 0,
+            reports: Vec::new(),
+        })
+    }
+
+    /// Start the next queued candidate if idle, and issue episodes until one is running.
+    fn advance(&mut self, ctx: &mut dyn Context) {
+        loop {
+            if self.current.is_none() {
+                let Some(candidate) = self.queue.pop_front() else { return };
+                match CandidateEvaluator::new(&self.cfg, candidate.candidate_id, candidate.gains, self.kind, &self.scenario) {
+                    Ok(evaluator) => {
+                        let evaluator = evaluator.with_first_episode_id(self.next_episode_id);
+                        self.current = Some(Current { evaluator, episode: None });
+                    }
+                    Err(e) => {
+                        // Answer anyway, so the optimiser that sent it is not left waiting.
+                        error!(node = %self.name, "candidate rejected: {e}");
+                        ctx.publish(topics::EVALUATION, rejected(&candidate).into());
+                        continue;
+                    }
+                }
+            }
+            let current = self.current.as_mut().expect("set above");
+            if current.episode.is_some() {
+                return;
+            }
+            match current.evaluator.next() {
+                Next::Run(spec) => {
+                    self.next_episode_id = self.next_episode_id.max(spec.episode_id.wrapping_add(1));
+                    let judge = match EpisodeJudge::for_spec(&self.cfg, &spec) {
+                        Ok(judge) => judge,
+                        Err(e) => {
+                            error!(node = %self.name, "cannot judge episode {}: {e}", spec.episode_id);
+                            self.current = None;
+                            continue;
+                        }
+                    };
+                    ctx.publish(topics::EPISODE_REQUEST, request_message(&spec).into());
+                    current.episode = Some(Episode {
+                        spec,
+                        judge,
+                        unanswered: BTreeMap::new(),
+                        latency_sum: 0.0,
+                        latency_count: 0,
+                        last_state_ns: None,
+                        periods: Vec::new(),
+                    });
+                    return;
+                }
+                Next::Done(report) => {
+                    ctx.publish(topics::EVALUATION, evaluation_message(&report).into());
+                    self.reports.push(report);
+                    self.next_episode_id = self.next_episode_id.max(current.evaluator.next_episode_id());
+                    self.current = None;
+                }
+                Next::Failed(e) => {
+                    // Answer with zero scores and kind "failed", so the optimiser is not left waiting.
+                    error!(node = %self.name, "evaluation abandoned: {e}");
+                    let gains = current.evaluator.gains();
+                    let candidate = Candidate { candidate_id: current.evaluator.candidate_id(), gains, method: String::new() };
+                    ctx.publish(topics::EVALUATION, Evaluation { robustness_kind: "failed".into(), ..rejected(&candidate) }.into());
+                    self.next_episode_id = self.next_episode_id.max(current.evaluator.next_episode_id());
+                    self.current = None;
+                }
+            }
+        }
+    }
+
+    /// The episode is over: judge it, publish the result, report it and move on.
+    fn finish(&mut self, ctx: &mut dyn Context) {
+        let Some(current) = self.current.as_mut() else { return };
+        let Some(episode) = current.episode.take() else { return };
+        let outcome = episode.judge.outcome();
+        let jitter = std_dev(&episode.periods);
+        ctx.publish(
+            topics::EPISODE_RESULT,
+            EpisodeResult {
+                episode_id: episode.spec.episode_id,
+                candidate_id: episode.spec.candidate_id,
+                mean_reward: outcome.mean_reward,
+                steps: outcome.steps,
+                stable: outcome.stable,
+                failed: outcome.failed,
+                fail_time: outcome.fail_time,
+                fault: outcome.fault,
+                realised_delay: if episode.latency_count > 0 { episode.latency_sum / episode.latency_count as f64 } else { 0.0 },
+                jitter,
+            }
+            .into(),
+        );
+        if let Err(e) = current.evaluator.report(episode.spec.episode_id, outcome) {
+            error!(node = %self.name, "{e}");
+        }
+        self.advance(ctx);
+    }
+}
+
+fn rejected(candidate: &Candidate) -> Evaluation {
+    Evaluation { candidate_id: candidate.candidate_id, gains: candidate.gains, robustness_kind: "rejected".into(), ..Default::default() }
+}
+
+fn std_dev(values: &[f64]) -> f64 {
+    if values.len() < 2 {
+        return 0.0;
+    }
+    let mean = values.iter().sum::<f64>() / values.len() as f64;
+    (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (values.len() - 1) as f64).sqrt()
+}
+
+impl Node for EvaluatorNode {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn interface(&self) -> Interface {
+        Interface {
+            publishes: vec![
+                TopicSpec::new(topics::EPISODE_REQUEST, "furuta_msgs/msg/EpisodeRequest", topics::EPISODE),
+                TopicSpec::new(topics::EPISODE_RESULT, "furuta_msgs/msg/EpisodeResult", topics::EPISODE),
+                TopicSpec::new(topics::EVALUATION, "furuta_msgs/msg/Evaluation", topics::OPTIMIZATION),
+            ],
+            subscribes: vec![
+                TopicSpec::new(topics::CANDIDATE, "furuta_msgs/msg/Candidate", topics::OPTIMIZATION),
+                TopicSpec::new(topics::STATE, "furuta_msgs/msg/QubeState", topics::LOOP),
+                TopicSpec::new(topics::COMMAND, "furuta_msgs/msg/QubeCommand", topics::LOOP),
+            ],
+        }
+    }
+
+    fn on_message(&mut self, _topic: &str, message: &Message, ctx: &mut dyn Context) -> Result<(), NodeError> {
+        match message {
+            Message::Candidate(candidate) => {
+                self.queue.push_back(candidate.clone());
+                self.advance(ctx);
+            }
+            Message::QubeState(state) => {
+                let Some(episode) = self.current.as_mut().and_then(|c| c.episode.as_mut()) else { return Ok(()) };
+                if state.episode_id != episode.spec.episode_id {
+                    return Ok(()); // a late sample of an earlier episode
+                }
+                let ns = state.stamp.as_nanos();
+                if let Some(last) = episode.last_state_ns.replace(ns) {
+                    episode.periods.push((ns - last) as f64 * 1e-9);
+                }
+                let judge_error = |e: crate::EvaluatorError| NodeError::new(&self.name, e.to_string());
+                match state.status {
+                    QubeState::STATUS_RUNNING => {
+                        episode.unanswered.insert(state.step, *state);
+                    }
+                    QubeState::STATUS_FAILED => {
+                        // The plant switched the motor off at this sample: judged with u = 0.
+                        episode.judge.push(state.step, state.alpha, state.beta, 0.0).map_err(judge_error)?;
+                        self.finish(ctx);
+                    }
+                    QubeState::STATUS_DONE => self.finish(ctx),
+                    _ => {
+                        episode.judge.report_fault();
+                        self.finish(ctx);
+                    }
+                }
+            }
+            Message::QubeCommand(command) => {
+                let Some(episode) = self.current.as_mut().and_then(|c| c.episode.as_mut()) else { return Ok(()) };
+                if command.episode_id != episode.spec.episode_id {
+                    return Ok(());
+                }
+                let Some(state) = episode.unanswered.remove(&command.step) else {
+                    return Err(NodeError::new(&self.name, format!("command for step {} of episode {} without its state", command.step, command.episode_id)));
+                };
+                episode.latency_sum += (command.stamp.as_nanos() - state.stamp.as_nanos()) as f64 * 1e-9;
+                episode.latency_count += 1;
+                episode
+                    .judge
+                    .push(state.step, state.alpha, state.beta, command.voltage)
+                    .map_err(|e| NodeError::new(&self.name, e.to_string()))?;
+            }
+            other => return Err(NodeError::new(&self.name, format!("unexpected {}", other.type_name()))),
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,98 @@
+//! The typed configs of the nodes: the defaults in `config/*.yaml` (compiled in, so the binary runs
+//! from anywhere), then the user's parameter files and `-p` overrides, merged key by key.
+
+use std::path::Path;
+
+use furuta_controller::ControllerConfig;
+use furuta_evaluator::EvaluatorConfig;
+use furuta_plant::PlantConfig;
+use furuta_runtime::params::ParamSet;
+
+use crate::GraphError;
+
+/// The default parameter files, as shipped in `config/`.
+pub const DEFAULT_FILES: &[(&str, &str)] = &[
+    ("config/plant.yaml", include_str!("../../../config/plant.yaml")),
+    ("config/controller.yaml", include_str!("../../../config/controller.yaml")),
+    ("config/evaluator.yaml", include_str!("../../../config/evaluator.yaml")),
+];
+
+/// The configs of the simulated experiment's nodes.
+#[derive(Debug, Clone)]
+pub struct Configs {
+    pub plant: PlantConfig,
+    pub controller: ControllerConfig,
+    pub evaluator: EvaluatorConfig,
+    /// Everything merged, for nodes configured elsewhere (optimizer, recorder).
+    pub params: ParamSet,
+}
+
+impl Configs {
+    /// The shipped defaults.
+    pub fn default_params() -> ParamSet {
+        let mut params = ParamSet::new();
+        for (name, text) in DEFAULT_FILES {
+            params.add_yaml(text, name).expect("shipped default parameter files are valid");
+        }
+        params
+    }
+
+    /// Defaults, then `files` in order.
+    pub fn load(files: &[&Path]) -> Result<Self, GraphError> {
+        let mut params = Self::default_params();
+        for file in files {
+            params.add_file(file)?;
+        }
+        Self::from_params(params)
+    }
+
+    /// Typed configs from merged parameters, checked for consistency across nodes.
+    pub fn from_params(params: ParamSet) -> Result<Self, GraphError> {
+        let plant: PlantConfig = params.node("plant")?;
+        let controller: ControllerConfig = params.node("controller")?;
+        let evaluator: EvaluatorConfig = params.node("evaluator")?;
+        plant.validate()?;
+        controller.validate()?;
+        evaluator.validate()?;
+        let rates = [plant.sample_rate_hz, controller.sample_rate_hz, evaluator.sample_rate_hz];
+        if rates.iter().any(|r| *r != rates[0]) {
+            return Err(GraphError::Inconsistent(format!(
+                "sample_rate_hz differs: plant {}, controller {}, evaluator {} (one clock drives all three)",
+                rates[0], rates[1], rates[2]
+            )));
+        }
+        if controller.voltage_limit > plant.voltage_limit {
+            return Err(GraphError::Inconsistent(format!(
+                "controller.voltage_limit {} exceeds plant.voltage_limit {}",
+                controller.voltage_limit, plant.voltage_limit
+            )));
+        }
+        Ok(Self { plant, controller, evaluator, params })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_files_parse_and_equal_the_documented_defaults() {
+        let cfg = Configs::load(&[]).unwrap();
+        assert_eq!(cfg.controller, ControllerConfig::default());
+        assert_eq!(cfg.plant.sample_rate_hz, 500.0);
+        assert_eq!(cfg.evaluator.performance_episodes, 10);
+    }
+
+    #[test]
+    fn a_user_file_overrides_and_inconsistency_is_named() {
+        let dir = std::env::temp_dir().join(format!("furuta-configs-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("fast.yaml");
+        std::fs::write(&file, "controller:\n  ros__parameters:\n    sample_rate_hz: 1000.0\n").unwrap();
+        let err = Configs::load(&[&file]).unwrap_err().to_string();
+        assert!(err.contains("sample_rate_hz differs"), "{err}");
+        std::fs::write(&file, "evaluator:\n  ros__parameters:\n    performance_episodez: 3\n").unwrap();
+        let err = Configs::load(&[&file]).unwrap_err().to_string();
+        assert!(err.contains("performance_episodez") && err.contains("fast.yaml"), "{err}");
+    }
+}

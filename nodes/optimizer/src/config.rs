@@ -1,0 +1,199 @@
+//! Typed optimiser configuration, read from a ROS 2 parameter file
+//! (`optimizer: {ros__parameters: {...}}`, or `/**`).
+
+use crate::acquisition::AcqOptOptions;
+use crate::error::{OptError, Result};
+use crate::gp::FitOptions;
+use crate::model::ModelKind;
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// ICM (or independent) GP + EHVI over all objectives.
+    Mobo,
+    /// GP + EI on one scalarised objective (the paper's baseline).
+    ScalarBo,
+    /// Scrambled Sobol search (no model).
+    Sobol,
+}
+
+/// What scalar BO optimises.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Scalarization {
+    /// One objective (the paper's scalar baseline optimises performance, index 0).
+    Objective(usize),
+    /// ParEGO: augmented Chebyshev of the objectives scaled to their observed range, with
+    /// new random weights each iteration (a multi-objective use of EI).
+    Chebyshev,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FitConfig {
+    /// Prior draws screened by log posterior at each fit.
+    pub restarts: usize,
+    /// L-BFGS runs per fit (the previous optimum + best draws).
+    pub refine: usize,
+    pub max_iters: usize,
+    /// Floor of the noise variance (standardised units).
+    pub min_noise_var: f64,
+}
+
+impl Default for FitConfig {
+    fn default() -> Self {
+        let f = FitOptions::default();
+        Self { restarts: f.restarts, refine: f.refine, max_iters: f.max_iters, min_noise_var: 1e-6 }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AcquisitionConfig {
+    /// Use the joint (correlated) posterior via QMC instead of the marginal closed form.
+    pub correlated: bool,
+    /// QMC normal draws for the correlated EHVI.
+    pub qmc_samples: usize,
+    pub raw_samples: usize,
+    pub num_restarts: usize,
+    pub max_iters: usize,
+}
+
+impl Default for AcquisitionConfig {
+    fn default() -> Self {
+        let a = AcqOptOptions::default();
+        Self { correlated: false, qmc_samples: 128, raw_samples: a.raw_samples, num_restarts: a.num_restarts, max_iters: a.max_iters }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OptimizerConfig {
+    pub method: Method,
+    /// Sobol points before the first model-based suggestion.
+    pub n_init: usize,
+    /// Model-based iterations after the initial design (the node stops after these).
+    pub iterations: usize,
+    pub seed: u64,
+    /// Box of the inputs (controller gains), one [lo, hi] per input.
+    pub bounds: Vec<[f64; 2]>,
+    pub objectives: usize,
+    /// Reference point for the hypervolume, in objective units (maximisation).
+    pub reference_point: Vec<f64>,
+    pub model: ModelKind,
+    pub icm_rank: usize,
+    pub fit: FitConfig,
+    pub acquisition: AcquisitionConfig,
+    pub scalarization: Scalarization,
+}
+
+impl Default for OptimizerConfig {
+    fn default() -> Self {
+        Self {
+            method: Method::Mobo,
+            n_init: 10,
+            iterations: 200,
+            seed: 0,
+            // Placeholder box around the LQR gains; the lead sets it.
+            bounds: vec![[-5.0, 5.0], [-60.0, 60.0], [-5.0, 5.0], [-10.0, 10.0]],
+            objectives: 2,
+            reference_point: vec![0.0, 0.0],
+            model: ModelKind::Icm,
+            icm_rank: 1,
+            fit: FitConfig::default(),
+            acquisition: AcquisitionConfig::default(),
+            scalarization: Scalarization::Objective(0),
+        }
+    }
+}
+
+impl OptimizerConfig {
+    /// Parse a ROS 2 parameter file; takes the `optimizer` node's entry, else `/**`.
+    pub fn from_ros_params_yaml(text: &str) -> Result<Self> {
+        let doc: serde_yaml_ng::Value = serde_yaml_ng::from_str(text).map_err(|e| OptError::Config(format!("YAML: {e}")))?;
+        let node = doc
+            .get("optimizer")
+            .or_else(|| doc.get("/optimizer"))
+            .or_else(|| doc.get("/**"))
+            .ok_or_else(|| OptError::Config("no `optimizer:` (or `/**`) entry in the parameter file".into()))?;
+        let params = node
+            .get("ros__parameters")
+            .ok_or_else(|| OptError::Config("the optimizer entry has no `ros__parameters`".into()))?;
+        let cfg: Self = serde_yaml_ng::from_value(params.clone()).map_err(|e| OptError::Config(format!("optimizer parameters: {e}")))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        let bad = |s: String| Err(OptError::Config(s));
+        if self.bounds.is_empty() {
+            return bad("bounds must list at least one [lo, hi]".into());
+        }
+        for (i, b) in self.bounds.iter().enumerate() {
+            if !(b[0] < b[1]) || !b[0].is_finite() || !b[1].is_finite() {
+                return bad(format!("bounds[{i}] = {b:?} is not a finite interval with lo < hi"));
+            }
+        }
+        if self.objectives == 0 {
+            return bad("objectives must be at least 1".into());
+        }
+        if self.reference_point.len() != self.objectives {
+            return bad(format!("reference_point has {} entries for {} objectives", self.reference_point.len(), self.objectives));
+        }
+        if self.icm_rank == 0 {
+            return bad("icm_rank must be at least 1".into());
+        }
+        if self.method != Method::Sobol && self.n_init == 0 {
+            return bad("n_init must be at least 1 for a model-based method".into());
+        }
+        if let Scalarization::Objective(i) = self.scalarization {
+            if i >= self.objectives {
+                return bad(format!("scalarization objective {i} out of range for {} objectives", self.objectives));
+            }
+        }
+        if self.method == Method::Mobo && self.objectives < 2 {
+            return bad("method mobo needs at least two objectives".into());
+        }
+        if self.fit.refine == 0 || self.acquisition.raw_samples == 0 {
+            return bad("fit.refine and acquisition.raw_samples must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FILE: &str = include_str!("../../../config/optimizer.yaml");
+
+    #[test]
+    fn parses_the_shipped_parameter_file() {
+        let c = OptimizerConfig::from_ros_params_yaml(FILE).unwrap();
+        assert_eq!(c.method, Method::Mobo);
+        assert_eq!(c.bounds.len(), 4);
+        assert_eq!(c.objectives, 2);
+        assert_eq!(c.reference_point, vec![0.0, 0.0]);
+        assert_eq!(c.n_init, 10);
+        assert_eq!(c.model, ModelKind::Icm);
+    }
+
+    #[test]
+    fn rejects_an_unknown_key() {
+        let bad = FILE.replace("icm_rank:", "icm_rnak:");
+        let e = OptimizerConfig::from_ros_params_yaml(&bad).unwrap_err().to_string();
+        assert!(e.contains("icm_rnak"), "{e}");
+        let nested = FILE.replace("correlated:", "corelated:");
+        assert!(OptimizerConfig::from_ros_params_yaml(&nested).is_err());
+    }
+
+    #[test]
+    fn rejects_inconsistent_values() {
+        let e = OptimizerConfig::from_ros_params_yaml(&FILE.replace("reference_point: [0.0, 0.0]", "reference_point: [0.0]"));
+        assert!(e.unwrap_err().to_string().contains("reference_point"));
+        let wild = "/**:\n  ros__parameters:\n    method: scalar-bo\n    scalarization: {objective: 0}\n";
+        let c = OptimizerConfig::from_ros_params_yaml(wild).unwrap();
+        assert_eq!(c.method, Method::ScalarBo);
+    }
+}

@@ -1,0 +1,328 @@
+//! The ask/tell core: `suggest()` → θ, `observe(θ, y)`. All state is plain data
+//! (serde), so a run can be checkpointed and resumed bit for bit: the random numbers of
+//! each step are derived from (seed, number of observations), never carried as a stream.
+
+use crate::acquisition::{AcqOptOptions, Acquisition, optimize_acquisition};
+use crate::config::{Method, OptimizerConfig, Scalarization};
+use crate::error::{OptError, Result};
+use crate::gp::{FitOptions, Gp, GpParams, GpSpec};
+use crate::model::{ModelKind, Surrogate, SurrogateSpec};
+use crate::pareto::ParetoFront;
+use crate::sobol::Sobol;
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+const STATE_VERSION: u32 = 1;
+
+/// Everything needed to resume a run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OptimizerState {
+    pub version: u32,
+    pub config: OptimizerConfig,
+    /// Observed inputs in the unit box (θ mapped by the configured bounds).
+    pub x: Vec<Vec<f64>>,
+    /// Observed objective values (maximised).
+    pub y: Vec<Vec<f64>>,
+    /// Last MAP hyperparameters (one set per GP) and the data count they were fitted on.
+    pub hyperparameters: Option<Vec<GpParams>>,
+    pub fitted_on: usize,
+}
+
+/// Wall time of the last suggestion.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct IterTiming {
+    pub fit_s: f64,
+    pub acq_s: f64,
+}
+
+#[derive(Debug)]
+pub struct Optimizer {
+    state: OptimizerState,
+    sobol: Sobol,
+    /// Cache of the conditioned model (rebuilt from the state when absent).
+    model: Option<(usize, Surrogate)>,
+    timing: IterTiming,
+}
+
+fn mix(seed: u64, n: usize, salt: u64) -> u64 {
+    // SplitMix64 finaliser: decorrelates per-step seeds.
+    let mut z = seed ^ (n as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ salt.wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+impl Optimizer {
+    pub fn new(config: OptimizerConfig) -> Result<Self> {
+        config.validate()?;
+        let state = OptimizerState { version: STATE_VERSION, config, x: vec![], y: vec![], hyperparameters: None, fitted_on: 0 };
+        Self::from_state(state)
+    }
+
+    pub fn from_state(state: OptimizerState) -> Result<Self> {
+        if state.version != STATE_VERSION {
+            return Err(OptError::Checkpoint(format!("state version {} (this build reads {STATE_VERSION})", state.version)));
+        }
+        state.config.validate()?;
+        if state.x.len() != state.y.len() {
+            return Err(OptError::Checkpoint(format!("{} inputs but {} outputs", state.x.len(), state.y.len())));
+        }
+        let sobol = Sobol::scrambled(state.config.bounds.len(), state.config.seed)?;
+        Ok(Self { state, sobol, model: None, timing: IterTiming::default() })
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(&self.state).expect("state is plain data")
+    }
+
+    pub fn from_json(text: &str) -> Result<Self> {
+        let state: OptimizerState = serde_json::from_str(text).map_err(|e| OptError::Checkpoint(e.to_string()))?;
+        Self::from_state(state)
+    }
+
+    pub fn state(&self) -> &OptimizerState {
+        &self.state
+    }
+    pub fn config(&self) -> &OptimizerConfig {
+        &self.state.config
+    }
+    pub fn n_observations(&self) -> usize {
+        self.state.x.len()
+    }
+    pub fn last_timing(&self) -> IterTiming {
+        self.timing
+    }
+    /// True once the initial design and the configured iterations are all observed.
+    pub fn finished(&self) -> bool {
+        self.n_observations() >= self.state.config.n_init + self.state.config.iterations
+    }
+
+    fn to_box(&self, u: &[f64]) -> Vec<f64> {
+        u.iter().zip(&self.state.config.bounds).map(|(v, b)| b[0] + v * (b[1] - b[0])).collect()
+    }
+    fn to_unit(&self, theta: &[f64]) -> Vec<f64> {
+        theta.iter().zip(&self.state.config.bounds).map(|(v, b)| (v - b[0]) / (b[1] - b[0])).collect()
+    }
+
+    /// Record an evaluation: θ in the configured box, y the objective values (maximised).
+    pub fn observe(&mut self, theta: &[f64], y: &[f64]) -> Result<()> {
+        let c = &self.state.config;
+        if theta.len() != c.bounds.len() {
+            return Err(OptError::Dimension { what: "observed θ", expected: c.bounds.len(), got: theta.len() });
+        }
+        if y.len() != c.objectives {
+            return Err(OptError::Dimension { what: "observed objectives", expected: c.objectives, got: y.len() });
+        }
+        if theta.iter().chain(y).any(|v| !v.is_finite()) {
+            return Err(OptError::NonFinite { what: "observation" });
+        }
+        let u = self.to_unit(theta);
+        self.state.x.push(u);
+        self.state.y.push(y.to_vec());
+        Ok(())
+    }
+
+    /// The next θ to evaluate (in the configured box). Deterministic given the state.
+    pub fn suggest(&mut self) -> Result<Vec<f64>> {
+        let n = self.n_observations();
+        let c = self.state.config.clone();
+        self.timing = IterTiming::default();
+        if c.method == Method::Sobol || n < c.n_init {
+            return Ok(self.to_box(&self.sobol.point(n as u64)));
+        }
+        let dim = c.bounds.len();
+        let mut rng = Pcg64::seed_from_u64(mix(c.seed, n, 1));
+        // Targets of the surrogate: all objectives (MOBO) or one scalar (scalar BO).
+        let targets: Vec<Vec<f64>> = match (&c.method, &c.scalarization) {
+            (Method::Mobo, _) => self.state.y.clone(),
+            (_, Scalarization::Objective(i)) => self.state.y.iter().map(|r| vec![r[*i]]).collect(),
+            (_, Scalarization::Chebyshev) => chebyshev(&self.state.y, &mut rng),
+        };
+        let spec = SurrogateSpec {
+            kind: if c.method == Method::Mobo { c.model } else { ModelKind::Icm },
+            dim,
+            outputs: targets[0].len(),
+            rank: c.icm_rank,
+            min_noise_var: c.fit.min_noise_var,
+        };
+        let t0 = Instant::now();
+        let model = match self.model.take() {
+            Some((k, m)) if k == n && c.scalarization != Scalarization::Chebyshev => m,
+            _ if self.state.fitted_on == n && self.state.hyperparameters.is_some() => {
+                // Resumed after a fit at this n: condition on the stored optimum, no refit.
+                condition(&spec, &self.state.x, &targets, self.state.hyperparameters.as_deref().unwrap())?
+            }
+            _ => {
+                let opts = FitOptions { restarts: c.fit.restarts, refine: c.fit.refine, max_iters: c.fit.max_iters };
+                let (m, _, _) = Surrogate::fit(&spec, &self.state.x, &targets, self.state.hyperparameters.as_deref(), &mut rng, &opts)?;
+                self.state.hyperparameters = Some(m.params());
+                self.state.fitted_on = n;
+                m
+            }
+        };
+        let fit_s = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let acq = match c.method {
+            Method::Mobo if c.acquisition.correlated => {
+                Acquisition::ehvi_correlated(&self.state.y, &c.reference_point, c.acquisition.qmc_samples, mix(c.seed, n, 2))
+            }
+            Method::Mobo => Acquisition::ehvi(&self.state.y, &c.reference_point),
+            _ => Acquisition::ei(targets.iter().map(|r| r[0]).fold(f64::NEG_INFINITY, f64::max)),
+        };
+        let aopts = AcqOptOptions {
+            raw_samples: c.acquisition.raw_samples,
+            num_restarts: c.acquisition.num_restarts,
+            max_iters: c.acquisition.max_iters,
+        };
+        let (u, _) = optimize_acquisition(&model, &acq, dim, &aopts, mix(c.seed, n, 3));
+        self.timing = IterTiming { fit_s, acq_s: t1.elapsed().as_secs_f64() };
+        self.model = Some((n, model));
+        Ok(self.to_box(&u))
+    }
+
+    /// Current Pareto front and set (θ in box units), its hypervolume and knee.
+    pub fn front(&self) -> ParetoFront {
+        let thetas: Vec<Vec<f64>> = self.state.x.iter().map(|u| self.to_box(u)).collect();
+        ParetoFront::from_observations(&thetas, &self.state.y, &self.state.config.reference_point)
+    }
+
+    /// The knee controller: (θ, objective values).
+    pub fn knee(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        let f = self.front();
+        f.knee.map(|k| (f.inputs[k].clone(), f.values[k].clone()))
+    }
+}
+
+fn condition(spec: &SurrogateSpec, x: &[Vec<f64>], y: &[Vec<f64>], params: &[GpParams]) -> Result<Surrogate> {
+    let mk = |m: usize| {
+        let mut s = GpSpec::new(spec.dim, m, spec.rank);
+        s.min_noise_var = spec.min_noise_var;
+        s
+    };
+    Ok(match spec.kind {
+        ModelKind::Icm => Surrogate::Icm(Gp::new(mk(spec.outputs), x.to_vec(), y, params[0].clone())?),
+        ModelKind::Independent => Surrogate::Independent(
+            (0..spec.outputs)
+                .map(|j| {
+                    let yj: Vec<Vec<f64>> = y.iter().map(|r| vec![r[j]]).collect();
+                    Gp::new(mk(1), x.to_vec(), &yj, params[j].clone())
+                })
+                .collect::<Result<_>>()?,
+        ),
+    })
+}
+
+/// ParEGO's augmented Chebyshev scalarisation (maximisation) with fresh simplex weights.
+fn chebyshev<R: Rng>(y: &[Vec<f64>], rng: &mut R) -> Vec<Vec<f64>> {
+    let m = y[0].len();
+    let e: Vec<f64> = (0..m).map(|_| -(1.0 - rng.random::<f64>()).ln()).collect();
+    let s: f64 = e.iter().sum();
+    let w: Vec<f64> = e.iter().map(|v| v / s).collect();
+    let lo: Vec<f64> = (0..m).map(|j| y.iter().map(|r| r[j]).fold(f64::INFINITY, f64::min)).collect();
+    let hi: Vec<f64> = (0..m).map(|j| y.iter().map(|r| r[j]).fold(f64::NEG_INFINITY, f64::max)).collect();
+    y.iter()
+        .map(|r| {
+            let z: Vec<f64> = (0..m).map(|j| if hi[j] > lo[j] { (r[j] - lo[j]) / (hi[j] - lo[j]) } else { 0.5 }).collect();
+            let min = (0..m).map(|j| w[j] * z[j]).fold(f64::INFINITY, f64::min);
+            vec![min + 0.05 * (0..m).map(|j| w[j] * z[j]).sum::<f64>()]
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::problems::Problem;
+
+    fn small_config(method: Method) -> OptimizerConfig {
+        let mut c = OptimizerConfig {
+            method,
+            n_init: 5,
+            iterations: 4,
+            seed: 3,
+            bounds: vec![[-1.0, 1.0], [0.0, 2.0]],
+            reference_point: vec![-18.0, -6.0],
+            ..OptimizerConfig::default()
+        };
+        c.fit.restarts = 2;
+        c.acquisition.raw_samples = 128;
+        c.acquisition.num_restarts = 2;
+        c
+    }
+
+    fn objective(theta: &[f64]) -> Vec<f64> {
+        // Branin-Currin on the mapped box, negated (maximised).
+        let u = [(theta[0] + 1.0) / 2.0, theta[1] / 2.0];
+        Problem::BraninCurrin.evaluate(&u).iter().map(|v| -v).collect()
+    }
+
+    #[test]
+    fn checkpoint_resume_reproduces_the_run() {
+        for method in [Method::Mobo, Method::ScalarBo] {
+            let mut a = Optimizer::new(small_config(method)).unwrap();
+            let mut seq = vec![];
+            let mut resumed = None;
+            for k in 0..8 {
+                let t = a.suggest().unwrap();
+                assert!(t.iter().zip(&a.config().bounds).all(|(v, b)| *v >= b[0] && *v <= b[1]), "θ out of the box");
+                a.observe(&t, &objective(&t)).unwrap();
+                seq.push(t);
+                if k == 5 {
+                    resumed = Some(a.to_json());
+                }
+            }
+            let mut b = Optimizer::from_json(&resumed.unwrap()).unwrap();
+            assert_eq!(b.n_observations(), 6);
+            for k in 6..8 {
+                let t = b.suggest().unwrap();
+                assert_eq!(t, seq[k], "{method:?} step {k} differs after resume");
+                b.observe(&t, &objective(&t)).unwrap();
+            }
+            assert_eq!(a.state(), b.state());
+            assert!(a.finished());
+        }
+    }
+
+    #[test]
+    fn initial_design_is_the_scrambled_sobol_sequence_in_the_box() {
+        let c = small_config(Method::Mobo);
+        let s = Sobol::scrambled(2, c.seed).unwrap();
+        let mut o = Optimizer::new(c).unwrap();
+        for i in 0..5 {
+            let t = o.suggest().unwrap();
+            let u = s.point(i);
+            assert!((t[0] - (-1.0 + 2.0 * u[0])).abs() < 1e-15 && (t[1] - 2.0 * u[1]).abs() < 1e-15);
+            o.observe(&t, &objective(&t)).unwrap();
+        }
+    }
+
+    #[test]
+    fn rejects_malformed_observations() {
+        let mut o = Optimizer::new(small_config(Method::Mobo)).unwrap();
+        assert!(matches!(o.observe(&[0.0], &[0.0, 0.0]), Err(OptError::Dimension { .. })));
+        assert!(matches!(o.observe(&[0.0, 1.0], &[f64::NAN, 0.0]), Err(OptError::NonFinite { .. })));
+    }
+
+    #[test]
+    fn front_and_knee_come_from_the_observations() {
+        let mut o = Optimizer::new(small_config(Method::Sobol)).unwrap();
+        let ys = [[0.2, 0.9], [0.5, 0.5], [0.9, 0.1], [0.3, 0.3], [0.85, 0.8]];
+        for (i, y) in ys.iter().enumerate() {
+            o.observe(&[0.1 * i as f64, 1.0], y).unwrap();
+        }
+        let mut c = o.config().clone();
+        c.reference_point = vec![0.0, 0.0];
+        let mut state = o.state().clone();
+        state.config = c;
+        let o = Optimizer::from_state(state).unwrap();
+        let f = o.front();
+        assert_eq!(f.indices, vec![0, 2, 4]);
+        // HV by hand: stripes of (0.9,0.1), (0.85,0.8), (0.2,0.9) above (0,0).
+        let want = 0.9 * 0.1 + 0.85 * 0.7 + 0.2 * 0.1;
+        assert!((f.hypervolume - want).abs() < 1e-12);
+        assert_eq!(o.knee().unwrap().1, vec![0.85, 0.8]);
+        assert!((o.knee().unwrap().0[0] - 0.4).abs() < 1e-12);
+    }
+}

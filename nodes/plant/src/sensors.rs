@@ -1,0 +1,77 @@
+//! Encoders: quantisation, zero offset, optional count noise.
+
+use rand::Rng;
+
+/// One incremental encoder as the plant reads it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Encoder {
+    /// Angle per count (rad).
+    pub resolution: f64,
+    /// Zero offset added to every reading (counts).
+    pub offset_counts: i64,
+}
+
+impl Encoder {
+    pub fn new(counts_per_rev: u32, offset_counts: i64) -> Self {
+        Encoder { resolution: std::f64::consts::TAU / f64::from(counts_per_rev), offset_counts }
+    }
+
+    /// The count the encoder reports for a true angle, before noise: round(angle / res) + offset.
+    pub fn counts(&self, angle: f64) -> i64 {
+        (angle / self.resolution).round() as i64 + self.offset_counts
+    }
+
+    /// The angle for a count (rad).
+    pub fn angle(&self, counts: i64) -> f64 {
+        counts as f64 * self.resolution
+    }
+}
+
+/// Encoder count noise of the paper's test scenario: k ∈ {−4 … 4}, p(0) = 0.6, p(k) = 0.05 for k ≠ 0.
+pub fn encoder_noise_counts(rng: &mut impl Rng) -> i64 {
+    // 20 equally likely outcomes: 12 of them (0.6) mean 0, the other 8 one each of ±1 … ±4.
+    const OUTCOMES: [i64; 8] = [-4, -3, -2, -1, 1, 2, 3, 4];
+    let r = rng.random_range(0..20usize);
+    if r < 12 { 0 } else { OUTCOMES[r - 12] }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn quantisation_rounds_to_the_nearest_count_and_adds_the_offset() {
+        let e = Encoder::new(2048, 0);
+        let res = std::f64::consts::TAU / 2048.0;
+        assert!((res - 0.0030680).abs() < 1e-7, "DESIGN §3 quotes 0.0030680 rad/count");
+        assert_eq!(e.counts(10.4 * res), 10);
+        assert_eq!(e.counts(10.6 * res), 11);
+        assert_eq!(e.counts(-10.6 * res), -11);
+        assert_eq!(e.counts(0.49 * res), 0);
+        let off = Encoder::new(2048, 1);
+        assert_eq!(off.counts(10.4 * res), 11);
+        assert!((off.angle(off.counts(10.4 * res)) - 11.0 * res).abs() < 1e-15);
+    }
+
+    #[test]
+    fn encoder_noise_follows_its_distribution() {
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
+        let n = 200_000;
+        let mut hist = [0usize; 9];
+        for _ in 0..n {
+            let k = encoder_noise_counts(&mut rng);
+            assert!((-4..=4).contains(&k));
+            hist[(k + 4) as usize] += 1;
+        }
+        let p = |k: usize| if k == 4 { 0.6 } else { 0.05 };
+        let chi2: f64 = (0..9)
+            .map(|k| {
+                let expected = p(k) * n as f64;
+                (hist[k] as f64 - expected).powi(2) / expected
+            })
+            .sum();
+        // 8 degrees of freedom: P(χ² > 26.1) = 0.001.
+        assert!(chi2 < 26.1, "chi² = {chi2}, histogram {hist:?}");
+    }
+}

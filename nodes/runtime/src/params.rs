@@ -1,0 +1,188 @@
+//! ROS 2 parameter files: `node_name: {ros__parameters: {...}}` (also `/node_name` and `/**` for
+//! every node), merged in order (later files and `-p name:=value` win, key by key), then turned
+//! into a node's typed config that rejects unknown keys.
+
+use serde::de::DeserializeOwned;
+use serde_yaml_ng::{Mapping, Value};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ParamError {
+    #[error("{source_name}: not a valid YAML parameter file: {message}")]
+    Syntax { source_name: String, message: String },
+    #[error("{source_name}: {message}")]
+    Layout { source_name: String, message: String },
+    #[error("cannot read parameter file {path}: {source}")]
+    Io { path: String, source: std::io::Error },
+    #[error("parameters of node `{node}` (from {sources}): {message}")]
+    Invalid { node: String, sources: String, message: String },
+    #[error("bad parameter override `{text}`: {message}")]
+    Override { text: String, message: String },
+}
+
+/// Parameters of every node, merged from files and overrides.
+#[derive(Debug, Clone, Default)]
+pub struct ParamSet {
+    /// node name (`/**` for all) → its parameter mapping.
+    nodes: Vec<(String, Mapping)>,
+    sources: Vec<String>,
+}
+
+impl ParamSet {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Add one parameter file's text; `source_name` names it in errors.
+    pub fn add_yaml(&mut self, text: &str, source_name: &str) -> Result<(), ParamError> {
+        let root: Value = serde_yaml_ng::from_str(text)
+            .map_err(|e| ParamError::Syntax { source_name: source_name.to_string(), message: e.to_string() })?;
+        let layout = |message: String| ParamError::Layout { source_name: source_name.to_string(), message };
+        let Value::Mapping(root) = root else {
+            return Err(layout("expected a mapping of node names at the top level".into()));
+        };
+        for (key, value) in root {
+            let Value::String(node) = key else {
+                return Err(layout(format!("node name {key:?} is not a string")));
+            };
+            let Value::Mapping(mut section) = value else {
+                return Err(layout(format!("`{node}` must map to {{ros__parameters: ...}}")));
+            };
+            let params = section.remove("ros__parameters").ok_or_else(|| layout(format!("`{node}` has no `ros__parameters` key")))?;
+            if let Some((extra, _)) = section.into_iter().next() {
+                return Err(layout(format!("`{node}` has the key {extra:?} beside `ros__parameters`")));
+            }
+            let Value::Mapping(params) = params else {
+                return Err(layout(format!("`{node}.ros__parameters` must be a mapping")));
+            };
+            self.merge_node(normalise(&node), params);
+        }
+        self.sources.push(source_name.to_string());
+        Ok(())
+    }
+
+    /// Add a parameter file from disk.
+    pub fn add_file(&mut self, path: &std::path::Path) -> Result<(), ParamError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ParamError::Io { path: path.display().to_string(), source })?;
+        self.add_yaml(&text, &path.display().to_string())
+    }
+
+    /// A `-p name:=value` override for one node; `name` may be dotted (`model.rm`), the value is YAML.
+    pub fn set(&mut self, node: &str, assignment: &str) -> Result<(), ParamError> {
+        let bad = |message: &str| ParamError::Override { text: assignment.to_string(), message: message.to_string() };
+        let (name, value) = assignment.split_once(":=").ok_or_else(|| bad("expected name:=value"))?;
+        if name.is_empty() || name.split('.').any(str::is_empty) {
+            return Err(bad("empty parameter name"));
+        }
+        let value: Value = serde_yaml_ng::from_str(value).map_err(|e| bad(&e.to_string()))?;
+        let mut nested = value;
+        for part in name.rsplit('.') {
+            let mut map = Mapping::new();
+            map.insert(Value::String(part.to_string()), nested);
+            nested = Value::Mapping(map);
+        }
+        let Value::Mapping(map) = nested else { unreachable!("built as a mapping") };
+        self.merge_node(normalise(node), map);
+        self.sources.push(format!("-p {assignment}"));
+        Ok(())
+    }
+
+    fn merge_node(&mut self, node: String, params: Mapping) {
+        match self.nodes.iter_mut().find(|(n, _)| *n == node) {
+            Some((_, existing)) => merge(existing, params),
+            None => self.nodes.push((node, params)),
+        }
+    }
+
+    /// The merged parameters of `node` (`/**` first, then its own) as its typed config.
+    pub fn node<T: DeserializeOwned>(&self, node: &str) -> Result<T, ParamError> {
+        let node = normalise(node);
+        let mut merged = Mapping::new();
+        for (name, params) in &self.nodes {
+            if name == "/**" {
+                merge(&mut merged, params.clone());
+            }
+        }
+        for (name, params) in &self.nodes {
+            if *name == node {
+                merge(&mut merged, params.clone());
+            }
+        }
+        serde_yaml_ng::from_value(Value::Mapping(merged)).map_err(|e| ParamError::Invalid {
+            node: node.trim_start_matches('/').to_string(),
+            sources: if self.sources.is_empty() { "no file".into() } else { self.sources.join(", ") },
+            message: e.to_string(),
+        })
+    }
+
+    /// Node names with a section of their own.
+    pub fn node_names(&self) -> Vec<String> {
+        self.nodes.iter().map(|(n, _)| n.trim_start_matches('/').to_string()).collect()
+    }
+}
+
+/// `plant` and `/plant` name the same node; `/**` stays.
+fn normalise(node: &str) -> String {
+    if node == "/**" { node.to_string() } else { format!("/{}", node.trim_start_matches('/')) }
+}
+
+/// Deep merge: mappings merge key by key, anything else is replaced.
+fn merge(into: &mut Mapping, from: Mapping) {
+    for (key, value) in from {
+        match (into.get_mut(&key), value) {
+            (Some(Value::Mapping(existing)), Value::Mapping(new)) => merge(existing, new),
+            (_, value) => {
+                into.insert(key, value);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde::Deserialize;
+
+    #[derive(Debug, Deserialize, PartialEq)]
+    #[serde(deny_unknown_fields)]
+    struct Inner {
+        rm: f64,
+        kt: f64,
+    }
+
+    #[derive(Debug, Deserialize, PartialEq)]
+    #[serde(deny_unknown_fields)]
+    struct Config {
+        rate: f64,
+        model: Inner,
+    }
+
+    const DEFAULTS: &str = "/**:\n  ros__parameters:\n    rate: 500.0\nplant:\n  ros__parameters:\n    model: {rm: 8.4, kt: 0.042}\n";
+
+    #[test]
+    fn merges_globals_files_and_overrides() {
+        let mut set = ParamSet::new();
+        set.add_yaml(DEFAULTS, "defaults").unwrap();
+        let cfg: Config = set.node("plant").unwrap();
+        assert_eq!(cfg, Config { rate: 500.0, model: Inner { rm: 8.4, kt: 0.042 } });
+        set.add_yaml("/plant:\n  ros__parameters:\n    model: {rm: 9.0}\n", "user.yaml").unwrap();
+        set.set("plant", "model.kt:=0.05").unwrap();
+        let cfg: Config = set.node("/plant").unwrap();
+        assert_eq!(cfg, Config { rate: 500.0, model: Inner { rm: 9.0, kt: 0.05 } });
+    }
+
+    #[test]
+    fn errors_name_the_problem_and_the_source() {
+        let mut set = ParamSet::new();
+        set.add_yaml(DEFAULTS, "defaults").unwrap();
+        set.add_yaml("plant:\n  ros__parameters:\n    model: {rn: 1.0}\n", "typo.yaml").unwrap();
+        let err = set.node::<Config>("plant").unwrap_err().to_string();
+        assert!(err.contains("unknown field `rn`") && err.contains("typo.yaml") && err.contains("`plant`"), "{err}");
+
+        let err = ParamSet::new().add_yaml("plant:\n  rate: 1\n", "flat.yaml").unwrap_err().to_string();
+        assert!(err.contains("flat.yaml") && err.contains("ros__parameters"), "{err}");
+        let err = ParamSet::new().add_yaml("plant: [1, 2", "broken.yaml").unwrap_err().to_string();
+        assert!(err.starts_with("broken.yaml: not a valid YAML"), "{err}");
+        let err = ParamSet::new().set("plant", "rate=3").unwrap_err().to_string();
+        assert!(err.contains("name:=value"), "{err}");
+    }
+}

@@ -1,0 +1,30 @@
+//! The graph's topic names and QoS (DESIGN §2). Nodes use these names; remapping changes what they
+//! become on the wire.
+
+use crate::{Durability, Qos, Reliability};
+
+pub const STATE: &str = "/qube/state";
+pub const COMMAND: &str = "/qube/command";
+pub const JOINT_STATES: &str = "/qube/joint_states";
+pub const CLOCK: &str = "/clock";
+pub const EPISODE_REQUEST: &str = "/episode/request";
+pub const EPISODE_RESULT: &str = "/episode/result";
+pub const CANDIDATE: &str = "/optimizer/candidate";
+pub const EVALUATION: &str = "/evaluator/evaluation";
+pub const PARETO_FRONT: &str = "/optimizer/pareto_front";
+pub const DIAGNOSTICS: &str = "/diagnostics";
+
+/// The 500 Hz loop topics. Reliable, since a lost sample stalls lockstep; depth 10 absorbs bursts.
+pub const LOOP: Qos = Qos { reliability: Reliability::Reliable, durability: Durability::Volatile, depth: 10 };
+/// Viewer-only streams: best effort, a dropped sample costs nothing.
+pub const SENSOR: Qos = Qos { reliability: Reliability::BestEffort, durability: Durability::Volatile, depth: 10 };
+/// `/clock`: only the newest value matters.
+pub const CLOCK_QOS: Qos = Qos { reliability: Reliability::BestEffort, durability: Durability::Volatile, depth: 1 };
+/// Episode requests and results: every one counts.
+pub const EPISODE: Qos = Qos { reliability: Reliability::Reliable, durability: Durability::Volatile, depth: 10 };
+/// Candidates and evaluations: reliable with a deep history, so a slow peer loses none.
+pub const OPTIMIZATION: Qos = Qos { reliability: Reliability::Reliable, durability: Durability::Volatile, depth: 100 };
+/// The Pareto front: late joiners get the latest one.
+pub const LATCHED: Qos = Qos { reliability: Reliability::Reliable, durability: Durability::TransientLocal, depth: 1 };
+/// `/diagnostics`, as ROS 2 defaults.
+pub const DEFAULT: Qos = Qos { reliability: Reliability::Reliable, durability: Durability::Volatile, depth: 10 };
