@@ -13,7 +13,8 @@ optimizer:
     bounds: [[-5.0, 5.0], [-60.0, 60.0], [-5.0, 5.0], [-10.0, 10.0]]
     model: icm                # icm | independent
     icm_rank: 1               # rank of W in B = W Wᵀ + diag(κ)
-    scalarization: {objective: 0}   # scalar-bo only: {objective: i} or chebyshev
+    scalarization: objective  # scalar-bo only: objective (EI on scalar_objective) | chebyshev (ParEGO)
+    scalar_objective: 0       # performance
     fit:
       restarts: 8             # prior draws screened by log posterior per fit
       refine: 2               # L-BFGS runs: previous optimum + best draw

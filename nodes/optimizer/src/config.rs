@@ -19,11 +19,11 @@ pub enum Method {
 }
 
 /// What scalar BO optimises.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Scalarization {
-    /// One objective (the paper's scalar baseline optimises performance, index 0).
-    Objective(usize),
+    /// Objective `scalar_objective` (the paper's scalar baseline: performance, index 0).
+    Objective,
     /// ParEGO: augmented Chebyshev of the objectives scaled to their observed range, with
     /// new random weights each iteration (a multi-objective use of EI).
     Chebyshev,
@@ -86,6 +86,7 @@ pub struct OptimizerConfig {
     pub fit: FitConfig,
     pub acquisition: AcquisitionConfig,
     pub scalarization: Scalarization,
+    pub scalar_objective: usize,
 }
 
 impl Default for OptimizerConfig {
@@ -103,7 +104,8 @@ impl Default for OptimizerConfig {
             icm_rank: 1,
             fit: FitConfig::default(),
             acquisition: AcquisitionConfig::default(),
-            scalarization: Scalarization::Objective(0),
+            scalarization: Scalarization::Objective,
+            scalar_objective: 0,
         }
     }
 }
@@ -147,10 +149,8 @@ impl OptimizerConfig {
         if self.method != Method::Sobol && self.n_init == 0 {
             return bad("n_init must be at least 1 for a model-based method".into());
         }
-        if let Scalarization::Objective(i) = self.scalarization {
-            if i >= self.objectives {
-                return bad(format!("scalarization objective {i} out of range for {} objectives", self.objectives));
-            }
+        if self.scalar_objective >= self.objectives {
+            return bad(format!("scalar_objective {} out of range for {} objectives", self.scalar_objective, self.objectives));
         }
         if self.method == Method::Mobo && self.objectives < 2 {
             return bad("method mobo needs at least two objectives".into());
@@ -192,7 +192,7 @@ mod tests {
     fn rejects_inconsistent_values() {
         let e = OptimizerConfig::from_ros_params_yaml(&FILE.replace("reference_point: [0.0, 0.0]", "reference_point: [0.0]"));
         assert!(e.unwrap_err().to_string().contains("reference_point"));
-        let wild = "/**:\n  ros__parameters:\n    method: scalar-bo\n    scalarization: {objective: 0}\n";
+        let wild = "/**:\n  ros__parameters:\n    method: scalar-bo\n    scalarization: objective\n    scalar_objective: 0\n    objectives: 1\n    reference_point: [0.0]\n";
         let c = OptimizerConfig::from_ros_params_yaml(wild).unwrap();
         assert_eq!(c.method, Method::ScalarBo);
     }

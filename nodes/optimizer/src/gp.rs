@@ -541,9 +541,11 @@ fn kernel_matrices(spec: &GpSpec, train: &Train, params: &GpParams) -> (DMatrix<
     let n = train.x.len();
     let sf2 = (2.0 * params.log_signal_std).exp();
     let ls2inv: Vec<f64> = params.log_lengthscales.iter().map(|u| (-2.0 * u).exp()).collect();
-    let mut r2 = DMatrix::zeros(n, n);
+    let mut r2 = DMatrix::<f64>::zeros(n, n);
     for k in 0..spec.dim {
-        r2.axpy(ls2inv[k], &train.dist2[k], 1.0);
+        for (a, b) in r2.iter_mut().zip(train.dist2[k].iter()) {
+            *a += ls2inv[k] * b;
+        }
     }
     let mut kx = DMatrix::zeros(n, n);
     let mut dm = DMatrix::zeros(n, n);

@@ -137,7 +137,7 @@ impl Optimizer {
         // Targets of the surrogate: all objectives (MOBO) or one scalar (scalar BO).
         let targets: Vec<Vec<f64>> = match (&c.method, &c.scalarization) {
             (Method::Mobo, _) => self.state.y.clone(),
-            (_, Scalarization::Objective(i)) => self.state.y.iter().map(|r| vec![r[*i]]).collect(),
+            (_, Scalarization::Objective) => self.state.y.iter().map(|r| vec![r[c.scalar_objective]]).collect(),
             (_, Scalarization::Chebyshev) => chebyshev(&self.state.y, &mut rng),
         };
         let spec = SurrogateSpec {

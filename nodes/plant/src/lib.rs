@@ -1,14 +1,15 @@
-//! furuta-plant: the simulated Quanser Qube Servo 2 as a pure core (no clock, no transport, no I/O).
+//! furuta-plant: the simulated Quanser Qube Servo 2. The core modules are pure (no clock, no
+//! transport, no I/O); `node` is the thin node shell around them.
 //!
 //! - [`QubeModel`] / [`Coefficients`]: the workbook rigid-body model and its hot-path derivative.
 //! - [`PlantConfig`]: rates, limits, model, hardware-twin profile and named scenarios
 //!   (`config/plant.yaml`).
 //! - [`Plant`]: RK4 with a zero-order hold on the voltage, encoders, noise, latency, divergence faults.
 
-pub mod node;
 mod config;
 mod error;
 mod model;
+pub mod node;
 mod plant;
 pub mod sensors;
 

@@ -109,7 +109,14 @@ pub(crate) const MESSAGE_OVERHEAD: usize = RECORD_PREFIX + 2 + 4 + 8 + 8;
 
 /// Hot path: one message record, no closure, one reserve.
 #[inline]
-pub(crate) fn encode_message(b: &mut Vec<u8>, channel: u16, seq: u32, log: u64, publish: u64, data: &[u8]) {
+pub(crate) fn encode_message(
+    b: &mut Vec<u8>,
+    channel: u16,
+    seq: u32,
+    log: u64,
+    publish: u64,
+    data: &[u8],
+) {
     b.reserve(MESSAGE_OVERHEAD + data.len());
     b.push(op::MESSAGE);
     put_u64(b, (MESSAGE_OVERHEAD - RECORD_PREFIX + data.len()) as u64);
@@ -224,7 +231,8 @@ impl StatisticsRec {
         let mut m = c.sub32("channel_message_counts")?;
         while !m.is_empty() {
             let ch = m.u16("channel_message_counts channel")?;
-            s.channel_message_counts.insert(ch, m.u64("channel_message_counts count")?);
+            s.channel_message_counts
+                .insert(ch, m.u64("channel_message_counts count")?);
         }
         Ok(s)
     }
@@ -257,7 +265,10 @@ impl<'a> Cur<'a> {
     }
     pub fn take(&mut self, n: usize, what: &str) -> Result<&'a [u8], String> {
         if self.buf.len() < n {
-            return Err(format!("{what}: needs {n} bytes, record has {} left", self.buf.len()));
+            return Err(format!(
+                "{what}: needs {n} bytes, record has {} left",
+                self.buf.len()
+            ));
         }
         let (a, rest) = self.buf.split_at(n);
         self.buf = rest;
@@ -396,7 +407,11 @@ impl ChunkRef<'_> {
                     .map_err(|e| format!("lz4 chunk does not decompress: {e}"))?;
                 out
             }
-            other => return Err(format!("chunk compression {other:?} is not supported (lz4 or none)")),
+            other => {
+                return Err(format!(
+                    "chunk compression {other:?} is not supported (lz4 or none)"
+                ));
+            }
         };
         if out.len() as u64 != size {
             return Err(format!(
@@ -425,7 +440,9 @@ pub(crate) fn decode_statistics(content: &[u8]) -> Result<StatisticsRec, String>
     StatisticsRec::decode(&mut Cur::new(content))
 }
 
-pub(crate) fn decode_metadata(content: &[u8]) -> Result<(String, BTreeMap<String, String>), String> {
+pub(crate) fn decode_metadata(
+    content: &[u8],
+) -> Result<(String, BTreeMap<String, String>), String> {
     let mut c = Cur::new(content);
     let name = c.string("metadata name")?;
     Ok((name, c.str_map("metadata map")?))
@@ -443,7 +460,12 @@ mod tests {
 
     #[test]
     fn records_round_trip() {
-        let s = SchemaRec { id: 1, name: "a/msg/B".into(), encoding: "ros2msg".into(), data: b"int32 x".to_vec() };
+        let s = SchemaRec {
+            id: 1,
+            name: "a/msg/B".into(),
+            encoding: "ros2msg".into(),
+            data: b"int32 x".to_vec(),
+        };
         let mut b = Vec::new();
         s.encode(&mut b);
         let mut c = Cur::new(&b);
@@ -457,7 +479,10 @@ mod tests {
         let (o, content) = Cur::new(&b).record().unwrap();
         assert_eq!(o, op::MESSAGE);
         let m = decode_message(content).unwrap();
-        assert_eq!((m.channel_id, m.sequence, m.log_time, m.publish_time, m.data), (7, 3, 10, 11, &[1u8, 2, 3][..]));
+        assert_eq!(
+            (m.channel_id, m.sequence, m.log_time, m.publish_time, m.data),
+            (7, 3, 10, 11, &[1u8, 2, 3][..])
+        );
     }
 
     #[test]

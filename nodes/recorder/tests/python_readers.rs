@@ -35,9 +35,17 @@ fn validate(bag: &Path, sent: &[Sent], extra: &[&str]) {
         .args(extra)
         .output()
         .unwrap_or_else(|e| panic!("running {}: {e}", python().display()));
-    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
     eprintln!("validate_bag.py {}:\n{text}", bag.display());
-    assert!(out.status.success(), "independent readers rejected {}:\n{text}", bag.display());
+    assert!(
+        out.status.success(),
+        "independent readers rejected {}:\n{text}",
+        bag.display()
+    );
     assert!(text.contains("all checks passed"), "{text}");
 }
 
@@ -46,9 +54,21 @@ fn write_bag(name: &str, opts: WriterOptions, rounds: u32) -> (PathBuf, Vec<Sent
     let mut w = BagWriter::create(&dir, "run", opts).unwrap();
     let ch = add_channels(&mut w);
     // A topic that never gets a message (as /diagnostics may be).
-    w.add_channel("/unused", "std_msgs/msg/Empty", "", &furuta_recorder::Qos::reliable(1)).unwrap();
-    w.write_metadata("config", &BTreeMap::from([("seed".into(), "42".into()), ("yaml".into(), "a: 1\n".into())]))
-        .unwrap();
+    w.add_channel(
+        "/unused",
+        "std_msgs/msg/Empty",
+        "",
+        &furuta_recorder::Qos::reliable(1),
+    )
+    .unwrap();
+    w.write_metadata(
+        "config",
+        &BTreeMap::from([
+            ("seed".into(), "42".into()),
+            ("yaml".into(), "a: 1\n".into()),
+        ]),
+    )
+    .unwrap();
     let sent = write_run(&mut w, &ch, rounds, 1_000_000_000);
     w.finish().unwrap();
     (dir, sent)
@@ -81,7 +101,10 @@ fn independent_readers_accept_a_recovered_bag() {
     drop(file);
     std::fs::remove_file(dir.join("metadata.yaml")).unwrap();
     let rep = recover(&dir).unwrap();
-    assert!(rep.messages_kept > 0 && (rep.messages_kept as usize) < sent.len(), "{rep:?}");
+    assert!(
+        rep.messages_kept > 0 && (rep.messages_kept as usize) < sent.len(),
+        "{rep:?}"
+    );
     validate(&dir, &sent[..rep.messages_kept as usize], &[]);
 }
 
@@ -91,6 +114,5 @@ fn independent_readers_accept_an_empty_bag() {
     let mut w = BagWriter::create(&dir, "run", WriterOptions::default()).unwrap();
     add_channels(&mut w);
     w.finish().unwrap();
-    // An empty bag is unusual, so doctor's advisories (warnings) are allowed here; errors are not.
-    validate(&dir, &[], &["--allow-warnings"]);
+    validate(&dir, &[], &[]);
 }

@@ -10,7 +10,7 @@ mod composed;
 pub mod params;
 pub mod topics;
 
-pub use composed::{ComposedExecutor, RunStats};
+pub use composed::{ALL_TOPICS, ComposedExecutor, RunStats};
 use furuta_msgs::Message;
 
 /// Reliability of a topic, as in ROS 2 QoS.

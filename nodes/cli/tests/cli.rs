@@ -1,0 +1,106 @@
+//! The `furuta` command line as a user meets it: outputs, JSON keys, CSV, and one clear line with
+//! exit code 2 for bad input.
+
+use std::process::{Command, Output};
+
+fn furuta(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_furuta")).args(args).output().expect("furuta runs")
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn temp(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("furuta-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn every_command_has_help() {
+    for cmd in [vec![], vec!["lqr"], vec!["evaluate"], vec!["margins"], vec!["episode"], vec!["bench", "sim"]] {
+        let mut args = cmd.clone();
+        args.push("--help");
+        let o = furuta(&args);
+        assert!(o.status.success(), "{cmd:?} --help failed");
+        assert!(stdout(&o).contains("Usage"), "{cmd:?}");
+    }
+}
+
+#[test]
+fn lqr_prints_gains_that_balance() {
+    let o = furuta(&["lqr", "--discrete", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let theta: Vec<f64> = serde_json::from_value(v["theta"].clone()).unwrap();
+    // Upright balance needs u to push the arm under the falling pendulum: θ_β < 0 with V > 0 ⇒ α̈ > 0
+    // (DESIGN §4 signs), and a positive arm gain to bring the arm back.
+    assert_eq!(theta.len(), 4);
+    assert!(theta[1] < -5.0 && theta[0] > 0.0, "{theta:?}");
+}
+
+#[test]
+fn evaluate_json_has_the_documented_keys() {
+    let o = furuta(&["evaluate", "--gains", "lqr", "--json", "--seed", "3"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).unwrap();
+    for key in ["performance_raw", "performance", "robustness_raw", "robustness", "robustness_kind", "episodes", "stable_nominal"] {
+        assert!(v.get(key).is_some(), "missing {key} in {v}");
+    }
+    assert_eq!(v["robustness_kind"], "gain");
+    assert_eq!(v["stable_nominal"], true);
+    let p = v["performance"].as_f64().unwrap();
+    assert!((0.5..=1.0).contains(&p), "LQR performance {p}");
+}
+
+#[test]
+fn episode_writes_a_trajectory() {
+    let csv = temp("ep.csv");
+    let o = furuta(&["episode", "--gains", "lqr", "--kappa", "0.8", "--delay", "3", "--csv", csv.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next().unwrap(), "t,alpha_true,beta_true,alpha_dot_true,beta_dot_true,alpha_measured,beta_measured,alpha_dot_estimated,beta_dot_estimated,u");
+    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|x| x.parse().unwrap()).collect()).collect();
+    assert_eq!(rows.len(), 2501);
+    let res = 2.0 * std::f64::consts::PI / 2048.0;
+    for r in &rows {
+        // Measured angles are whole encoder counts, within half a count of the truth (nominal plant).
+        assert!((r[5] / res - (r[5] / res).round()).abs() < 1e-6 && (r[5] - r[1]).abs() <= res / 2.0 + 1e-12);
+        assert!(r[9].abs() <= 10.0);
+    }
+}
+
+#[test]
+fn bad_input_gets_one_line_and_exit_code_2() {
+    let bad_yaml = temp("bad.yaml");
+    std::fs::write(&bad_yaml, "plant:\n  ros__parameters:\n    model:\n      rn: 8.4\n").unwrap();
+    let broken_yaml = temp("broken.yaml");
+    std::fs::write(&broken_yaml, "plant: [1, 2\n").unwrap();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["evaluate", "--gains", "1,2,3"], "4 numbers"),
+        (vec!["evaluate", "--gains", "1,x,3,4"], "`x` is not a number"),
+        (vec!["evaluate", "--gains", "1,NaN,3,4"], "not finite"),
+        (vec!["evaluate", "--gains", "lqr", "--scenario", "moon"], "unknown scenario `moon`"),
+        (vec!["evaluate", "--gains", "lqr", "--config", bad_yaml.to_str().unwrap()], "unknown field `rn`"),
+        (vec!["evaluate", "--gains", "lqr", "--config", broken_yaml.to_str().unwrap()], "not a valid YAML"),
+        (vec!["evaluate", "--gains", "lqr", "--config", "/nonexistent/f.yaml"], "cannot read parameter file"),
+        (vec!["episode", "--gains", "lqr", "--delay", "999", "--csv", "/tmp/x.csv"], "delay"),
+        (vec!["evaluate", "--gains", "lqr", "--robustness", "sideways"], "invalid value"),
+    ];
+    for (args, needle) in cases {
+        let o = furuta(&args);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: expected `{needle}` in {err}");
+        assert!(stdout(&o).is_empty(), "{args:?} printed results");
+        if !err.starts_with("error: invalid value") {
+            assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: not one line: {err}");
+        }
+    }
+}
