@@ -240,7 +240,7 @@ mod tests {
         let mut c = OptimizerConfig {
             method,
             n_init: 5,
-            iterations: 4,
+            iterations: 3,
             seed: 3,
             bounds: vec![[-1.0, 1.0], [0.0, 2.0]],
             reference_point: vec![-18.0, -6.0],

@@ -1,0 +1,65 @@
+//! `furuta bench mobo`: the optimiser on BoTorch's standard problems (thin shell over
+//! `furuta_optimizer::bench`).
+
+use anyhow::Context;
+use furuta_optimizer::ModelKind;
+use furuta_optimizer::bench::{self, BenchMethod, BenchOptions};
+use furuta_optimizer::problems::Problem;
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct BenchMoboArgs {
+    /// branin-currin | dtlz2 | zdt1
+    #[arg(long, value_parser = ["branin-currin", "dtlz2", "zdt1"])]
+    pub problem: String,
+    /// Input dimension (dtlz2, zdt1; default 4).
+    #[arg(long)]
+    pub dim: Option<usize>,
+    /// Model-based iterations after the initial design.
+    #[arg(long, default_value_t = 40)]
+    pub iters: usize,
+    /// Sobol points of the initial design.
+    #[arg(long, default_value_t = 10)]
+    pub init: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// ehi | ehi-correlated | ei | sobol
+    #[arg(long, default_value = "ehi", value_parser = ["ehi", "ehi-correlated", "ei", "sobol"])]
+    pub method: String,
+    /// icm | independent
+    #[arg(long, default_value = "icm", value_parser = ["icm", "independent"])]
+    pub model: String,
+    /// One JSON object per evaluation instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(args: &BenchMoboArgs) -> anyhow::Result<()> {
+    let opts = BenchOptions {
+        problem: Problem::parse(&args.problem, args.dim)?,
+        iters: args.iters,
+        init: args.init,
+        seed: args.seed,
+        method: args.method.parse::<BenchMethod>()?,
+        model: args.model.parse::<ModelKind>()?,
+    };
+    let json = args.json;
+    if !json {
+        println!("# {} method={} model={} seed={} init={} iters={}", opts.problem.name(), args.method, args.model, args.seed, args.init, args.iters);
+        println!("# eval  hypervolume   fit_s    acq_s");
+    }
+    let summary = bench::run(&opts, |r| {
+        if json {
+            println!("{}", serde_json::to_string(r).expect("record serialises"));
+        } else {
+            println!("{:>6}  {:>11.6}  {:>7.4}  {:>7.4}", r.evaluation, r.hypervolume, r.fit_s, r.acq_s);
+        }
+    })
+    .context("benchmark run failed")?;
+    if !json {
+        println!(
+            "# final hypervolume {:.6} (max {:.6}); mean per model iteration: fit {:.4} s, acquisition {:.4} s",
+            summary.final_hypervolume, summary.max_hypervolume, summary.mean_fit_s, summary.mean_acq_s
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# The test command of furuta-mobo (see README): installs what the tests need on a fresh machine
+# (the independent Python implementations they compare against, in .venv), then runs every test.
+# Extra arguments go to `cargo test` (e.g. `tests/run.sh -p furuta-msgs`).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+if [ ! -x .venv/bin/python ]; then
+    python3 -m venv .venv
+fi
+.venv/bin/python -m pip install --quiet --disable-pip-version-check -r tests/python/requirements.txt
+export FURUTA_PYTHON="$PWD/.venv/bin/python"
+
+# Release profile: the numerics tests run thousands of simulated episodes.
+cargo test --release --workspace --locked "$@"
