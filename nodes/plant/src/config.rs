@@ -113,7 +113,7 @@ impl Default for PlantConfig {
         ];
         PlantConfig {
             sample_rate_hz: 500.0,
-            substeps: 4,
+            substeps: 2,
             voltage_limit: 10.0,
             encoder_counts_per_rev: 2048,
             max_arm_angle: 60.0,
@@ -227,7 +227,7 @@ mod tests {
 
     #[test]
     fn unknown_key_is_rejected_by_name() {
-        let text = YAML.replace("substeps: 4", "substeps: 4\n    sub_steps: 4");
+        let text = YAML.replace("substeps: 2", "substeps: 2\n    sub_steps: 4");
         let err = PlantConfig::from_ros_yaml(&text, "plant")
             .unwrap_err()
             .to_string();

@@ -253,7 +253,8 @@ mod tests {
 
     #[test]
     fn step_matches_a_fine_integration_of_the_held_voltage() {
-        // 4 substeps of 0.5 ms against 400 of 5 µs: the zero-order hold over 2 ms is the same input.
+        // The default 2 substeps of 1 ms against 400 of 5 µs: the zero-order hold over 2 ms is the same
+        // input, and RK4's global error (∝ h⁴) stays below 1e-7 over 0.1 s (it is ~1e-8 here).
         let x0 = [0.1, 0.05, 0.5, -1.0];
         let mut p = plant("nominal", "standard", x0);
         let c = *p.coefficients();
@@ -267,7 +268,7 @@ mod tests {
         }
         for i in 0..4 {
             assert!(
-                (p.state()[i] - fine[i]).abs() < 1e-8,
+                (p.state()[i] - fine[i]).abs() < 1e-7,
                 "state {:?} vs {fine:?}",
                 p.state()
             );
