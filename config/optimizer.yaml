@@ -8,9 +8,11 @@ optimizer:
     seed: 0
     objectives: 2             # normalised performance, normalised robustness (both maximised)
     reference_point: [0.0, 0.0]
-    # PLACEHOLDER box of the 4 gains θ = [k_alpha, k_beta, k_alpha_dot, k_beta_dot];
-    # to be set around the LQR of Q = diag(1, 10, 0, 0), R = 8 (DESIGN §3).
-    bounds: [[-5.0, 5.0], [-60.0, 60.0], [-5.0, 5.0], [-10.0, 10.0]]
+    # Box of the 4 gains θ = [k_alpha, k_beta, k_alpha_dot, k_beta_dot] (u = θ·x). It contains the
+    # discrete LQR of Q = diag(1, 10, 0, 0), R = 8, θ ≈ [0.35, -19.7, 0.79, -1.24], and 2x that LQR;
+    # 26 % of uniform draws give a stable sampled linear loop (fewer pass the stability box), so most
+    # random gains are unstable, as the paper's box.
+    bounds: [[-1.0, 3.0], [-60.0, 0.0], [-1.0, 3.0], [-6.0, 0.0]]
     model: icm                # icm | independent
     icm_rank: 1               # rank of W in B = W Wᵀ + diag(κ)
     scalarization: objective  # scalar-bo only: objective (EI on scalar_objective) | chebyshev (ParEGO)

@@ -3,12 +3,14 @@
 //! one line naming the problem, a failure while running with code 1.
 
 // mod bench_mobo; (mounted once the optimiser lands)
+mod bag;
 mod bench_sim;
 mod common;
 mod episode;
 mod evaluate;
 mod lqr;
 mod margins;
+mod train;
 
 use std::process::ExitCode;
 
@@ -33,6 +35,12 @@ enum Command {
     Margins(margins::MarginsArgs),
     /// Run one episode and write its trajectory as CSV.
     Episode(episode::EpisodeArgs),
+    /// Train a controller: optimiser, evaluator, controller, simulated plant and recorder as a
+    /// node graph; writes the bag, the Pareto set and front, a plot and a summary.
+    Train(train::TrainArgs),
+    /// Describe or recover recorded MCAP bags.
+    #[command(subcommand)]
+    Bag(bag::BagCommand),
     /// Benchmarks that print their figures.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -55,6 +63,8 @@ fn main() -> ExitCode {
         Command::Evaluate(args) => evaluate::run(args),
         Command::Margins(args) => margins::run(args),
         Command::Episode(args) => episode::run(args),
+        Command::Train(args) => train::run(args),
+        Command::Bag(command) => bag::run(command),
         Command::Bench(BenchCommand::Sim(args)) => bench_sim::run(args),
     };
     match result {

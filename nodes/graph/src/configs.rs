@@ -15,6 +15,7 @@ pub const DEFAULT_FILES: &[(&str, &str)] = &[
     ("config/plant.yaml", include_str!("../../../config/plant.yaml")),
     ("config/controller.yaml", include_str!("../../../config/controller.yaml")),
     ("config/evaluator.yaml", include_str!("../../../config/evaluator.yaml")),
+    ("config/optimizer.yaml", include_str!("../../../config/optimizer.yaml")),
 ];
 
 /// The configs of the simulated experiment's nodes.

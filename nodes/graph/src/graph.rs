@@ -67,13 +67,13 @@ impl Node for CandidateSource {
 }
 
 /// Shares a node's results with the caller after the executor has taken the node.
-struct Shared<N> {
+pub(crate) struct Shared<N> {
     name: String,
     inner: Rc<RefCell<N>>,
 }
 
 impl<N: Node> Shared<N> {
-    fn boxed(inner: &Rc<RefCell<N>>) -> Box<Self> {
+    pub(crate) fn boxed(inner: &Rc<RefCell<N>>) -> Box<Self> {
         let name = inner.borrow().name().to_string();
         Box::new(Self { name, inner: inner.clone() })
     }

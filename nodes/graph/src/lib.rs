@@ -6,10 +6,13 @@
 pub mod configs;
 pub mod direct;
 pub mod graph;
+pub mod report;
+pub mod train;
 
 pub use configs::Configs;
 pub use direct::{DirectRunner, TraceRow};
 pub use graph::{CandidateSource, ComposedEvaluation, evaluate_composed};
+pub use train::{TrainMethod, TrainOptions, TrainResult, train};
 
 /// What went wrong, naming the node or the file.
 #[derive(Debug, thiserror::Error)]

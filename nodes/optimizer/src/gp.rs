@@ -343,20 +343,20 @@ impl Gp {
 
     /// Log marginal likelihood of the standardised data.
     pub fn log_marginal_likelihood(&self, params: &GpParams) -> Result<f64> {
-        Ok(lml_grad(&self.spec, &self.train, params, false)?.0)
+        Ok(lml_grad_kron(&self.spec, &self.train, params, false)?.0)
     }
 
     /// Log marginal likelihood + log prior (in log-space parameters) and its gradient.
     pub fn log_posterior_grad(&self, u: &[f64]) -> Result<(f64, Vec<f64>)> {
         let params = GpParams::from_vec(&self.spec, u);
-        let (l, g) = lml_grad(&self.spec, &self.train, &params, true)?;
+        let (l, g) = lml_grad_kron(&self.spec, &self.train, &params, true)?;
         let (lp, gp) = self.spec.log_prior(u);
         Ok((l + lp, g.iter().zip(&gp).map(|(a, b)| a + b).collect()))
     }
 
     pub fn log_posterior(&self, params: &GpParams) -> Result<f64> {
         let u = params.to_vec();
-        Ok(lml_grad(&self.spec, &self.train, params, false)?.0 + self.spec.log_prior(&u).0)
+        Ok(lml_grad_kron(&self.spec, &self.train, params, false)?.0 + self.spec.log_prior(&u).0)
     }
 
     /// MAP fit: L-BFGS from the current parameters and from the best of `restarts` prior
@@ -374,11 +374,11 @@ impl Gp {
         draws.sort_by(|a, b| b.0.total_cmp(&a.0));
         let mut starts = vec![start.clone()];
         starts.extend(draws.into_iter().take(opts.refine.saturating_sub(1)).map(|d| d.1));
-        let lopts = LbfgsOptions { max_iters: opts.max_iters, memory: 10, gtol: 1e-5, ftol: 1e-9 };
+        let lopts = LbfgsOptions { max_iters: opts.max_iters, memory: 10, gtol: 1e-4, ftol: 1e-8 };
         let mut best: Option<(f64, Vec<f64>)> = None;
         let mut evals = 0;
         let mut last_err = String::from("no start evaluated");
-        for s in starts {
+        for (starts_done, s) in starts.into_iter().enumerate() {
             let r = minimize_box(
                 |u| match self.log_posterior_grad(u) {
                     Ok((v, g)) => Some((-v, g.iter().map(|x| -x).collect())),
@@ -394,6 +394,9 @@ impl Gp {
             );
             if let Some(r) = r {
                 evals += r.evals;
+                if std::env::var_os("FURUTA_FIT_TRACE").is_some() {
+                    eprintln!("fit n={} start {} iters {} evals {} lp {:.4}", self.n(), starts_done, r.iters, r.evals, -r.f);
+                }
                 if best.as_ref().is_none_or(|b| -r.f > b.0) {
                     best = Some((-r.f, r.x));
                 }
@@ -583,8 +586,82 @@ fn condition(spec: &GpSpec, train: &Train, params: &GpParams) -> Result<Conditio
     Ok(Conditioned { alpha, p, b, sf2, ls2inv, jitter: f.jitter })
 }
 
+/// The same as `lml_grad`, through eigendecompositions instead of an mn × mn Cholesky
+/// (all outputs are observed at every input, so K = B ⊗ Kx + D ⊗ I):
+/// K = (D^½ ⊗ I)(B̃ ⊗ Kx + I)(D^½ ⊗ I), B̃ = D^-½ B D^-½ = U Λ Uᵀ, Kx = V S Vᵀ, hence
+/// K⁻¹ = (A ⊗ V) W (A ⊗ V)ᵀ with A = D^-½ U, W = diag(1 / (λ_a s_i + 1)). Every trace in
+/// the gradient then reduces to sums over λ and s: one n × n eigendecomposition per
+/// evaluation instead of factoring and inverting mn × mn (3–4× faster at m = 2).
+fn lml_grad_kron(spec: &GpSpec, train: &Train, params: &GpParams, want_grad: bool) -> Result<(f64, Vec<f64>)> {
+    let n = train.x.len();
+    let m = spec.outputs;
+    let d = spec.dim;
+    let (kx, dm, sf2, ls2inv) = kernel_matrices(spec, train, params);
+    let b = params.coregionalisation(spec);
+    let noise: Vec<f64> = params.log_noise_var.iter().map(|u| u.exp()).collect();
+    let bt = DMatrix::from_fn(m, m, |a, c| b[(a, c)] / (noise[a] * noise[c]).sqrt());
+    let be = bt.symmetric_eigen();
+    let lam: Vec<f64> = be.eigenvalues.iter().map(|v| v.max(0.0)).collect();
+    let amat = DMatrix::from_fn(m, m, |a, c| be.eigenvectors[(a, c)] / noise[a].sqrt());
+    let ke = kx.clone().symmetric_eigen();
+    let sv: Vec<f64> = ke.eigenvalues.iter().map(|v| v.max(0.0)).collect();
+    let v = &ke.eigenvectors;
+    if sv.iter().chain(&lam).any(|x| !x.is_finite()) {
+        return Err(OptError::NonFinite { what: "kernel eigenvalues" });
+    }
+    let w = DMatrix::from_fn(n, m, |i, a| 1.0 / (lam[a] * sv[i] + 1.0));
+    // α = vec(V (W ∘ (Vᵀ Y A)) Aᵀ), Y the n × m matrix of standardised outputs.
+    let y = DMatrix::from_column_slice(n, m, train.ys.as_slice());
+    let z = (v.tr_mul(&y) * &amat).component_mul(&w);
+    let alpha = v * z * amat.transpose();
+    let logdet = n as f64 * noise.iter().map(|x| x.ln()).sum::<f64>()
+        + w.iter().map(|x| -x.ln()).sum::<f64>();
+    let lml = -0.5 * y.dot(&alpha) - 0.5 * logdet - 0.5 * (m * n) as f64 * LN_2PI;
+    if !lml.is_finite() {
+        return Err(OptError::NonFinite { what: "log marginal likelihood" });
+    }
+    if !want_grad {
+        return Ok((lml, vec![]));
+    }
+    // Gx = Σ_ab B_ab α_a α_bᵀ − V diag(c) Vᵀ, c_i = Σ_a λ_a w_ai (the Ḡ of the dense form).
+    let c: Vec<f64> = (0..n).map(|i| (0..m).map(|a| lam[a] * w[(i, a)]).sum()).collect();
+    let vc = DMatrix::from_fn(n, n, |i, j| v[(i, j)] * c[j]);
+    let mut gx = &alpha * &b * alpha.transpose();
+    gx.gemm(-1.0, &vc, &v.transpose(), 1.0);
+    // S = αᵀ Kx α − A diag(e) Aᵀ, e_a = Σ_i w_ai s_i.
+    let e: Vec<f64> = (0..m).map(|a| (0..n).map(|i| w[(i, a)] * sv[i]).sum()).collect();
+    let f: Vec<f64> = (0..m).map(|a| (0..n).map(|i| w[(i, a)]).sum()).collect();
+    let s = alpha.tr_mul(&(&kx * &alpha)) - DMatrix::from_fn(m, m, |p, q| (0..m).map(|a| amat[(p, a)] * e[a] * amat[(q, a)]).sum());
+    let mut grad = Vec::with_capacity(spec.n_params());
+    let h = gx.component_mul(&dm);
+    for q in 0..d {
+        grad.push(-sf2 * ls2inv[q] * h.dot(&train.dist2[q]));
+    }
+    grad.push(gx.dot(&kx));
+    if spec.icm() {
+        let r = spec.rank;
+        let wm = DMatrix::from_row_slice(m, r, &params.w);
+        let sw = &s * &wm;
+        for a in 0..m {
+            for q in 0..r {
+                grad.push(sw[(a, q)]);
+            }
+        }
+        for a in 0..m {
+            grad.push(0.5 * s[(a, a)] * params.log_kappa[a].exp());
+        }
+    }
+    for p in 0..m {
+        let tr = alpha.column(p).norm_squared() - (0..m).map(|a| amat[(p, a)].powi(2) * f[a]).sum::<f64>();
+        grad.push(0.5 * noise[p] * tr);
+    }
+    Ok((lml, grad))
+}
+
 /// Log marginal likelihood and (optionally) its gradient in the log-space parameters:
 /// ∂L/∂θ = ½ tr((ααᵀ − K⁻¹) ∂K/∂θ), with the Kronecker structure used block by block.
+/// Dense reference for the Kronecker form (tests).
+#[cfg(test)]
 fn lml_grad(spec: &GpSpec, train: &Train, params: &GpParams, want_grad: bool) -> Result<(f64, Vec<f64>)> {
     let n = train.x.len();
     let m = spec.outputs;
@@ -778,6 +855,22 @@ mod tests {
                 dn[i] -= h;
                 let fd = (gp.log_posterior_grad(&up).unwrap().0 - gp.log_posterior_grad(&dn).unwrap().0) / (2.0 * h);
                 assert!((fd - g[i]).abs() < 1e-5 * (1.0 + fd.abs()), "param {i} (m={m}): fd {fd} vs {}", g[i]);
+            }
+        }
+    }
+
+    #[test]
+    fn eigen_likelihood_matches_dense_cholesky_form() {
+        for &(m, rank) in &[(1usize, 1usize), (2, 1), (3, 2)] {
+            let spec = GpSpec::new(3, m, rank);
+            let (x, y) = data(16, 3, m, 17);
+            let p = random_params(&spec, 6);
+            let gp = Gp::new(spec.clone(), x, &y, p.clone()).unwrap();
+            let (a, ga) = lml_grad(&spec, &gp.train, &p, true).unwrap();
+            let (b, gb) = lml_grad_kron(&spec, &gp.train, &p, true).unwrap();
+            assert!((a - b).abs() < 1e-9 * a.abs().max(1.0), "m={m}: {a} vs {b}");
+            for (u, v) in ga.iter().zip(&gb) {
+                assert!((u - v).abs() < 1e-7 * u.abs().max(1.0), "m={m}: grad {u} vs {v}");
             }
         }
     }

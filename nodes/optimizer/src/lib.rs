@@ -15,6 +15,7 @@ pub mod gp;
 pub mod lbfgs;
 pub mod linalg;
 pub mod model;
+pub mod node;
 pub mod optimizer;
 pub mod pareto;
 pub mod problems;

@@ -11,6 +11,7 @@
 //! payloads must already start with the CDR encapsulation header `00 01 00 00`.
 
 mod error;
+pub mod node;
 mod reader;
 mod records;
 mod recover;

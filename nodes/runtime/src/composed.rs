@@ -7,7 +7,7 @@ use std::collections::{HashMap, VecDeque};
 use furuta_msgs::{Clock, Message};
 use tracing::warn;
 
-use crate::{Context, Interface, Node, NodeError, topics};
+use crate::{Context, Interface, Node, NodeError, Qos, TopicSpec, topics};
 
 /// Subscribing to this name delivers every topic of the graph (the recorder does).
 pub const ALL_TOPICS: &str = "*";
@@ -19,10 +19,11 @@ struct Slot {
     publishes: HashMap<String, usize>,
 }
 
-#[derive(Default)]
 struct Topic {
     name: String,
     type_name: &'static str,
+    /// The QoS of the first declaration (the recorder writes it as `offered_qos_profiles`).
+    qos: Qos,
     /// (node index, the node's own name for the topic).
     subscribers: Vec<(usize, String)>,
 }
@@ -144,7 +145,7 @@ impl ComposedExecutor {
         let mut published = HashMap::new();
         for spec in publishes {
             let actual = remap.get(&spec.name).cloned().unwrap_or_else(|| spec.name.clone());
-            let index = self.topic(&name, &actual, spec.type_name)?;
+            let index = self.topic(&name, &actual, spec.type_name, spec.qos)?;
             published.insert(spec.name, index);
         }
         for spec in subscribes {
@@ -153,14 +154,14 @@ impl ComposedExecutor {
                 continue;
             }
             let actual = remap.get(&spec.name).cloned().unwrap_or_else(|| spec.name.clone());
-            let index = self.topic(&name, &actual, spec.type_name)?;
+            let index = self.topic(&name, &actual, spec.type_name, spec.qos)?;
             self.topics[index].subscribers.push((node_index, spec.name));
         }
         self.slots.push(Slot { node, publishes: published, name });
         Ok(())
     }
 
-    fn topic(&mut self, node: &str, name: &str, type_name: &'static str) -> Result<usize, NodeError> {
+    fn topic(&mut self, node: &str, name: &str, type_name: &'static str, qos: Qos) -> Result<usize, NodeError> {
         if let Some(&index) = self.topic_index.get(name) {
             let known = self.topics[index].type_name;
             if known != type_name {
@@ -168,14 +169,14 @@ impl ComposedExecutor {
             }
             return Ok(index);
         }
-        self.topics.push(Topic { name: name.to_string(), type_name, subscribers: Vec::new() });
+        self.topics.push(Topic { name: name.to_string(), type_name, qos, subscribers: Vec::new() });
         self.topic_index.insert(name.to_string(), self.topics.len() - 1);
         Ok(self.topics.len() - 1)
     }
 
-    /// The graph's topics with their types, in the order they were declared.
-    pub fn topics(&self) -> Vec<(String, &'static str)> {
-        self.topics.iter().map(|t| (t.name.clone(), t.type_name)).collect()
+    /// The graph's topics with their types and QoS, in the order they were declared.
+    pub fn topics(&self) -> Vec<TopicSpec> {
+        self.topics.iter().map(|t| TopicSpec { name: t.name.clone(), type_name: t.type_name, qos: t.qos }).collect()
     }
 
     /// Sim time: the newest `/clock` routed so far.
@@ -233,7 +234,7 @@ impl ComposedExecutor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{TopicSpec, topics};
+    use crate::topics;
     use furuta_msgs::{QubeCommand, QubeState, Time};
 
     /// Answers every state with a command, like a controller.

@@ -1,0 +1,234 @@
+//! The training run: optimizer, evaluator, controller, simulated plant and recorder as one
+//! composed graph (the default), writing a run directory that can be resumed.
+
+use std::cell::RefCell;
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::rc::Rc;
+use std::time::Instant;
+
+use furuta_controller::node::ControllerNode;
+use furuta_evaluator::RobustnessKind;
+use furuta_evaluator::node::EvaluatorNode;
+use furuta_optimizer::node::{Checkpoint, OptimizerNode, Progress};
+use furuta_optimizer::{Method, Optimizer, OptimizerConfig};
+use furuta_plant::node::PlantNode;
+use furuta_recorder::node::RecorderNode;
+use furuta_recorder::{BagInfo, WriterOptions};
+use furuta_runtime::{ComposedExecutor, RunStats};
+
+use crate::graph::Shared;
+use crate::{Configs, GraphError};
+
+/// The training methods of the paper (and the upper-gain variant).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TrainMethod {
+    /// MOBO over performance and the lower gain margin.
+    MoboGm,
+    /// MOBO over performance and the delay margin.
+    MoboDm,
+    /// MOBO over performance and the upper gain margin.
+    MoboUgm,
+    /// GP + EI on performance alone (the paper's baseline).
+    ScalarBo,
+}
+
+impl TrainMethod {
+    pub fn name(self) -> &'static str {
+        match self {
+            TrainMethod::MoboGm => "mobo-gm",
+            TrainMethod::MoboDm => "mobo-dm",
+            TrainMethod::MoboUgm => "mobo-ugm",
+            TrainMethod::ScalarBo => "scalar-bo",
+        }
+    }
+
+    pub fn robustness(self) -> RobustnessKind {
+        match self {
+            TrainMethod::MoboGm => RobustnessKind::Gain,
+            TrainMethod::MoboDm => RobustnessKind::Delay,
+            TrainMethod::MoboUgm => RobustnessKind::UpperGain,
+            TrainMethod::ScalarBo => RobustnessKind::None,
+        }
+    }
+
+    pub fn objective_names(self) -> Vec<String> {
+        match self {
+            TrainMethod::ScalarBo => vec!["performance".into()],
+            m => vec!["performance".into(), format!("{}_margin", m.robustness().as_str().replace('-', "_"))],
+        }
+    }
+
+    /// The optimiser config for this method: MOBO over two objectives or scalar BO over one.
+    pub fn optimizer_config(self, mut cfg: OptimizerConfig) -> OptimizerConfig {
+        match self {
+            TrainMethod::ScalarBo => {
+                cfg.method = Method::ScalarBo;
+                cfg.objectives = 1;
+                cfg.reference_point.truncate(1);
+                cfg.scalar_objective = 0;
+            }
+            _ => {
+                cfg.method = Method::Mobo;
+                cfg.objectives = 2;
+                cfg.reference_point.resize(2, 0.0);
+            }
+        }
+        cfg
+    }
+}
+
+impl std::str::FromStr for TrainMethod {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "mobo-gm" => Ok(Self::MoboGm),
+            "mobo-dm" => Ok(Self::MoboDm),
+            "mobo-ugm" => Ok(Self::MoboUgm),
+            "scalar-bo" => Ok(Self::ScalarBo),
+            other => Err(format!("unknown method `{other}`; known: mobo-gm, mobo-dm, mobo-ugm, scalar-bo")),
+        }
+    }
+}
+
+/// How to run the training.
+pub struct TrainOptions {
+    pub method: TrainMethod,
+    /// Model-based iterations after the initial design (None: the config's).
+    pub iterations: Option<usize>,
+    /// Seed of the optimiser and of the evaluator (None: the configs').
+    pub seed: Option<u64>,
+    /// The run directory (created, or continued with `resume`).
+    pub out: PathBuf,
+    /// Continue the run in `out` from its checkpoint.
+    pub resume: bool,
+    pub profile: String,
+    pub scenario: String,
+    /// Publish joint states for viewers every this many samples (0: never).
+    pub joint_state_every: u32,
+    /// Called after every evaluation.
+    pub progress: Option<Box<dyn FnMut(&Progress)>>,
+    /// Extra MCAP metadata (e.g. the command line).
+    pub metadata: BTreeMap<String, String>,
+}
+
+impl std::fmt::Debug for TrainOptions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TrainOptions").field("method", &self.method).field("iterations", &self.iterations).field("out", &self.out).field("resume", &self.resume).finish()
+    }
+}
+
+/// What a training run produced.
+#[derive(Debug, Clone)]
+pub struct TrainResult {
+    pub checkpoint: Checkpoint,
+    pub front: furuta_msgs::ParetoFront,
+    pub bag: Option<BagInfo>,
+    pub bag_dir: PathBuf,
+    pub stats: RunStats,
+    pub elapsed_s: f64,
+    pub method: TrainMethod,
+    pub seed: u64,
+    pub scenario: String,
+    pub profile: String,
+}
+
+pub const CHECKPOINT_FILE: &str = "checkpoint.json";
+
+/// The optimiser config from the parameters (defaults in config/optimizer.yaml).
+pub fn optimizer_config(configs: &Configs) -> Result<OptimizerConfig, GraphError> {
+    let cfg: OptimizerConfig = configs.params.node("optimizer")?;
+    cfg.validate().map_err(|e| GraphError::Inconsistent(format!("optimizer: {e}")))?;
+    Ok(cfg)
+}
+
+/// Run (or resume) a training in `opts.out` over the composed graph.
+pub fn train(configs: &Configs, mut opts: TrainOptions) -> Result<TrainResult, GraphError> {
+    let started = Instant::now();
+    let mut configs = configs.clone();
+    let mut opt_cfg = opts.method.optimizer_config(optimizer_config(&configs)?);
+    if let Some(iterations) = opts.iterations {
+        opt_cfg.iterations = iterations;
+    }
+    if let Some(seed) = opts.seed {
+        opt_cfg.seed = seed;
+        configs.evaluator.seed = seed;
+    }
+    opt_cfg.validate().map_err(|e| GraphError::Inconsistent(format!("optimizer: {e}")))?;
+    if !configs.plant.scenarios.contains_key(&opts.scenario) {
+        return Err(furuta_plant::PlantError::UnknownScenario { name: opts.scenario.clone(), known: configs.plant.scenario_names() }.into());
+    }
+    let io = |what: &str, path: &Path, e: std::io::Error| GraphError::Run(format!("{what} {}: {e}", path.display()));
+    let checkpoint_path = opts.out.join(CHECKPOINT_FILE);
+    let optimizer = if opts.resume {
+        let text = std::fs::read_to_string(&checkpoint_path).map_err(|e| io("cannot read the checkpoint", &checkpoint_path, e))?;
+        let checkpoint: Checkpoint = serde_json::from_str(&text).map_err(|e| GraphError::Run(format!("checkpoint {} is not valid: {e}", checkpoint_path.display())))?;
+        if checkpoint.method_name != opts.method.name() {
+            return Err(GraphError::Inconsistent(format!("run {} was trained with {}, not {}", opts.out.display(), checkpoint.method_name, opts.method.name())));
+        }
+        let mut checkpoint = checkpoint;
+        // A resumed run may extend the budget; everything else stays as it was.
+        checkpoint.optimizer.config.iterations = opt_cfg.iterations.max(checkpoint.optimizer.config.iterations);
+        OptimizerNode::resume("optimizer", checkpoint, opts.method.objective_names()).map_err(|e| GraphError::Run(format!("resume: {e}")))?
+    } else {
+        if checkpoint_path.exists() {
+            return Err(GraphError::Inconsistent(format!("{} already holds a run: pass --resume to continue it, or choose another --out", opts.out.display())));
+        }
+        std::fs::create_dir_all(&opts.out).map_err(|e| io("cannot create", &opts.out, e))?;
+        let optimizer = Optimizer::new(opt_cfg.clone()).map_err(|e| GraphError::Inconsistent(format!("optimizer: {e}")))?;
+        OptimizerNode::new("optimizer", optimizer, opts.method.name(), opts.method.objective_names())
+    };
+    let seed = optimizer.optimizer().config().seed;
+    let mut optimizer = optimizer.with_checkpoint(checkpoint_path.clone());
+    if let Some(progress) = opts.progress.take() {
+        optimizer = optimizer.with_progress(progress);
+    }
+    let optimizer = Rc::new(RefCell::new(optimizer));
+
+    let mut exec = ComposedExecutor::new();
+    let none = HashMap::new();
+    exec.add(Shared::boxed(&optimizer), &none)?;
+    exec.add(Box::new(EvaluatorNode::new("evaluator", configs.evaluator.clone(), opts.method.robustness(), &opts.scenario)?), &none)?;
+    exec.add(Box::new(ControllerNode::new("controller", configs.controller.clone())?), &none)?;
+    exec.add(Box::new(PlantNode::new("plant", configs.plant.clone(), &opts.profile, opts.joint_state_every)?), &none)?;
+
+    // Each start (and each resume) records its own bag directory, so nothing recorded is touched.
+    let bag_dir = (0..).map(|i| opts.out.join(if i == 0 { "bag".to_string() } else { format!("bag_resume_{i}") })).find(|p| !p.exists()).expect("unbounded");
+    let mut metadata = opts.metadata.clone();
+    metadata.insert("method".into(), opts.method.name().into());
+    metadata.insert("seed".into(), seed.to_string());
+    metadata.insert("scenario".into(), opts.scenario.clone());
+    metadata.insert("plant_profile".into(), opts.profile.clone());
+    metadata.insert("version".into(), env!("CARGO_PKG_VERSION").into());
+    let config_record = BTreeMap::from([
+        ("plant".to_string(), serde_yaml_ng::to_string(&configs.plant).unwrap_or_default()),
+        ("controller".to_string(), serde_yaml_ng::to_string(&configs.controller).unwrap_or_default()),
+        ("evaluator".to_string(), serde_yaml_ng::to_string(&configs.evaluator).unwrap_or_default()),
+        ("optimizer".to_string(), serde_yaml_ng::to_string(optimizer.borrow().optimizer().config()).unwrap_or_default()),
+    ]);
+    let recorder = Rc::new(RefCell::new(
+        RecorderNode::create("recorder", &bag_dir, "bag", WriterOptions::default(), &exec.topics(), &[("furuta_run".into(), metadata), ("furuta_config".into(), config_record)])
+            .map_err(|e| GraphError::Run(format!("recorder: {e}")))?,
+    ));
+    exec.add(Shared::boxed(&recorder), &none)?;
+
+    exec.run(None);
+    let stats = exec.shutdown();
+    let bag = recorder.borrow_mut().finish().map_err(|e| GraphError::Run(format!("recorder: {e}")))?;
+    let node = optimizer.borrow();
+    if !node.optimizer().finished() {
+        return Err(GraphError::Run(format!("the graph stopped after {} of {} evaluations (node errors: {})", node.observations().len(), node.optimizer().config().n_init + node.optimizer().config().iterations, stats.node_errors)));
+    }
+    Ok(TrainResult {
+        checkpoint: node.checkpoint_data(),
+        front: node.front_message(),
+        bag,
+        bag_dir,
+        stats,
+        elapsed_s: started.elapsed().as_secs_f64(),
+        method: opts.method,
+        seed,
+        scenario: opts.scenario,
+        profile: opts.profile,
+    })
+}

@@ -1,0 +1,258 @@
+//! The optimizer node shell: suggests a candidate, waits for its evaluation, observes it, publishes
+//! the Pareto front (all observations, the front among non-outliers, the elbow), and suggests the
+//! next one until the configured budget is spent. After every observation it can checkpoint its
+//! whole state, so a run killed at any point resumes with no evaluation lost or repeated (the
+//! suggestion for n observations is a pure function of the state).
+
+use std::path::PathBuf;
+
+use furuta_msgs::{Candidate, Evaluation, Message, ParetoFront, ParetoPoint};
+use furuta_runtime::{Context, Interface, Node, NodeError, TopicSpec, topics};
+use serde::{Deserialize, Serialize};
+use tracing::{error, info, warn};
+
+use crate::{Optimizer, OptimizerState, hypervolume, knee_index, pareto_indices};
+
+/// Everything the node keeps beyond the optimiser's own state: per-observation metadata.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Observation {
+    pub candidate_id: u32,
+    pub gains: [f64; 4],
+    pub objectives: Vec<f64>,
+    pub evaluation: EvaluationRecord,
+}
+
+/// The evaluation fields kept for the report (the message, as plain data).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct EvaluationRecord {
+    pub performance_raw: f64,
+    pub performance: f64,
+    pub robustness_raw: f64,
+    pub robustness: f64,
+    pub robustness_kind: String,
+    pub episodes: u32,
+    pub stable_nominal: bool,
+    pub outlier: bool,
+}
+
+/// The node's checkpoint: the optimiser state plus the observation records.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    pub optimizer: OptimizerState,
+    pub observations: Vec<Observation>,
+    pub method_name: String,
+}
+
+/// The objective vector of an evaluation for the optimiser: normalised performance and (MOBO)
+/// normalised robustness. A rejected or failed evaluation scores 0 everywhere.
+pub fn objectives(evaluation: &Evaluation, count: usize) -> Vec<f64> {
+    let all = [evaluation.performance, evaluation.robustness];
+    all[..count.min(2)].iter().map(|v| if v.is_finite() { *v } else { 0.0 }).collect()
+}
+
+pub struct OptimizerNode {
+    name: String,
+    optimizer: Optimizer,
+    observations: Vec<Observation>,
+    /// "mobo-gm", "mobo-dm", "scalar-bo", … as published in candidates.
+    method_name: String,
+    objective_names: Vec<String>,
+    pending: Option<Candidate>,
+    checkpoint: Option<PathBuf>,
+    /// Called after each observation (progress display), with the node's view.
+    progress: Option<Box<dyn FnMut(&Progress)>>,
+}
+
+/// What the progress callback sees after each observation.
+#[derive(Debug, Clone)]
+pub struct Progress {
+    pub observed: usize,
+    pub budget: usize,
+    pub hypervolume: f64,
+    pub fit_s: f64,
+    pub acq_s: f64,
+}
+
+impl std::fmt::Debug for OptimizerNode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("OptimizerNode").field("name", &self.name).field("observed", &self.observations.len()).finish()
+    }
+}
+
+impl OptimizerNode {
+    pub fn new(name: &str, optimizer: Optimizer, method_name: &str, objective_names: Vec<String>) -> Self {
+        Self {
+            name: name.to_string(),
+            optimizer,
+            observations: Vec::new(),
+            method_name: method_name.to_string(),
+            objective_names,
+            pending: None,
+            checkpoint: None,
+            progress: None,
+        }
+    }
+
+    /// Continue from a checkpoint file written by an earlier run.
+    pub fn resume(name: &str, checkpoint: Checkpoint, objective_names: Vec<String>) -> Result<Self, crate::OptError> {
+        let optimizer = Optimizer::from_state(checkpoint.optimizer)?;
+        let mut node = Self::new(name, optimizer, &checkpoint.method_name, objective_names);
+        node.observations = checkpoint.observations;
+        Ok(node)
+    }
+
+    /// Write the checkpoint here (atomically) after every observation.
+    pub fn with_checkpoint(mut self, path: PathBuf) -> Self {
+        self.checkpoint = Some(path);
+        self
+    }
+
+    pub fn with_progress(mut self, progress: Box<dyn FnMut(&Progress)>) -> Self {
+        self.progress = Some(progress);
+        self
+    }
+
+    pub fn observations(&self) -> &[Observation] {
+        &self.observations
+    }
+
+    pub fn optimizer(&self) -> &Optimizer {
+        &self.optimizer
+    }
+
+    pub fn checkpoint_data(&self) -> Checkpoint {
+        Checkpoint { optimizer: self.optimizer.state().clone(), observations: self.observations.clone(), method_name: self.method_name.clone() }
+    }
+
+    fn budget(&self) -> usize {
+        let c = self.optimizer.config();
+        c.n_init + c.iterations
+    }
+
+    /// The front message: every observation, the front among the non-outliers, and the elbow.
+    pub fn front_message(&self) -> ParetoFront {
+        let reference = &self.optimizer.config().reference_point;
+        let kept: Vec<usize> = (0..self.observations.len()).filter(|&i| !self.observations[i].evaluation.outlier).collect();
+        let values: Vec<Vec<f64>> = kept.iter().map(|&i| self.observations[i].objectives.clone()).collect();
+        let front: Vec<usize> = pareto_indices(&values).into_iter().map(|k| kept[k]).collect();
+        let front_values: Vec<Vec<f64>> = front.iter().map(|&i| self.observations[i].objectives.clone()).collect();
+        let elbow = knee_index(&front_values).map(|k| self.observations[front[k]].candidate_id).unwrap_or(u32::MAX);
+        ParetoFront {
+            iteration: self.observations.len() as u32,
+            hypervolume: hypervolume(&values, reference),
+            objective_names: self.objective_names.clone(),
+            points: self
+                .observations
+                .iter()
+                .enumerate()
+                .map(|(i, o)| ParetoPoint {
+                    candidate_id: o.candidate_id,
+                    gains: o.gains,
+                    objectives: o.objectives.clone(),
+                    on_front: front.contains(&i),
+                    outlier: o.evaluation.outlier,
+                })
+                .collect(),
+            elbow_candidate_id: elbow,
+        }
+    }
+
+    fn suggest_next(&mut self, ctx: &mut dyn Context) -> Result<(), NodeError> {
+        if self.optimizer.finished() {
+            info!(node = %self.name, observed = self.observations.len(), "budget spent");
+            ctx.request_shutdown();
+            return Ok(());
+        }
+        let theta = self.optimizer.suggest().map_err(|e| NodeError::new(&self.name, format!("suggest: {e}")))?;
+        let gains: [f64; 4] = theta
+            .try_into()
+            .map_err(|t: Vec<f64>| NodeError::new(&self.name, format!("the optimiser has {} inputs, the controller takes 4", t.len())))?;
+        let candidate = Candidate { candidate_id: self.optimizer.n_observations() as u32, gains, method: self.method_name.clone() };
+        ctx.publish(topics::CANDIDATE, candidate.clone().into());
+        self.pending = Some(candidate);
+        Ok(())
+    }
+
+    fn save_checkpoint(&self) {
+        let Some(path) = &self.checkpoint else { return };
+        let text = match serde_json::to_string(&self.checkpoint_data()) {
+            Ok(text) => text,
+            Err(e) => return error!(node = %self.name, "checkpoint not serialisable: {e}"),
+        };
+        // Temp file + rename: a crash mid-write leaves the previous checkpoint intact.
+        let tmp = path.with_extension("json.tmp");
+        if let Err(e) = std::fs::write(&tmp, text).and_then(|()| std::fs::rename(&tmp, path)) {
+            error!(node = %self.name, "cannot write checkpoint {}: {e}", path.display());
+        }
+    }
+}
+
+impl Node for OptimizerNode {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn interface(&self) -> Interface {
+        Interface {
+            publishes: vec![
+                TopicSpec::new(topics::CANDIDATE, "furuta_msgs/msg/Candidate", topics::OPTIMIZATION),
+                TopicSpec::new(topics::PARETO_FRONT, "furuta_msgs/msg/ParetoFront", topics::LATCHED),
+            ],
+            subscribes: vec![TopicSpec::new(topics::EVALUATION, "furuta_msgs/msg/Evaluation", topics::OPTIMIZATION)],
+        }
+    }
+
+    fn on_start(&mut self, ctx: &mut dyn Context) -> Result<(), NodeError> {
+        if !self.observations.is_empty() {
+            ctx.publish(topics::PARETO_FRONT, self.front_message().into());
+        }
+        self.suggest_next(ctx)
+    }
+
+    fn on_message(&mut self, _topic: &str, message: &Message, ctx: &mut dyn Context) -> Result<(), NodeError> {
+        let Message::Evaluation(evaluation) = message else {
+            return Err(NodeError::new(&self.name, format!("unexpected {}", message.type_name())));
+        };
+        let Some(pending) = &self.pending else {
+            warn!(node = %self.name, candidate = evaluation.candidate_id, "evaluation with no candidate pending: ignored");
+            return Ok(());
+        };
+        if evaluation.candidate_id != pending.candidate_id || evaluation.gains != pending.gains {
+            warn!(node = %self.name, candidate = evaluation.candidate_id, expected = pending.candidate_id, "evaluation of another candidate: ignored");
+            return Ok(());
+        }
+        let y = objectives(evaluation, self.optimizer.config().objectives);
+        self.optimizer.observe(&pending.gains, &y).map_err(|e| NodeError::new(&self.name, format!("observe: {e}")))?;
+        self.observations.push(Observation {
+            candidate_id: evaluation.candidate_id,
+            gains: evaluation.gains,
+            objectives: y,
+            evaluation: EvaluationRecord {
+                performance_raw: evaluation.performance_raw,
+                performance: evaluation.performance,
+                robustness_raw: evaluation.robustness_raw,
+                robustness: evaluation.robustness,
+                robustness_kind: evaluation.robustness_kind.clone(),
+                episodes: evaluation.episodes,
+                stable_nominal: evaluation.stable_nominal,
+                outlier: evaluation.outlier,
+            },
+        });
+        self.pending = None;
+        self.save_checkpoint();
+        let front = self.front_message();
+        let budget = self.budget();
+        if let Some(progress) = &mut self.progress {
+            let timing = self.optimizer.last_timing();
+            progress(&Progress {
+                observed: self.observations.len(),
+                budget,
+                hypervolume: front.hypervolume,
+                fit_s: timing.fit_s,
+                acq_s: timing.acq_s,
+            });
+        }
+        ctx.publish(topics::PARETO_FRONT, front.into());
+        self.suggest_next(ctx)
+    }
+}
