@@ -130,13 +130,16 @@ pub fn front_svg(observations: &[Observation], on_front: &[bool], elbow: Option<
         }
         if Some(o.candidate_id) == elbow {
             let _ = writeln!(s, r#"<circle cx="{x}" cy="{y}" r="9" fill="none" stroke="navy" stroke-width="2"/>"#);
-            let _ = writeln!(s, r#"<text x="{}" y="{}" fill="navy">elbow #{}</text>"#, x + 11.0, y - 8.0, o.candidate_id);
+            // Label on the side with room.
+            let (lx, anchor) = if x > w - m - 90.0 { (x - 11.0, "end") } else { (x + 11.0, "start") };
+            let _ = writeln!(s, r#"<text x="{lx}" y="{}" fill="navy" text-anchor="{anchor}">elbow #{}</text>"#, y - 8.0, o.candidate_id);
         }
     }
     let legend = [("grey", "observation"), ("crimson", "Pareto front"), ("darkorange", "outlier (failed re-check)"), ("navy", "elbow controller")];
     for (k, (colour, label)) in legend.iter().enumerate() {
         let y = m + 16.0 + 16.0 * k as f64;
-        let _ = writeln!(s, r#"<circle cx="{}" cy="{}" r="4" fill="{colour}"/><text x="{}" y="{}">{label}</text>"#, w - m - 150.0, y - 4.0, w - m - 140.0, y);
+        // Upper left: low performance with a high margin is the emptiest corner.
+        let _ = writeln!(s, r#"<circle cx="{}" cy="{}" r="4" fill="{colour}"/><text x="{}" y="{}">{label}</text>"#, m + 12.0, y - 4.0, m + 22.0, y);
     }
     s.push_str("</svg>\n");
     s

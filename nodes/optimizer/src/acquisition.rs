@@ -276,7 +276,7 @@ pub fn optimize_acquisition(model: &Surrogate, acq: &Acquisition, dim: usize, op
     let hi = vec![1.0; dim];
     let lopts = LbfgsOptions { max_iters: opts.max_iters, memory: 6, gtol: 1e-9, ftol: 1e-9 };
     for &(v0, i) in vals.iter().take(opts.num_restarts) {
-        if !(v0 > 0.0) {
+        if v0.is_nan() || v0 <= 0.0 {
             continue;
         }
         let r = minimize_box(

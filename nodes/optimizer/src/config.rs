@@ -133,7 +133,7 @@ impl OptimizerConfig {
             return bad("bounds must list at least one [lo, hi]".into());
         }
         for (i, b) in self.bounds.iter().enumerate() {
-            if !(b[0] < b[1]) || !b[0].is_finite() || !b[1].is_finite() {
+            if !b[0].is_finite() || !b[1].is_finite() || b[0] >= b[1] {
                 return bad(format!("bounds[{i}] = {b:?} is not a finite interval with lo < hi"));
             }
         }

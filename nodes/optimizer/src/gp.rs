@@ -378,7 +378,8 @@ impl Gp {
         let mut best: Option<(f64, Vec<f64>)> = None;
         let mut evals = 0;
         let mut last_err = String::from("no start evaluated");
-        for (starts_done, s) in starts.into_iter().enumerate() {
+        let mut run = |x0: &[f64], iters: usize, evals: &mut usize| {
+            let o = LbfgsOptions { max_iters: iters, ..lopts.clone() };
             let r = minimize_box(
                 |u| match self.log_posterior_grad(u) {
                     Ok((v, g)) => Some((-v, g.iter().map(|x| -x).collect())),
@@ -387,19 +388,33 @@ impl Gp {
                         None
                     }
                 },
-                &s,
+                x0,
                 &lo,
                 &hi,
-                &lopts,
+                &o,
             );
-            if let Some(r) = r {
-                evals += r.evals;
-                if std::env::var_os("FURUTA_FIT_TRACE").is_some() {
-                    eprintln!("fit n={} start {} iters {} evals {} lp {:.4}", self.n(), starts_done, r.iters, r.evals, -r.f);
-                }
-                if best.as_ref().is_none_or(|b| -r.f > b.0) {
-                    best = Some((-r.f, r.x));
-                }
+            if let Some(r) = &r {
+                *evals += r.evals;
+            }
+            r.map(|r| (-r.f, r.x))
+        };
+        // The previous optimum runs to convergence; a prior-draw start gets a short budget
+        // first and is continued only if it is ahead by then (most end at the same mode,
+        // and this halves the fit time at a few hundred points).
+        const PROBE_ITERS: usize = 12;
+        for (k, s) in starts.into_iter().enumerate() {
+            let mut r = if k == 0 { run(&s, opts.max_iters, &mut evals) } else { run(&s, PROBE_ITERS.min(opts.max_iters), &mut evals) };
+            if k > 0
+                && opts.max_iters > PROBE_ITERS
+                && let (Some((v, x)), Some(b)) = (&r, &best)
+                && *v > b.0
+            {
+                r = run(x, opts.max_iters - PROBE_ITERS, &mut evals).or(r);
+            }
+            if let Some((v, x)) = r
+                && best.as_ref().is_none_or(|b| v > b.0)
+            {
+                best = Some((v, x));
             }
         }
         let Some((lp, u)) = best else { return Err(OptError::Fit(last_err)) };

@@ -99,11 +99,13 @@ where
                 break;
             }
             evals += 1;
-            if let Some((fnew, gnew)) = fg(&xn) {
-                if fnew.is_finite() && gnew.iter().all(|v| v.is_finite()) && fnew <= f + 1e-4 * dec {
-                    accepted = Some((xn, fnew, gnew, step));
-                    break;
-                }
+            if let Some((fnew, gnew)) = fg(&xn)
+                && fnew.is_finite()
+                && gnew.iter().all(|v| v.is_finite())
+                && fnew <= f + 1e-4 * dec
+            {
+                accepted = Some((xn, fnew, gnew, step));
+                break;
             }
             t *= 0.5;
         }

@@ -102,7 +102,7 @@ fn chol_inv_small(mut a: DMatrix<f64>) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
         for k in 0..j {
             d -= a[(j, k)] * a[(j, k)];
         }
-        if !(d > 0.0) || !d.is_finite() {
+        if d.is_nan() || d <= 0.0 || !d.is_finite() {
             return None;
         }
         let d = d.sqrt();

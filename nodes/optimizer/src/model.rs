@@ -15,6 +15,7 @@ pub enum ModelKind {
 }
 
 #[derive(Clone, Debug)]
+#[allow(clippy::large_enum_variant)] // one value per suggestion; boxing buys nothing
 pub enum Surrogate {
     Icm(Gp),
     Independent(Vec<Gp>),

@@ -216,7 +216,7 @@ pub fn knee_index(front: &[Vec<f64>]) -> Option<usize> {
         let len = (dx * dx + dy * dy).sqrt();
         if len > 0.0 {
             // Signed distance, positive on the utopia side of the chord.
-            let dist = |p: &[f64]| ((p[0] - a[0]) * dy - (p[1] - a[1]) * dx) / len * -1.0;
+            let dist = |p: &[f64]| ((p[1] - a[1]) * dx - (p[0] - a[0]) * dy) / len;
             let s = if dist(&[1.0, 1.0]) >= 0.0 { 1.0 } else { -1.0 };
             let best = (0..z.len()).max_by(|&i, &j| (s * dist(&z[i])).total_cmp(&(s * dist(&z[j])))).unwrap();
             if s * dist(&z[best]) > 1e-12 {

@@ -275,24 +275,26 @@ impl McapCore {
         if self.chunk.is_empty() {
             return Ok(());
         }
-        let compression = self.opts.compression;
+        let mut compression = self.opts.compression;
+        if compression == Compression::Lz4 {
+            self.compressed.clear();
+            let info = lz4_flex::frame::FrameInfo::new().content_size(Some(self.chunk.len() as u64));
+            let mut enc = lz4_flex::frame::FrameEncoder::with_frame_info(info, &mut self.compressed);
+            enc.write_all(&self.chunk).map_err(io(&self.path, "lz4-compress chunk"))?;
+            enc.finish().map_err(|e| BagError::Io {
+                path: self.path.clone(),
+                what: "lz4-compress chunk",
+                source: std::io::Error::other(e),
+            })?;
+            // A small chunk (flushed at an episode's end) may not shrink: store it as it is, as
+            // readers and `mcap doctor` expect.
+            if self.compressed.len() >= self.chunk.len() {
+                compression = Compression::None;
+            }
+        }
         let records: &[u8] = match compression {
             Compression::None => &self.chunk,
-            Compression::Lz4 => {
-                self.compressed.clear();
-                let info =
-                    lz4_flex::frame::FrameInfo::new().content_size(Some(self.chunk.len() as u64));
-                let mut enc =
-                    lz4_flex::frame::FrameEncoder::with_frame_info(info, &mut self.compressed);
-                enc.write_all(&self.chunk)
-                    .map_err(io(&self.path, "lz4-compress chunk"))?;
-                enc.finish().map_err(|e| BagError::Io {
-                    path: self.path.clone(),
-                    what: "lz4-compress chunk",
-                    source: std::io::Error::other(e),
-                })?;
-                &self.compressed
-            }
+            Compression::Lz4 => &self.compressed,
         };
         let (start, end) = if self.chunk_msgs == 0 {
             (0, 0)

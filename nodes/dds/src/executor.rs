@@ -1,0 +1,651 @@
+//! The distributed executor: nodes of one process on a DDS participant (see the crate docs).
+
+use std::collections::{BTreeSet, HashMap, VecDeque};
+use std::net::Ipv4Addr;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use furuta_msgs::{Clock, Message, RosMessage};
+use furuta_runtime::{ALL_TOPICS, Context, Interface, Node, NodeError, Qos, Reliability, topics};
+use mio::{Events, Interest, Poll, Token, Waker};
+use ros2_client::{Context as RosContext, Gid, NodeName, NodeOptions};
+use rustdds::{DomainParticipantBuilder, DomainParticipantStatusEvent, GUID, RTPSEntity, StatusEvented};
+use tracing::{debug, info, warn};
+
+use crate::options::{DdsOptions, DiscoveryRange, Ready};
+use crate::transport::{Reader, Writer};
+use crate::{DdsError, qos};
+
+const WAKER: Token = Token(0);
+const STATUS: Token = Token(1);
+const SIGNALS: Token = Token(2);
+const FIRST_READER: usize = 16;
+
+/// Counters of one distributed run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DdsStats {
+    /// Messages the nodes published.
+    pub published: u64,
+    /// Deliveries to nodes (one message to two nodes counts twice).
+    pub delivered: u64,
+    /// Samples taken from DDS that came from other participants.
+    pub received: u64,
+    /// Samples that did not decode as the topic's type: logged and dropped.
+    pub decode_errors: u64,
+    /// `on_message` errors: logged, the message dropped.
+    pub node_errors: u64,
+    /// Publications on undeclared topics or with the wrong type: logged and dropped.
+    pub dropped_undeclared: u64,
+    /// DDS writes that failed (e.g. a reliable peer stopped acknowledging): logged.
+    pub write_errors: u64,
+    /// Reliable samples released by the hold-back timeout rather than by order.
+    pub order_timeouts: u64,
+    /// Whether a signal stopped the run.
+    pub signalled: bool,
+}
+
+/// Stops a running [`DdsExecutor`] from another thread (then every node's `on_shutdown`).
+#[derive(Clone)]
+pub struct StopHandle {
+    flag: Arc<AtomicBool>,
+    waker: Arc<Waker>,
+}
+
+impl std::fmt::Debug for StopHandle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("StopHandle").field("stopped", &self.flag.load(Ordering::Relaxed)).finish()
+    }
+}
+
+impl StopHandle {
+    pub fn stop(&self) {
+        self.flag.store(true, Ordering::SeqCst);
+        let _ = self.waker.wake();
+    }
+}
+
+struct Slot {
+    node: Box<dyn Node>,
+    /// The name the node runs under (after `__node`).
+    name: String,
+    /// The node's name for a topic → topic index.
+    publishes: HashMap<String, usize>,
+}
+
+struct Topic {
+    name: String,
+    type_name: &'static str,
+    qos: Qos,
+    publish: bool,
+    subscribe: bool,
+    /// Node that owns the DDS endpoints (for ROS graph introspection).
+    owner: usize,
+    writer: Option<Writer>,
+    reader: Option<Reader>,
+    /// (node, the node's own name for the topic).
+    subscribers: Vec<(usize, String)>,
+    local_publishers: usize,
+    /// Matched endpoints of other participants.
+    remote_readers: BTreeSet<GUID>,
+    remote_writers: BTreeSet<GUID>,
+}
+
+/// A sample from another participant, waiting for its turn.
+struct Held {
+    sender: [u8; 12],
+    source_ns: i64,
+    arrival: u64,
+    received: Instant,
+    topic: usize,
+    message: Message,
+}
+
+#[derive(Default)]
+struct Bus {
+    queue: VecDeque<(usize, Message)>,
+    sim_time_ns: u64,
+    stats: DdsStats,
+    shutdown: bool,
+}
+
+/// Runs any set of nodes in one process over DDS.
+pub struct DdsExecutor {
+    opts: DdsOptions,
+    slots: Vec<Slot>,
+    topics: Vec<Topic>,
+    topic_index: HashMap<String, usize>,
+    wildcard: Vec<usize>,
+    poll: Poll,
+    stop: StopHandle,
+}
+
+impl std::fmt::Debug for DdsExecutor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let names: Vec<&str> = self.slots.iter().map(|s| s.name.as_str()).collect();
+        f.debug_struct("DdsExecutor").field("nodes", &names).field("domain", &self.opts.domain_id).finish()
+    }
+}
+
+/// What a node sees while the executor calls it.
+struct Outbox<'a> {
+    node: &'a str,
+    publishes: &'a HashMap<String, usize>,
+    topics: &'a [Topic],
+    bus: &'a mut Bus,
+    use_sim_time: bool,
+}
+
+impl Context for Outbox<'_> {
+    fn publish(&mut self, topic: &str, message: Message) {
+        let Some(&index) = self.publishes.get(topic) else {
+            self.bus.stats.dropped_undeclared += 1;
+            warn!(node = self.node, topic, "published on an undeclared topic: dropped");
+            return;
+        };
+        let t = &self.topics[index];
+        if t.type_name != message.type_name() {
+            self.bus.stats.dropped_undeclared += 1;
+            warn!(node = self.node, topic, "published {} on a {} topic: dropped", message.type_name(), t.type_name);
+            return;
+        }
+        self.bus.stats.published += 1;
+        if let Some(writer) = &t.writer
+            && let Err(e) = writer.publish(&message)
+        {
+            self.bus.stats.write_errors += 1;
+            warn!(node = self.node, topic = %t.name, "DDS write failed: {e}");
+        }
+        self.bus.queue.push_back((index, message));
+    }
+
+    fn now_ns(&self) -> u64 {
+        if self.use_sim_time { self.bus.sim_time_ns } else { system_ns() }
+    }
+
+    fn request_shutdown(&mut self) {
+        self.bus.shutdown = true;
+    }
+}
+
+fn system_ns() -> u64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
+}
+
+enum Call<'a> {
+    Start,
+    Message(&'a str, &'a Message),
+    Shutdown,
+}
+
+fn call(slot: &mut Slot, topics: &[Topic], bus: &mut Bus, use_sim_time: bool, what: Call<'_>) {
+    let Slot { node, name, publishes } = slot;
+    let mut outbox = Outbox { node: name, publishes, topics, bus, use_sim_time };
+    let result = match what {
+        Call::Start => node.on_start(&mut outbox),
+        Call::Message(topic, message) => {
+            outbox.bus.stats.delivered += 1;
+            node.on_message(topic, message, &mut outbox)
+        }
+        Call::Shutdown => {
+            node.on_shutdown(&mut outbox);
+            Ok(())
+        }
+    };
+    if let Err(error) = result {
+        bus.stats.node_errors += 1;
+        warn!(%error, "message dropped");
+    }
+}
+
+/// The graph's topics with the types and QoS the nodes declare, for nodes that subscribe to every
+/// topic (`*`, the recorder): DDS has no wildcard subscription.
+fn graph_topics() -> Vec<(&'static str, &'static str, Qos)> {
+    use furuta_msgs::*;
+    vec![
+        (topics::STATE, QubeState::TYPE_NAME, topics::LOOP),
+        (topics::COMMAND, QubeCommand::TYPE_NAME, topics::LOOP),
+        (topics::JOINT_STATES, JointState::TYPE_NAME, topics::SENSOR),
+        (topics::CLOCK, Clock::TYPE_NAME, topics::CLOCK_QOS),
+        (topics::EPISODE_REQUEST, EpisodeRequest::TYPE_NAME, topics::EPISODE),
+        (topics::EPISODE_RESULT, EpisodeResult::TYPE_NAME, topics::EPISODE),
+        (topics::CANDIDATE, Candidate::TYPE_NAME, topics::OPTIMIZATION),
+        (topics::EVALUATION, Evaluation::TYPE_NAME, topics::OPTIMIZATION),
+        (topics::PARETO_FRONT, ParetoFront::TYPE_NAME, topics::LATCHED),
+        (topics::DIAGNOSTICS, DiagnosticArray::TYPE_NAME, topics::DEFAULT),
+    ]
+}
+
+impl DdsExecutor {
+    pub fn new(opts: DdsOptions) -> Result<Self, DdsError> {
+        let poll = Poll::new().map_err(|e| DdsError::Setup(format!("mio poll: {e}")))?;
+        let waker = Waker::new(poll.registry(), WAKER).map_err(|e| DdsError::Setup(format!("mio waker: {e}")))?;
+        let stop = StopHandle { flag: Arc::new(AtomicBool::new(false)), waker: Arc::new(waker) };
+        Ok(Self { opts, slots: Vec::new(), topics: Vec::new(), topic_index: HashMap::new(), wildcard: Vec::new(), poll, stop })
+    }
+
+    /// A handle that stops [`Self::run`] from another thread.
+    pub fn stop_handle(&self) -> StopHandle {
+        self.stop.clone()
+    }
+
+    /// Add a node; topics are remapped with the options' `remap`. Fails when two nodes disagree on
+    /// a topic's type.
+    pub fn add(&mut self, node: Box<dyn Node>) -> Result<(), DdsError> {
+        let index = self.slots.len();
+        let own = node.name().to_string();
+        let name = self.opts.node_names.get(&own).cloned().unwrap_or(own);
+        let Interface { publishes, subscribes } = node.interface();
+        let mut published = HashMap::new();
+        for spec in publishes {
+            let t = self.topic(&name, &self.opts.resolve(&spec.name), spec.type_name, spec.qos, index)?;
+            self.topics[t].publish = true;
+            self.topics[t].local_publishers += 1;
+            published.insert(spec.name, t);
+        }
+        for spec in subscribes {
+            if spec.name == ALL_TOPICS {
+                self.wildcard.push(index);
+                continue;
+            }
+            let t = self.topic(&name, &self.opts.resolve(&spec.name), spec.type_name, spec.qos, index)?;
+            self.topics[t].subscribe = true;
+            self.topics[t].subscribers.push((index, spec.name));
+        }
+        self.slots.push(Slot { node, name, publishes: published });
+        Ok(())
+    }
+
+    fn topic(&mut self, node: &str, name: &str, type_name: &'static str, qos: Qos, owner: usize) -> Result<usize, DdsError> {
+        if let Some(&index) = self.topic_index.get(name) {
+            let known = self.topics[index].type_name;
+            if known != type_name {
+                return Err(DdsError::Graph(NodeError::new(node, format!("topic {name} has type {known}, node declares {type_name}"))));
+            }
+            return Ok(index);
+        }
+        if !crate::transport::MAPPED_TYPES.contains(&type_name) {
+            return Err(DdsError::Setup(format!("{node}: topic {name} has type {type_name}, which has no DDS mapping")));
+        }
+        self.topics.push(Topic {
+            name: name.to_string(),
+            type_name,
+            qos,
+            publish: false,
+            subscribe: false,
+            owner,
+            writer: None,
+            reader: None,
+            subscribers: Vec::new(),
+            local_publishers: 0,
+            remote_readers: BTreeSet::new(),
+            remote_writers: BTreeSet::new(),
+        });
+        self.topic_index.insert(name.to_string(), self.topics.len() - 1);
+        Ok(self.topics.len() - 1)
+    }
+
+    /// Create the participant and the endpoints, wait for readiness, start the nodes and route
+    /// until a node asks to stop, a signal arrives, [`StopHandle::stop`] is called or
+    /// `max_duration` passes; then call every node's `on_shutdown` and deliver what they publish.
+    pub fn run(mut self) -> Result<DdsStats, DdsError> {
+        if self.slots.is_empty() {
+            return Err(DdsError::Usage("no node to run".into()));
+        }
+        // Wildcard subscribers (and sim time) need readers on topics no local node declares.
+        if !self.wildcard.is_empty() {
+            let owner = self.wildcard[0];
+            for (name, type_name, q) in graph_topics() {
+                let t = self.topic("executor", name, type_name, q, owner)?;
+                self.topics[t].subscribe = true;
+            }
+        }
+        if self.opts.use_sim_time {
+            let t = self.topic("executor", topics::CLOCK, Clock::TYPE_NAME, topics::CLOCK_QOS, 0)?;
+            self.topics[t].subscribe = true;
+        }
+
+        let mut builder = DomainParticipantBuilder::new(self.opts.domain_id);
+        if self.opts.discovery == DiscoveryRange::Localhost {
+            builder = builder.with_only_networks([Ipv4Addr::LOCALHOST]);
+        }
+        let participant = builder.build().map_err(|e| DdsError::Setup(format!("DDS participant on domain {}: {e:?}", self.opts.domain_id)))?;
+        let own_guid = participant.guid();
+        let own_gid_prefix = prefix_of(Gid::from(participant.guid()));
+        let mut status = participant.status_listener();
+        self.poll
+            .registry()
+            .register(status.as_status_source_mio1(), STATUS, Interest::READABLE)
+            .map_err(|e| DdsError::Setup(format!("status listener: {e}")))?;
+        let context = RosContext::from_domain_participant(participant).map_err(|e| DdsError::Setup(format!("ROS context: {e:?}")))?;
+
+        let mut signals = if self.opts.handle_signals {
+            let mut s = signal_hook_mio::v1_0::Signals::new([signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM])
+                .map_err(|e| DdsError::Setup(format!("signal handlers: {e}")))?;
+            self.poll.registry().register(&mut s, SIGNALS, Interest::READABLE).map_err(|e| DdsError::Setup(format!("signals: {e}")))?;
+            Some(s)
+        } else {
+            None
+        };
+
+        // One ROS node per furuta node (so `ros2 node list` shows them); each topic's endpoints
+        // belong to the first node that declares it.
+        let mut ros_nodes = Vec::with_capacity(self.slots.len());
+        for slot in &self.slots {
+            let node_name = NodeName::new(&self.opts.namespace, &slot.name)
+                .map_err(|e| DdsError::Usage(format!("node name {} in namespace {}: {e:?}", slot.name, self.opts.namespace)))?;
+            let options = NodeOptions::new().enable_rosout(true).start_parameter_services(false);
+            ros_nodes.push(context.new_node(node_name, options).map_err(|e| DdsError::Setup(format!("ROS node {}: {e:?}", slot.name)))?);
+        }
+        let mut reader_topics = Vec::new();
+        for (i, t) in self.topics.iter_mut().enumerate() {
+            let node = &mut ros_nodes[t.owner];
+            if t.publish {
+                t.writer = Some(Writer::create(node, &t.name, t.type_name, qos::writer_qos(&t.qos))?);
+            }
+            if t.subscribe {
+                let mut reader = Reader::create(node, &t.name, t.type_name, qos::reader_qos(&t.qos))?;
+                reader
+                    .register(self.poll.registry(), Token(FIRST_READER + reader_topics.len()))
+                    .map_err(|e| DdsError::Setup(format!("reader {}: {e}", t.name)))?;
+                t.reader = Some(reader);
+                reader_topics.push(i);
+            }
+        }
+        let writer_topic: HashMap<GUID, usize> =
+            self.topics.iter().enumerate().filter_map(|(i, t)| t.writer.as_ref().map(|w| (w.guid(), i))).collect();
+        let reader_topic: HashMap<GUID, usize> =
+            self.topics.iter().enumerate().filter_map(|(i, t)| t.reader.as_ref().map(|r| (r.guid(), i))).collect();
+        info!(
+            nodes = ?self.slots.iter().map(|s| s.name.as_str()).collect::<Vec<_>>(),
+            domain = self.opts.domain_id,
+            "DDS executor up"
+        );
+
+        let mut bus = Bus::default();
+        let mut held: Vec<Held> = Vec::new();
+        let mut newest: HashMap<([u8; 12], usize), i64> = HashMap::new();
+        let mut arrivals = 0u64;
+        let mut events = Events::with_capacity(64);
+        let started_at = Instant::now();
+        let ready_deadline = started_at + self.opts.ready_timeout;
+        let mut ready_at: Option<Instant> = if self.opts.ready.is_empty() { Some(started_at) } else { None };
+        let mut started = false;
+        let mut stopping = false;
+        let mut result = Ok(());
+
+        loop {
+            // Deliver everything queued (local publications and released DDS samples).
+            if started {
+                self.route(&mut bus);
+            }
+            if bus.shutdown && bus.queue.is_empty() {
+                break;
+            }
+            if stopping || self.stop.flag.load(Ordering::SeqCst) {
+                break;
+            }
+            if let Some(max) = self.opts.max_duration
+                && started_at.elapsed() >= max
+            {
+                info!("max_duration reached");
+                break;
+            }
+
+            // Readiness: start the nodes once the conditions have held for `settle`.
+            if !started {
+                let now = Instant::now();
+                if ready_at.is_none() && self.ready_missing().is_empty() {
+                    ready_at = Some(now + self.opts.settle);
+                    debug!("readiness conditions met; settling");
+                }
+                if ready_at.is_some_and(|t| now >= t) {
+                    started = true;
+                    for slot in &mut self.slots {
+                        call(slot, &self.topics, &mut bus, self.opts.use_sim_time, Call::Start);
+                    }
+                    info!(after_ms = started_at.elapsed().as_millis() as u64, "nodes started");
+                    continue;
+                }
+                if ready_at.is_none() && now >= ready_deadline {
+                    result = Err(DdsError::NotReady { waited: self.opts.ready_timeout, missing: self.ready_missing().join("; ") });
+                    break;
+                }
+            }
+
+            let timeout = self.poll_timeout(started, ready_at, &held, started_at);
+            if let Err(e) = self.poll.poll(&mut events, timeout)
+                && e.kind() != std::io::ErrorKind::Interrupted
+            {
+                result = Err(DdsError::Setup(format!("poll: {e}")));
+                break;
+            }
+            for event in events.iter() {
+                match event.token() {
+                    WAKER | STATUS => {}
+                    SIGNALS => {
+                        if let Some(s) = &mut signals {
+                            for signal in s.pending() {
+                                info!(signal, "signal received: shutting down");
+                                bus.stats.signalled = true;
+                                stopping = true;
+                            }
+                        }
+                    }
+                    Token(t) if t >= FIRST_READER => {
+                        let topic = reader_topics[t - FIRST_READER];
+                        self.take(topic, &own_gid_prefix, &mut bus, &mut held, &mut newest, &mut arrivals);
+                    }
+                    _ => {}
+                }
+            }
+            while let Some(event) = status.try_recv_status() {
+                self.on_status(event, own_guid, &writer_topic, &reader_topic);
+            }
+            self.release(&mut bus, &mut held, &newest);
+        }
+
+        // Shutdown: every node, whatever happened; what they publish now is delivered locally and
+        // written to DDS, then the participant lingers so the last samples (0 V) go out.
+        for slot in &mut self.slots {
+            call(slot, &self.topics, &mut bus, self.opts.use_sim_time, Call::Shutdown);
+        }
+        if started {
+            bus.shutdown = false;
+            self.route(&mut bus);
+            std::thread::sleep(self.opts.linger);
+        }
+        drop(ros_nodes);
+        drop(context);
+        result.map(|()| bus.stats)
+    }
+
+    fn poll_timeout(&self, started: bool, ready_at: Option<Instant>, held: &[Held], started_at: Instant) -> Option<Duration> {
+        let now = Instant::now();
+        let mut deadline: Option<Instant> = None;
+        let mut earliest = |t: Instant| deadline = Some(deadline.map_or(t, |d| d.min(t)));
+        if !started {
+            earliest(ready_at.unwrap_or(now + Duration::from_millis(20)));
+        }
+        if let Some(h) = held.iter().map(|h| h.received).min() {
+            earliest(h + self.opts.order_holdback);
+        }
+        if let Some(max) = self.opts.max_duration {
+            earliest(started_at + max);
+        }
+        deadline.map(|d| d.saturating_duration_since(now))
+    }
+
+    /// Conditions not yet met, as text.
+    fn ready_missing(&self) -> Vec<String> {
+        let mut missing = Vec::new();
+        for rule in &self.opts.ready {
+            let name = self.opts.resolve(rule.topic());
+            let topic = self.topic_index.get(&name).map(|&i| &self.topics[i]);
+            let (have, want, what) = match rule {
+                Ready::Subscribers { count, .. } => {
+                    (topic.map_or(0, |t| t.remote_readers.len() + t.subscribers.len()), *count, "subscriptions")
+                }
+                Ready::Publishers { count, .. } => (topic.map_or(0, |t| t.remote_writers.len() + t.local_publishers), *count, "publishers"),
+            };
+            if have < want {
+                missing.push(format!("{name}: {have} of {want} {what}"));
+            }
+        }
+        missing
+    }
+
+    fn on_status(&mut self, event: DomainParticipantStatusEvent, own: GUID, writers: &HashMap<GUID, usize>, readers: &HashMap<GUID, usize>) {
+        match event {
+            DomainParticipantStatusEvent::RemoteReaderMatched { local_writer, remote_reader } if remote_reader.prefix != own.prefix => {
+                if let Some(&t) = writers.get(&local_writer) {
+                    debug!(topic = %self.topics[t].name, "remote reader matched");
+                    self.topics[t].remote_readers.insert(remote_reader);
+                }
+            }
+            DomainParticipantStatusEvent::RemoteWriterMatched { local_reader, remote_writer } if remote_writer.prefix != own.prefix => {
+                if let Some(&t) = readers.get(&local_reader) {
+                    debug!(topic = %self.topics[t].name, "remote writer matched");
+                    self.topics[t].remote_writers.insert(remote_writer);
+                }
+            }
+            DomainParticipantStatusEvent::ReaderLost { guid, .. } => {
+                self.topics.iter_mut().for_each(|t| {
+                    t.remote_readers.remove(&guid);
+                });
+            }
+            DomainParticipantStatusEvent::WriterLost { guid, .. } => {
+                self.topics.iter_mut().for_each(|t| {
+                    t.remote_writers.remove(&guid);
+                });
+            }
+            DomainParticipantStatusEvent::ParticipantLost { id, .. } => {
+                for t in &mut self.topics {
+                    t.remote_readers.retain(|g| g.prefix != id);
+                    t.remote_writers.retain(|g| g.prefix != id);
+                }
+            }
+            DomainParticipantStatusEvent::RemoteReaderQosIncompatible { remote_reader, .. } => {
+                warn!(?remote_reader, "a remote reader requests a QoS our writer does not offer");
+            }
+            DomainParticipantStatusEvent::RemoteWriterQosIncompatible { remote_writer, .. } => {
+                warn!(?remote_writer, "a remote writer offers a QoS our reader does not accept");
+            }
+            _ => {}
+        }
+    }
+
+    /// Take every sample of one reader; samples of this participant are skipped (they were
+    /// routed in-process), samples that do not decode are logged and dropped.
+    fn take(
+        &self,
+        topic: usize,
+        own: &[u8; 12],
+        bus: &mut Bus,
+        held: &mut Vec<Held>,
+        newest: &mut HashMap<([u8; 12], usize), i64>,
+        arrivals: &mut u64,
+    ) {
+        let t = &self.topics[topic];
+        let Some(reader) = &t.reader else { return };
+        loop {
+            match reader.take() {
+                Ok(None) => break,
+                Ok(Some((message, info))) => {
+                    let sender = prefix_of(info.publisher_gid());
+                    if sender == *own {
+                        continue;
+                    }
+                    bus.stats.received += 1;
+                    *arrivals += 1;
+                    let source_ns = info.source_timestamp().map_or(i64::MIN, |s| s.to_nanos());
+                    let entry = newest.entry((sender, topic)).or_insert(i64::MIN);
+                    *entry = (*entry).max(source_ns);
+                    held.push(Held { sender, source_ns, arrival: *arrivals, received: Instant::now(), topic, message });
+                }
+                Err(e) => {
+                    bus.stats.decode_errors += 1;
+                    warn!(topic = %t.name, "sample dropped: {e}");
+                }
+            }
+        }
+    }
+
+    /// Move held samples to the queue: per sender in publication (source time) order, a reliable
+    /// sample only once every other topic of that sender has shown a newer sample (so no older
+    /// sample of it can still be in flight) or after `order_holdback`.
+    fn release(&self, bus: &mut Bus, held: &mut Vec<Held>, newest: &HashMap<([u8; 12], usize), i64>) {
+        if held.is_empty() {
+            return;
+        }
+        held.sort_by(|a, b| (a.sender, a.source_ns, a.arrival).cmp(&(b.sender, b.source_ns, b.arrival)));
+        let now = Instant::now();
+        let mut keep = Vec::new();
+        let mut blocked: Option<[u8; 12]> = None;
+        let mut released: Vec<Held> = Vec::new();
+        for h in held.drain(..) {
+            if blocked == Some(h.sender) {
+                keep.push(h);
+                continue;
+            }
+            let reliable = self.topics[h.topic].qos.reliability == Reliability::Reliable;
+            let in_order = !reliable
+                || h.source_ns == i64::MIN
+                || newest.iter().all(|(&(sender, topic), &ns)| {
+                    sender != h.sender || topic == h.topic || self.topics[topic].qos.reliability != Reliability::Reliable || ns > h.source_ns
+                });
+            if in_order {
+                released.push(h);
+            } else if now.duration_since(h.received) >= self.opts.order_holdback {
+                bus.stats.order_timeouts += 1;
+                released.push(h);
+            } else {
+                blocked = Some(h.sender);
+                keep.push(h);
+            }
+        }
+        *held = keep;
+        // Senders are independent: keep the arrival order between them.
+        released.sort_by_key(|h| h.arrival);
+        for h in released {
+            bus.queue.push_back((h.topic, h.message));
+        }
+    }
+
+    /// Deliver queued messages to the local subscribers, in order, until the queue is empty.
+    fn route(&mut self, bus: &mut Bus) {
+        while let Some((topic_index, message)) = bus.queue.pop_front() {
+            let topic = &self.topics[topic_index];
+            if let Message::Clock(Clock { clock }) = &message
+                && topic.name == topics::CLOCK
+            {
+                bus.sim_time_ns = clock.as_nanos().max(0) as u64;
+            }
+            for (node_index, local) in &topic.subscribers {
+                call(&mut self.slots[*node_index], &self.topics, bus, self.opts.use_sim_time, Call::Message(local, &message));
+            }
+            for &node_index in &self.wildcard {
+                call(&mut self.slots[node_index], &self.topics, bus, self.opts.use_sim_time, Call::Message(&topic.name, &message));
+            }
+            if bus.shutdown && bus.queue.is_empty() {
+                break;
+            }
+        }
+    }
+}
+
+fn prefix_of(gid: Gid) -> [u8; 12] {
+    let mut p = [0u8; 12];
+    p.copy_from_slice(&gid.as_bytes()[..12]);
+    p
+}
+
+/// Run `nodes` in this process over DDS until they stop (a node's `request_shutdown`), a signal
+/// (with `opts.handle_signals`) or `opts.max_duration`.
+pub fn run_nodes(nodes: Vec<Box<dyn Node>>, opts: &DdsOptions) -> Result<DdsStats, DdsError> {
+    let mut exec = DdsExecutor::new(opts.clone())?;
+    for node in nodes {
+        exec.add(node)?;
+    }
+    exec.run()
+}

@@ -1,0 +1,167 @@
+//! What a distributed run needs besides its nodes: domain, network range, names, readiness.
+
+use std::collections::HashMap;
+use std::time::Duration;
+
+use furuta_runtime::topics;
+
+use crate::DdsError;
+
+/// Which interfaces the participant uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DiscoveryRange {
+    /// 127.0.0.1 only: discovery and data stay on this machine (the default, and what tests use).
+    Localhost,
+    /// Every interface, as ROS 2's `SUBNET` (a lab network with the real Qube).
+    Subnet,
+}
+
+/// One readiness condition: the run starts its nodes only once the graph has this many peers on a
+/// topic (see the crate docs, "Readiness").
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Ready {
+    /// At least `count` subscriptions of `topic` matched with this process's writer (remote
+    /// readers) or declared by a node of this process.
+    Subscribers { topic: String, count: usize },
+    /// At least `count` publications of `topic` matched with this process's reader (remote writers)
+    /// or declared by a node of this process.
+    Publishers { topic: String, count: usize },
+}
+
+impl Ready {
+    pub fn topic(&self) -> &str {
+        match self {
+            Ready::Subscribers { topic, .. } | Ready::Publishers { topic, .. } => topic,
+        }
+    }
+
+    /// What the evaluator needs before it requests its first episode: a plant and a controller
+    /// that hear `/episode/request`, and the state and command streams it judges. Topic names are
+    /// the evaluator's own (the executor applies the remapping).
+    pub fn evaluator() -> Vec<Ready> {
+        vec![
+            Ready::Subscribers { topic: topics::EPISODE_REQUEST.into(), count: 2 },
+            Ready::Publishers { topic: topics::STATE.into(), count: 1 },
+            Ready::Publishers { topic: topics::COMMAND.into(), count: 1 },
+        ]
+    }
+}
+
+/// Options of a distributed run.
+#[derive(Debug, Clone)]
+pub struct DdsOptions {
+    /// DDS domain (`ROS_DOMAIN_ID`).
+    pub domain_id: u16,
+    pub discovery: DiscoveryRange,
+    /// ROS namespace of every node (`__ns`), `/` for none. The graph's topic names are absolute,
+    /// so the namespace changes node names, not topics.
+    pub namespace: String,
+    /// Node name overrides (`__node`): the node's own name → the name it runs under.
+    pub node_names: HashMap<String, String>,
+    /// Topic remapping (`-r from:=to`), absolute names: the node's name for a topic → the graph's.
+    pub remap: HashMap<String, String>,
+    /// `Context::now_ns` is the newest `/clock` seen instead of the system clock.
+    pub use_sim_time: bool,
+    /// SIGINT/SIGTERM stop the run (then every node's `on_shutdown`). Off for in-process uses that
+    /// handle signals themselves; the `furuta node` command turns it on.
+    pub handle_signals: bool,
+    /// Conditions to meet before any node starts; the run fails after `ready_timeout`.
+    pub ready: Vec<Ready>,
+    pub ready_timeout: Duration,
+    /// Extra wait after the conditions hold: the peers' side of discovery (their writers learning
+    /// about this process's readers), which this participant cannot observe.
+    pub settle: Duration,
+    /// Longest a reliable sample is held back waiting for an older sample of the same sender on
+    /// another topic (crate docs, "Ordering").
+    pub order_holdback: Duration,
+    /// After `on_shutdown`, how long to keep the participant so final messages (0 V) go out.
+    pub linger: Duration,
+    /// Stop the run after this long (benchmarks, tests); `None`: until a node or a signal stops it.
+    pub max_duration: Option<Duration>,
+}
+
+impl Default for DdsOptions {
+    fn default() -> Self {
+        Self::localhost(0)
+    }
+}
+
+impl DdsOptions {
+    /// Loopback-only options on `domain_id`, nothing to wait for.
+    pub fn localhost(domain_id: u16) -> Self {
+        Self {
+            domain_id,
+            discovery: DiscoveryRange::Localhost,
+            namespace: "/".into(),
+            node_names: HashMap::new(),
+            remap: HashMap::new(),
+            use_sim_time: false,
+            handle_signals: false,
+            ready: Vec::new(),
+            ready_timeout: Duration::from_secs(10),
+            settle: Duration::from_millis(100),
+            order_holdback: Duration::from_millis(2),
+            linger: Duration::from_millis(100),
+            max_duration: None,
+        }
+    }
+
+    /// Options from the ROS 2 environment: `ROS_DOMAIN_ID` (default 0),
+    /// `ROS_AUTOMATIC_DISCOVERY_RANGE` (`LOCALHOST`, `SUBNET`, `SYSTEM_DEFAULT`) and the older
+    /// `ROS_LOCALHOST_ONLY=1`. Without either variable the range is **localhost** (ROS 2 defaults
+    /// to the subnet; we default to the safe side: set `ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET` for a
+    /// lab network).
+    pub fn from_env() -> Result<Self, DdsError> {
+        Self::from_vars(|name| std::env::var(name).ok())
+    }
+
+    /// [`Self::from_env`] over any variable source (for tests).
+    pub fn from_vars(var: impl Fn(&str) -> Option<String>) -> Result<Self, DdsError> {
+        let domain_id = match var("ROS_DOMAIN_ID").filter(|v| !v.trim().is_empty()) {
+            None => 0,
+            Some(v) => v
+                .trim()
+                .parse::<u16>()
+                .ok()
+                .filter(|d| *d <= 232)
+                .ok_or_else(|| DdsError::Usage(format!("ROS_DOMAIN_ID={v}: expected an integer 0..=232")))?,
+        };
+        let discovery = match var("ROS_AUTOMATIC_DISCOVERY_RANGE").map(|v| v.trim().to_ascii_uppercase()).filter(|v| !v.is_empty()) {
+            Some(v) if v == "LOCALHOST" => DiscoveryRange::Localhost,
+            Some(v) if v == "SUBNET" || v == "SYSTEM_DEFAULT" => DiscoveryRange::Subnet,
+            Some(v) => {
+                return Err(DdsError::Usage(format!(
+                    "ROS_AUTOMATIC_DISCOVERY_RANGE={v} is not supported (LOCALHOST, SUBNET or SYSTEM_DEFAULT)"
+                )));
+            }
+            None => DiscoveryRange::Localhost, // also when ROS_LOCALHOST_ONLY=1
+        };
+        Ok(Self { domain_id, discovery, ..Self::localhost(domain_id) })
+    }
+
+    /// The graph's name for a node's topic.
+    pub fn resolve(&self, topic: &str) -> String {
+        self.remap.get(topic).cloned().unwrap_or_else(|| topic.to_string())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn vars<'a>(pairs: &'a [(&'a str, &'a str)]) -> impl Fn(&str) -> Option<String> + 'a {
+        move |name| pairs.iter().find(|(k, _)| *k == name).map(|(_, v)| v.to_string())
+    }
+
+    #[test]
+    fn environment_is_read_and_localhost_is_the_default() {
+        let o = DdsOptions::from_vars(vars(&[])).unwrap();
+        assert_eq!((o.domain_id, o.discovery), (0, DiscoveryRange::Localhost));
+        let o = DdsOptions::from_vars(vars(&[("ROS_DOMAIN_ID", "42"), ("ROS_AUTOMATIC_DISCOVERY_RANGE", "subnet")])).unwrap();
+        assert_eq!((o.domain_id, o.discovery), (42, DiscoveryRange::Subnet));
+        let o = DdsOptions::from_vars(vars(&[("ROS_LOCALHOST_ONLY", "1"), ("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")])).unwrap();
+        assert_eq!(o.discovery, DiscoveryRange::Localhost);
+        assert!(DdsOptions::from_vars(vars(&[("ROS_DOMAIN_ID", "300")])).unwrap_err().to_string().contains("ROS_DOMAIN_ID=300"));
+        assert!(DdsOptions::from_vars(vars(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF")])).is_err());
+    }
+}

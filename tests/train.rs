@@ -1,0 +1,131 @@
+//! The training run end to end (composed graph, small budget): the run directory, the bag read
+//! back by our reader and by the independent Python readers, and resume = uninterrupted run.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use furuta_graph::report::write_run_dir;
+use furuta_graph::{Configs, TrainMethod, TrainOptions, TrainResult, train};
+use furuta_msgs::{Evaluation, EpisodeRequest, RosMessage};
+
+/// Few, short episodes and a small optimiser budget, so a run takes about a second.
+const SMALL: &str = "
+evaluator:
+  ros__parameters:
+    performance_episodes: 2
+    runs_per_level: 2
+    episode_duration: 2.0
+    recheck: {enabled: false}
+optimizer:
+  ros__parameters:
+    n_init: 3
+    fit: {restarts: 2, refine: 1, max_iters: 20}
+    acquisition: {raw_samples: 64, num_restarts: 2, max_iters: 10}
+";
+
+fn small_configs() -> Configs {
+    let mut params = Configs::default_params();
+    params.add_yaml(SMALL, "small test parameters").unwrap();
+    Configs::from_params(params).unwrap()
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("furuta-train-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn run(out: &Path, iterations: usize, resume: bool, method: TrainMethod) -> TrainResult {
+    train(
+        &small_configs(),
+        TrainOptions {
+            method,
+            iterations: Some(iterations),
+            seed: Some(5),
+            out: out.to_path_buf(),
+            resume,
+            profile: "nominal".into(),
+            scenario: "standard".into(),
+            joint_state_every: 50,
+            progress: None,
+            metadata: Default::default(),
+        },
+    )
+    .unwrap()
+}
+
+#[test]
+fn a_run_writes_its_directory_and_a_bag_that_holds_every_evaluation() {
+    let out = temp_dir("full");
+    // Scalar BO runs only the performance episodes: a small bag the Python readers decode quickly.
+    let result = run(&out, 3, false, TrainMethod::ScalarBo);
+    let files = write_run_dir(&out, &result).unwrap();
+    let observations = &result.checkpoint.observations;
+    assert_eq!(observations.len(), 6);
+    for path in [&files.observations_csv, &files.front_csv, &files.front_json, &files.plot_svg, &files.summary_md] {
+        assert!(std::fs::metadata(path).unwrap().len() > 100, "{} is (nearly) empty", path.display());
+    }
+    assert_eq!(std::fs::read_to_string(&files.observations_csv).unwrap().lines().count(), 7);
+    assert!(std::fs::read_to_string(&files.summary_md).unwrap().contains("## Elbow controller"));
+    let svg = std::fs::read_to_string(&files.plot_svg).unwrap();
+    assert_eq!(svg.matches("<circle").count(), observations.len() + 4 + usize::from(result.front.elbow_candidate_id != u32::MAX), "one dot per observation, the legend and the elbow ring");
+
+    // The bag, read back: every evaluation the optimiser saw, and every episode it cost.
+    let bag = furuta_recorder::BagReader::open(&result.bag_dir).unwrap();
+    let mut evaluations = Vec::new();
+    let mut requests = 0u32;
+    for message in bag.messages().unwrap() {
+        let message = message.unwrap();
+        match message.channel.topic.as_str() {
+            "/evaluator/evaluation" => evaluations.push(Evaluation::from_cdr(&message.data).unwrap()),
+            "/episode/request" => {
+                EpisodeRequest::from_cdr(&message.data).unwrap();
+                requests += 1;
+            }
+            _ => {}
+        }
+    }
+    assert_eq!(evaluations.len(), observations.len());
+    for (e, o) in evaluations.iter().zip(observations) {
+        assert_eq!((e.candidate_id, e.gains, e.performance, e.robustness), (o.candidate_id, o.gains, o.evaluation.performance, o.evaluation.robustness));
+    }
+    assert_eq!(requests, observations.iter().map(|o| o.evaluation.episodes).sum::<u32>());
+
+    // The independent readers (mcap-ros2-support, rosbags, pymcap-cli doctor) on the directory.
+    let python = std::env::var("FURUTA_PYTHON").expect("FURUTA_PYTHON is not set: run the README's test command (tests/run.sh)");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/validate_bag.py");
+    let status = Command::new(python).arg(&script).arg(&result.bag_dir).status().unwrap();
+    assert!(status.success(), "validate_bag.py rejected {}", result.bag_dir.display());
+}
+
+#[test]
+fn a_resumed_run_equals_an_uninterrupted_one() {
+    for method in [TrainMethod::MoboGm, TrainMethod::MoboDm] {
+        let straight = run(&temp_dir(&format!("straight-{}", method.name())), 4, false, method);
+        let out = temp_dir(&format!("resumed-{}", method.name()));
+        let first = run(&out, 1, false, method);
+        assert_eq!(first.checkpoint.observations.len(), 4);
+        let resumed = run(&out, 4, true, method);
+        assert_eq!(resumed.checkpoint.observations, straight.checkpoint.observations, "{}", method.name());
+        assert_eq!(resumed.checkpoint.optimizer, straight.checkpoint.optimizer, "{}", method.name());
+        assert!(resumed.bag_dir.ends_with("bag_resume_1"), "the first bag is left as it was");
+        // Resuming into a run that is not there, or starting over one that is, is refused.
+        let err = train(&small_configs(), TrainOptions { resume: false, ..options(&out, method) }).unwrap_err().to_string();
+        assert!(err.contains("already holds a run"), "{err}");
+    }
+}
+
+fn options(out: &Path, method: TrainMethod) -> TrainOptions {
+    TrainOptions {
+        method,
+        iterations: Some(1),
+        seed: Some(5),
+        out: out.to_path_buf(),
+        resume: false,
+        profile: "nominal".into(),
+        scenario: "standard".into(),
+        joint_state_every: 0,
+        progress: None,
+        metadata: Default::default(),
+    }
+}
