@@ -2,7 +2,7 @@
 //! arguments and the parameter files, then hands over to the graph; bad input exits with code 2 and
 //! one line naming the problem, a failure while running with code 1.
 
-// mod bench_mobo; (mounted once the optimiser lands)
+mod bench_mobo;
 mod bag;
 mod bench_sim;
 mod common;
@@ -50,6 +50,8 @@ enum Command {
 enum BenchCommand {
     /// Episode, candidate-evaluation and routing speed of the simulated experiment.
     Sim(bench_sim::BenchSimArgs),
+    /// The optimiser on the standard multi-objective test problems (BoTorch's definitions).
+    Mobo(bench_mobo::BenchMoboArgs),
 }
 
 fn main() -> ExitCode {
@@ -66,6 +68,7 @@ fn main() -> ExitCode {
         Command::Train(args) => train::run(args),
         Command::Bag(command) => bag::run(command),
         Command::Bench(BenchCommand::Sim(args)) => bench_sim::run(args),
+        Command::Bench(BenchCommand::Mobo(args)) => bench_mobo::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

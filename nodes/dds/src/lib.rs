@@ -1,1 +1,102 @@
-pub fn x() {}
+//! The distributed executor of furuta-mobo: any set of [`Node`](furuta_runtime::Node)s in one
+//! process, talking DDS to the rest of the graph through ros2-client 0.12 / RustDDS 0.15, so the
+//! graph can be split across processes (or machines) and other ROS 2 tools (Cyclone DDS,
+//! `rmw_cyclonedds`) can join.
+//!
+//! # Names and types
+//! A topic `/qube/state` is the DDS topic `rt/qube/state`; a type `furuta_msgs/msg/QubeState` is
+//! `furuta_msgs::msg::dds_::QubeState_`. Payloads are the serde/CDR (XCDR1, final, no key) form of
+//! `furuta-msgs`, one typed `Publisher<T>` / `Subscription<T>` per topic per process.
+//! Remapping (`DdsOptions::remap`) renames a node's topics before they reach DDS. The namespace
+//! only changes node names: the graph's topic names are absolute.
+//!
+//! # Routing
+//! Each process has one participant and, per topic, at most one writer (if a local node publishes
+//! it) and one reader (if a local node subscribes). A publication is written to DDS **and** queued
+//! for the local subscribers, which the executor routes in-process in publication order, like the
+//! composed executor. RustDDS also loops a participant's own samples back to its readers: those
+//! are recognised by the writer's GUID prefix and dropped, so nothing is delivered twice.
+//!
+//! # Ordering
+//! DDS orders samples per writer, not across topics, and RustDDS may send the samples of two
+//! writers in another order than they were written (its event loop serves writers in the order
+//! they first became ready). For the evaluator, a command overtaking the state it answers would be
+//! an error. So samples from other participants are delivered **per sender in publication order**
+//! (source timestamp): a reliable sample waits until every other reliable topic on which that
+//! sender has sent us anything has shown a newer sample (then nothing older can still be in flight
+//! on it, DDS being FIFO per writer), or until [`DdsOptions::order_holdback`] (2 ms) has passed.
+//! Best-effort samples are never held. Under lockstep the evaluator thus sees state k, command k,
+//! state k+1 … one step behind the loop; the loop itself (plant ↔ controller) never waits, as each
+//! of them hears a single reliable topic per sender.
+//!
+//! # QoS
+//! See [`qos`]: the declared reliability, durability and depth map one to one, except that
+//! reliable readers keep at least 8192 samples so that a subscriber that is descheduled never
+//! loses a sample (RustDDS trims unread samples to the reader's depth).
+//!
+//! # Readiness
+//! Discovery takes 0.1–0.4 s and a volatile sample written before a peer matched is lost to it,
+//! so a node that starts a conversation must not speak first. The executor calls no node's
+//! `on_start` (so nothing is published) until every condition of [`DdsOptions::ready`] holds —
+//! at least N matched remote endpoints, plus the local nodes that declare the other side, on a
+//! topic — and then waits [`DdsOptions::settle`] (100 ms) more for the other direction of
+//! discovery (the peer's writers matching our readers), which a participant cannot observe.
+//! After [`DdsOptions::ready_timeout`] it fails with [`DdsError::NotReady`], naming what is
+//! missing. [`Ready::evaluator`] is the evaluator's rule: `/episode/request` heard by two
+//! subscriptions (plant and controller) and a publisher each for `/qube/state` and
+//! `/qube/command`. The plant and the controller only react, so they need none. Samples that
+//! arrive meanwhile are kept and delivered once the nodes have started.
+//!
+//! # Time
+//! [`furuta_runtime::Context::now_ns`] is the system clock, or with `use_sim_time` the newest
+//! `rosgraph_msgs/msg/Clock` on `/clock` seen by the process (ros2-client's own `/clock` reader has
+//! the wrong type and is not used; no spinner runs).
+//!
+//! # Errors and shutdown
+//! A sample that does not decode as its topic's type is logged and dropped (RustDDS moves past
+//! it); a node error is logged and the message dropped; the run goes on. The run stops when a node
+//! calls `request_shutdown` (once the queue is empty), on SIGINT/SIGTERM (with
+//! `handle_signals`), on [`StopHandle::stop`] or after `max_duration`. Whatever stops it, even a
+//! readiness failure, every node's `on_shutdown` is called (the plant and controller switch the
+//! motor off); what they publish then is routed and written, and the participant is kept for
+//! [`DdsOptions::linger`] so the last samples leave the process. Signals are handled as a mio
+//! event on the executor thread, so `on_shutdown` never runs concurrently with a node.
+//!
+//! # Spinner, parameters
+//! ros2-client's Spinner is not run: matched endpoints are tracked from the participant's status
+//! events directly (remote ones only), and parameters come from files and `-p` (see [`launch`]),
+//! so the ROS parameter services are not offered (`ros2 param` does not see the nodes;
+//! `ros2 node list` and `ros2 topic list` do).
+//!
+//! # Network
+//! [`DiscoveryRange::Localhost`] (the default, and what every test uses) restricts the participant
+//! to 127.0.0.1 (`with_only_networks`); [`DdsOptions::from_env`] reads `ROS_DOMAIN_ID`,
+//! `ROS_AUTOMATIC_DISCOVERY_RANGE` and `ROS_LOCALHOST_ONLY`.
+
+mod executor;
+pub mod launch;
+mod options;
+pub mod qos;
+pub mod rosargs;
+mod transport;
+pub mod bench;
+
+pub use executor::{DdsExecutor, DdsStats, StopHandle, run_nodes};
+pub use options::{DdsOptions, DiscoveryRange, Ready};
+
+/// What went wrong in a distributed run.
+#[derive(Debug, thiserror::Error)]
+pub enum DdsError {
+    /// Bad input: arguments, environment, names.
+    #[error("{0}")]
+    Usage(String),
+    /// Two nodes disagree on a topic.
+    #[error("graph: {0}")]
+    Graph(#[from] furuta_runtime::NodeError),
+    /// DDS entities could not be created.
+    #[error("DDS: {0}")]
+    Setup(String),
+    /// The readiness conditions did not hold in time.
+    #[error("peers not found after {waited:?}: {missing} (are the other nodes running, on the same ROS_DOMAIN_ID?)")]
+    NotReady { waited: std::time::Duration, missing: String },
+}

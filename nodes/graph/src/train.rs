@@ -10,7 +10,7 @@ use std::time::Instant;
 use furuta_controller::node::ControllerNode;
 use furuta_evaluator::RobustnessKind;
 use furuta_evaluator::node::EvaluatorNode;
-use furuta_optimizer::node::{Checkpoint, OptimizerNode, Progress};
+use furuta_optimizer::node::{Checkpoint, OptimizerNode, ProgressFn};
 use furuta_optimizer::{Method, Optimizer, OptimizerConfig};
 use furuta_plant::node::PlantNode;
 use furuta_recorder::node::RecorderNode;
@@ -107,7 +107,7 @@ pub struct TrainOptions {
     /// Publish joint states for viewers every this many samples (0: never).
     pub joint_state_every: u32,
     /// Called after every evaluation.
-    pub progress: Option<Box<dyn FnMut(&Progress)>>,
+    pub progress: Option<ProgressFn>,
     /// Extra MCAP metadata (e.g. the command line).
     pub metadata: BTreeMap<String, String>,
 }

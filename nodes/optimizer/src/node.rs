@@ -60,8 +60,11 @@ pub struct OptimizerNode {
     pending: Option<Candidate>,
     checkpoint: Option<PathBuf>,
     /// Called after each observation (progress display), with the node's view.
-    progress: Option<Box<dyn FnMut(&Progress)>>,
+    progress: Option<ProgressFn>,
 }
+
+/// The progress callback of a training run.
+pub type ProgressFn = Box<dyn FnMut(&Progress)>;
 
 /// What the progress callback sees after each observation.
 #[derive(Debug, Clone)]
@@ -107,7 +110,7 @@ impl OptimizerNode {
         self
     }
 
-    pub fn with_progress(mut self, progress: Box<dyn FnMut(&Progress)>) -> Self {
+    pub fn with_progress(mut self, progress: ProgressFn) -> Self {
         self.progress = Some(progress);
         self
     }

@@ -1,0 +1,209 @@
+//! Starting the node processes and watching them: output prefixed with the node's name,
+//! SIGINT/SIGTERM forwarded, everything torn down when a node with `on_exit="shutdown"` ends or any
+//! node fails, and an exit code that says how it went.
+
+use std::io::{BufRead, BufReader, Read};
+use std::os::unix::process::CommandExt;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use nix::sys::signal::{Signal, killpg};
+use nix::unistd::Pid;
+
+use crate::{LaunchError, LaunchPlan};
+
+/// How long nodes get to finish after SIGINT before they are killed.
+const GRACE: Duration = Duration::from_secs(5);
+
+/// The running launch.
+#[derive(Debug)]
+pub struct Supervisor {
+    children: Vec<(String, Child, bool)>,
+    printers: Vec<std::thread::JoinHandle<()>>,
+}
+
+fn prefix_lines(name: String, stream: impl Read + Send + 'static, to_stderr: bool) -> std::thread::JoinHandle<()> {
+    std::thread::spawn(move || {
+        for line in BufReader::new(stream).lines().map_while(Result::ok) {
+            if to_stderr {
+                eprintln!("[{name}] {line}");
+            } else {
+                println!("[{name}] {line}");
+            }
+        }
+    })
+}
+
+impl Supervisor {
+    /// Start every node of `plan`; `resolve(exec)` gives the program for an `exec` attribute.
+    pub fn start(plan: &LaunchPlan, resolve: impl Fn(&str) -> PathBuf) -> Result<Self, LaunchError> {
+        let mut supervisor = Supervisor { children: Vec::new(), printers: Vec::new() };
+        for node in &plan.nodes {
+            let program = resolve(&node.exec);
+            let spawned = Command::new(&program)
+                .args(&node.args)
+                .args(&node.ros_args)
+                .stdin(Stdio::null())
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                // Its own process group: the launcher forwards signals to the whole group (the node
+                // and anything it started), and a Ctrl-C on the terminal reaches only the launcher.
+                .process_group(0)
+                .spawn();
+            let mut child = match spawned {
+                Ok(child) => child,
+                Err(source) => {
+                    supervisor.stop_all();
+                    return Err(LaunchError::Spawn { node: node.name.clone(), program: program.display().to_string(), source });
+                }
+            };
+            if let Some(out) = child.stdout.take() {
+                supervisor.printers.push(prefix_lines(node.name.clone(), out, false));
+            }
+            if let Some(err) = child.stderr.take() {
+                supervisor.printers.push(prefix_lines(node.name.clone(), err, true));
+            }
+            supervisor.children.push((node.name.clone(), child, node.shutdown_on_exit));
+        }
+        Ok(supervisor)
+    }
+
+    /// SIGINT to every node still running, then SIGKILL after the grace period.
+    fn stop_all(&mut self) {
+        for (_, child, _) in &mut self.children {
+            if child.try_wait().ok().flatten().is_none() {
+                let _ = killpg(Pid::from_raw(child.id() as i32), Signal::SIGINT);
+            }
+        }
+        let deadline = Instant::now() + GRACE;
+        for (name, child, _) in &mut self.children {
+            while child.try_wait().ok().flatten().is_none() && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            if child.try_wait().ok().flatten().is_none() {
+                eprintln!("[launch] {name} did not stop within {GRACE:?}: killed");
+                let _ = killpg(Pid::from_raw(child.id() as i32), Signal::SIGKILL);
+                let _ = child.wait();
+            }
+        }
+    }
+
+    /// Wait until the launch is over; returns the exit code of the launch: 0 when every node
+    /// ended with 0 (or was stopped by a signal the launcher forwarded), else the first failure's.
+    pub fn wait(mut self, interrupted: &AtomicBool) -> i32 {
+        let mut code = 0;
+        let mut running: Vec<bool> = vec![true; self.children.len()];
+        loop {
+            if interrupted.load(Ordering::Relaxed) {
+                eprintln!("[launch] signal received: stopping all nodes");
+                self.stop_all();
+                break;
+            }
+            let mut end = false;
+            for (i, (name, child, shutdown_on_exit)) in self.children.iter_mut().enumerate() {
+                if !running[i] {
+                    continue;
+                }
+                if let Ok(Some(status)) = child.try_wait() {
+                    running[i] = false;
+                    let failed = !status.success();
+                    eprintln!("[launch] {name} exited with {status}");
+                    if failed && code == 0 {
+                        code = status.code().unwrap_or(1);
+                    }
+                    // A failure anywhere, or the end of a node the launch depends on, ends it all.
+                    end |= failed || *shutdown_on_exit;
+                }
+            }
+            if end || running.iter().all(|r| !r) {
+                self.stop_all();
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        // Print what the nodes said last; a stray grandchild holding a pipe must not hang the launch.
+        let deadline = Instant::now() + Duration::from_secs(1);
+        for printer in self.printers.drain(..) {
+            while !printer.is_finished() && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            if printer.is_finished() {
+                let _ = printer.join();
+            }
+        }
+        code
+    }
+}
+
+/// Start `plan` and supervise it until it ends; SIGINT/SIGTERM to the launcher stop every node.
+pub fn supervise(plan: &LaunchPlan, resolve: impl Fn(&str) -> PathBuf) -> Result<i32, LaunchError> {
+    let interrupted = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, interrupted.clone())?;
+    }
+    let supervisor = Supervisor::start(plan, resolve)?;
+    Ok(supervisor.wait(&interrupted))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::NodeProcess;
+
+    fn plan(nodes: Vec<(&str, &str, bool)>) -> LaunchPlan {
+        LaunchPlan {
+            file: "t.launch.xml".into(),
+            args: Default::default(),
+            nodes: nodes
+                .into_iter()
+                .map(|(name, script, shutdown)| NodeProcess {
+                    name: name.into(),
+                    pkg: "t".into(),
+                    exec: "sh".into(),
+                    args: vec!["-c".into(), script.into(), "sh".into()],
+                    ros_args: vec![],
+                    shutdown_on_exit: shutdown,
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn a_failing_node_tears_the_rest_down_and_sets_the_code() {
+        let started = Instant::now();
+        let plan = plan(vec![("sleeper", "trap 'exit 0' INT; sleep 30 & wait", false), ("failer", "sleep 0.2; exit 3", false)]);
+        let code = Supervisor::start(&plan, |_| "sh".into()).unwrap().wait(&AtomicBool::new(false));
+        assert_eq!(code, 3);
+        assert!(started.elapsed() < Duration::from_secs(10), "the sleeper was not stopped");
+    }
+
+    #[test]
+    fn all_clean_exits_give_zero_and_a_shutdown_node_ends_the_launch() {
+        let plan1 = plan(vec![("a", "exit 0", false), ("b", "sleep 0.1", false)]);
+        assert_eq!(Supervisor::start(&plan1, |_| "sh".into()).unwrap().wait(&AtomicBool::new(false)), 0);
+        let started = Instant::now();
+        let plan2 = plan(vec![("server", "trap 'exit 0' INT; sleep 30 & wait", false), ("client", "sleep 0.2", true)]);
+        assert_eq!(Supervisor::start(&plan2, |_| "sh".into()).unwrap().wait(&AtomicBool::new(false)), 0);
+        assert!(started.elapsed() < Duration::from_secs(10));
+    }
+
+    #[test]
+    fn a_signal_is_forwarded() {
+        let plan = plan(vec![("a", "trap 'exit 0' INT; sleep 30 & wait", false)]);
+        let supervisor = Supervisor::start(&plan, |_| "sh".into()).unwrap();
+        let flag = AtomicBool::new(true);
+        let started = Instant::now();
+        assert_eq!(supervisor.wait(&flag), 0);
+        assert!(started.elapsed() < Duration::from_secs(4), "SIGINT was not forwarded");
+    }
+
+    #[test]
+    fn an_unknown_program_is_named() {
+        let plan = plan(vec![("ghost", "", false)]);
+        let err = Supervisor::start(&plan, |_| "/nonexistent/furuta".into()).unwrap_err().to_string();
+        assert!(err.contains("cannot start node `ghost` (/nonexistent/furuta)"), "{err}");
+    }
+}
