@@ -8,6 +8,7 @@
 
 mod composed;
 pub mod params;
+pub mod ticker;
 pub mod topics;
 
 pub use composed::{ALL_TOPICS, ComposedExecutor, RunStats};
@@ -94,4 +95,11 @@ pub trait Node {
     fn on_message(&mut self, topic: &str, message: &Message, ctx: &mut dyn Context) -> Result<(), NodeError>;
     /// Called once when the executor stops (also after a failure elsewhere): make outputs safe.
     fn on_shutdown(&mut self, _ctx: &mut dyn Context) {}
+    /// A node that owns a clock (the realtime plant) asks for `on_tick` every this period, on
+    /// absolute deadlines. Lockstep nodes return None (the default).
+    fn tick_period(&self) -> Option<std::time::Duration> {
+        None
+    }
+    /// One tick of the node's clock; `lateness_ns` is how late it was called after its deadline.
+    fn on_tick(&mut self, _lateness_ns: u64, _ctx: &mut dyn Context) {}
 }

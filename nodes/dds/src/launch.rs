@@ -1,0 +1,283 @@
+//! `furuta node <name>[+<name>…] [--ros-args …]`: one or more nodes of the graph in this process
+//! over DDS. Everything is checked before any DDS entity exists, so a bad argument or config exits
+//! with code 2 and one line, having started nothing.
+//!
+//! # Configuration
+//! The typed configs are the shipped defaults (`config/*.yaml`), then each `--params-file` in order,
+//! then the `-p` overrides, merged by [`furuta_graph::Configs::from_params`]. Sections are named by
+//! the node kind (`plant`, `controller`, `evaluator`) or `/**`, whatever `__node` says.
+//! `-p name:=value` applies to every node of the process; `-p plant:name:=value` to one.
+//!
+//! # Node options
+//! The typed configs reject unknown keys, so options of a node *process* that are not part of a
+//! config are separate `-p` parameters, taken from the command line only (never from files):
+//! - `profile:=nominal|twin` — the plant's model (default nominal);
+//! - `joint_state_every:=N` — the plant publishes `/qube/joint_states` every N samples (default 0, off);
+//! - `scenario:=NAME` — the perturbation scenario of the evaluator's episodes (default standard);
+//! - `use_sim_time:=true|false` — `now_ns` from `/clock` (default false).
+//!
+//! The evaluator's robustness kind is its config's `robustness_kind` (`-p robustness_kind:=delay`).
+
+use std::collections::HashMap;
+
+use furuta_controller::node::ControllerNode;
+use furuta_evaluator::node::EvaluatorNode;
+use furuta_graph::{Configs, GraphError};
+use furuta_plant::node::PlantNode;
+use furuta_runtime::Node;
+
+use crate::rosargs::RosArgs;
+use crate::{DdsError, DdsOptions, DdsStats, Ready, run_nodes};
+
+/// The nodes `furuta node` can start.
+pub const NODE_KINDS: &[&str] = &["plant", "controller", "evaluator"];
+
+/// What went wrong, and the exit code it means.
+#[derive(Debug, thiserror::Error)]
+pub enum LaunchError {
+    /// Bad arguments or environment (exit 2).
+    #[error("{0}")]
+    Usage(String),
+    /// Bad parameters (exit 2).
+    #[error(transparent)]
+    Config(#[from] GraphError),
+    /// A failure while running (exit 1).
+    #[error(transparent)]
+    Run(DdsError),
+}
+
+impl From<DdsError> for LaunchError {
+    fn from(e: DdsError) -> Self {
+        match e {
+            DdsError::Usage(m) => LaunchError::Usage(m),
+            other => LaunchError::Run(other),
+        }
+    }
+}
+
+impl LaunchError {
+    /// The user's input is at fault (exit 2), not the run (exit 1).
+    pub fn is_input(&self) -> bool {
+        match self {
+            LaunchError::Usage(_) => true,
+            LaunchError::Config(e) => !matches!(e, GraphError::Run(_)),
+            LaunchError::Run(_) => false,
+        }
+    }
+
+    pub fn exit_code(&self) -> u8 {
+        if self.is_input() { 2 } else { 1 }
+    }
+
+    /// The error as one line.
+    pub fn one_line(&self) -> String {
+        self.to_string().split_whitespace().collect::<Vec<_>>().join(" ")
+    }
+}
+
+/// Options of a node process that are not part of a typed config (module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodeOptions {
+    pub profile: String,
+    pub joint_state_every: u32,
+    pub scenario: String,
+    pub use_sim_time: bool,
+}
+
+impl Default for NodeOptions {
+    fn default() -> Self {
+        Self { profile: "nominal".into(), joint_state_every: 0, scenario: "standard".into(), use_sim_time: false }
+    }
+}
+
+impl NodeOptions {
+    /// Take `name:=value` if it is a node option; `Ok(false)` if it is not one.
+    fn take(&mut self, name: &str, value: &str) -> Result<bool, LaunchError> {
+        let bad = |what: &str| LaunchError::Usage(format!("-p {name}:={value}: {what}"));
+        let value = value.trim().trim_matches(|c| c == '"' || c == '\'');
+        match name {
+            "profile" => match value {
+                "nominal" | "twin" => self.profile = value.into(),
+                _ => return Err(bad("profile is nominal or twin")),
+            },
+            "joint_state_every" => self.joint_state_every = value.parse().map_err(|_| bad("expected a sample count"))?,
+            "scenario" => self.scenario = value.into(),
+            "use_sim_time" => {
+                self.use_sim_time = match value {
+                    "true" | "True" => true,
+                    "false" | "False" => false,
+                    _ => return Err(bad("expected true or false")),
+                }
+            }
+            _ => return Ok(false),
+        }
+        Ok(true)
+    }
+}
+
+/// One node of a kind, with its readiness rule. **Adding a node kind is one arm here** (and its
+/// name in [`NODE_KINDS`]).
+pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Result<(Box<dyn Node>, Vec<Ready>), LaunchError> {
+    Ok(match kind {
+        "plant" => (Box::new(PlantNode::new("plant", configs.plant.clone(), &options.profile, options.joint_state_every).map_err(GraphError::from)?), vec![]),
+        "controller" => (Box::new(ControllerNode::new("controller", configs.controller.clone()).map_err(GraphError::from)?), vec![]),
+        "evaluator" => {
+            if !configs.plant.scenarios.contains_key(&options.scenario) {
+                return Err(LaunchError::Usage(format!(
+                    "-p scenario:={}: unknown scenario (known: {})",
+                    options.scenario,
+                    configs.plant.scenario_names()
+                )));
+            }
+            let node = EvaluatorNode::new("evaluator", configs.evaluator.clone(), configs.evaluator.robustness_kind, &options.scenario)
+                .map_err(GraphError::from)?;
+            (Box::new(node), Ready::evaluator())
+        }
+        other => return Err(LaunchError::Usage(format!("unknown node `{other}` (nodes: {})", NODE_KINDS.join(", ")))),
+    })
+}
+
+/// Nodes and options ready to run, nothing started yet.
+pub struct Prepared {
+    pub nodes: Vec<Box<dyn Node>>,
+    pub kinds: Vec<String>,
+    pub options: DdsOptions,
+    pub node_options: NodeOptions,
+}
+
+impl std::fmt::Debug for Prepared {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Prepared").field("kinds", &self.kinds).field("options", &self.options).finish()
+    }
+}
+
+/// Parse `spec` (`plant`, `plant+controller`, …) and the ROS arguments, load and check the configs
+/// and build the nodes on top of `base` (domain and network, e.g. [`DdsOptions::from_env`]).
+pub fn prepare<S: AsRef<str>>(spec: &str, args: &[S], base: DdsOptions) -> Result<Prepared, LaunchError> {
+    let kinds: Vec<String> = spec.split('+').map(|k| k.trim().to_string()).collect();
+    for kind in &kinds {
+        if !NODE_KINDS.contains(&kind.as_str()) {
+            return Err(LaunchError::Usage(format!("unknown node `{kind}` (nodes: {})", NODE_KINDS.join(", "))));
+        }
+    }
+    if (1..kinds.len()).any(|i| kinds[..i].contains(&kinds[i])) {
+        return Err(LaunchError::Usage(format!("`{spec}` names a node twice")));
+    }
+    let ros = RosArgs::parse(args)?;
+    if ros.node_name.is_some() && kinds.len() > 1 {
+        return Err(LaunchError::Usage("-r __node:=… renames one node; this process runs several".into()));
+    }
+
+    let mut params = Configs::default_params();
+    for file in &ros.params_files {
+        params.add_file(file).map_err(GraphError::from)?;
+    }
+    let mut node_options = NodeOptions::default();
+    for assignment in &ros.params {
+        let (name, value) = assignment.split_once(":=").expect("checked by RosArgs");
+        // `node:name:=value` targets one node, as in ROS 2.
+        let (targets, name): (Vec<&str>, &str) = match name.split_once(':') {
+            Some((node, name)) => {
+                if !kinds.iter().any(|k| k == node) {
+                    return Err(LaunchError::Usage(format!("-p {assignment}: no node `{node}` in this process")));
+                }
+                (vec![node], name)
+            }
+            None => (kinds.iter().map(String::as_str).collect(), name),
+        };
+        if node_options.take(name, value)? {
+            continue;
+        }
+        for node in targets {
+            params.set(node, &format!("{name}:={value}")).map_err(GraphError::from)?;
+        }
+    }
+    let configs = Configs::from_params(params)?;
+
+    let mut nodes = Vec::new();
+    let mut ready = Vec::new();
+    for kind in &kinds {
+        let (node, rules) = build_node(kind, &configs, &node_options)?;
+        nodes.push(node);
+        ready.extend(rules);
+    }
+    let mut options = base;
+    if let Some(ns) = &ros.namespace {
+        options.namespace = ns.clone();
+    }
+    if let Some(name) = &ros.node_name {
+        options.node_names = HashMap::from([(kinds[0].clone(), name.clone())]);
+    }
+    options.remap = ros.remap.iter().cloned().collect();
+    options.use_sim_time = node_options.use_sim_time;
+    options.ready = ready;
+    Ok(Prepared { nodes, kinds, options, node_options })
+}
+
+/// `furuta node`: prepare with the ROS environment, then run until the nodes stop or a signal.
+/// Prints one summary line on stderr when done.
+pub fn run<S: AsRef<str>>(spec: &str, args: &[S]) -> Result<DdsStats, LaunchError> {
+    if spec == crate::bench::RAW_PONG {
+        crate::bench::raw_pong(&DdsOptions::from_env()?).map_err(LaunchError::from)?;
+        return Ok(DdsStats::default());
+    }
+    let mut prepared = prepare(spec, args, DdsOptions::from_env()?)?;
+    prepared.options.handle_signals = true;
+    let stats = run_nodes(prepared.nodes, &prepared.options)?;
+    eprintln!(
+        "furuta node {}: stopped{} after on_shutdown; published {}, received {}, decode errors {}, node errors {}",
+        prepared.kinds.join("+"),
+        if stats.signalled { " by signal" } else { "" },
+        stats.published,
+        stats.received,
+        stats.decode_errors,
+        stats.node_errors
+    );
+    Ok(stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn prep(spec: &str, args: &[&str]) -> Result<Prepared, LaunchError> {
+        prepare(spec, args, DdsOptions::localhost(0))
+    }
+
+    #[test]
+    fn builds_nodes_with_overrides_options_and_remaps() {
+        let p = prep(
+            "plant+controller",
+            &["--ros-args", "-p", "profile:=twin", "-p", "plant:substeps:=3", "-r", "__ns:=/lab", "-r", "/qube/state:=/s", "-p", "use_sim_time:=true"],
+        )
+        .unwrap();
+        assert_eq!(p.kinds, ["plant", "controller"]);
+        assert_eq!(p.node_options.profile, "twin");
+        assert!(p.options.use_sim_time);
+        assert_eq!(p.options.namespace, "/lab");
+        assert_eq!(p.options.resolve("/qube/state"), "/s");
+        assert!(p.options.ready.is_empty());
+        let p = prep("evaluator", &["--ros-args", "-p", "performance_episodes:=2", "-r", "__node:=eval2"]).unwrap();
+        assert_eq!(p.options.ready, Ready::evaluator());
+        assert_eq!(p.options.node_names.get("evaluator").map(String::as_str), Some("eval2"));
+    }
+
+    #[test]
+    fn bad_input_is_one_line_and_exit_2() {
+        let cases: &[(&str, &[&str], &str)] = &[
+            ("plant", &["--ros-args", "-p", "substepz:=3"], "substepz"),
+            ("plant", &["--ros-args", "-p", "profile:=real"], "profile"),
+            ("evaluator", &["--ros-args", "-p", "scenario:=moon"], "moon"),
+            ("optimiser", &[], "unknown node"),
+            ("plant", &["--ros-args", "--params-file", "/nonexistent.yaml"], "nonexistent"),
+            ("plant+plant", &[], "twice"),
+            ("controller", &["--ros-args", "-p", "sample_rate_hz:=1000.0"], "sample_rate_hz"),
+        ];
+        for (spec, args, needle) in cases {
+            let err = prep(spec, args).unwrap_err();
+            assert_eq!(err.exit_code(), 2, "{spec} {args:?}: {err}");
+            let line = err.one_line();
+            assert!(line.contains(needle) && !line.contains('\n'), "{spec} {args:?}: {line}");
+        }
+    }
+}
