@@ -66,6 +66,12 @@ fn a_run_writes_its_directory_and_a_bag_that_holds_every_evaluation() {
         assert!(std::fs::metadata(path).unwrap().len() > 100, "{} is (nearly) empty", path.display());
     }
     assert_eq!(std::fs::read_to_string(&files.observations_csv).unwrap().lines().count(), 7);
+    // The run's parameters.yaml gives back exactly the configs it ran with.
+    let recorded = Configs::load(&[&out.join(furuta_graph::train::PARAMETERS_FILE)]).unwrap();
+    let mut expected = small_configs();
+    expected.evaluator.seed = 5;
+    assert_eq!((recorded.plant, recorded.controller, recorded.evaluator), (expected.plant, expected.controller, expected.evaluator));
+    assert_eq!(furuta_graph::train::optimizer_config(&Configs::load(&[&out.join("parameters.yaml")]).unwrap()).unwrap().seed, 5);
     assert!(std::fs::read_to_string(&files.summary_md).unwrap().contains("## Elbow controller"));
     let svg = std::fs::read_to_string(&files.plot_svg).unwrap();
     assert_eq!(svg.matches("<circle").count(), observations.len() + 4 + usize::from(result.front.elbow_candidate_id != u32::MAX), "one dot per observation, the legend and the elbow ring");

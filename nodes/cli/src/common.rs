@@ -103,7 +103,12 @@ pub struct SimArgs {
 
 impl SimArgs {
     pub fn configs(&self) -> anyhow::Result<Configs> {
-        let files: Vec<&std::path::Path> = self.configs.iter().map(PathBuf::as_path).collect();
+        self.configs_after(&[])
+    }
+
+    /// Defaults, then `first` (e.g. a run's own parameters), then the `--config` files.
+    pub fn configs_after(&self, first: &[PathBuf]) -> anyhow::Result<Configs> {
+        let files: Vec<&std::path::Path> = first.iter().chain(&self.configs).map(PathBuf::as_path).collect();
         let mut configs = Configs::load(&files)?;
         if let Some(seed) = self.seed {
             configs.evaluator.seed = seed;

@@ -45,11 +45,20 @@ fn eta(seconds: f64) -> String {
 
 pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let method: TrainMethod = args.method.parse().map_err(input_error)?;
-    let configs = args.sim.configs()?;
     let (out, resume) = match (&args.out, &args.resume) {
         (_, Some(dir)) => (dir.clone(), true),
         (Some(dir), None) => (dir.clone(), false),
         (None, None) => (PathBuf::from("runs").join(format!("{}-seed{}", method.name(), args.sim.seed.unwrap_or(0))), false),
+    };
+    // A resumed run is configured as it began (its parameters.yaml), then by any --config given.
+    let configs = if resume {
+        let parameters = out.join(furuta_graph::train::PARAMETERS_FILE);
+        if !parameters.is_file() {
+            return Err(input_error(format!("{} holds no run to resume (no {})", out.display(), parameters.display())));
+        }
+        args.sim.configs_after(&[parameters])?
+    } else {
+        args.sim.configs()?
     };
     let started = Instant::now();
     let tty = std::io::stderr().is_terminal();

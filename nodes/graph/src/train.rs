@@ -134,6 +134,26 @@ pub struct TrainResult {
 }
 
 pub const CHECKPOINT_FILE: &str = "checkpoint.json";
+/// The run's parameters (every node's typed config, as a ROS 2 parameter file): `--resume` loads
+/// them, so a resumed run is configured as it began.
+pub const PARAMETERS_FILE: &str = "parameters.yaml";
+
+/// Every node's config as one ROS 2 parameter file.
+pub fn parameters_yaml(configs: &Configs, optimizer: &OptimizerConfig) -> String {
+    fn section<T: serde::Serialize>(node: &str, value: &T) -> String {
+        let body = serde_yaml_ng::to_string(value).unwrap_or_default();
+        let indented: String = body.lines().map(|l| format!("    {l}\n")).collect();
+        format!("{node}:\n  ros__parameters:\n{indented}")
+    }
+    [
+        "# The parameters this run was started with (furuta train); `furuta train --resume` reads them.\n".to_string(),
+        section("plant", &configs.plant),
+        section("controller", &configs.controller),
+        section("evaluator", &configs.evaluator),
+        section("optimizer", optimizer),
+    ]
+    .concat()
+}
 
 /// The optimiser config from the parameters (defaults in config/optimizer.yaml).
 pub fn optimizer_config(configs: &Configs) -> Result<OptimizerConfig, GraphError> {
@@ -150,10 +170,11 @@ pub fn train(configs: &Configs, mut opts: TrainOptions) -> Result<TrainResult, G
     if let Some(iterations) = opts.iterations {
         opt_cfg.iterations = iterations;
     }
+    // One seed for the run: the optimiser's and the evaluator's draws both follow it.
     if let Some(seed) = opts.seed {
         opt_cfg.seed = seed;
-        configs.evaluator.seed = seed;
     }
+    configs.evaluator.seed = opt_cfg.seed;
     opt_cfg.validate().map_err(|e| GraphError::Inconsistent(format!("optimizer: {e}")))?;
     if !configs.plant.scenarios.contains_key(&opts.scenario) {
         return Err(furuta_plant::PlantError::UnknownScenario { name: opts.scenario.clone(), known: configs.plant.scenario_names() }.into());
@@ -167,14 +188,17 @@ pub fn train(configs: &Configs, mut opts: TrainOptions) -> Result<TrainResult, G
             return Err(GraphError::Inconsistent(format!("run {} was trained with {}, not {}", opts.out.display(), checkpoint.method_name, opts.method.name())));
         }
         let mut checkpoint = checkpoint;
-        // A resumed run may extend the budget; everything else stays as it was.
+        // A resumed run may extend the budget; everything else stays as it was, the seed included.
         checkpoint.optimizer.config.iterations = opt_cfg.iterations.max(checkpoint.optimizer.config.iterations);
+        configs.evaluator.seed = checkpoint.optimizer.config.seed;
         OptimizerNode::resume("optimizer", checkpoint, opts.method.objective_names()).map_err(|e| GraphError::Run(format!("resume: {e}")))?
     } else {
         if checkpoint_path.exists() {
             return Err(GraphError::Inconsistent(format!("{} already holds a run: pass --resume to continue it, or choose another --out", opts.out.display())));
         }
         std::fs::create_dir_all(&opts.out).map_err(|e| io("cannot create", &opts.out, e))?;
+        let parameters = opts.out.join(PARAMETERS_FILE);
+        std::fs::write(&parameters, parameters_yaml(&configs, &opt_cfg)).map_err(|e| io("cannot write", &parameters, e))?;
         let optimizer = Optimizer::new(opt_cfg.clone()).map_err(|e| GraphError::Inconsistent(format!("optimizer: {e}")))?;
         OptimizerNode::new("optimizer", optimizer, opts.method.name(), opts.method.objective_names())
     };

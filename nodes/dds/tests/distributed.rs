@@ -1,0 +1,172 @@
+//! The distributed executor against the composed one, across processes, over loopback DDS.
+//! Each test has its own domain id (110…119), so they run in parallel without hearing each other.
+
+mod support;
+
+use std::cell::RefCell;
+use std::rc::Rc;
+use std::time::{Duration, Instant};
+
+use furuta_controller::node::ControllerNode;
+use furuta_evaluator::node::EvaluatorNode;
+use furuta_graph::{CandidateSource, evaluate_composed};
+use furuta_msgs::{EpisodeRequest, Message, QubeCommand, QubeState, RosMessage};
+use furuta_dds::{DdsExecutor, DdsOptions, Ready, run_nodes};
+use furuta_plant::node::PlantNode;
+use furuta_runtime::{Node, topics};
+use support::*;
+
+/// Plant + controller in a child process, evaluator + candidate source here: the evaluation equals
+/// the composed executor's for the same config and seed, bit for bit. Then SIGTERM stops the child
+/// through `on_shutdown`, exit code 0.
+#[test]
+fn split_graph_equals_composed_bit_for_bit_and_sigterm_exits_0() {
+    init_logs();
+    let domain = 110;
+    let dir = scratch("split");
+    let params = fast_params(&dir);
+    let configs = fast_configs(&params);
+    let kind = configs.evaluator.robustness_kind;
+    let expected = evaluate_composed(&configs, "nominal", &[LQR], kind, "standard", vec![]).unwrap();
+
+    let mut loop_process = NodeProcess::start(&dir, "plant+controller", &["--ros-args", "--params-file", params.to_str().unwrap()], domain);
+    let source = Rc::new(RefCell::new(CandidateSource::new(&[LQR], "manual")));
+    let evaluator = EvaluatorNode::new("evaluator", configs.evaluator.clone(), kind, "standard").unwrap();
+    let mut opts = DdsOptions::localhost(domain);
+    opts.ready = Ready::evaluator();
+    opts.ready_timeout = Duration::from_secs(20);
+    opts.max_duration = Some(Duration::from_secs(120));
+    let t0 = Instant::now();
+    let stats = run_nodes(vec![Shared::boxed(&source), Box::new(evaluator)], &opts).unwrap();
+    let elapsed = t0.elapsed();
+    let got = source.borrow().evaluations.clone();
+    assert_eq!(got, expected.evaluations, "distributed ≠ composed; child log:\n{}", loop_process.log_text());
+    assert!(got[0].episodes > 2, "the margin search ran: {:?}", got[0]);
+    assert_eq!((stats.decode_errors, stats.node_errors), (0, 0), "{stats:?}");
+    eprintln!("split evaluation: {} episodes in {elapsed:?}; {stats:?}", got[0].episodes);
+
+    let status = loop_process.terminate().expect("the node process stops on SIGTERM");
+    let log = loop_process.log_text();
+    assert!(status.success(), "exit {status:?}; log:\n{log}");
+    assert!(log.contains("stopped by signal after on_shutdown"), "log:\n{log}");
+}
+
+/// Every node in one process: messages between local nodes are routed in-process (and their
+/// DDS loop-back is dropped), so the result again equals the composed one.
+#[test]
+fn all_nodes_in_one_process_equal_composed() {
+    init_logs();
+    let dir = scratch("local");
+    let configs = fast_configs(&fast_params(&dir));
+    let kind = configs.evaluator.robustness_kind;
+    let expected = evaluate_composed(&configs, "nominal", &[LQR], kind, "standard", vec![]).unwrap();
+    let source = Rc::new(RefCell::new(CandidateSource::new(&[LQR], "manual")));
+    let nodes: Vec<Box<dyn Node>> = vec![
+        Shared::boxed(&source),
+        Box::new(EvaluatorNode::new("evaluator", configs.evaluator.clone(), kind, "standard").unwrap()),
+        Box::new(ControllerNode::new("controller", configs.controller.clone()).unwrap()),
+        Box::new(PlantNode::new("plant", configs.plant.clone(), "nominal", 0).unwrap()),
+    ];
+    let mut opts = DdsOptions::localhost(111);
+    opts.ready = Ready::evaluator(); // met by the local nodes alone
+    opts.max_duration = Some(Duration::from_secs(60));
+    let stats = run_nodes(nodes, &opts).unwrap();
+    assert_eq!(source.borrow().evaluations, expected.evaluations);
+    assert_eq!(stats.received, 0, "own samples are not delivered twice: {stats:?}");
+}
+
+/// A payload that is not a QubeState on `/qube/state` (a peer with the right type name and the
+/// wrong struct) is logged and dropped; the controller goes on answering valid states.
+#[test]
+fn undecodable_samples_are_dropped_and_the_node_keeps_running() {
+    use ros2_client::{Context as RosContext, MessageTypeName, NodeName, NodeOptions, ros2::Name};
+    init_logs();
+    let domain = 112;
+    let (tx, rx) = std::sync::mpsc::channel();
+    let runner = std::thread::spawn(move || {
+        let mut exec = DdsExecutor::new(DdsOptions::localhost(domain)).unwrap();
+        exec.add(Box::new(ControllerNode::new("controller", Default::default()).unwrap())).unwrap();
+        tx.send(exec.stop_handle()).unwrap();
+        exec.run().unwrap()
+    });
+    let stop = rx.recv().unwrap();
+
+    #[derive(Debug, serde::Serialize)]
+    struct Garbage {
+        x: u16,
+    }
+    let dp = rustdds::DomainParticipantBuilder::new(domain).with_only_networks([std::net::Ipv4Addr::LOCALHOST]).build().unwrap();
+    let ctx = RosContext::from_domain_participant(dp).unwrap();
+    let mut node = ctx.new_node(NodeName::new("/", "peer").unwrap(), NodeOptions::new().start_parameter_services(false)).unwrap();
+    let qos = furuta_dds::qos::writer_qos(&topics::LOOP);
+    let ty = |t: &str| MessageTypeName::new("furuta_msgs", t);
+    let state_topic = node.create_topic(&Name::parse(topics::STATE).unwrap(), ty("QubeState"), &qos).unwrap();
+    let request_topic = node.create_topic(&Name::parse(topics::EPISODE_REQUEST).unwrap(), ty("EpisodeRequest"), &qos).unwrap();
+    let command_topic = node.create_topic(&Name::parse(topics::COMMAND).unwrap(), ty("QubeCommand"), &qos).unwrap();
+    let garbage = node.create_publisher::<Garbage>(&state_topic, Some(qos.clone())).unwrap();
+    let states = node.create_publisher::<QubeState>(&state_topic, Some(qos.clone())).unwrap();
+    let requests = node.create_publisher::<EpisodeRequest>(&request_topic, Some(qos.clone())).unwrap();
+    let commands = node.create_subscription::<QubeCommand>(&command_topic, Some(furuta_dds::qos::reader_qos(&topics::LOOP))).unwrap();
+
+    // No readiness handshake here: repeat until the controller answers (early samples are lost
+    // while discovery runs), with a garbage sample before every valid state.
+    let request = EpisodeRequest { episode_id: 7, gains: LQR, kappa: 1.0, duration: 1.0, scenario: "standard".into(), ..Default::default() };
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut answered = None;
+    let mut step = 0;
+    while answered.is_none() && Instant::now() < deadline {
+        requests.publish(request.clone()).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        garbage.publish(Garbage { x: 0xBEEF }).unwrap();
+        states.publish(QubeState { episode_id: 7, step, alpha: 0.01, ..Default::default() }).unwrap();
+        std::thread::sleep(Duration::from_millis(30));
+        while let Ok(Some((c, _))) = commands.take() {
+            answered = Some(c);
+        }
+        step += 1;
+    }
+    std::thread::sleep(Duration::from_millis(100));
+    stop.stop();
+    let stats = runner.join().unwrap();
+    let command = answered.expect("the controller answered a valid state");
+    assert_eq!(command.episode_id, 7);
+    assert!(command.voltage != 0.0, "configured by the request: {command:?}");
+    assert!(stats.decode_errors >= 1, "{stats:?}");
+    let _ = (Message::TYPE_NAMES, QubeState::TYPE_NAME);
+}
+
+/// A config error: one line on stderr, exit code 2, no DDS traffic (it exits before a participant
+/// exists).
+#[test]
+fn config_error_exits_2_with_one_line() {
+    let t0 = Instant::now();
+    let out = std::process::Command::new(node_bin())
+        .args(["plant", "--ros-args", "-p", "substepz:=3"])
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .env("ROS_DOMAIN_ID", "113")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(stderr.starts_with("error: ") && stderr.contains("substepz"), "{stderr}");
+    assert!(!stderr.contains("DDS executor up"));
+    assert!(t0.elapsed() < Duration::from_secs(5));
+
+    let out = std::process::Command::new(node_bin()).args(["optimiser"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}
+
+/// The evaluator does not start without its peers: a clear error after the readiness timeout,
+/// and no node left running.
+#[test]
+fn evaluator_without_peers_fails_clearly() {
+    let dir = scratch("alone");
+    let configs = fast_configs(&fast_params(&dir));
+    let mut opts = DdsOptions::localhost(114);
+    opts.ready = Ready::evaluator();
+    opts.ready_timeout = Duration::from_millis(800);
+    let evaluator = EvaluatorNode::new("evaluator", configs.evaluator.clone(), configs.evaluator.robustness_kind, "standard").unwrap();
+    let err = run_nodes(vec![Box::new(evaluator)], &opts).unwrap_err().to_string();
+    assert!(err.contains("/episode/request: 0 of 2 subscriptions") && err.contains("ROS_DOMAIN_ID"), "{err}");
+}
