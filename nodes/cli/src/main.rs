@@ -10,6 +10,7 @@ mod episode;
 mod evaluate;
 mod lqr;
 mod margins;
+mod scenarios;
 mod train;
 
 use std::process::ExitCode;
@@ -33,6 +34,8 @@ enum Command {
     Evaluate(evaluate::EvaluateArgs),
     /// Analytic margins of the sampled closed loop next to the evaluator's empirical ones.
     Margins(margins::MarginsArgs),
+    /// A controller in every test scenario: E[R] (radians), failure rate, mean failure time.
+    Scenarios(scenarios::ScenariosArgs),
     /// Run one episode and write its trajectory as CSV.
     Episode(episode::EpisodeArgs),
     /// Train a controller: optimiser, evaluator, controller, simulated plant and recorder as a
@@ -65,6 +68,7 @@ fn main() -> ExitCode {
         Command::Evaluate(args) => evaluate::run(args),
         Command::Margins(args) => margins::run(args),
         Command::Episode(args) => episode::run(args),
+        Command::Scenarios(args) => scenarios::run(args),
         Command::Train(args) => train::run(args),
         Command::Bag(command) => bag::run(command),
         Command::Bench(BenchCommand::Sim(args)) => bench_sim::run(args),

@@ -82,13 +82,25 @@ struct Topic {
     /// Node that owns the DDS endpoints (for ROS graph introspection).
     owner: usize,
     writer: Option<Writer>,
-    reader: Option<Reader>,
+    /// One reader per subscribing node (as ROS 2 has one subscription per node), and who it feeds.
+    readers: Vec<(Target, Reader)>,
     /// (node, the node's own name for the topic).
     subscribers: Vec<(usize, String)>,
     local_publishers: usize,
     /// Matched endpoints of other participants.
     remote_readers: BTreeSet<GUID>,
     remote_writers: BTreeSet<GUID>,
+}
+
+/// Who a queued message goes to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Target {
+    /// Every local subscriber (a local publication).
+    All,
+    /// One node (a sample its own reader took).
+    Node(usize),
+    /// Nobody: a `/clock` sample read only for sim time.
+    Nobody,
 }
 
 /// A sample from another participant, waiting for its turn.
@@ -98,12 +110,13 @@ struct Held {
     arrival: u64,
     received: Instant,
     topic: usize,
+    target: Target,
     message: Message,
 }
 
 #[derive(Default)]
 struct Bus {
-    queue: VecDeque<(usize, Message)>,
+    queue: VecDeque<(usize, Target, Message)>,
     sim_time_ns: u64,
     stats: DdsStats,
     shutdown: bool,
@@ -156,7 +169,7 @@ impl Context for Outbox<'_> {
             self.bus.stats.write_errors += 1;
             warn!(node = self.node, topic = %t.name, "DDS write failed: {e}");
         }
-        self.bus.queue.push_back((index, message));
+        self.bus.queue.push_back((index, Target::All, message));
     }
 
     fn now_ns(&self) -> u64 {
@@ -275,7 +288,7 @@ impl DdsExecutor {
             subscribe: false,
             owner,
             writer: None,
-            reader: None,
+            readers: Vec::new(),
             subscribers: Vec::new(),
             local_publishers: 0,
             remote_readers: BTreeSet::new(),
@@ -337,25 +350,32 @@ impl DdsExecutor {
             let options = NodeOptions::new().enable_rosout(true).start_parameter_services(false);
             ros_nodes.push(context.new_node(node_name, options).map_err(|e| DdsError::Setup(format!("ROS node {}: {e:?}", slot.name)))?);
         }
+        // Token → topic of the reader.
         let mut reader_topics = Vec::new();
+        let wildcard = self.wildcard.clone();
         for (i, t) in self.topics.iter_mut().enumerate() {
-            let node = &mut ros_nodes[t.owner];
             if t.publish {
-                t.writer = Some(Writer::create(node, &t.name, t.type_name, qos::writer_qos(&t.qos))?);
+                t.writer = Some(Writer::create(&mut ros_nodes[t.owner], &t.name, t.type_name, qos::writer_qos(&t.qos))?);
             }
-            if t.subscribe {
-                let mut reader = Reader::create(node, &t.name, t.type_name, qos::reader_qos(&t.qos))?;
+            let mut targets: Vec<Target> = t.subscribers.iter().map(|(n, _)| Target::Node(*n)).collect();
+            targets.extend(wildcard.iter().map(|&n| Target::Node(n)));
+            if targets.is_empty() && t.subscribe {
+                targets.push(Target::Nobody);
+            }
+            for target in targets {
+                let owner = if let Target::Node(n) = target { n } else { t.owner };
+                let mut reader = Reader::create(&mut ros_nodes[owner], &t.name, t.type_name, qos::reader_qos(&t.qos))?;
                 reader
                     .register(self.poll.registry(), Token(FIRST_READER + reader_topics.len()))
                     .map_err(|e| DdsError::Setup(format!("reader {}: {e}", t.name)))?;
-                t.reader = Some(reader);
+                t.readers.push((target, reader));
                 reader_topics.push(i);
             }
         }
         let writer_topic: HashMap<GUID, usize> =
             self.topics.iter().enumerate().filter_map(|(i, t)| t.writer.as_ref().map(|w| (w.guid(), i))).collect();
         let reader_topic: HashMap<GUID, usize> =
-            self.topics.iter().enumerate().filter_map(|(i, t)| t.reader.as_ref().map(|r| (r.guid(), i))).collect();
+            self.topics.iter().enumerate().flat_map(|(i, t)| t.readers.iter().map(move |(_, r)| (r.guid(), i))).collect();
         info!(
             nodes = ?self.slots.iter().map(|s| s.name.as_str()).collect::<Vec<_>>(),
             domain = self.opts.domain_id,
@@ -420,6 +440,9 @@ impl DdsExecutor {
                 result = Err(DdsError::Setup(format!("poll: {e}")));
                 break;
             }
+            // All readers of a topic are read together: they share RustDDS's topic cache, so the
+            // nodes subscribing a topic all get a sample in the same round.
+            let mut fired: Vec<usize> = Vec::new();
             for event in events.iter() {
                 match event.token() {
                     WAKER | STATUS => {}
@@ -434,10 +457,15 @@ impl DdsExecutor {
                     }
                     Token(t) if t >= FIRST_READER => {
                         let topic = reader_topics[t - FIRST_READER];
-                        self.take(topic, &own_gid_prefix, &mut bus, &mut held, &mut newest, &mut arrivals);
+                        if !fired.contains(&topic) {
+                            fired.push(topic);
+                        }
                     }
                     _ => {}
                 }
+            }
+            for topic in fired {
+                self.take(topic, &own_gid_prefix, &mut bus, &mut held, &mut newest, &mut arrivals);
             }
             while let Some(event) = status.try_recv_status() {
                 self.on_status(event, own_guid, &writer_topic, &reader_topic);
@@ -547,25 +575,26 @@ impl DdsExecutor {
         arrivals: &mut u64,
     ) {
         let t = &self.topics[topic];
-        let Some(reader) = &t.reader else { return };
-        loop {
-            match reader.take() {
-                Ok(None) => break,
-                Ok(Some((message, info))) => {
-                    let sender = prefix_of(info.publisher_gid());
-                    if sender == *own {
-                        continue;
+        for (target, reader) in &t.readers {
+            loop {
+                match reader.take() {
+                    Ok(None) => break,
+                    Ok(Some((message, info))) => {
+                        let sender = prefix_of(info.publisher_gid());
+                        if sender == *own {
+                            continue;
+                        }
+                        bus.stats.received += 1;
+                        *arrivals += 1;
+                        let source_ns = info.source_timestamp().map_or(i64::MIN, |s| s.to_nanos());
+                        let entry = newest.entry((sender, topic)).or_insert(i64::MIN);
+                        *entry = (*entry).max(source_ns);
+                        held.push(Held { sender, source_ns, arrival: *arrivals, received: Instant::now(), topic, target: *target, message });
                     }
-                    bus.stats.received += 1;
-                    *arrivals += 1;
-                    let source_ns = info.source_timestamp().map_or(i64::MIN, |s| s.to_nanos());
-                    let entry = newest.entry((sender, topic)).or_insert(i64::MIN);
-                    *entry = (*entry).max(source_ns);
-                    held.push(Held { sender, source_ns, arrival: *arrivals, received: Instant::now(), topic, message });
-                }
-                Err(e) => {
-                    bus.stats.decode_errors += 1;
-                    warn!(topic = %t.name, "sample dropped: {e}");
+                    Err(e) => {
+                        bus.stats.decode_errors += 1;
+                        warn!(topic = %t.name, "sample dropped: {e}");
+                    }
                 }
             }
         }
@@ -605,27 +634,31 @@ impl DdsExecutor {
             }
         }
         *held = keep;
-        // Senders are independent: keep the arrival order between them.
-        released.sort_by_key(|h| h.arrival);
+        // In publication order per sender; senders are independent of each other.
         for h in released {
-            bus.queue.push_back((h.topic, h.message));
+            bus.queue.push_back((h.topic, h.target, h.message));
         }
     }
 
     /// Deliver queued messages to the local subscribers, in order, until the queue is empty.
     fn route(&mut self, bus: &mut Bus) {
-        while let Some((topic_index, message)) = bus.queue.pop_front() {
+        while let Some((topic_index, target, message)) = bus.queue.pop_front() {
             let topic = &self.topics[topic_index];
             if let Message::Clock(Clock { clock }) = &message
                 && topic.name == topics::CLOCK
             {
                 bus.sim_time_ns = clock.as_nanos().max(0) as u64;
             }
+            let sim = self.opts.use_sim_time;
             for (node_index, local) in &topic.subscribers {
-                call(&mut self.slots[*node_index], &self.topics, bus, self.opts.use_sim_time, Call::Message(local, &message));
+                if target == Target::All || target == Target::Node(*node_index) {
+                    call(&mut self.slots[*node_index], &self.topics, bus, sim, Call::Message(local, &message));
+                }
             }
             for &node_index in &self.wildcard {
-                call(&mut self.slots[node_index], &self.topics, bus, self.opts.use_sim_time, Call::Message(&topic.name, &message));
+                if target == Target::All || target == Target::Node(node_index) {
+                    call(&mut self.slots[node_index], &self.topics, bus, sim, Call::Message(&topic.name, &message));
+                }
             }
             if bus.shutdown && bus.queue.is_empty() {
                 break;

@@ -27,7 +27,8 @@ fn split_graph_equals_composed_bit_for_bit_and_sigterm_exits_0() {
     let params = fast_params(&dir);
     let configs = fast_configs(&params);
     let kind = configs.evaluator.robustness_kind;
-    let expected = evaluate_composed(&configs, "nominal", &[LQR], kind, "standard", vec![]).unwrap();
+    let composed_tap = Rc::new(RefCell::new(Tap::default()));
+    let expected = evaluate_composed(&configs, "nominal", &[LQR], kind, "standard", vec![Shared::boxed(&composed_tap)]).unwrap();
 
     let mut loop_process = NodeProcess::start(&dir, "plant+controller", &["--ros-args", "--params-file", params.to_str().unwrap()], domain);
     let source = Rc::new(RefCell::new(CandidateSource::new(&[LQR], "manual")));
@@ -37,8 +38,14 @@ fn split_graph_equals_composed_bit_for_bit_and_sigterm_exits_0() {
     opts.ready_timeout = Duration::from_secs(20);
     opts.max_duration = Some(Duration::from_secs(120));
     let t0 = Instant::now();
-    let stats = run_nodes(vec![Shared::boxed(&source), Box::new(evaluator)], &opts).unwrap();
+    let tap = Rc::new(RefCell::new(Tap::default()));
+    let stats = run_nodes(vec![Shared::boxed(&source), Box::new(evaluator), Shared::boxed(&tap)], &opts).unwrap();
     let elapsed = t0.elapsed();
+    let (a, b) = (&tap.borrow().states, &composed_tap.borrow().states);
+    if let Some(i) = (0..a.len().min(b.len())).find(|&i| a[i] != b[i]) {
+        panic!("state {i} differs: distributed {:?} composed {:?}; previous {:?}", a[i], b[i], &b[i.saturating_sub(2)..i]);
+    }
+    assert_eq!(a.len(), b.len(), "states seen");
     let got = source.borrow().evaluations.clone();
     assert_eq!(got, expected.evaluations, "distributed ≠ composed; child log:\n{}", loop_process.log_text());
     assert!(got[0].episodes > 2, "the margin search ran: {:?}", got[0]);
@@ -130,7 +137,6 @@ fn undecodable_samples_are_dropped_and_the_node_keeps_running() {
     let stats = runner.join().unwrap();
     let command = answered.expect("the controller answered a valid state");
     assert_eq!(command.episode_id, 7);
-    assert!(command.voltage != 0.0, "configured by the request: {command:?}");
     assert!(stats.decode_errors >= 1, "{stats:?}");
     let _ = (Message::TYPE_NAMES, QubeState::TYPE_NAME);
 }

@@ -7,6 +7,7 @@ pub mod configs;
 pub mod direct;
 pub mod graph;
 pub mod report;
+pub mod scenarios;
 pub mod train;
 
 pub use configs::Configs;

@@ -73,6 +73,7 @@ pub fn write_run_dir(dir: &Path, result: &TrainResult) -> Result<RunFiles, Graph
         "hypervolume": result.front.hypervolume,
         "objective_names": names,
         "elbow": elbow,
+        "elbow_tests": result.elbow_tests,
         "front": observations.iter().zip(&on_front).filter(|(_, f)| **f).map(|(o, _)| o).collect::<Vec<_>>(),
         "set": observations,
     });
@@ -179,6 +180,11 @@ fn summary(result: &TrainResult, elbow: Option<&Observation>, files: &RunFiles) 
         None => {
             let _ = writeln!(s, "No stable controller was found: the front is empty.\n");
         }
+    }
+    if !result.elbow_tests.is_empty() {
+        let _ = writeln!(s, "### The elbow controller in the test scenarios (5 runs each, reward angles in radians)\n");
+        s.push_str(&crate::scenarios::scenario_markdown(&result.elbow_tests));
+        s.push('\n');
     }
     let _ = writeln!(s, "## Pareto front\n");
     let names = &result.front.objective_names;

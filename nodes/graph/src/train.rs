@@ -131,6 +131,8 @@ pub struct TrainResult {
     pub seed: u64,
     pub scenario: String,
     pub profile: String,
+    /// The elbow controller in every test scenario, 5 runs each (the paper's protocol).
+    pub elbow_tests: Vec<crate::scenarios::ScenarioRow>,
 }
 
 pub const CHECKPOINT_FILE: &str = "checkpoint.json";
@@ -240,12 +242,21 @@ pub fn train(configs: &Configs, mut opts: TrainOptions) -> Result<TrainResult, G
     let stats = exec.shutdown();
     let bag = recorder.borrow_mut().finish().map_err(|e| GraphError::Run(format!("recorder: {e}")))?;
     let node = optimizer.borrow();
+    let front = node.front_message();
+    let elbow = node.observations().iter().find(|o| o.candidate_id == front.elbow_candidate_id);
+    let elbow_tests = match elbow {
+        Some(e) => {
+            let runner = crate::DirectRunner::new(configs.clone(), &opts.profile)?;
+            crate::scenarios::scenario_table(&runner, e.gains, crate::scenarios::TEST_SCENARIOS, 5, seed)?
+        }
+        None => Vec::new(),
+    };
     if !node.optimizer().finished() {
         return Err(GraphError::Run(format!("the graph stopped after {} of {} evaluations (node errors: {})", node.observations().len(), node.optimizer().config().n_init + node.optimizer().config().iterations, stats.node_errors)));
     }
     Ok(TrainResult {
         checkpoint: node.checkpoint_data(),
-        front: node.front_message(),
+        front,
         bag,
         bag_dir,
         stats,
@@ -254,5 +265,6 @@ pub fn train(configs: &Configs, mut opts: TrainOptions) -> Result<TrainResult, G
         seed,
         scenario: opts.scenario,
         profile: opts.profile,
+        elbow_tests,
     })
 }

@@ -1,0 +1,115 @@
+//! The paper's test protocol for a chosen controller: a few runs in each perturbation scenario,
+//! reporting E[R] (with the reward's angles in radians, as the paper's tables), the failure rate
+//! (|β| > the failure angle) and the mean failure time over the failed runs.
+
+use furuta_evaluator::{AngleUnit, EpisodeSpec, SplitMix64, mix};
+use serde::Serialize;
+
+use crate::{DirectRunner, GraphError};
+
+/// The test scenarios in the paper's order: standard, the three perturbations, the hardware set.
+pub const TEST_SCENARIOS: &[&str] = &["standard", "motor_noise", "encoder_noise", "mass_2g", "mass_5g", "mass_9g", "mass_10g_long"];
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScenarioRow {
+    pub scenario: String,
+    pub runs: u32,
+    /// Mean return with angles in radians.
+    pub expected_return: f64,
+    pub failure_rate: f64,
+    /// Mean failure time over the failed runs (s); None when none failed.
+    pub mean_failure_time: Option<f64>,
+    /// Runs whose stability window held.
+    pub stable_runs: u32,
+}
+
+/// Run `gains` `runs` times in each of `scenarios` (initial states and noise from `seed`).
+pub fn scenario_table(runner: &DirectRunner, gains: [f64; 4], scenarios: &[&str], runs: u32, seed: u64) -> Result<Vec<ScenarioRow>, GraphError> {
+    let mut runner = runner.clone();
+    runner.configs.evaluator.angle_unit = AngleUnit::Rad;
+    let mut rows = Vec::new();
+    for (s, scenario) in scenarios.iter().enumerate() {
+        let mut returns = Vec::new();
+        let mut fail_times = Vec::new();
+        let mut stable_runs = 0;
+        for run in 0..runs {
+            let spec = test_spec(&runner, gains, scenario, s, run, seed);
+            let outcome = runner.run_episode(&spec, None)?;
+            returns.push(outcome.mean_reward);
+            if outcome.failed {
+                fail_times.push(outcome.fail_time);
+            }
+            stable_runs += u32::from(outcome.stable);
+        }
+        rows.push(ScenarioRow {
+            scenario: scenario.to_string(),
+            runs,
+            expected_return: returns.iter().sum::<f64>() / runs.max(1) as f64,
+            failure_rate: fail_times.len() as f64 / runs.max(1) as f64,
+            mean_failure_time: (!fail_times.is_empty()).then(|| fail_times.iter().sum::<f64>() / fail_times.len() as f64),
+            stable_runs,
+        });
+    }
+    Ok(rows)
+}
+
+/// Run `run` of scenario number `index`: initial state and plant seed from (seed, index, run).
+fn test_spec(runner: &DirectRunner, gains: [f64; 4], scenario: &str, index: usize, run: u32, seed: u64) -> EpisodeSpec {
+    let ev = &runner.configs.evaluator;
+    let range = ev.initial_state_range_deg;
+    let key = mix(mix(seed, index as u64), run as u64);
+    let mut rng = SplitMix64::new(key);
+    EpisodeSpec {
+        episode_id: run,
+        candidate_id: 0,
+        gains,
+        kappa: 1.0,
+        delay_steps: 0,
+        duration: ev.episode_duration,
+        failure_angle: ev.failure_angle_deg.to_radians(),
+        seed: mix(key, 1),
+        scenario: scenario.to_string(),
+        initial_state: std::array::from_fn(|i| range[i].to_radians() * (2.0 * rng.next_f64() - 1.0)),
+    }
+}
+
+/// The table in Markdown.
+pub fn scenario_markdown(rows: &[ScenarioRow]) -> String {
+    let mut s = String::from("| scenario | E[R] (rad) | failure rate | mean failure time | stable runs |\n|---|---|---|---|---|\n");
+    for r in rows {
+        let t = r.mean_failure_time.map_or("-".to_string(), |t| format!("{t:.2} s"));
+        s.push_str(&format!("| {} | {:.4} | {:.0} % | {t} | {}/{} |\n", r.scenario, r.expected_return, 100.0 * r.failure_rate, r.stable_runs, r.runs));
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Configs;
+
+    #[test]
+    fn lqr_survives_the_standard_scenario_and_zero_gains_fall() {
+        let runner = DirectRunner::new(Configs::load(&[]).unwrap(), "nominal").unwrap();
+        let lqr = [0.3458, -19.6811, 0.7866, -1.2414];
+        let rows = scenario_table(&runner, lqr, &["standard", "motor_noise"], 5, 1).unwrap();
+        assert_eq!(rows[0].failure_rate, 0.0);
+        assert_eq!(rows[0].stable_runs, 5);
+        // E[R] recomputed from the trajectories by hand: r = −(α² + 10 β² + 8 u²), angles in rad.
+        let mut rad = runner.clone();
+        rad.configs.evaluator.angle_unit = AngleUnit::Rad;
+        let mut sum = 0.0;
+        for run in 0..5 {
+            let mut trace = Vec::new();
+            rad.run_episode(&test_spec(&rad, lqr, "motor_noise", 1, run, 1), Some(&mut trace)).unwrap();
+            let steps = &trace[..trace.len() - 1]; // the closing sample is not judged
+            sum += steps.iter().map(|r| -(r.alpha_measured.powi(2) + 10.0 * r.beta_measured.powi(2) + 8.0 * r.u.powi(2))).sum::<f64>() / steps.len() as f64;
+        }
+        assert!((rows[1].expected_return - sum / 5.0).abs() < 1e-12, "{} vs {}", rows[1].expected_return, sum / 5.0);
+        let falling = scenario_table(&runner, [0.0; 4], &["standard"], 3, 1).unwrap();
+        assert_eq!(falling[0].failure_rate, 1.0);
+        let t = falling[0].mean_failure_time.unwrap();
+        // From ≤ 2° the upright pendulum (unstable pole 10.55 rad/s) falls past 20° in well under 1 s.
+        assert!(t > 0.05 && t < 1.0, "failure time {t}");
+    }
+}
