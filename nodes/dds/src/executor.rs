@@ -39,8 +39,8 @@ pub struct DdsStats {
     pub dropped_undeclared: u64,
     /// DDS writes that failed (e.g. a reliable peer stopped acknowledging): logged.
     pub write_errors: u64,
-    /// Reliable samples released by the hold-back timeout rather than by order.
-    pub order_timeouts: u64,
+    /// Commands held back until the state they answer had been delivered (see the crate docs).
+    pub commands_reordered: u64,
     /// Whether a signal stopped the run.
     pub signalled: bool,
 }
@@ -71,7 +71,22 @@ struct Slot {
     name: String,
     /// The node's name for a topic → topic index.
     publishes: HashMap<String, usize>,
+    /// Set for nodes that subscribe both loop topics.
+    pairing: Option<Pairing>,
 }
+
+/// State/command pairing for one node: a command is delivered only after the state it answers.
+struct Pairing {
+    state: usize,
+    command: usize,
+    /// (episode, step) of the newest state delivered.
+    last_state: Option<(u32, u32)>,
+    /// Commands that arrived before their state, with the node's name for the topic.
+    waiting: VecDeque<(String, Message)>,
+}
+
+/// Commands waiting for their state beyond this are delivered anyway (with a warning).
+const MAX_WAITING_COMMANDS: usize = 16_384;
 
 struct Topic {
     name: String,
@@ -101,17 +116,6 @@ enum Target {
     Node(usize),
     /// Nobody: a `/clock` sample read only for sim time.
     Nobody,
-}
-
-/// A sample from another participant, waiting for its turn.
-struct Held {
-    sender: [u8; 12],
-    source_ns: i64,
-    arrival: u64,
-    received: Instant,
-    topic: usize,
-    target: Target,
-    message: Message,
 }
 
 #[derive(Default)]
@@ -192,7 +196,7 @@ enum Call<'a> {
 }
 
 fn call(slot: &mut Slot, topics: &[Topic], bus: &mut Bus, use_sim_time: bool, what: Call<'_>) {
-    let Slot { node, name, publishes } = slot;
+    let Slot { node, name, publishes, .. } = slot;
     let mut outbox = Outbox { node: name, publishes, topics, bus, use_sim_time };
     let result = match what {
         Call::Start => node.on_start(&mut outbox),
@@ -265,7 +269,7 @@ impl DdsExecutor {
             self.topics[t].subscribe = true;
             self.topics[t].subscribers.push((index, spec.name));
         }
-        self.slots.push(Slot { node, name, publishes: published });
+        self.slots.push(Slot { node, name, publishes: published, pairing: None });
         Ok(())
     }
 

@@ -4,7 +4,7 @@
 
 use std::collections::{BTreeMap, VecDeque};
 
-use furuta_msgs::{Candidate, EpisodeRequest, EpisodeResult, Evaluation, Message, QubeState};
+use furuta_msgs::{Candidate, DiagnosticArray, DiagnosticStatus, EpisodeRequest, EpisodeResult, Evaluation, Header, KeyValue, Message, QubeState, Time};
 use furuta_runtime::{Context, Interface, Node, NodeError, TopicSpec, topics};
 use tracing::error;
 
@@ -162,6 +162,28 @@ impl EvaluatorNode {
         let Some(episode) = current.episode.take() else { return };
         let outcome = episode.judge.outcome();
         let jitter = std_dev(&episode.periods);
+        let realised_delay = if episode.latency_count > 0 { episode.latency_sum / episode.latency_count as f64 } else { 0.0 };
+        // The delay and jitter that really happened (the injected delay is on top), for viewers.
+        let kv = |key: &str, value: String| KeyValue { key: key.into(), value };
+        ctx.publish(
+            topics::DIAGNOSTICS,
+            DiagnosticArray {
+                header: Header { stamp: Time::from_nanos(ctx.now_ns()), frame_id: String::new() },
+                status: vec![DiagnosticStatus {
+                    level: if outcome.fault { DiagnosticStatus::WARN } else { DiagnosticStatus::OK },
+                    name: format!("{}: realised loop timing", self.name),
+                    message: if outcome.fault { "episode faulted; re-run".into() } else { "episode judged".into() },
+                    hardware_id: String::new(),
+                    values: vec![
+                        kv("episode_id", episode.spec.episode_id.to_string()),
+                        kv("state_to_command_latency_mean_s", format!("{realised_delay:e}")),
+                        kv("sample_period_std_s", format!("{jitter:e}")),
+                        kv("injected_delay_steps", episode.spec.delay_steps.to_string()),
+                    ],
+                }],
+            }
+            .into(),
+        );
         ctx.publish(
             topics::EPISODE_RESULT,
             EpisodeResult {
@@ -173,7 +195,7 @@ impl EvaluatorNode {
                 failed: outcome.failed,
                 fail_time: outcome.fail_time,
                 fault: outcome.fault,
-                realised_delay: if episode.latency_count > 0 { episode.latency_sum / episode.latency_count as f64 } else { 0.0 },
+                realised_delay,
                 jitter,
             }
             .into(),
@@ -208,6 +230,7 @@ impl Node for EvaluatorNode {
                 TopicSpec::new(topics::EPISODE_REQUEST, "furuta_msgs/msg/EpisodeRequest", topics::EPISODE),
                 TopicSpec::new(topics::EPISODE_RESULT, "furuta_msgs/msg/EpisodeResult", topics::EPISODE),
                 TopicSpec::new(topics::EVALUATION, "furuta_msgs/msg/Evaluation", topics::OPTIMIZATION),
+                TopicSpec::new(topics::DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", topics::DEFAULT),
             ],
             subscribes: vec![
                 TopicSpec::new(topics::CANDIDATE, "furuta_msgs/msg/Candidate", topics::OPTIMIZATION),
