@@ -85,7 +85,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
             if p.observed == p.budget {
                 eprintln!();
             }
-        } else if p.observed % 10 == 0 || p.observed == p.budget {
+        } else if p.observed.is_multiple_of(10) || p.observed == p.budget {
             eprintln!("{line}");
         }
         let _ = std::io::stderr().flush();

@@ -209,7 +209,7 @@ mod tests {
         let cases = [
             (FILE.to_string(), vec![], "argument `domain` has no default"),
             (FILE.to_string(), vec![("domian".to_string(), "1".to_string())], "line 3: argument `domain` has no default"),
-            (FILE.replace("<let ", "<group ").replace("/>\n  <node pkg=\"furuta_mobo\" exec=\"furuta\" name=\"plant\"", "/>\n  <node pkg=\"furuta_mobo\" exec=\"furuta\" name=\"plant\""), vec![("domain".into(), "1".into())], "line 4: <group> is not supported"),
+            (FILE.replace("<let ", "<group "), vec![("domain".into(), "1".into())], "line 4: <group> is not supported"),
             (FILE.replace("namespace=", "namespase="), vec![("domain".into(), "1".into())], "no attribute `namespase`"),
             (FILE.replace("$(var profile)", "$(var profil)"), vec![("domain".into(), "1".into())], "$(var profil): no such argument"),
             (FILE.replace("</launch>", ""), vec![], "not valid XML"),
