@@ -9,19 +9,7 @@ use furuta_graph::{Configs, TrainMethod, TrainOptions, TrainResult, train};
 use furuta_msgs::{Evaluation, EpisodeRequest, RosMessage};
 
 /// Few, short episodes and a small optimiser budget, so a run takes about a second.
-const SMALL: &str = "
-evaluator:
-  ros__parameters:
-    performance_episodes: 2
-    runs_per_level: 2
-    episode_duration: 2.0
-    recheck: {enabled: false}
-optimizer:
-  ros__parameters:
-    n_init: 3
-    fit: {restarts: 2, refine: 1, max_iters: 20}
-    acquisition: {raw_samples: 64, num_restarts: 2, max_iters: 10}
-";
+const SMALL: &str = include_str!("fixtures/small.yaml");
 
 fn small_configs() -> Configs {
     let mut params = Configs::default_params();

@@ -6,19 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-const SMALL: &str = "
-evaluator:
-  ros__parameters:
-    performance_episodes: 2
-    runs_per_level: 2
-    episode_duration: 2.0
-    recheck: {enabled: false}
-optimizer:
-  ros__parameters:
-    n_init: 3
-    fit: {restarts: 2, refine: 1, max_iters: 20}
-    acquisition: {raw_samples: 64, num_restarts: 2, max_iters: 10}
-";
+const SMALL: &str = include_str!("../../../tests/fixtures/small.yaml");
 
 fn dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("furuta-kill-{}-{name}", std::process::id()));
