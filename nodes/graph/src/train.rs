@@ -15,7 +15,7 @@ use furuta_optimizer::{Method, Optimizer, OptimizerConfig};
 use furuta_plant::node::PlantNode;
 use furuta_recorder::node::RecorderNode;
 use furuta_recorder::{BagInfo, WriterOptions};
-use furuta_runtime::{ComposedExecutor, RunStats};
+use furuta_runtime::{ComposedExecutor, Node, RunStats, TopicSpec};
 
 use crate::graph::Shared;
 use crate::{Configs, GraphError};
@@ -164,107 +164,190 @@ pub fn optimizer_config(configs: &Configs) -> Result<OptimizerConfig, GraphError
     Ok(cfg)
 }
 
-/// Run (or resume) a training in `opts.out` over the composed graph.
-pub fn train(configs: &Configs, mut opts: TrainOptions) -> Result<TrainResult, GraphError> {
-    let started = Instant::now();
-    let mut configs = configs.clone();
-    let mut opt_cfg = opts.method.optimizer_config(optimizer_config(&configs)?);
-    if let Some(iterations) = opts.iterations {
-        opt_cfg.iterations = iterations;
-    }
-    // One seed for the run: the optimiser's and the evaluator's draws both follow it.
-    if let Some(seed) = opts.seed {
-        opt_cfg.seed = seed;
-    }
-    configs.evaluator.seed = opt_cfg.seed;
-    opt_cfg.validate().map_err(|e| GraphError::Inconsistent(format!("optimizer: {e}")))?;
-    if !configs.plant.scenarios.contains_key(&opts.scenario) {
-        return Err(furuta_plant::PlantError::UnknownScenario { name: opts.scenario.clone(), known: configs.plant.scenario_names() }.into());
-    }
-    let io = |what: &str, path: &Path, e: std::io::Error| GraphError::Run(format!("{what} {}: {e}", path.display()));
-    let checkpoint_path = opts.out.join(CHECKPOINT_FILE);
-    let optimizer = if opts.resume {
-        let text = std::fs::read_to_string(&checkpoint_path).map_err(|e| io("cannot read the checkpoint", &checkpoint_path, e))?;
-        let checkpoint: Checkpoint = serde_json::from_str(&text).map_err(|e| GraphError::Run(format!("checkpoint {} is not valid: {e}", checkpoint_path.display())))?;
-        if checkpoint.method_name != opts.method.name() {
-            return Err(GraphError::Inconsistent(format!("run {} was trained with {}, not {}", opts.out.display(), checkpoint.method_name, opts.method.name())));
-        }
-        let mut checkpoint = checkpoint;
-        // A resumed run may extend the budget; everything else stays as it was, the seed included.
-        checkpoint.optimizer.config.iterations = opt_cfg.iterations.max(checkpoint.optimizer.config.iterations);
-        configs.evaluator.seed = checkpoint.optimizer.config.seed;
-        OptimizerNode::resume("optimizer", checkpoint, opts.method.objective_names()).map_err(|e| GraphError::Run(format!("resume: {e}")))?
-    } else {
-        if checkpoint_path.exists() {
-            return Err(GraphError::Inconsistent(format!("{} already holds a run: pass --resume to continue it, or choose another --out", opts.out.display())));
-        }
-        std::fs::create_dir_all(&opts.out).map_err(|e| io("cannot create", &opts.out, e))?;
-        let parameters = opts.out.join(PARAMETERS_FILE);
-        std::fs::write(&parameters, parameters_yaml(&configs, &opt_cfg)).map_err(|e| io("cannot write", &parameters, e))?;
-        let optimizer = Optimizer::new(opt_cfg.clone()).map_err(|e| GraphError::Inconsistent(format!("optimizer: {e}")))?;
-        OptimizerNode::new("optimizer", optimizer, opts.method.name(), opts.method.objective_names())
-    };
-    let seed = optimizer.optimizer().config().seed;
-    let mut optimizer = optimizer.with_checkpoint(checkpoint_path.clone());
-    if let Some(progress) = opts.progress.take() {
-        optimizer = optimizer.with_progress(progress);
-    }
-    let optimizer = Rc::new(RefCell::new(optimizer));
+/// A training run being set up: the optimiser node (fresh or resumed), the run directory, the
+/// recorder; the caller runs them on an executor (composed by [`train`], or DDS), then `finish`es.
+pub struct Training {
+    pub configs: Configs,
+    method: TrainMethod,
+    out: PathBuf,
+    profile: String,
+    scenario: String,
+    joint_state_every: u32,
+    metadata: BTreeMap<String, String>,
+    optimizer: Rc<RefCell<OptimizerNode>>,
+    recorder: Option<(Rc<RefCell<RecorderNode>>, PathBuf)>,
+    seed: u64,
+    started: Instant,
+}
 
+impl std::fmt::Debug for Training {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Training").field("method", &self.method).field("out", &self.out).field("seed", &self.seed).finish()
+    }
+}
+
+impl Training {
+    /// Check everything, create (or reopen) the run directory and build the optimiser node.
+    pub fn prepare(configs: &Configs, mut opts: TrainOptions) -> Result<Self, GraphError> {
+        let started = Instant::now();
+        let mut configs = configs.clone();
+        let mut opt_cfg = opts.method.optimizer_config(optimizer_config(&configs)?);
+        if let Some(iterations) = opts.iterations {
+            opt_cfg.iterations = iterations;
+        }
+        // One seed for the run: the optimiser's and the evaluator's draws both follow it.
+        if let Some(seed) = opts.seed {
+            opt_cfg.seed = seed;
+        }
+        configs.evaluator.seed = opt_cfg.seed;
+        opt_cfg.validate().map_err(|e| GraphError::Inconsistent(format!("optimizer: {e}")))?;
+        if !configs.plant.scenarios.contains_key(&opts.scenario) {
+            return Err(furuta_plant::PlantError::UnknownScenario { name: opts.scenario.clone(), known: configs.plant.scenario_names() }.into());
+        }
+        let io = |what: &str, path: &Path, e: std::io::Error| GraphError::Run(format!("{what} {}: {e}", path.display()));
+        let checkpoint_path = opts.out.join(CHECKPOINT_FILE);
+        let optimizer = if opts.resume {
+            let text = std::fs::read_to_string(&checkpoint_path).map_err(|e| io("cannot read the checkpoint", &checkpoint_path, e))?;
+            let mut checkpoint: Checkpoint =
+                serde_json::from_str(&text).map_err(|e| GraphError::Run(format!("checkpoint {} is not valid: {e}", checkpoint_path.display())))?;
+            if checkpoint.method_name != opts.method.name() {
+                return Err(GraphError::Inconsistent(format!("run {} was trained with {}, not {}", opts.out.display(), checkpoint.method_name, opts.method.name())));
+            }
+            // A resumed run may extend the budget; everything else stays as it was, the seed included.
+            checkpoint.optimizer.config.iterations = opt_cfg.iterations.max(checkpoint.optimizer.config.iterations);
+            configs.evaluator.seed = checkpoint.optimizer.config.seed;
+            OptimizerNode::resume("optimizer", checkpoint, opts.method.objective_names()).map_err(|e| GraphError::Run(format!("resume: {e}")))?
+        } else {
+            if checkpoint_path.exists() {
+                return Err(GraphError::Inconsistent(format!("{} already holds a run: pass --resume to continue it, or choose another --out", opts.out.display())));
+            }
+            std::fs::create_dir_all(&opts.out).map_err(|e| io("cannot create", &opts.out, e))?;
+            let parameters = opts.out.join(PARAMETERS_FILE);
+            std::fs::write(&parameters, parameters_yaml(&configs, &opt_cfg)).map_err(|e| io("cannot write", &parameters, e))?;
+            let optimizer = Optimizer::new(opt_cfg.clone()).map_err(|e| GraphError::Inconsistent(format!("optimizer: {e}")))?;
+            OptimizerNode::new("optimizer", optimizer, opts.method.name(), opts.method.objective_names())
+        };
+        let seed = optimizer.optimizer().config().seed;
+        let mut optimizer = optimizer.with_checkpoint(checkpoint_path);
+        if let Some(progress) = opts.progress.take() {
+            optimizer = optimizer.with_progress(progress);
+        }
+        Ok(Self {
+            configs,
+            method: opts.method,
+            out: opts.out,
+            profile: opts.profile,
+            scenario: opts.scenario,
+            joint_state_every: opts.joint_state_every,
+            metadata: opts.metadata,
+            optimizer: Rc::new(RefCell::new(optimizer)),
+            recorder: None,
+            seed,
+            started,
+        })
+    }
+
+    /// The run's seed (optimiser and evaluator).
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    pub fn method(&self) -> TrainMethod {
+        self.method
+    }
+
+    pub fn out(&self) -> &Path {
+        &self.out
+    }
+
+    /// The optimiser node (shared: `finish` reads its results).
+    pub fn optimizer_node(&self) -> Box<dyn Node> {
+        Shared::boxed(&self.optimizer)
+    }
+
+    /// The evaluator, controller and simulated plant of this run.
+    pub fn simulation_nodes(&self) -> Result<Vec<Box<dyn Node>>, GraphError> {
+        let c = &self.configs;
+        Ok(vec![
+            Box::new(EvaluatorNode::new("evaluator", c.evaluator.clone(), self.method.robustness(), &self.scenario)?),
+            Box::new(ControllerNode::new("controller", c.controller.clone())?),
+            Box::new(PlantNode::new("plant", c.plant.clone(), &self.profile, self.joint_state_every)?),
+        ])
+    }
+
+    /// The recorder of this run, into a new bag directory of the run (`bag`, then `bag_resume_N`,
+    /// so a resume never touches what was recorded); `topics` gives their QoS.
+    pub fn recorder_node(&mut self, topics: &[TopicSpec]) -> Result<Box<dyn Node>, GraphError> {
+        let bag_dir = (0..).map(|i| self.out.join(if i == 0 { "bag".to_string() } else { format!("bag_resume_{i}") })).find(|p| !p.exists()).expect("unbounded");
+        let mut metadata = self.metadata.clone();
+        metadata.insert("method".into(), self.method.name().into());
+        metadata.insert("seed".into(), self.seed.to_string());
+        metadata.insert("scenario".into(), self.scenario.clone());
+        metadata.insert("plant_profile".into(), self.profile.clone());
+        metadata.insert("version".into(), env!("CARGO_PKG_VERSION").into());
+        let c = &self.configs;
+        let config_record = BTreeMap::from([
+            ("plant".to_string(), serde_yaml_ng::to_string(&c.plant).unwrap_or_default()),
+            ("controller".to_string(), serde_yaml_ng::to_string(&c.controller).unwrap_or_default()),
+            ("evaluator".to_string(), serde_yaml_ng::to_string(&c.evaluator).unwrap_or_default()),
+            ("optimizer".to_string(), serde_yaml_ng::to_string(self.optimizer.borrow().optimizer().config()).unwrap_or_default()),
+        ]);
+        let recorder = RecorderNode::create("recorder", &bag_dir, "bag", WriterOptions::default(), topics, &[("furuta_run".into(), metadata), ("furuta_config".into(), config_record)])
+            .map_err(|e| GraphError::Run(format!("recorder: {e}")))?;
+        let recorder = Rc::new(RefCell::new(recorder));
+        let node = Shared::boxed(&recorder);
+        self.recorder = Some((recorder, bag_dir));
+        Ok(node)
+    }
+
+    /// After the executor has stopped: close the bag, test the elbow controller, collect results.
+    pub fn finish(self, stats: RunStats) -> Result<TrainResult, GraphError> {
+        let (bag, bag_dir) = match &self.recorder {
+            Some((recorder, dir)) => (recorder.borrow_mut().finish().map_err(|e| GraphError::Run(format!("recorder: {e}")))?, dir.clone()),
+            None => (None, PathBuf::new()),
+        };
+        let node = self.optimizer.borrow();
+        if !node.optimizer().finished() {
+            let budget = node.optimizer().config().n_init + node.optimizer().config().iterations;
+            return Err(GraphError::Run(format!("the graph stopped after {} of {budget} evaluations (node errors: {})", node.observations().len(), stats.node_errors)));
+        }
+        let front = node.front_message();
+        let elbow = node.observations().iter().find(|o| o.candidate_id == front.elbow_candidate_id);
+        let elbow_tests = match elbow {
+            Some(e) => {
+                let runner = crate::DirectRunner::new(self.configs.clone(), &self.profile)?;
+                crate::scenarios::scenario_table(&runner, e.gains, crate::scenarios::TEST_SCENARIOS, 5, self.seed)?
+            }
+            None => Vec::new(),
+        };
+        Ok(TrainResult {
+            checkpoint: node.checkpoint_data(),
+            front,
+            bag,
+            bag_dir,
+            stats,
+            elapsed_s: self.started.elapsed().as_secs_f64(),
+            method: self.method,
+            seed: self.seed,
+            scenario: self.scenario.clone(),
+            profile: self.profile.clone(),
+            elbow_tests,
+        })
+    }
+}
+
+/// Run (or resume) a training in `opts.out` over the composed graph.
+pub fn train(configs: &Configs, opts: TrainOptions) -> Result<TrainResult, GraphError> {
+    let mut training = Training::prepare(configs, opts)?;
     let mut exec = ComposedExecutor::new();
     let none = HashMap::new();
-    exec.add(Shared::boxed(&optimizer), &none)?;
-    exec.add(Box::new(EvaluatorNode::new("evaluator", configs.evaluator.clone(), opts.method.robustness(), &opts.scenario)?), &none)?;
-    exec.add(Box::new(ControllerNode::new("controller", configs.controller.clone())?), &none)?;
-    exec.add(Box::new(PlantNode::new("plant", configs.plant.clone(), &opts.profile, opts.joint_state_every)?), &none)?;
-
-    // Each start (and each resume) records its own bag directory, so nothing recorded is touched.
-    let bag_dir = (0..).map(|i| opts.out.join(if i == 0 { "bag".to_string() } else { format!("bag_resume_{i}") })).find(|p| !p.exists()).expect("unbounded");
-    let mut metadata = opts.metadata.clone();
-    metadata.insert("method".into(), opts.method.name().into());
-    metadata.insert("seed".into(), seed.to_string());
-    metadata.insert("scenario".into(), opts.scenario.clone());
-    metadata.insert("plant_profile".into(), opts.profile.clone());
-    metadata.insert("version".into(), env!("CARGO_PKG_VERSION").into());
-    let config_record = BTreeMap::from([
-        ("plant".to_string(), serde_yaml_ng::to_string(&configs.plant).unwrap_or_default()),
-        ("controller".to_string(), serde_yaml_ng::to_string(&configs.controller).unwrap_or_default()),
-        ("evaluator".to_string(), serde_yaml_ng::to_string(&configs.evaluator).unwrap_or_default()),
-        ("optimizer".to_string(), serde_yaml_ng::to_string(optimizer.borrow().optimizer().config()).unwrap_or_default()),
-    ]);
-    let recorder = Rc::new(RefCell::new(
-        RecorderNode::create("recorder", &bag_dir, "bag", WriterOptions::default(), &exec.topics(), &[("furuta_run".into(), metadata), ("furuta_config".into(), config_record)])
-            .map_err(|e| GraphError::Run(format!("recorder: {e}")))?,
-    ));
-    exec.add(Shared::boxed(&recorder), &none)?;
-
+    exec.add(training.optimizer_node(), &none)?;
+    for node in training.simulation_nodes()? {
+        exec.add(node, &none)?;
+    }
+    let recorder = training.recorder_node(&exec.topics())?;
+    exec.add(recorder, &none)?;
     exec.run(None);
     let stats = exec.shutdown();
-    let bag = recorder.borrow_mut().finish().map_err(|e| GraphError::Run(format!("recorder: {e}")))?;
-    let node = optimizer.borrow();
-    let front = node.front_message();
-    let elbow = node.observations().iter().find(|o| o.candidate_id == front.elbow_candidate_id);
-    let elbow_tests = match elbow {
-        Some(e) => {
-            let runner = crate::DirectRunner::new(configs.clone(), &opts.profile)?;
-            crate::scenarios::scenario_table(&runner, e.gains, crate::scenarios::TEST_SCENARIOS, 5, seed)?
-        }
-        None => Vec::new(),
-    };
-    if !node.optimizer().finished() {
-        return Err(GraphError::Run(format!("the graph stopped after {} of {} evaluations (node errors: {})", node.observations().len(), node.optimizer().config().n_init + node.optimizer().config().iterations, stats.node_errors)));
-    }
-    Ok(TrainResult {
-        checkpoint: node.checkpoint_data(),
-        front,
-        bag,
-        bag_dir,
-        stats,
-        elapsed_s: started.elapsed().as_secs_f64(),
-        method: opts.method,
-        seed,
-        scenario: opts.scenario,
-        profile: opts.profile,
-        elbow_tests,
-    })
+    training.finish(stats)
 }
