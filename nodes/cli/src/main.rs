@@ -4,12 +4,15 @@
 
 mod bench_mobo;
 mod bag;
+mod bench_dds;
 mod bench_sim;
 mod common;
 mod episode;
 mod evaluate;
+mod launch;
 mod lqr;
 mod margins;
+mod node_cmd;
 mod scenarios;
 mod train;
 
@@ -41,6 +44,10 @@ enum Command {
     /// Train a controller: optimiser, evaluator, controller, simulated plant and recorder as a
     /// node graph; writes the bag, the Pareto set and front, a plot and a summary.
     Train(train::TrainArgs),
+    /// Run nodes of the graph over DDS (ROS 2): plant, controller, evaluator, optimizer, recorder.
+    Node(node_cmd::NodeArgs),
+    /// Start the nodes of a ROS 2 launch XML file (the subset in launch_scripts/) and supervise them.
+    Launch(launch::LaunchArgs),
     /// Describe or recover recorded MCAP bags.
     #[command(subcommand)]
     Bag(bag::BagCommand),
@@ -53,6 +60,8 @@ enum Command {
 enum BenchCommand {
     /// Episode, candidate-evaluation and routing speed of the simulated experiment.
     Sim(bench_sim::BenchSimArgs),
+    /// Raw ros2-client ping-pong and the lockstep loop over DDS between two processes.
+    Dds(bench_dds::BenchDdsArgs),
     /// The optimiser on the standard multi-objective test problems (BoTorch's definitions).
     Mobo(bench_mobo::BenchMoboArgs),
 }
@@ -64,6 +73,11 @@ fn main() -> ExitCode {
         .init();
     let cli = Cli::parse();
     let result = match &cli.command {
+        Command::Launch(args) => match launch::run(args) {
+            Ok(code) => return code,
+            Err(error) => Err(error),
+        },
+        Command::Node(args) => node_cmd::run(args),
         Command::Lqr(args) => lqr::run(args),
         Command::Evaluate(args) => evaluate::run(args),
         Command::Margins(args) => margins::run(args),
@@ -73,6 +87,7 @@ fn main() -> ExitCode {
         Command::Bag(command) => bag::run(command),
         Command::Bench(BenchCommand::Sim(args)) => bench_sim::run(args),
         Command::Bench(BenchCommand::Mobo(args)) => bench_mobo::run(args),
+        Command::Bench(BenchCommand::Dds(args)) => bench_dds::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -6,7 +6,11 @@ use std::time::Instant;
 
 use clap::Args;
 use furuta_graph::report::write_run_dir;
+use furuta_dds::{DdsExecutor, DdsOptions, Ready};
+use furuta_graph::train::Training;
 use furuta_graph::{TrainMethod, TrainOptions, train};
+use furuta_launch::{LaunchPlan, NodeProcess, Supervisor};
+use furuta_runtime::{RunStats, topics};
 
 use crate::common::{SimArgs, input_error};
 
@@ -36,6 +40,17 @@ pub struct TrainArgs {
     /// No progress line.
     #[arg(long)]
     quiet: bool,
+    /// Run plant, controller and evaluator as separate processes over DDS (loopback unless
+    /// ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET); the optimiser and the recorder run in this process.
+    #[arg(long)]
+    distributed: bool,
+    /// With --distributed: the plant keeps its own 500 Hz clock (zero-order hold, stale-command
+    /// watchdog) instead of waiting for each command.
+    #[arg(long, requires = "distributed")]
+    realtime: bool,
+    /// With --distributed: the DDS domain (default: ROS_DOMAIN_ID, else 0).
+    #[arg(long, requires = "distributed")]
+    domain_id: Option<u16>,
 }
 
 fn eta(seconds: f64) -> String {
@@ -91,9 +106,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         let _ = std::io::stderr().flush();
     });
     let metadata = [("command_line".to_string(), std::env::args().collect::<Vec<_>>().join(" "))].into_iter().collect();
-    let result = train(
-        &configs,
-        TrainOptions {
+    let options = TrainOptions {
             method,
             iterations: args.iterations,
             seed: args.sim.seed,
@@ -104,10 +117,95 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
             joint_state_every: args.joint_states_every,
             progress: Some(progress),
             metadata,
-        },
-    )?;
+    };
+    let result = if args.distributed { train_distributed(&configs, options, args)? } else { train(&configs, options)? };
     let files = write_run_dir(&out, &result)?;
     println!("{}", std::fs::read_to_string(&files.summary_md)?);
     println!("run directory: {}", out.display());
     Ok(())
+}
+
+/// The node processes of a distributed training (plant, controller, evaluator), configured from the
+/// run's own parameters.yaml.
+fn simulation_processes(training: &Training, args: &TrainArgs, domain: u16) -> LaunchPlan {
+    let params = training.out().join(furuta_graph::train::PARAMETERS_FILE).display().to_string();
+    let node = |kind: &str, extra: Vec<String>| {
+        let mut ros_args = vec!["--ros-args".to_string(), "--params-file".into(), params.clone()];
+        for p in extra {
+            ros_args.extend(["-p".to_string(), p]);
+        }
+        NodeProcess { name: kind.into(), pkg: "furuta_mobo".into(), exec: "furuta".into(), args: vec!["node".into(), kind.into()], ros_args, shutdown_on_exit: true }
+    };
+    let mut plant = vec![format!("profile:={}", args.sim.plant.as_str()), format!("joint_state_every:={}", args.joint_states_every)];
+    if args.realtime {
+        plant.push("timing:=realtime".into());
+    }
+    let evaluator = vec![format!("scenario:={}", args.scenario), format!("robustness_kind:={}", training.method().robustness().as_str())];
+    LaunchPlan {
+        file: "furuta train --distributed".into(),
+        args: Default::default(),
+        nodes: vec![node("plant", plant), node("controller", vec![]), node("evaluator", evaluator)],
+        env: vec![("ROS_DOMAIN_ID".into(), domain.to_string())],
+    }
+}
+
+/// Training with the simulation in three DDS processes and the optimiser and recorder here.
+fn train_distributed(configs: &furuta_graph::Configs, options: TrainOptions, args: &TrainArgs) -> anyhow::Result<furuta_graph::TrainResult> {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+
+    let mut dds = DdsOptions::from_env().map_err(|e| input_error(e.to_string()))?;
+    if let Some(domain) = args.domain_id {
+        dds.domain_id = domain;
+    }
+    dds.handle_signals = true;
+    // The optimiser speaks first, and the recorder must hear the loop from its first sample.
+    dds.ready = vec![
+        Ready::Subscribers { topic: topics::CANDIDATE.into(), count: 1 },
+        Ready::Publishers { topic: topics::EVALUATION.into(), count: 1 },
+        Ready::Publishers { topic: topics::STATE.into(), count: 1 },
+        Ready::Publishers { topic: topics::COMMAND.into(), count: 1 },
+        Ready::Publishers { topic: topics::EPISODE_REQUEST.into(), count: 1 },
+    ];
+    dds.ready_timeout = std::time::Duration::from_secs(30);
+    let mut training = Training::prepare(configs, options)?;
+    let topics = furuta_graph::graph::graph_topics(&training.configs)?;
+    let mut exec = DdsExecutor::new(dds.clone())?;
+    exec.add(training.optimizer_node())?;
+    exec.add(training.recorder_node(&topics)?)?;
+
+    let plan = simulation_processes(&training, args, dds.domain_id);
+    let exe = std::env::current_exe()?;
+    let mut supervisor = Supervisor::start(&plan, |_| exe.clone())?;
+    // A node process that dies stops the run (its evaluation cannot finish), rather than a hang.
+    let stop = exec.stop_handle();
+    let done = Arc::new(AtomicBool::new(false));
+    let watcher = {
+        let done = done.clone();
+        std::thread::spawn(move || {
+            let mut failure = None;
+            while !done.load(Ordering::Relaxed) {
+                if failure.is_none()
+                    && let Some(f) = supervisor.failed()
+                {
+                    failure = Some(f);
+                    stop.stop();
+                }
+                std::thread::sleep(std::time::Duration::from_millis(50));
+            }
+            (supervisor.stop(), failure)
+        })
+    };
+    let run = exec.run();
+    done.store(true, Ordering::Relaxed);
+    let (code, failure) = watcher.join().map_err(|_| anyhow::anyhow!("the process watcher panicked"))?;
+    let stats = run?;
+    if let Some(failure) = failure {
+        anyhow::bail!("a node process failed: {failure}; the run can be continued with --resume {}", training.out().display());
+    }
+    if code != 0 {
+        tracing::warn!(code, "a node process did not stop cleanly");
+    }
+    let stats = RunStats { published: stats.published, delivered: stats.delivered, node_errors: stats.node_errors, dropped_undeclared: stats.dropped_undeclared };
+    Ok(training.finish(stats)?)
 }

@@ -12,6 +12,9 @@ pub struct ControllerNode {
     cfg: ControllerConfig,
     law: Controller,
     episode_id: Option<u32>,
+    /// The newest state of an episode whose request has not arrived yet: over DDS the request (from
+    /// the evaluator) and the first state (from the plant) come from two processes, in either order.
+    early: Option<QubeState>,
 }
 
 impl std::fmt::Debug for ControllerNode {
@@ -23,7 +26,15 @@ impl std::fmt::Debug for ControllerNode {
 impl ControllerNode {
     pub fn new(name: &str, cfg: ControllerConfig) -> Result<Self, crate::ControllerError> {
         cfg.validate()?;
-        Ok(Self { name: name.to_string(), cfg, law: Controller::Idle, episode_id: None })
+        Ok(Self { name: name.to_string(), cfg, law: Controller::Idle, episode_id: None, early: None })
+    }
+}
+
+impl ControllerNode {
+    fn answer(&mut self, state: &QubeState, ctx: &mut dyn Context) {
+        let voltage = self.law.command(state.alpha, state.beta);
+        let stamp = Time::from_nanos(ctx.now_ns());
+        ctx.publish(topics::COMMAND, QubeCommand { stamp, episode_id: state.episode_id, step: state.step, voltage }.into());
     }
 }
 
@@ -46,18 +57,28 @@ impl Node for ControllerNode {
         match message {
             Message::EpisodeRequest(request) => {
                 self.episode_id = Some(request.episode_id);
-                self.law
+                let configured = self
+                    .law
                     .configure(&self.cfg, request.gains, request.kappa, request.delay_steps)
-                    .map_err(|e| NodeError::new(&self.name, format!("episode {}: {e}; commanding 0 V", request.episode_id)))
+                    .map_err(|e| NodeError::new(&self.name, format!("episode {}: {e}; commanding 0 V", request.episode_id)));
+                // Answer the state that came before its request (even with 0 V after a rejected one).
+                if let Some(state) = self.early.take_if(|s| s.episode_id == request.episode_id) {
+                    self.answer(&state, ctx);
+                }
+                configured
             }
             Message::QubeState(state) => {
                 if state.status != QubeState::STATUS_RUNNING {
                     self.law.stop();
                     return Ok(());
                 }
-                let voltage = if self.episode_id == Some(state.episode_id) { self.law.command(state.alpha, state.beta) } else { 0.0 };
-                let stamp = Time::from_nanos(ctx.now_ns());
-                ctx.publish(topics::COMMAND, QubeCommand { stamp, episode_id: state.episode_id, step: state.step, voltage }.into());
+                if self.episode_id != Some(state.episode_id) {
+                    // Its request is still on its way: the plant waits (lockstep) or holds 0 V
+                    // until its watchdog trips (realtime); either way nothing unsafe is driven.
+                    self.early = Some(*state);
+                    return Ok(());
+                }
+                self.answer(state, ctx);
                 Ok(())
             }
             other => Err(NodeError::new(&self.name, format!("unexpected {}", other.type_name()))),
@@ -66,5 +87,59 @@ impl Node for ControllerNode {
 
     fn on_shutdown(&mut self, _ctx: &mut dyn Context) {
         self.law.stop();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use furuta_msgs::EpisodeRequest;
+
+    #[derive(Default)]
+    struct Probe(Vec<Message>);
+    impl Context for Probe {
+        fn publish(&mut self, _: &str, message: Message) {
+            self.0.push(message);
+        }
+        fn now_ns(&self) -> u64 {
+            0
+        }
+        fn request_shutdown(&mut self) {}
+    }
+
+    fn commands(p: &Probe) -> Vec<QubeCommand> {
+        p.0.iter().filter_map(|m| if let Message::QubeCommand(c) = m { Some(*c) } else { None }).collect()
+    }
+
+    fn request(id: u32, gains: [f64; 4]) -> Message {
+        EpisodeRequest { episode_id: id, gains, kappa: 1.0, ..Default::default() }.into()
+    }
+
+    fn state(id: u32, step: u32, beta: f64) -> Message {
+        QubeState { episode_id: id, step, beta, ..Default::default() }.into()
+    }
+
+    #[test]
+    fn a_state_before_its_request_is_answered_once_the_request_arrives() {
+        let mut node = ControllerNode::new("controller", ControllerConfig::default()).unwrap();
+        let mut probe = Probe::default();
+        node.on_message("", &state(1, 0, 0.1), &mut probe).unwrap();
+        assert!(commands(&probe).is_empty(), "no command without the episode's gains");
+        node.on_message("", &request(1, [0.0, -10.0, 0.0, 0.0]), &mut probe).unwrap();
+        let c = commands(&probe);
+        assert_eq!(c.len(), 1);
+        assert_eq!((c[0].episode_id, c[0].step), (1, 0));
+        assert!((c[0].voltage - -1.0).abs() < 1e-12, "u = θ·x = −10 · 0.1");
+    }
+
+    #[test]
+    fn a_rejected_request_commands_zero_volts_and_a_final_state_none() {
+        let mut node = ControllerNode::new("controller", ControllerConfig::default()).unwrap();
+        let mut probe = Probe::default();
+        assert!(node.on_message("", &request(2, [0.0, f64::NAN, 0.0, 0.0]), &mut probe).is_err());
+        node.on_message("", &state(2, 0, 0.1), &mut probe).unwrap();
+        assert_eq!(commands(&probe)[0].voltage, 0.0);
+        node.on_message("", &QubeState { episode_id: 2, step: 1, status: QubeState::STATUS_FAILED, ..Default::default() }.into(), &mut probe).unwrap();
+        assert_eq!(commands(&probe).len(), 1, "no answer to a final sample");
     }
 }

@@ -2,10 +2,11 @@
 //! - **raw**: a ros2-client ping-pong between two processes, no executor: process A writes a
 //!   `QubeState` on `/bench/ping`, process B answers each with a `QubeCommand` on `/bench/pong`
 //!   (the loop topics' types and QoS), A waits for the answer before the next ping;
-//! - **lockstep**: the real plant and controller nodes in two processes under the DDS executor,
-//!   driven by a third (this one) that requests episodes of the LQR controller and counts the
-//!   steps until each episode's final state. A step is a state/command round trip, so the two
-//!   figures are comparable: lockstep / raw is the executor's overhead.
+//! - **lockstep**: the real plant (here) and controller (a child process) nodes under the DDS
+//!   executor; a driver node next to the plant requests episodes of the LQR controller and counts
+//!   the steps until each episode's final state. A step is one state/command round trip between
+//!   the two processes (the driver hears the states in-process), so the two figures are
+//!   comparable: lockstep / raw is the executor's (and the simulation's) overhead.
 //!
 //! Both spawn peers with the program given (the `furuta` binary with `node`, or this crate's
 //! `furuta-dds-node`), on their own domain, loopback only.
@@ -316,12 +317,13 @@ pub fn run(opts: &DdsBenchOptions) -> Result<DdsBenchReport, DdsError> {
     let (raw_rate, lat) = raw_ping(&DdsOptions::localhost(raw_domain), opts.round_trips)?;
     peers.stop(Duration::from_secs(3));
 
-    // Lockstep: plant and controller in two processes, this one requests the episodes.
+    // Lockstep: the controller in a child process; the plant here, with the driver that requests
+    // the episodes and hears the states in-process, so the only DDS traffic per step is one state
+    // and one command, as in the raw ping-pong.
     let domain = opts.domain_id + 1;
-    let mut peers = Peers(vec![
-        Peers::spawn(&opts.program, &opts.program_args, "plant", &[], domain)?,
-        Peers::spawn(&opts.program, &opts.program_args, "controller", &[], domain)?,
-    ]);
+    let configs = furuta_graph::Configs::load(&[]).map_err(|e| DdsError::Setup(e.to_string()))?;
+    let plant = furuta_plant::node::PlantNode::new("plant", configs.plant.clone(), "nominal", 0).map_err(|e| DdsError::Setup(e.to_string()))?;
+    let mut peers = Peers(vec![Peers::spawn(&opts.program, &opts.program_args, "controller", &[], domain)?]);
     let report = std::rc::Rc::new(std::cell::Cell::new((0u64, f64::NAN)));
     let driver = Driver {
         episodes: opts.episodes.max(1),
@@ -335,11 +337,12 @@ pub fn run(opts: &DdsBenchOptions) -> Result<DdsBenchReport, DdsError> {
     let mut dds = DdsOptions::localhost(domain);
     dds.ready = vec![
         Ready::Subscribers { topic: topics::EPISODE_REQUEST.into(), count: 2 },
-        Ready::Publishers { topic: topics::STATE.into(), count: 1 },
+        Ready::Subscribers { topic: topics::STATE.into(), count: 2 },
+        Ready::Publishers { topic: topics::COMMAND.into(), count: 1 },
     ];
     dds.ready_timeout = Duration::from_secs(20);
     dds.max_duration = Some(Duration::from_secs(600));
-    run_nodes(vec![Box::new(driver)], &dds)?;
+    run_nodes(vec![Box::new(plant), Box::new(driver)], &dds)?;
     peers.stop(Duration::from_secs(3));
     let (steps, secs) = report.get();
     if steps == 0 {

@@ -2,12 +2,13 @@
 
 use std::collections::{BTreeSet, HashMap, VecDeque};
 use std::net::Ipv4Addr;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use furuta_msgs::{Clock, Message, RosMessage};
-use furuta_runtime::{ALL_TOPICS, Context, Interface, Node, NodeError, Qos, Reliability, topics};
+use furuta_runtime::ticker::Ticker;
+use furuta_runtime::{ALL_TOPICS, Context, Interface, Node, NodeError, Qos, topics};
 use mio::{Events, Interest, Poll, Token, Waker};
 use ros2_client::{Context as RosContext, Gid, NodeName, NodeOptions};
 use rustdds::{DomainParticipantBuilder, DomainParticipantStatusEvent, GUID, RTPSEntity, StatusEvented};
@@ -39,8 +40,10 @@ pub struct DdsStats {
     pub dropped_undeclared: u64,
     /// DDS writes that failed (e.g. a reliable peer stopped acknowledging): logged.
     pub write_errors: u64,
-    /// Commands held back until the state they answer had been delivered (see the crate docs).
-    pub commands_reordered: u64,
+    /// Loop messages delivered after a later one, to restore the state/command order (crate docs).
+    pub reordered: u64,
+    /// Loop messages delivered without their partner after the pairing timeout.
+    pub pairing_timeouts: u64,
     /// Whether a signal stopped the run.
     pub signalled: bool,
 }
@@ -75,18 +78,47 @@ struct Slot {
     pairing: Option<Pairing>,
 }
 
-/// State/command pairing for one node: a command is delivered only after the state it answers.
+/// State/command pairing for one node (crate docs, "Ordering"): the loop topics are delivered in
+/// the order the composed executor has, state k, command k, state k+1 …, within each episode.
 struct Pairing {
     state: usize,
     command: usize,
-    /// (episode, step) of the newest state delivered.
+    /// (episode, step) of the newest state and command delivered.
     last_state: Option<(u32, u32)>,
-    /// Commands that arrived before their state, with the node's name for the topic.
-    waiting: VecDeque<(String, Message)>,
+    last_command: Option<(u32, u32)>,
+    /// Loop messages not yet due, in arrival order, with the node's name for the topic.
+    held: VecDeque<(Instant, String, Message)>,
 }
 
-/// Commands waiting for their state beyond this are delivered anyway (with a warning).
-const MAX_WAITING_COMMANDS: usize = 16_384;
+impl Pairing {
+    fn due(&self, message: &Message) -> bool {
+        match message {
+            // A state waits for the command of the step before, within an episode.
+            Message::QubeState(s) => {
+                s.step == 0
+                    || self.last_state.is_none_or(|(e, _)| e != s.episode_id)
+                    || self.last_command.is_some_and(|(e, k)| e == s.episode_id && k + 1 >= s.step)
+            }
+            // A command waits for its state (commands of earlier episodes are late: due).
+            Message::QubeCommand(c) => self.last_state.is_some_and(|(e, k)| e > c.episode_id || (e == c.episode_id && k >= c.step)),
+            _ => true,
+        }
+    }
+
+    fn delivered(&mut self, message: &Message) {
+        match message {
+            Message::QubeState(s) => self.last_state = Some((s.episode_id, s.step)),
+            Message::QubeCommand(c) => self.last_command = Some((c.episode_id, c.step)),
+            _ => {}
+        }
+    }
+}
+
+/// Loop messages held longer than this, or more than [`MAX_HELD`] of them, are delivered anyway
+/// (a lost sample in realtime mode must not stop the node; under lockstep the partner arrives
+/// within microseconds).
+const PAIRING_TIMEOUT: Duration = Duration::from_secs(1);
+const MAX_HELD: usize = 16_384;
 
 struct Topic {
     name: String,
@@ -94,7 +126,7 @@ struct Topic {
     qos: Qos,
     publish: bool,
     subscribe: bool,
-    /// Node that owns the DDS endpoints (for ROS graph introspection).
+    /// Node that owns the writer (for ROS graph introspection).
     owner: usize,
     writer: Option<Writer>,
     /// One reader per subscribing node (as ROS 2 has one subscription per node), and who it feeds.
@@ -192,6 +224,8 @@ fn system_ns() -> u64 {
 enum Call<'a> {
     Start,
     Message(&'a str, &'a Message),
+    /// A tick of the node's own clock, this late after its deadline (ns).
+    Tick(u64),
     Shutdown,
 }
 
@@ -203,6 +237,10 @@ fn call(slot: &mut Slot, topics: &[Topic], bus: &mut Bus, use_sim_time: bool, wh
         Call::Message(topic, message) => {
             outbox.bus.stats.delivered += 1;
             node.on_message(topic, message, &mut outbox)
+        }
+        Call::Tick(lateness_ns) => {
+            node.on_tick(lateness_ns, &mut outbox);
+            Ok(())
         }
         Call::Shutdown => {
             node.on_shutdown(&mut outbox);
@@ -309,6 +347,7 @@ impl DdsExecutor {
         if self.slots.is_empty() {
             return Err(DdsError::Usage("no node to run".into()));
         }
+        self.set_up_pairing();
         // Wildcard subscribers (and sim time) need readers on topics no local node declares.
         if !self.wildcard.is_empty() {
             let owner = self.wildcard[0];
@@ -361,6 +400,12 @@ impl DdsExecutor {
             if t.publish {
                 t.writer = Some(Writer::create(&mut ros_nodes[t.owner], &t.name, t.type_name, qos::writer_qos(&t.qos))?);
             }
+            // A topic a local node publishes is not read from DDS: its samples are routed
+            // in-process, and in the graph each topic has a single publishing node. (RustDDS would
+            // also match the local reader and push every sample through it.)
+            if t.local_publishers > 0 {
+                continue;
+            }
             let mut targets: Vec<Target> = t.subscribers.iter().map(|(n, _)| Target::Node(*n)).collect();
             targets.extend(wildcard.iter().map(|&n| Target::Node(n)));
             if targets.is_empty() && t.subscribe {
@@ -387,9 +432,6 @@ impl DdsExecutor {
         );
 
         let mut bus = Bus::default();
-        let mut held: Vec<Held> = Vec::new();
-        let mut newest: HashMap<([u8; 12], usize), i64> = HashMap::new();
-        let mut arrivals = 0u64;
         let mut events = Events::with_capacity(64);
         let started_at = Instant::now();
         let ready_deadline = started_at + self.opts.ready_timeout;
@@ -397,6 +439,10 @@ impl DdsExecutor {
         let mut started = false;
         let mut stopping = false;
         let mut result = Ok(());
+        // Nodes with their own clock (the realtime plant): a ticker thread per node queues each
+        // deadline and wakes the poll; the tick runs here, on the executor thread, like a message.
+        let ticks: Arc<Mutex<Vec<(usize, Instant)>>> = Arc::default();
+        let mut tickers: Vec<Ticker> = Vec::new();
 
         loop {
             // Deliver everything queued (local publications and released DDS samples).
@@ -428,6 +474,7 @@ impl DdsExecutor {
                     for slot in &mut self.slots {
                         call(slot, &self.topics, &mut bus, self.opts.use_sim_time, Call::Start);
                     }
+                    tickers = self.start_tickers(&ticks);
                     info!(after_ms = started_at.elapsed().as_millis() as u64, "nodes started");
                     continue;
                 }
@@ -437,7 +484,7 @@ impl DdsExecutor {
                 }
             }
 
-            let timeout = self.poll_timeout(started, ready_at, &held, started_at);
+            let timeout = self.poll_timeout(started, ready_at, started_at);
             if let Err(e) = self.poll.poll(&mut events, timeout)
                 && e.kind() != std::io::ErrorKind::Interrupted
             {
@@ -469,14 +516,29 @@ impl DdsExecutor {
                 }
             }
             for topic in fired {
-                self.take(topic, &own_gid_prefix, &mut bus, &mut held, &mut newest, &mut arrivals);
+                self.take(topic, &own_gid_prefix, &mut bus);
+            }
+            let due: Vec<(usize, Instant)> = std::mem::take(&mut *ticks.lock().unwrap_or_else(|p| p.into_inner()));
+            for (index, deadline) in due {
+                let lateness = Instant::now().saturating_duration_since(deadline).as_nanos() as u64;
+                call(&mut self.slots[index], &self.topics, &mut bus, self.opts.use_sim_time, Call::Tick(lateness));
+                self.route(&mut bus);
+            }
+            let sim = self.opts.use_sim_time;
+            for slot in &mut self.slots {
+                if slot.pairing.as_ref().is_some_and(|p| !p.held.is_empty()) {
+                    pump(slot, &self.topics, &mut bus, sim);
+                }
             }
             while let Some(event) = status.try_recv_status() {
                 self.on_status(event, own_guid, &writer_topic, &reader_topic);
             }
-            self.release(&mut bus, &mut held, &newest);
         }
 
+        // The clocks stop first, so no tick runs after a node's on_shutdown.
+        for mut ticker in tickers {
+            ticker.stop();
+        }
         // Shutdown: every node, whatever happened; what they publish now is delivered locally and
         // written to DDS, then the participant lingers so the last samples (0 V) go out.
         for slot in &mut self.slots {
@@ -492,18 +554,36 @@ impl DdsExecutor {
         result.map(|()| bus.stats)
     }
 
-    fn poll_timeout(&self, started: bool, ready_at: Option<Instant>, held: &[Held], started_at: Instant) -> Option<Duration> {
+    fn start_tickers(&self, ticks: &Arc<Mutex<Vec<(usize, Instant)>>>) -> Vec<Ticker> {
+        let mut tickers = Vec::new();
+        for (index, slot) in self.slots.iter().enumerate() {
+            if let Some(period) = slot.node.tick_period() {
+                let (ticks, waker) = (ticks.clone(), self.stop.waker.clone());
+                tickers.push(Ticker::start(period, move |_, lateness| {
+                    let deadline = Instant::now() - lateness;
+                    ticks.lock().unwrap_or_else(|p| p.into_inner()).push((index, deadline));
+                    let _ = waker.wake();
+                    true
+                }));
+            }
+        }
+        tickers
+    }
+
+    fn poll_timeout(&self, started: bool, ready_at: Option<Instant>, started_at: Instant) -> Option<Duration> {
         let now = Instant::now();
         let mut deadline: Option<Instant> = None;
         let mut earliest = |t: Instant| deadline = Some(deadline.map_or(t, |d| d.min(t)));
         if !started {
             earliest(ready_at.unwrap_or(now + Duration::from_millis(20)));
         }
-        if let Some(h) = held.iter().map(|h| h.received).min() {
-            earliest(h + self.opts.order_holdback);
-        }
         if let Some(max) = self.opts.max_duration {
             earliest(started_at + max);
+        }
+        for p in self.slots.iter().filter_map(|s| s.pairing.as_ref()) {
+            if let Some((t, _, _)) = p.held.front() {
+                earliest(*t + PAIRING_TIMEOUT);
+            }
         }
         deadline.map(|d| d.saturating_duration_since(now))
     }
@@ -569,15 +649,7 @@ impl DdsExecutor {
 
     /// Take every sample of one reader; samples of this participant are skipped (they were
     /// routed in-process), samples that do not decode are logged and dropped.
-    fn take(
-        &self,
-        topic: usize,
-        own: &[u8; 12],
-        bus: &mut Bus,
-        held: &mut Vec<Held>,
-        newest: &mut HashMap<([u8; 12], usize), i64>,
-        arrivals: &mut u64,
-    ) {
+    fn take(&self, topic: usize, own: &[u8; 12], bus: &mut Bus) {
         let t = &self.topics[topic];
         for (target, reader) in &t.readers {
             loop {
@@ -589,11 +661,7 @@ impl DdsExecutor {
                             continue;
                         }
                         bus.stats.received += 1;
-                        *arrivals += 1;
-                        let source_ns = info.source_timestamp().map_or(i64::MIN, |s| s.to_nanos());
-                        let entry = newest.entry((sender, topic)).or_insert(i64::MIN);
-                        *entry = (*entry).max(source_ns);
-                        held.push(Held { sender, source_ns, arrival: *arrivals, received: Instant::now(), topic, target: *target, message });
+                        bus.queue.push_back((topic, *target, message));
                     }
                     Err(e) => {
                         bus.stats.decode_errors += 1;
@@ -601,46 +669,6 @@ impl DdsExecutor {
                     }
                 }
             }
-        }
-    }
-
-    /// Move held samples to the queue: per sender in publication (source time) order, a reliable
-    /// sample only once every other topic of that sender has shown a newer sample (so no older
-    /// sample of it can still be in flight) or after `order_holdback`.
-    fn release(&self, bus: &mut Bus, held: &mut Vec<Held>, newest: &HashMap<([u8; 12], usize), i64>) {
-        if held.is_empty() {
-            return;
-        }
-        held.sort_by(|a, b| (a.sender, a.source_ns, a.arrival).cmp(&(b.sender, b.source_ns, b.arrival)));
-        let now = Instant::now();
-        let mut keep = Vec::new();
-        let mut blocked: Option<[u8; 12]> = None;
-        let mut released: Vec<Held> = Vec::new();
-        for h in held.drain(..) {
-            if blocked == Some(h.sender) {
-                keep.push(h);
-                continue;
-            }
-            let reliable = self.topics[h.topic].qos.reliability == Reliability::Reliable;
-            let in_order = !reliable
-                || h.source_ns == i64::MIN
-                || newest.iter().all(|(&(sender, topic), &ns)| {
-                    sender != h.sender || topic == h.topic || self.topics[topic].qos.reliability != Reliability::Reliable || ns > h.source_ns
-                });
-            if in_order {
-                released.push(h);
-            } else if now.duration_since(h.received) >= self.opts.order_holdback {
-                bus.stats.order_timeouts += 1;
-                released.push(h);
-            } else {
-                blocked = Some(h.sender);
-                keep.push(h);
-            }
-        }
-        *held = keep;
-        // In publication order per sender; senders are independent of each other.
-        for h in released {
-            bus.queue.push_back((h.topic, h.target, h.message));
         }
     }
 
@@ -656,7 +684,7 @@ impl DdsExecutor {
             let sim = self.opts.use_sim_time;
             for (node_index, local) in &topic.subscribers {
                 if target == Target::All || target == Target::Node(*node_index) {
-                    call(&mut self.slots[*node_index], &self.topics, bus, sim, Call::Message(local, &message));
+                    deliver(&mut self.slots[*node_index], &self.topics, bus, sim, topic_index, local, &message);
                 }
             }
             for &node_index in &self.wildcard {
@@ -669,6 +697,51 @@ impl DdsExecutor {
             }
         }
     }
+
+    /// Pair the loop topics for every node that subscribes both (crate docs, "Ordering").
+    fn set_up_pairing(&mut self) {
+        let state = self.topic_index.get(&self.opts.resolve(topics::STATE)).copied();
+        let command = self.topic_index.get(&self.opts.resolve(topics::COMMAND)).copied();
+        let (Some(state), Some(command)) = (state, command) else { return };
+        for (i, slot) in self.slots.iter_mut().enumerate() {
+            let hears = |t: usize| self.topics[t].subscribers.iter().any(|(n, _)| *n == i);
+            if hears(state) && hears(command) {
+                slot.pairing = Some(Pairing { state, command, last_state: None, last_command: None, held: VecDeque::new() });
+            }
+        }
+    }
+}
+
+/// One message to one subscriber, through its pairing if it has one.
+fn deliver(slot: &mut Slot, topics: &[Topic], bus: &mut Bus, sim: bool, topic: usize, local: &str, message: &Message) {
+    match &mut slot.pairing {
+        Some(p) if topic == p.state || topic == p.command => {
+            p.held.push_back((Instant::now(), local.to_string(), message.clone()));
+            pump(slot, topics, bus, sim);
+        }
+        _ => call(slot, topics, bus, sim, Call::Message(local, message)),
+    }
+}
+
+/// Deliver every held loop message that is due, in arrival order, until none is.
+fn pump(slot: &mut Slot, topics: &[Topic], bus: &mut Bus, sim: bool) {
+    let Some(mut p) = slot.pairing.take() else { return };
+    let now = Instant::now();
+    loop {
+        let forced = p.held.len() > MAX_HELD || p.held.front().is_some_and(|(t, _, _)| now.duration_since(*t) >= PAIRING_TIMEOUT);
+        let next = if forced { Some(0) } else { p.held.iter().position(|(_, _, m)| p.due(m)) };
+        let Some(i) = next else { break };
+        if forced {
+            bus.stats.pairing_timeouts += 1;
+            warn!(node = %slot.name, "a loop message waited too long for its partner: delivered anyway");
+        } else if i > 0 {
+            bus.stats.reordered += 1;
+        }
+        let (_, name, message) = p.held.remove(i).expect("index from position");
+        call(slot, topics, bus, sim, Call::Message(&name, &message));
+        p.delivered(&message);
+    }
+    slot.pairing = Some(p);
 }
 
 fn prefix_of(gid: Gid) -> [u8; 12] {

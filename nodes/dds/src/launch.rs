@@ -14,7 +14,12 @@
 //! - `profile:=nominal|twin` — the plant's model (default nominal);
 //! - `joint_state_every:=N` — the plant publishes `/qube/joint_states` every N samples (default 0, off);
 //! - `scenario:=NAME` — the perturbation scenario of the evaluator's episodes (default standard);
-//! - `use_sim_time:=true|false` — `now_ns` from `/clock` (default false).
+//! - `use_sim_time:=true|false` — `now_ns` from `/clock` (default false);
+//! - `timing:=lockstep|realtime`, `hold_limit:=N` — the plant's clock (default lockstep; realtime:
+//!   500 Hz ticks, 0 V and a comm fault after N samples without a fresh command, default 5);
+//! - `out:=DIR`, `method:=mobo-gm|mobo-dm|mobo-ugm|scalar-bo`, `resume:=true`, `iterations:=N` —
+//!   the optimizer's run directory (checkpoint after every evaluation) and budget;
+//! - `bag:=DIR` — the recorder's bag directory (must not exist).
 //!
 //! The evaluator's robustness kind is its config's `robustness_kind` (`-p robustness_kind:=delay`).
 
@@ -22,7 +27,13 @@ use std::collections::HashMap;
 
 use furuta_controller::node::ControllerNode;
 use furuta_evaluator::node::EvaluatorNode;
-use furuta_graph::{Configs, GraphError};
+use std::path::PathBuf;
+
+use furuta_graph::train::Training;
+use furuta_graph::{Configs, GraphError, TrainMethod, TrainOptions};
+use furuta_recorder::WriterOptions;
+use furuta_recorder::node::RecorderNode;
+use furuta_runtime::topics;
 use furuta_plant::node::PlantNode;
 use furuta_runtime::Node;
 
@@ -30,7 +41,7 @@ use crate::rosargs::RosArgs;
 use crate::{DdsError, DdsOptions, DdsStats, Ready, run_nodes};
 
 /// The nodes `furuta node` can start.
-pub const NODE_KINDS: &[&str] = &["plant", "controller", "evaluator"];
+pub const NODE_KINDS: &[&str] = &["plant", "controller", "evaluator", "optimizer", "recorder"];
 
 /// What went wrong, and the exit code it means.
 #[derive(Debug, thiserror::Error)]
@@ -82,11 +93,30 @@ pub struct NodeOptions {
     pub joint_state_every: u32,
     pub scenario: String,
     pub use_sim_time: bool,
+    pub realtime: bool,
+    pub hold_limit: u32,
+    pub out: Option<PathBuf>,
+    pub method: String,
+    pub resume: bool,
+    pub iterations: Option<usize>,
+    pub bag: Option<PathBuf>,
 }
 
 impl Default for NodeOptions {
     fn default() -> Self {
-        Self { profile: "nominal".into(), joint_state_every: 0, scenario: "standard".into(), use_sim_time: false }
+        Self {
+            profile: "nominal".into(),
+            joint_state_every: 0,
+            scenario: "standard".into(),
+            use_sim_time: false,
+            realtime: false,
+            hold_limit: 5,
+            out: None,
+            method: "mobo-gm".into(),
+            resume: false,
+            iterations: None,
+            bag: None,
+        }
     }
 }
 
@@ -102,16 +132,32 @@ impl NodeOptions {
             },
             "joint_state_every" => self.joint_state_every = value.parse().map_err(|_| bad("expected a sample count"))?,
             "scenario" => self.scenario = value.into(),
-            "use_sim_time" => {
-                self.use_sim_time = match value {
-                    "true" | "True" => true,
-                    "false" | "False" => false,
-                    _ => return Err(bad("expected true or false")),
-                }
+            "use_sim_time" => self.use_sim_time = parse_bool(value).ok_or_else(|| bad("expected true or false"))?,
+            "resume" => self.resume = parse_bool(value).ok_or_else(|| bad("expected true or false"))?,
+            "timing" => match value {
+                "lockstep" => self.realtime = false,
+                "realtime" => self.realtime = true,
+                _ => return Err(bad("timing is lockstep or realtime")),
+            },
+            "hold_limit" => self.hold_limit = value.parse().ok().filter(|n| *n > 0).ok_or_else(|| bad("expected a sample count > 0"))?,
+            "out" => self.out = Some(PathBuf::from(value)),
+            "bag" => self.bag = Some(PathBuf::from(value)),
+            "method" => {
+                value.parse::<TrainMethod>().map_err(|e| bad(&e))?;
+                self.method = value.into();
             }
+            "iterations" => self.iterations = Some(value.parse().map_err(|_| bad("expected a count"))?),
             _ => return Ok(false),
         }
         Ok(true)
+    }
+}
+
+fn parse_bool(value: &str) -> Option<bool> {
+    match value {
+        "true" | "True" => Some(true),
+        "false" | "False" => Some(false),
+        _ => None,
     }
 }
 
@@ -119,7 +165,43 @@ impl NodeOptions {
 /// name in [`NODE_KINDS`]).
 pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Result<(Box<dyn Node>, Vec<Ready>), LaunchError> {
     Ok(match kind {
-        "plant" => (Box::new(PlantNode::new("plant", configs.plant.clone(), &options.profile, options.joint_state_every).map_err(GraphError::from)?), vec![]),
+        "plant" => {
+            let plant = PlantNode::new("plant", configs.plant.clone(), &options.profile, options.joint_state_every).map_err(GraphError::from)?;
+            let plant = if options.realtime { plant.realtime(options.hold_limit) } else { plant };
+            (Box::new(plant), vec![])
+        }
+        "optimizer" => {
+            let out = options.out.clone().ok_or_else(|| LaunchError::Usage("the optimizer needs its run directory: -p out:=DIR".into()))?;
+            let method: TrainMethod = options.method.parse().map_err(LaunchError::Usage)?;
+            let training = Training::prepare(
+                configs,
+                TrainOptions {
+                    method,
+                    iterations: options.iterations,
+                    seed: None,
+                    out,
+                    resume: options.resume,
+                    profile: options.profile.clone(),
+                    scenario: options.scenario.clone(),
+                    joint_state_every: 0,
+                    progress: None,
+                    metadata: Default::default(),
+                },
+            )?;
+            // It speaks first: wait for an evaluator to hear candidates and answer them.
+            let ready = vec![Ready::Subscribers { topic: topics::CANDIDATE.into(), count: 1 }, Ready::Publishers { topic: topics::EVALUATION.into(), count: 1 }];
+            (training.optimizer_node(), ready)
+        }
+        "recorder" => {
+            let bag = options.bag.clone().ok_or_else(|| LaunchError::Usage("the recorder needs its bag directory: -p bag:=DIR".into()))?;
+            if bag.exists() {
+                return Err(LaunchError::Usage(format!("-p bag:={}: already exists; a bag is never overwritten", bag.display())));
+            }
+            let topics = furuta_graph::graph::graph_topics(configs)?;
+            let recorder = RecorderNode::create("recorder", &bag, "bag", WriterOptions::default(), &topics, &[])
+                .map_err(|e| LaunchError::Usage(format!("recorder: {e}")))?;
+            (Box::new(recorder), vec![])
+        }
         "controller" => (Box::new(ControllerNode::new("controller", configs.controller.clone()).map_err(GraphError::from)?), vec![]),
         "evaluator" => {
             if !configs.plant.scenarios.contains_key(&options.scenario) {
@@ -269,6 +351,11 @@ mod tests {
             ("plant", &["--ros-args", "-p", "profile:=real"], "profile"),
             ("evaluator", &["--ros-args", "-p", "scenario:=moon"], "moon"),
             ("optimiser", &[], "unknown node"),
+            ("optimizer", &[], "-p out:=DIR"),
+            ("optimizer", &["--ros-args", "-p", "out:=/tmp/x", "-p", "method:=mobo-xx"], "unknown method"),
+            ("recorder", &[], "-p bag:=DIR"),
+            ("recorder", &["--ros-args", "-p", "bag:=/tmp"], "already exists"),
+            ("plant", &["--ros-args", "-p", "timing:=fast"], "lockstep or realtime"),
             ("plant", &["--ros-args", "--params-file", "/nonexistent.yaml"], "nonexistent"),
             ("plant+plant", &[], "twice"),
             ("controller", &["--ros-args", "-p", "sample_rate_hz:=1000.0"], "sample_rate_hz"),

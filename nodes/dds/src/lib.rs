@@ -11,23 +11,30 @@
 //! only changes node names: the graph's topic names are absolute.
 //!
 //! # Routing
-//! Each process has one participant and, per topic, at most one writer (if a local node publishes
-//! it) and one reader (if a local node subscribes). A publication is written to DDS **and** queued
-//! for the local subscribers, which the executor routes in-process in publication order, like the
-//! composed executor. RustDDS also loops a participant's own samples back to its readers: those
-//! are recognised by the writer's GUID prefix and dropped, so nothing is delivered twice.
+//! Each process has one participant with, per topic, one writer if a local node publishes it,
+//! and one reader per subscribing local node (as ROS 2 has a subscription per node) if no local
+//! node publishes it. A publication is written to DDS **and** queued for the local subscribers,
+//! which the executor routes in-process in publication order, like the composed executor. A topic
+//! published in the process is therefore not read from DDS: in the graph each topic has one
+//! publishing node (a second publisher of it elsewhere would not be heard by this process).
+//! Samples of the participant itself (RustDDS loops them back) are dropped by GUID prefix, so
+//! nothing is delivered twice. The readers of one topic are read together, so the nodes that
+//! subscribe it all get a sample in the same round.
 //!
 //! # Ordering
-//! DDS orders samples per writer, not across topics, and RustDDS may send the samples of two
-//! writers in another order than they were written (its event loop serves writers in the order
-//! they first became ready). For the evaluator, a command overtaking the state it answers would be
-//! an error. So samples from other participants are delivered **per sender in publication order**
-//! (source timestamp): a reliable sample waits until every other reliable topic on which that
-//! sender has sent us anything has shown a newer sample (then nothing older can still be in flight
-//! on it, DDS being FIFO per writer), or until [`DdsOptions::order_holdback`] (2 ms) has passed.
-//! Best-effort samples are never held. Under lockstep the evaluator thus sees state k, command k,
-//! state k+1 … one step behind the loop; the loop itself (plant ↔ controller) never waits, as each
-//! of them hears a single reliable topic per sender.
+//! DDS orders samples per writer, not across topics, and RustDDS sends the samples of two writers
+//! in batches (its event loop serves each ready writer's whole backlog in turn), so a process
+//! that hears `/qube/state` and `/qube/command` from a lockstep loop elsewhere typically receives
+//! states k…k+n before commands k…k+n. For a node that subscribes **both** loop topics (the
+//! evaluator, a tap) the executor restores the composed order exactly, from the messages
+//! themselves: within an episode, state k is delivered only after command k−1, and command k only
+//! after state k (arrival order otherwise; messages of other episodes and other topics are not
+//! held). A loop message still waiting after 1 s (a sample lost in realtime mode) is delivered
+//! anyway, with a warning and [`DdsStats::pairing_timeouts`]. No other cross-topic order is
+//! promised — as in ROS 2. In particular the controller hears `/episode/request` and
+//! `/qube/state` from different processes when the evaluator runs apart from the plant: DDS cannot
+//! order those, so put the plant and controller in one process (as `furuta node
+//! plant+controller`) or accept that, rarely, state 0 may beat its request (answered with 0 V).
 //!
 //! # QoS
 //! See [`qos`]: the declared reliability, durability and depth map one to one, except that

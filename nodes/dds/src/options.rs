@@ -71,9 +71,6 @@ pub struct DdsOptions {
     /// Extra wait after the conditions hold: the peers' side of discovery (their writers learning
     /// about this process's readers), which this participant cannot observe.
     pub settle: Duration,
-    /// Longest a reliable sample is held back waiting for an older sample of the same sender on
-    /// another topic (crate docs, "Ordering").
-    pub order_holdback: Duration,
     /// After `on_shutdown`, how long to keep the participant so final messages (0 V) go out.
     pub linger: Duration,
     /// Stop the run after this long (benchmarks, tests); `None`: until a node or a signal stops it.
@@ -100,7 +97,6 @@ impl DdsOptions {
             ready: Vec::new(),
             ready_timeout: Duration::from_secs(10),
             settle: Duration::from_millis(100),
-            order_holdback: Duration::from_millis(2),
             linger: Duration::from_millis(100),
             max_duration: None,
         }

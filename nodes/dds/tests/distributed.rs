@@ -41,11 +41,16 @@ fn split_graph_equals_composed_bit_for_bit_and_sigterm_exits_0() {
     let tap = Rc::new(RefCell::new(Tap::default()));
     let stats = run_nodes(vec![Shared::boxed(&source), Box::new(evaluator), Shared::boxed(&tap)], &opts).unwrap();
     let elapsed = t0.elapsed();
+    let (ca, cb) = (&tap.borrow().commands, &composed_tap.borrow().commands);
+    let strip = |c: &furuta_msgs::QubeCommand| (c.episode_id, c.step, c.voltage);
+    if let Some(i) = (0..ca.len().min(cb.len())).find(|&i| strip(&ca[i]) != strip(&cb[i])) {
+        panic!("command {i} differs: distributed {:?} composed {:?}; {} vs {} commands; {stats:?}", ca[i], cb[i], ca.len(), cb.len());
+    }
     let (a, b) = (&tap.borrow().states, &composed_tap.borrow().states);
     if let Some(i) = (0..a.len().min(b.len())).find(|&i| a[i] != b[i]) {
         panic!("state {i} differs: distributed {:?} composed {:?}; previous {:?}", a[i], b[i], &b[i.saturating_sub(2)..i]);
     }
-    assert_eq!(a.len(), b.len(), "states seen");
+    assert_eq!(a.len(), b.len(), "states seen; {:?} vs {:?}; {stats:?}", source.borrow().evaluations, expected.evaluations);
     let got = source.borrow().evaluations.clone();
     assert_eq!(got, expected.evaluations, "distributed ≠ composed; child log:\n{}", loop_process.log_text());
     assert!(got[0].episodes > 2, "the margin search ran: {:?}", got[0]);

@@ -97,6 +97,19 @@ impl<N: Node> Node for Shared<N> {
     }
 }
 
+/// Every topic of the training graph with its type and QoS (as the nodes declare them), for a
+/// recorder that runs apart from the nodes (DDS has no wildcard subscription).
+pub fn graph_topics(configs: &Configs) -> Result<Vec<TopicSpec>, GraphError> {
+    let mut exec = ComposedExecutor::new();
+    let none = HashMap::new();
+    exec.add(Box::new(CandidateSource::new(&[], "")), &none)?;
+    exec.add(Box::new(furuta_optimizer::node::OptimizerNode::new("optimizer", furuta_optimizer::Optimizer::new(crate::train::optimizer_config(configs)?).map_err(|e| GraphError::Inconsistent(e.to_string()))?, "mobo-gm", vec![])), &none)?;
+    exec.add(Box::new(EvaluatorNode::new("evaluator", configs.evaluator.clone(), RobustnessKind::Gain, "standard")?), &none)?;
+    exec.add(Box::new(ControllerNode::new("controller", configs.controller.clone())?), &none)?;
+    exec.add(Box::new(PlantNode::new("plant", configs.plant.clone(), "nominal", 1)?), &none)?;
+    Ok(exec.topics())
+}
+
 /// The result of evaluating candidates over the composed graph.
 #[derive(Debug, Clone)]
 pub struct ComposedEvaluation {

@@ -26,6 +26,8 @@ pub struct LaunchPlan {
     pub file: PathBuf,
     pub args: BTreeMap<String, String>,
     pub nodes: Vec<NodeProcess>,
+    /// Environment variables set for every node (e.g. ROS_DOMAIN_ID), on top of the launcher's.
+    pub env: Vec<(String, String)>,
 }
 
 struct Ctx<'a> {
@@ -125,7 +127,7 @@ pub fn parse_launch(text: &str, file: &Path, cli_args: &[(String, String)]) -> R
     if nodes.is_empty() {
         return Err(LaunchError::File { file: file_name, message: "no <node> to launch".into() });
     }
-    Ok(LaunchPlan { file: file.to_path_buf(), args: ctx.vars.clone(), nodes })
+    Ok(LaunchPlan { file: file.to_path_buf(), args: ctx.vars.clone(), nodes, env: Vec::new() })
 }
 
 fn parse_node(ctx: &Ctx, element: roxmltree::Node) -> Result<NodeProcess, LaunchError> {

@@ -46,6 +46,7 @@ impl Supervisor {
             let spawned = Command::new(&program)
                 .args(&node.args)
                 .args(&node.ros_args)
+                .envs(plan.env.iter().cloned())
                 .stdin(Stdio::null())
                 .stdout(Stdio::piped())
                 .stderr(Stdio::piped())
@@ -69,6 +70,28 @@ impl Supervisor {
             supervisor.children.push((node.name.clone(), child, node.shutdown_on_exit));
         }
         Ok(supervisor)
+    }
+
+    /// The first node that has ended with a failure, if any (without waiting).
+    pub fn failed(&mut self) -> Option<String> {
+        self.children.iter_mut().find_map(|(name, child, _)| match child.try_wait() {
+            Ok(Some(status)) if !status.success() => Some(format!("{name} exited with {status}")),
+            _ => None,
+        })
+    }
+
+    /// Stop every node (SIGINT, then SIGKILL after the grace period) and return the launch's exit
+    /// code: 0 when every node ended cleanly.
+    pub fn stop(mut self) -> i32 {
+        self.stop_all();
+        let code = self
+            .children
+            .iter_mut()
+            .filter_map(|(_, child, _)| child.wait().ok())
+            .find(|status| !status.success())
+            .map_or(0, |status| status.code().unwrap_or(1));
+        self.join_printers();
+        code
     }
 
     /// SIGINT to every node still running, then SIGKILL after the grace period.
@@ -124,7 +147,12 @@ impl Supervisor {
             }
             std::thread::sleep(Duration::from_millis(20));
         }
-        // Print what the nodes said last; a stray grandchild holding a pipe must not hang the launch.
+        self.join_printers();
+        code
+    }
+
+    /// Print what the nodes said last; a stray grandchild holding a pipe must not hang the launch.
+    fn join_printers(&mut self) {
         let deadline = Instant::now() + Duration::from_secs(1);
         for printer in self.printers.drain(..) {
             while !printer.is_finished() && Instant::now() < deadline {
@@ -134,7 +162,6 @@ impl Supervisor {
                 let _ = printer.join();
             }
         }
-        code
     }
 }
 
@@ -157,6 +184,7 @@ mod tests {
         LaunchPlan {
             file: "t.launch.xml".into(),
             args: Default::default(),
+            env: vec![("FURUTA_TEST_ENV".into(), "7".into())],
             nodes: nodes
                 .into_iter()
                 .map(|(name, script, shutdown)| NodeProcess {
@@ -198,6 +226,15 @@ mod tests {
         let started = Instant::now();
         assert_eq!(supervisor.wait(&flag), 0);
         assert!(started.elapsed() < Duration::from_secs(4), "SIGINT was not forwarded");
+    }
+
+    #[test]
+    fn the_environment_reaches_the_nodes_and_stop_ends_them() {
+        let plan = plan(vec![("env", "test \"$FURUTA_TEST_ENV\" = 7 || exit 9; trap 'exit 0' INT; sleep 30 & wait", false)]);
+        let mut supervisor = Supervisor::start(&plan, |_| "sh".into()).unwrap();
+        std::thread::sleep(Duration::from_millis(200));
+        assert_eq!(supervisor.failed(), None, "the variable was not set");
+        assert_eq!(supervisor.stop(), 0);
     }
 
     #[test]

@@ -626,7 +626,8 @@ pub struct BagInfo {
     /// Log time of the first and last message (ns); both 0 for an empty bag.
     pub start_ns: u64,
     pub end_ns: u64,
-    /// Chunk compression: `lz4`, `` (none) or a comma list if chunks differ.
+    /// Chunk compression: `lz4` or `` (none). Chunks that lz4 would not shrink are stored raw in an
+    /// lz4 bag, so a bag with any lz4 chunk says `lz4`.
     pub compression: String,
     pub chunk_count: u64,
     pub library: String,
@@ -663,7 +664,7 @@ pub fn info(path: impl AsRef<Path>) -> Result<BagInfo> {
             s
         }
     };
-    let mut compression: Vec<&str> = r.chunks.iter().map(|c| c.compression.as_str()).collect();
+    let mut compression: Vec<&str> = r.chunks.iter().map(|c| c.compression.as_str()).filter(|c| !c.is_empty()).collect();
     compression.sort();
     compression.dedup();
     Ok(BagInfo {

@@ -143,6 +143,7 @@ impl<N: Node> Node for Shared<N> {
 #[derive(Debug, Default)]
 pub struct Tap {
     pub states: Vec<QubeState>,
+    pub commands: Vec<furuta_msgs::QubeCommand>,
     pub evaluations: Vec<Evaluation>,
     pub stop_after: usize,
 }
@@ -156,6 +157,7 @@ impl Node for Tap {
             publishes: vec![],
             subscribes: vec![
                 TopicSpec::new(topics::STATE, QubeState::TYPE_NAME, topics::LOOP),
+                TopicSpec::new(topics::COMMAND, furuta_msgs::QubeCommand::TYPE_NAME, topics::LOOP),
                 TopicSpec::new(topics::EVALUATION, Evaluation::TYPE_NAME, topics::OPTIMIZATION),
             ],
         }
@@ -163,6 +165,7 @@ impl Node for Tap {
     fn on_message(&mut self, _: &str, message: &Message, ctx: &mut dyn Context) -> Result<(), NodeError> {
         match message {
             Message::QubeState(s) => self.states.push(*s),
+            Message::QubeCommand(c) => self.commands.push(*c),
             Message::Evaluation(e) => {
                 self.evaluations.push(e.clone());
                 if self.stop_after > 0 && self.evaluations.len() >= self.stop_after {

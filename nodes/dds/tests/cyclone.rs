@@ -1,0 +1,173 @@
+//! Interop with Cyclone DDS (Python `cyclonedds`, the middleware of `rmw_cyclonedds`), loopback
+//! only (`tests/python/cyclone_loopback.xml`). The scripts run with the interpreter in
+//! `FURUTA_PYTHON`, which the README's test command (`tests/run.sh`) sets to the project venv; the
+//! tests fail, never skip, without it. Domains 120…129.
+
+mod support;
+
+use std::cell::RefCell;
+use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::rc::Rc;
+use std::time::Duration;
+
+use furuta_evaluator::node::EvaluatorNode;
+use furuta_graph::{CandidateSource, evaluate_composed};
+use furuta_msgs::{Evaluation, QubeState, Time};
+use furuta_dds::{DdsOptions, Ready, run_nodes};
+use furuta_runtime::topics;
+use serde_json::Value;
+use support::*;
+
+fn python() -> String {
+    std::env::var("FURUTA_PYTHON").unwrap_or_else(|_| {
+        panic!("FURUTA_PYTHON is not set: run the tests with the README's test command (tests/run.sh), which installs cyclonedds into the project venv and sets FURUTA_PYTHON")
+    })
+}
+
+fn python_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tests/python").canonicalize().unwrap()
+}
+
+/// A Cyclone script, loopback only; stdout piped.
+fn script(name: &str, args: &[String]) -> Child {
+    let dir = python_dir();
+    Command::new(python())
+        .arg(dir.join(name))
+        .args(args)
+        .current_dir(&dir)
+        .env("CYCLONEDDS_URI", format!("file://{}", dir.join("cyclone_loopback.xml").display()))
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap_or_else(|e| panic!("cannot run {} (FURUTA_PYTHON): {e}", python()))
+}
+
+struct Killed(Child);
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn f(v: &Value, k: &str) -> f64 {
+    v[k].as_f64().unwrap_or_else(|| panic!("{k} in {v}"))
+}
+fn u(v: &Value, k: &str) -> u64 {
+    v[k].as_u64().unwrap_or_else(|| panic!("{k} in {v}"))
+}
+
+fn evaluation_from_json(v: &Value) -> Evaluation {
+    let g = v["gains"].as_array().unwrap();
+    Evaluation {
+        candidate_id: u(v, "candidate_id") as u32,
+        gains: [0, 1, 2, 3].map(|i| g[i].as_f64().unwrap()),
+        performance_raw: f(v, "performance_raw"),
+        performance: f(v, "performance"),
+        robustness_raw: f(v, "robustness_raw"),
+        robustness: f(v, "robustness"),
+        robustness_kind: v["robustness_kind"].as_str().unwrap().to_string(),
+        episodes: u(v, "episodes") as u32,
+        stable_nominal: v["stable_nominal"].as_bool().unwrap(),
+        outlier: v["outlier"].as_bool().unwrap(),
+    }
+}
+
+fn state_from_json(v: &Value) -> QubeState {
+    QubeState {
+        stamp: Time { sec: v["stamp"]["sec"].as_i64().unwrap() as i32, nanosec: v["stamp"]["nanosec"].as_u64().unwrap() as u32 },
+        episode_id: u(v, "episode_id") as u32,
+        step: u(v, "step") as u32,
+        alpha: f(v, "alpha"),
+        beta: f(v, "beta"),
+        voltage: f(v, "voltage"),
+        status: u(v, "status") as u8,
+    }
+}
+
+/// (a) A Cyclone subscriber hears `/qube/state` (from the plant's process) and
+/// `/evaluator/evaluation` (from this one) with the values the Rust nodes published.
+#[test]
+fn cyclone_subscriber_receives_states_and_the_evaluation() {
+    init_logs();
+    let domain = 120;
+    let dir = scratch("cyclone-sub");
+    let params = fast_params(&dir);
+    let configs = fast_configs(&params);
+    let mut sub = Killed(script("cyclone_subscriber.py", &[domain.to_string(), "1".into(), "90".into()]));
+    let mut lines = BufReader::new(sub.0.stdout.take().unwrap()).lines();
+    assert_eq!(lines.next().unwrap().unwrap(), "READY");
+
+    let _loop_process = NodeProcess::start(&dir, "plant+controller", &["--ros-args", "--params-file", params.to_str().unwrap()], domain);
+    let source = Rc::new(RefCell::new(CandidateSource::new(&[LQR], "manual")));
+    let tap = Rc::new(RefCell::new(Tap::default()));
+    let kind = configs.evaluator.robustness_kind;
+    let evaluator = EvaluatorNode::new("evaluator", configs.evaluator.clone(), kind, "standard").unwrap();
+    let mut opts = DdsOptions::localhost(domain);
+    opts.ready = Ready::evaluator();
+    // The Cyclone reader as well as the local source, before the evaluation is published.
+    opts.ready.push(Ready::Subscribers { topic: topics::EVALUATION.into(), count: 3 });
+    opts.ready_timeout = Duration::from_secs(30);
+    opts.max_duration = Some(Duration::from_secs(120));
+    run_nodes(vec![Shared::boxed(&source), Box::new(evaluator), Shared::boxed(&tap)], &opts).unwrap();
+
+    let mut states = Vec::new();
+    let mut evaluations = Vec::new();
+    for line in lines {
+        let v: Value = serde_json::from_str(&line.unwrap()).unwrap();
+        match v["topic"].as_str() {
+            Some("/qube/state") => states.push(state_from_json(&v)),
+            Some("/evaluator/evaluation") => evaluations.push(evaluation_from_json(&v)),
+            other => panic!("unexpected line topic {other:?}"),
+        }
+    }
+    assert!(sub.0.wait().unwrap().success(), "the subscriber got the evaluation in time");
+    let tap = tap.borrow();
+    assert_eq!(evaluations, tap.evaluations, "Cyclone's evaluation = the one published");
+    assert_eq!(evaluations, source.borrow().evaluations);
+    // States: every one Cyclone got is one the plant published (same episode and step, same
+    // values), in order; it matched before the first episode, so it got them all.
+    let published: std::collections::HashMap<(u32, u32), QubeState> = tap.states.iter().map(|s| ((s.episode_id, s.step), *s)).collect();
+    for s in &states {
+        assert_eq!(Some(s), published.get(&(s.episode_id, s.step)), "state {s:?}");
+    }
+    assert!(states.windows(2).all(|w| (w[0].episode_id, w[0].step) < (w[1].episode_id, w[1].step)), "in order");
+    eprintln!("Cyclone received {} of {} states and {} evaluation(s)", states.len(), tap.states.len(), evaluations.len());
+    assert!(states.len() * 10 >= tap.states.len() * 9, "{} of {} states", states.len(), tap.states.len());
+}
+
+/// (b) An external optimiser on Cyclone sends a Candidate; the distributed evaluator evaluates it
+/// and answers on `/evaluator/evaluation` — with the composed executor's result, bit for bit.
+#[test]
+fn cyclone_optimizer_gets_its_candidate_evaluated() {
+    init_logs();
+    let domain = 121;
+    let dir = scratch("cyclone-opt");
+    let params = fast_params(&dir);
+    let configs = fast_configs(&params);
+    let kind = configs.evaluator.robustness_kind;
+    let expected = evaluate_composed(&configs, "nominal", &[LQR], kind, "standard", vec![]).unwrap().evaluations;
+
+    let _loop_process = NodeProcess::start(&dir, "plant+controller", &["--ros-args", "--params-file", params.to_str().unwrap()], domain);
+    let mut args = vec![domain.to_string(), "90".into(), "0".into()];
+    args.extend(LQR.iter().map(|g| format!("{g:?}")));
+    let mut optimizer = Killed(script("cyclone_optimizer.py", &args));
+    let stdout = optimizer.0.stdout.take().unwrap();
+
+    let tap = Rc::new(RefCell::new(Tap { stop_after: 1, ..Default::default() }));
+    let evaluator = EvaluatorNode::new("evaluator", configs.evaluator.clone(), kind, "standard").unwrap();
+    let mut opts = DdsOptions::localhost(domain);
+    opts.ready = Ready::evaluator();
+    opts.ready_timeout = Duration::from_secs(30);
+    opts.max_duration = Some(Duration::from_secs(120));
+    run_nodes(vec![Box::new(evaluator), Shared::boxed(&tap)], &opts).unwrap();
+
+    let line = BufReader::new(stdout).lines().next().expect("the optimiser printed its evaluation").unwrap();
+    assert!(optimizer.0.wait().unwrap().success());
+    let got = evaluation_from_json(&serde_json::from_str(&line).unwrap());
+    assert_eq!(tap.borrow().evaluations, vec![got.clone()], "what Cyclone got = what was published");
+    assert_eq!(vec![got], expected, "= the composed executor's evaluation");
+}
