@@ -66,14 +66,21 @@ impl Node for CandidateSource {
     }
 }
 
-/// Shares a node's results with the caller after the executor has taken the node.
-pub(crate) struct Shared<N> {
+/// Shares a node with the caller after an executor has taken it (the caller keeps the `Rc` and
+/// reads the node's results once the run is over).
+pub struct Shared<N> {
     name: String,
     inner: Rc<RefCell<N>>,
 }
 
+impl<N> std::fmt::Debug for Shared<N> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Shared").field("name", &self.name).finish()
+    }
+}
+
 impl<N: Node> Shared<N> {
-    pub(crate) fn boxed(inner: &Rc<RefCell<N>>) -> Box<Self> {
+    pub fn boxed(inner: &Rc<RefCell<N>>) -> Box<Self> {
         let name = inner.borrow().name().to_string();
         Box::new(Self { name, inner: inner.clone() })
     }
@@ -94,6 +101,12 @@ impl<N: Node> Node for Shared<N> {
     }
     fn on_shutdown(&mut self, ctx: &mut dyn Context) {
         self.inner.borrow_mut().on_shutdown(ctx)
+    }
+    fn tick_period(&self) -> Option<std::time::Duration> {
+        self.inner.borrow().tick_period()
+    }
+    fn on_tick(&mut self, lateness_ns: u64, ctx: &mut dyn Context) {
+        self.inner.borrow_mut().on_tick(lateness_ns, ctx)
     }
 }
 

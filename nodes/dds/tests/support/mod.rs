@@ -1,10 +1,8 @@
 //! Shared by the integration tests: node processes, the fast config, small test nodes.
 #![allow(dead_code)]
 
-use std::cell::RefCell;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
-use std::rc::Rc;
 use std::time::{Duration, Instant};
 
 use furuta_graph::Configs;
@@ -108,36 +106,7 @@ impl Drop for NodeProcess {
     }
 }
 
-/// Lets the test read a node's state after the executor has taken the node.
-pub struct Shared<N> {
-    name: String,
-    pub inner: Rc<RefCell<N>>,
-}
-
-impl<N: Node> Shared<N> {
-    pub fn boxed(inner: &Rc<RefCell<N>>) -> Box<Self> {
-        let name = inner.borrow().name().to_string();
-        Box::new(Self { name, inner: inner.clone() })
-    }
-}
-
-impl<N: Node> Node for Shared<N> {
-    fn name(&self) -> &str {
-        &self.name
-    }
-    fn interface(&self) -> Interface {
-        self.inner.borrow().interface()
-    }
-    fn on_start(&mut self, ctx: &mut dyn Context) -> Result<(), NodeError> {
-        self.inner.borrow_mut().on_start(ctx)
-    }
-    fn on_message(&mut self, topic: &str, message: &Message, ctx: &mut dyn Context) -> Result<(), NodeError> {
-        self.inner.borrow_mut().on_message(topic, message, ctx)
-    }
-    fn on_shutdown(&mut self, ctx: &mut dyn Context) {
-        self.inner.borrow_mut().on_shutdown(ctx)
-    }
-}
+pub use furuta_graph::Shared;
 
 /// Records the states and evaluations it hears; stops the run after `stop_after` evaluations.
 #[derive(Debug, Default)]
