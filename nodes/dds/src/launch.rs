@@ -296,6 +296,24 @@ pub fn prepare<S: AsRef<str>>(spec: &str, args: &[S], base: DdsOptions) -> Resul
     Ok(Prepared { nodes, kinds, options, node_options })
 }
 
+/// Set by a launcher for the node processes it starts (see `furuta_launch`).
+pub const STOP_WITH_PARENT: &str = "FURUTA_STOP_WITH_PARENT";
+
+/// A node started by a launcher stops (SIGTERM: `on_shutdown`, 0 V) when the launcher dies, even by
+/// SIGKILL, instead of running on as an orphan holding the motor.
+fn stop_with_launcher() {
+    if std::env::var_os(STOP_WITH_PARENT).is_none() {
+        return;
+    }
+    if let Err(e) = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM) {
+        tracing::warn!("cannot follow the launcher's lifetime: {e}");
+    }
+    // The launcher may have died before the line above: then we are already an orphan.
+    if nix::unistd::getppid() == nix::unistd::Pid::from_raw(1) {
+        let _ = nix::sys::signal::raise(nix::sys::signal::Signal::SIGTERM);
+    }
+}
+
 /// `furuta node`: prepare with the ROS environment, then run until the nodes stop or a signal.
 /// Prints one summary line on stderr when done.
 pub fn run<S: AsRef<str>>(spec: &str, args: &[S]) -> Result<DdsStats, LaunchError> {
@@ -305,6 +323,7 @@ pub fn run<S: AsRef<str>>(spec: &str, args: &[S]) -> Result<DdsStats, LaunchErro
     }
     let mut prepared = prepare(spec, args, DdsOptions::from_env()?)?;
     prepared.options.handle_signals = true;
+    stop_with_launcher();
     let stats = run_nodes(prepared.nodes, &prepared.options)?;
     eprintln!(
         "furuta node {}: stopped{} after on_shutdown; published {}, received {}, decode errors {}, node errors {}",

@@ -47,6 +47,8 @@ impl Supervisor {
                 .args(&node.args)
                 .args(&node.ros_args)
                 .envs(plan.env.iter().cloned())
+                // A `furuta node` stops with SIGTERM if the launcher dies (`furuta_dds::launch`).
+                .env("FURUTA_STOP_WITH_PARENT", "1")
                 .stdin(Stdio::null())
                 .stdout(Stdio::piped())
                 .stderr(Stdio::piped())

@@ -1,0 +1,108 @@
+//! `furuta train --distributed`: plant, controller and evaluator as separate processes over DDS
+//! (loopback, domains 141–142), the optimiser and recorder in the `furuta train` process.
+//! The result equals the composed run's bit for bit; a SIGKILLed run leaves no node process behind
+//! and `--resume` completes it to the same result.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const SMALL: &str = include_str!("../../../tests/fixtures/small.yaml");
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("furuta-dist-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn config() -> PathBuf {
+    let path = dir("cfg").with_extension("yaml");
+    std::fs::write(&path, SMALL).unwrap();
+    path
+}
+
+fn furuta() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_furuta"));
+    c.env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST").stdout(Stdio::null());
+    c
+}
+
+fn observations(run: &Path) -> Vec<serde_json::Value> {
+    let text = std::fs::read_to_string(run.join("checkpoint.json")).unwrap_or_default();
+    serde_json::from_str::<serde_json::Value>(&text).ok().and_then(|v| v["observations"].as_array().cloned()).unwrap_or_default()
+}
+
+fn train_args(config: &Path, out: &Path, iterations: u32) -> Vec<String> {
+    ["train", "--method", "mobo-gm", "--seed", "3", "--quiet", "--iterations", &iterations.to_string(), "--config", &config.display().to_string(), "--out", &out.display().to_string()]
+        .map(String::from)
+        .to_vec()
+}
+
+/// Processes whose environment carries `tag` (ours and the node processes they started).
+fn tagged(tag: &str) -> Vec<u32> {
+    let mut pids = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else { continue };
+        if let Ok(env) = std::fs::read(entry.path().join("environ"))
+            && env.split(|b| *b == 0).any(|kv| kv == tag.as_bytes())
+        {
+            pids.push(pid);
+        }
+    }
+    pids
+}
+
+#[test]
+fn distributed_training_equals_composed() {
+    let config = config();
+    let composed = dir("composed");
+    assert!(furuta().args(train_args(&config, &composed, 3)).status().unwrap().success());
+    let distributed = dir("distributed");
+    let out = furuta().args(train_args(&config, &distributed, 3)).args(["--distributed", "--domain-id", "141"]).stderr(Stdio::piped()).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let expected = observations(&composed);
+    assert_eq!(expected.len(), 6);
+    assert_eq!(observations(&distributed), expected);
+    // Both bags hold the same number of loop samples.
+    let count = |run: &Path| {
+        let info = furuta().args(["bag", "info", &run.join("bag").display().to_string()]).stdout(Stdio::piped()).output().unwrap();
+        let text = String::from_utf8_lossy(&info.stdout).into_owned();
+        text.lines().find(|l| l.contains("/qube/state")).map(str::to_string).unwrap_or_default()
+    };
+    assert_eq!(count(&distributed), count(&composed));
+    assert!(!count(&composed).is_empty());
+}
+
+#[test]
+fn a_killed_distributed_run_leaves_no_node_behind_and_resumes() {
+    let config = config();
+    let straight = dir("straight");
+    assert!(furuta().args(train_args(&config, &straight, 6)).status().unwrap().success());
+    let expected = observations(&straight);
+
+    let run = dir("killed");
+    let tag = format!("FURUTA_TEST_TAG=kill-{}", std::process::id());
+    let (key, value) = tag.split_once('=').unwrap();
+    let mut child = furuta().args(train_args(&config, &run, 6)).args(["--distributed", "--domain-id", "142"]).env(key, value).stderr(Stdio::null()).spawn().unwrap();
+    let started = Instant::now();
+    while observations(&run).len() < 4 {
+        assert!(started.elapsed() < Duration::from_secs(120), "no progress");
+        assert!(child.try_wait().unwrap().is_none(), "the run ended before it could be killed");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(tagged(&tag).len() >= 4, "the train process and its three node processes are running");
+    child.kill().unwrap(); // SIGKILL: the optimiser and recorder die with it
+    child.wait().unwrap();
+    let deadline = Instant::now() + Duration::from_secs(15);
+    while !tagged(&tag).is_empty() {
+        assert!(Instant::now() < deadline, "node processes outlived their launcher: {:?}", tagged(&tag));
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let resumed = furuta()
+        .args(["train", "--method", "mobo-gm", "--quiet", "--iterations", "6", "--distributed", "--domain-id", "142", "--resume", &run.display().to_string()])
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    assert!(resumed.status.success(), "{}", String::from_utf8_lossy(&resumed.stderr));
+    assert_eq!(observations(&run), expected, "no evaluation lost or repeated");
+}
