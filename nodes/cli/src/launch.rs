@@ -36,8 +36,7 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<std::process::ExitCode> {
         match node.args.as_slice() {
             [cmd, spec] if cmd == "node" => {
                 let ros_args: Vec<&str> = node.ros_args.iter().map(String::as_str).collect();
-                furuta_dds::launch::prepare(spec, &ros_args, furuta_dds::DdsOptions::from_env().map_err(|e| input_error(e.to_string()))?)
-                    .map_err(|e| input_error(format!("{}: node `{}`: {}", args.file.display(), node.name, e.one_line())))?;
+                furuta_dds::launch::check(spec, &ros_args).map_err(|e| input_error(format!("{}: node `{}`: {}", args.file.display(), node.name, e.one_line())))?;
             }
             other => return Err(input_error(format!("{}: node `{}` has args=\"{}\"; expected \"node KIND\"", args.file.display(), node.name, other.join(" ")))),
         }

@@ -13,6 +13,7 @@ mod launch;
 mod lqr;
 mod margins;
 mod node_cmd;
+mod report;
 mod scenarios;
 mod train;
 
@@ -48,6 +49,8 @@ enum Command {
     Node(node_cmd::NodeArgs),
     /// Start the nodes of a ROS 2 launch XML file (the subset in launch_scripts/) and supervise them.
     Launch(launch::LaunchArgs),
+    /// Write the Pareto set and front, plot and summary of a run directory.
+    Report(report::ReportArgs),
     /// Describe or recover recorded MCAP bags.
     #[command(subcommand)]
     Bag(bag::BagCommand),
@@ -85,6 +88,7 @@ fn main() -> ExitCode {
         Command::Scenarios(args) => scenarios::run(args),
         Command::Train(args) => train::run(args),
         Command::Bag(command) => bag::run(command),
+        Command::Report(args) => report::run(args),
         Command::Bench(BenchCommand::Sim(args)) => bench_sim::run(args),
         Command::Bench(BenchCommand::Mobo(args)) => bench_mobo::run(args),
         Command::Bench(BenchCommand::Dds(args)) => bench_dds::run(args),

@@ -19,6 +19,8 @@
 //!   500 Hz ticks, 0 V and a comm fault after N samples without a fresh command, default 5);
 //! - `out:=DIR`, `method:=mobo-gm|mobo-dm|mobo-ugm|scalar-bo`, `resume:=true`, `iterations:=N` —
 //!   the optimizer's run directory (checkpoint after every evaluation) and budget;
+//! - `listeners:=N` — the optimizer waits for N subscribers of `/optimizer/candidate` before its first
+//!   suggestion (default 1, the evaluator; 2 with a recorder that must not miss it);
 //! - `bag:=DIR` — the recorder's bag directory (must not exist).
 //!
 //! The evaluator's robustness kind is its config's `robustness_kind` (`-p robustness_kind:=delay`).
@@ -100,6 +102,7 @@ pub struct NodeOptions {
     pub resume: bool,
     pub iterations: Option<usize>,
     pub bag: Option<PathBuf>,
+    pub listeners: usize,
 }
 
 impl Default for NodeOptions {
@@ -116,6 +119,7 @@ impl Default for NodeOptions {
             resume: false,
             iterations: None,
             bag: None,
+            listeners: 1,
         }
     }
 }
@@ -142,6 +146,7 @@ impl NodeOptions {
             "hold_limit" => self.hold_limit = value.parse().ok().filter(|n| *n > 0).ok_or_else(|| bad("expected a sample count > 0"))?,
             "out" => self.out = Some(PathBuf::from(value)),
             "bag" => self.bag = Some(PathBuf::from(value)),
+            "listeners" => self.listeners = value.parse().ok().filter(|n| *n > 0).ok_or_else(|| bad("expected a count > 0"))?,
             "method" => {
                 value.parse::<TrainMethod>().map_err(|e| bad(&e))?;
                 self.method = value.into();
@@ -189,7 +194,7 @@ pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Resul
                 },
             )?;
             // It speaks first: wait for an evaluator to hear candidates and answer them.
-            let ready = vec![Ready::Subscribers { topic: topics::CANDIDATE.into(), count: 1 }, Ready::Publishers { topic: topics::EVALUATION.into(), count: 1 }];
+            let ready = vec![Ready::Subscribers { topic: topics::CANDIDATE.into(), count: options.listeners }, Ready::Publishers { topic: topics::EVALUATION.into(), count: 1 }];
             (training.optimizer_node(), ready)
         }
         "recorder" => {
@@ -233,9 +238,61 @@ impl std::fmt::Debug for Prepared {
     }
 }
 
+/// A node process's arguments, parsed and checked, before any node is built.
+struct Parsed {
+    kinds: Vec<String>,
+    configs: Configs,
+    node_options: NodeOptions,
+    options: DdsOptions,
+}
+
 /// Parse `spec` (`plant`, `plant+controller`, …) and the ROS arguments, load and check the configs
 /// and build the nodes on top of `base` (domain and network, e.g. [`DdsOptions::from_env`]).
 pub fn prepare<S: AsRef<str>>(spec: &str, args: &[S], base: DdsOptions) -> Result<Prepared, LaunchError> {
+    let Parsed { kinds, configs, node_options, mut options } = parse(spec, args, base)?;
+    let mut nodes = Vec::new();
+    let mut ready = Vec::new();
+    for kind in &kinds {
+        let (node, rules) = build_node(kind, &configs, &node_options)?;
+        nodes.push(node);
+        ready.extend(rules);
+    }
+    options.ready = ready;
+    Ok(Prepared { nodes, kinds, options, node_options })
+}
+
+/// Everything `prepare` checks, without building a node: nothing is created on disk (the
+/// optimizer's run directory, the recorder's bag), so a launcher can check every node first.
+pub fn check<S: AsRef<str>>(spec: &str, args: &[S]) -> Result<(), LaunchError> {
+    let Parsed { kinds, configs, node_options, .. } = parse(spec, args, DdsOptions::localhost(0))?;
+    for kind in &kinds {
+        match kind.as_str() {
+            "optimizer" => {
+                let out = node_options.out.clone().ok_or_else(|| LaunchError::Usage("the optimizer needs its run directory: -p out:=DIR".into()))?;
+                furuta_graph::train::optimizer_config(&configs)?;
+                let has_run = out.join(furuta_graph::train::CHECKPOINT_FILE).exists();
+                if node_options.resume && !has_run {
+                    return Err(LaunchError::Usage(format!("-p resume:=true: {} holds no run", out.display())));
+                }
+                if !node_options.resume && has_run {
+                    return Err(LaunchError::Usage(format!("{} already holds a run: -p resume:=true to continue it", out.display())));
+                }
+            }
+            "recorder" => {
+                let bag = node_options.bag.clone().ok_or_else(|| LaunchError::Usage("the recorder needs its bag directory: -p bag:=DIR".into()))?;
+                if bag.exists() {
+                    return Err(LaunchError::Usage(format!("-p bag:={}: already exists; a bag is never overwritten", bag.display())));
+                }
+            }
+            other => {
+                build_node(other, &configs, &node_options)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+fn parse<S: AsRef<str>>(spec: &str, args: &[S], base: DdsOptions) -> Result<Parsed, LaunchError> {
     let kinds: Vec<String> = spec.split('+').map(|k| k.trim().to_string()).collect();
     for kind in &kinds {
         if !NODE_KINDS.contains(&kind.as_str()) {
@@ -276,13 +333,6 @@ pub fn prepare<S: AsRef<str>>(spec: &str, args: &[S], base: DdsOptions) -> Resul
     }
     let configs = Configs::from_params(params)?;
 
-    let mut nodes = Vec::new();
-    let mut ready = Vec::new();
-    for kind in &kinds {
-        let (node, rules) = build_node(kind, &configs, &node_options)?;
-        nodes.push(node);
-        ready.extend(rules);
-    }
     let mut options = base;
     if let Some(ns) = &ros.namespace {
         options.namespace = ns.clone();
@@ -292,8 +342,7 @@ pub fn prepare<S: AsRef<str>>(spec: &str, args: &[S], base: DdsOptions) -> Resul
     }
     options.remap = ros.remap.iter().cloned().collect();
     options.use_sim_time = node_options.use_sim_time;
-    options.ready = ready;
-    Ok(Prepared { nodes, kinds, options, node_options })
+    Ok(Parsed { kinds, configs, node_options, options })
 }
 
 /// Set by a launcher for the node processes it starts (see `furuta_launch`).

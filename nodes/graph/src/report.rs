@@ -158,7 +158,9 @@ fn summary(result: &TrainResult, elbow: Option<&Observation>, files: &RunFiles) 
     let _ = writeln!(s, "| plant, scenario | {}, {} |", result.profile, result.scenario);
     let _ = writeln!(s, "| gain box | {:?} |", cfg.bounds);
     let _ = writeln!(s, "| hypervolume (reference {:?}) | {:.4} |", cfg.reference_point, result.front.hypervolume);
-    let _ = writeln!(s, "| wall time | {:.1} s |", result.elapsed_s);
+    if result.elapsed_s > 0.0 {
+        let _ = writeln!(s, "| wall time | {:.1} s |", result.elapsed_s);
+    }
     let episodes: u32 = result.checkpoint.observations.iter().map(|o| o.evaluation.episodes).sum();
     let _ = writeln!(s, "| episodes simulated | {episodes} |");
     if let Some(bag) = &result.bag {

@@ -351,3 +351,36 @@ pub fn train(configs: &Configs, opts: TrainOptions) -> Result<TrainResult, Graph
     let stats = exec.shutdown();
     training.finish(stats)
 }
+
+/// The result of a run from its directory alone (checkpoint, parameters, bag), e.g. for a run
+/// driven by a launch file: `furuta report DIR`.
+pub fn load_result(dir: &Path, profile: &str, scenario: &str) -> Result<TrainResult, GraphError> {
+    let checkpoint_path = dir.join(CHECKPOINT_FILE);
+    let text = std::fs::read_to_string(&checkpoint_path).map_err(|e| GraphError::Run(format!("cannot read {}: {e}", checkpoint_path.display())))?;
+    let checkpoint: Checkpoint = serde_json::from_str(&text).map_err(|e| GraphError::Run(format!("checkpoint {} is not valid: {e}", checkpoint_path.display())))?;
+    let method: TrainMethod = checkpoint.method_name.parse().map_err(GraphError::Inconsistent)?;
+    let mut configs = Configs::load(&[&dir.join(PARAMETERS_FILE)])?;
+    let seed = checkpoint.optimizer.config.seed;
+    configs.evaluator.seed = seed;
+    let node = OptimizerNode::resume("optimizer", checkpoint.clone(), method.objective_names()).map_err(|e| GraphError::Run(format!("checkpoint: {e}")))?;
+    let front = node.front_message();
+    let elbow_tests = match node.observations().iter().find(|o| o.candidate_id == front.elbow_candidate_id) {
+        Some(e) => crate::scenarios::scenario_table(&crate::DirectRunner::new(configs.clone(), profile)?, e.gains, crate::scenarios::TEST_SCENARIOS, 5, seed)?,
+        None => Vec::new(),
+    };
+    let bag_dir = dir.join("bag");
+    let bag = furuta_recorder::info(&bag_dir).ok();
+    Ok(TrainResult {
+        checkpoint,
+        front,
+        bag,
+        bag_dir,
+        stats: RunStats::default(),
+        elapsed_s: 0.0,
+        method,
+        seed,
+        scenario: scenario.to_string(),
+        profile: profile.to_string(),
+        elbow_tests,
+    })
+}
