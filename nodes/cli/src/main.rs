@@ -3,6 +3,7 @@
 //! one line naming the problem, a failure while running with code 1.
 
 mod bench_mobo;
+mod bench_realtime;
 mod bag;
 mod bench_dds;
 mod bench_sim;
@@ -65,6 +66,8 @@ enum BenchCommand {
     Sim(bench_sim::BenchSimArgs),
     /// Raw ros2-client ping-pong and the lockstep loop over DDS between two processes.
     Dds(bench_dds::BenchDdsArgs),
+    /// The realtime loop over DDS: state-to-command latency and the plant's tick jitter.
+    Realtime(bench_realtime::BenchRealtimeArgs),
     /// The optimiser on the standard multi-objective test problems (BoTorch's definitions).
     Mobo(bench_mobo::BenchMoboArgs),
 }
@@ -92,6 +95,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Sim(args)) => bench_sim::run(args),
         Command::Bench(BenchCommand::Mobo(args)) => bench_mobo::run(args),
         Command::Bench(BenchCommand::Dds(args)) => bench_dds::run(args),
+        Command::Bench(BenchCommand::Realtime(args)) => bench_realtime::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -396,6 +396,7 @@ impl DdsExecutor {
         // Token → topic of the reader.
         let mut reader_topics = Vec::new();
         let wildcard = self.wildcard.clone();
+        let diagnostics = self.opts.resolve(topics::DIAGNOSTICS);
         for (i, t) in self.topics.iter_mut().enumerate() {
             if t.publish {
                 t.writer = Some(Writer::create(&mut ros_nodes[t.owner], &t.name, t.type_name, qos::writer_qos(&t.qos))?);
@@ -403,7 +404,9 @@ impl DdsExecutor {
             // A topic a local node publishes is not read from DDS: its samples are routed
             // in-process, and in the graph each topic has a single publishing node. (RustDDS would
             // also match the local reader and push every sample through it.)
-            if t.local_publishers > 0 {
+            // `/diagnostics` is the exception: many nodes publish it by convention, so it is read
+            // from DDS too (own samples are dropped by GUID prefix, like every topic's).
+            if t.local_publishers > 0 && t.name != diagnostics {
                 continue;
             }
             let mut targets: Vec<Target> = t.subscribers.iter().map(|(n, _)| Target::Node(*n)).collect();

@@ -9,7 +9,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 /// How long before a deadline the thread stops sleeping and spins.
-const SPIN: Duration = Duration::from_micros(300);
+const SPIN: Duration = Duration::from_micros(50);
 
 /// A running ticker; dropping it stops the thread.
 #[derive(Debug)]
