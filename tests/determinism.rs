@@ -4,11 +4,11 @@
 use std::cell::RefCell;
 use std::rc::Rc;
 
+use furuta_e2e::{configs, lqr, scale};
 use furuta_evaluator::{EpisodeSpec, RobustnessKind};
 use furuta_graph::{DirectRunner, evaluate_composed};
 use furuta_msgs::Message;
 use furuta_runtime::{ALL_TOPICS, Context, Interface, Node, NodeError, TopicSpec, topics};
-use furuta_e2e::{configs, lqr, scale};
 
 type Stream = Rc<RefCell<Vec<(String, Vec<u8>, Message)>>>;
 
@@ -59,8 +59,10 @@ fn recorded_requests_resimulate_to_the_recorded_results() {
     let recorded = run(3, "motor_noise");
     let runner = DirectRunner::new(cfg, "nominal").unwrap();
     let mut checked = 0;
-    let requests: Vec<_> = recorded.iter().filter_map(|(_, _, m)| if let Message::EpisodeRequest(r) = m { Some(r.clone()) } else { None }).collect();
-    let results: Vec<_> = recorded.iter().filter_map(|(_, _, m)| if let Message::EpisodeResult(r) = m { Some(r.clone()) } else { None }).collect();
+    let requests: Vec<_> =
+        recorded.iter().filter_map(|(_, _, m)| if let Message::EpisodeRequest(r) = m { Some(r.clone()) } else { None }).collect();
+    let results: Vec<_> =
+        recorded.iter().filter_map(|(_, _, m)| if let Message::EpisodeResult(r) = m { Some(r.clone()) } else { None }).collect();
     assert_eq!(requests.len(), results.len());
     for (request, result) in requests.iter().zip(&results) {
         assert_eq!(request.episode_id, result.episode_id);
@@ -78,7 +80,10 @@ fn recorded_requests_resimulate_to_the_recorded_results() {
         };
         let outcome = runner.run_episode(&spec, None).unwrap();
         assert_eq!(outcome.mean_reward.to_bits(), result.mean_reward.to_bits(), "episode {}", request.episode_id);
-        assert_eq!((outcome.steps, outcome.stable, outcome.failed, outcome.fault), (result.steps, result.stable, result.failed, result.fault));
+        assert_eq!(
+            (outcome.steps, outcome.stable, outcome.failed, outcome.fault),
+            (result.steps, result.stable, result.failed, result.fault)
+        );
         checked += 1;
     }
     assert!(checked > 40, "only {checked} episodes");

@@ -5,9 +5,9 @@
 //! cannot tell a loop that settles slowly from one that diverges slowly, so the estimate may only
 //! err towards the safe side.
 
+use furuta_e2e::{configs, lqr, scale};
 use furuta_evaluator::RobustnessKind;
 use furuta_graph::DirectRunner;
-use furuta_e2e::{configs, lqr, scale};
 
 struct Case {
     name: &'static str,
@@ -38,8 +38,10 @@ fn empirical_margins_agree_with_the_analytic_ones() {
     let runner = DirectRunner::new(cfg.clone(), "nominal").unwrap();
     let mut failures = Vec::new();
     for case in cases() {
-        let analytic_gain = furuta_analysis::lower_gain_margin(&cfg.plant.model, case.gains, 0, ts, a).unwrap().expect("stable at kappa = 1");
-        let analytic_delay = furuta_analysis::delay_margin(&cfg.plant.model, case.gains, 1.0, ts, a, d_max).unwrap().expect("stable at d = 0");
+        let analytic_gain =
+            furuta_analysis::lower_gain_margin(&cfg.plant.model, case.gains, 0, ts, a).unwrap().expect("stable at kappa = 1");
+        let analytic_delay =
+            furuta_analysis::delay_margin(&cfg.plant.model, case.gains, 1.0, ts, a, d_max).unwrap().expect("stable at d = 0");
         let gain = runner.evaluate(0, case.gains, RobustnessKind::Gain, "standard").unwrap();
         let delay = runner.evaluate(0, case.gains, RobustnessKind::Delay, "standard").unwrap();
         assert!(gain.stable_nominal && delay.stable_nominal, "{}: nominal loop judged unstable", case.name);
@@ -65,10 +67,8 @@ fn every_case_is_distinct_and_sensible() {
     let cfg = configs();
     let ts = 1.0 / cfg.plant.sample_rate_hz;
     let a = cfg.controller.filter_coefficient();
-    let margins: Vec<f64> = cases()
-        .iter()
-        .map(|c| furuta_analysis::lower_gain_margin(&cfg.plant.model, c.gains, 0, ts, a).unwrap().unwrap())
-        .collect();
+    let margins: Vec<f64> =
+        cases().iter().map(|c| furuta_analysis::lower_gain_margin(&cfg.plant.model, c.gains, 0, ts, a).unwrap().unwrap()).collect();
     for (i, m) in margins.iter().enumerate() {
         assert!(*m > 0.05 && *m < 0.95, "case {i}: analytic kappa_min {m} is at a grid end");
         for n in &margins[i + 1..] {

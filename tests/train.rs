@@ -6,7 +6,7 @@ use std::process::Command;
 
 use furuta_graph::report::write_run_dir;
 use furuta_graph::{Configs, TrainMethod, TrainOptions, TrainResult, train};
-use furuta_msgs::{Evaluation, EpisodeRequest, RosMessage};
+use furuta_msgs::{EpisodeRequest, Evaluation, RosMessage};
 
 /// Few, short episodes and a small optimiser budget, so a run takes about a second.
 const SMALL: &str = include_str!("fixtures/small.yaml");
@@ -62,7 +62,11 @@ fn a_run_writes_its_directory_and_a_bag_that_holds_every_evaluation() {
     assert_eq!(furuta_graph::train::optimizer_config(&Configs::load(&[&out.join("parameters.yaml")]).unwrap()).unwrap().seed, 5);
     assert!(std::fs::read_to_string(&files.summary_md).unwrap().contains("## Elbow controller"));
     let svg = std::fs::read_to_string(&files.plot_svg).unwrap();
-    assert_eq!(svg.matches("<circle").count(), observations.len() + 4 + usize::from(result.front.elbow_candidate_id != u32::MAX), "one dot per observation, the legend and the elbow ring");
+    assert_eq!(
+        svg.matches("<circle").count(),
+        observations.len() + 4 + usize::from(result.front.elbow_candidate_id != u32::MAX),
+        "one dot per observation, the legend and the elbow ring"
+    );
 
     // The bag, read back: every evaluation the optimiser saw, and every episode it cost.
     let bag = furuta_recorder::BagReader::open(&result.bag_dir).unwrap();
@@ -81,7 +85,10 @@ fn a_run_writes_its_directory_and_a_bag_that_holds_every_evaluation() {
     }
     assert_eq!(evaluations.len(), observations.len());
     for (e, o) in evaluations.iter().zip(observations) {
-        assert_eq!((e.candidate_id, e.gains, e.performance, e.robustness), (o.candidate_id, o.gains, o.evaluation.performance, o.evaluation.robustness));
+        assert_eq!(
+            (e.candidate_id, e.gains, e.performance, e.robustness),
+            (o.candidate_id, o.gains, o.evaluation.performance, o.evaluation.robustness)
+        );
     }
     assert_eq!(requests, observations.iter().map(|o| o.evaluation.episodes).sum::<u32>());
 

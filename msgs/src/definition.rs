@@ -58,8 +58,8 @@ pub enum ArrayKind {
 }
 
 const PRIMITIVES: &[&str] = &[
-    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
-    "uint32", "int64", "uint64", "string", "wstring",
+    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64", "string",
+    "wstring",
 ];
 
 pub fn is_primitive(base_type: &str) -> bool {

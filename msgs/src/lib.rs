@@ -140,10 +140,10 @@ impl RosMessage for KeyValue {
     const TYPE_NAME: &'static str = "diagnostic_msgs/msg/KeyValue";
 }
 
-#[cfg(test)]
-mod shape;
 /// One sample value of every routable type (non-empty sequences), for tests and cross-checks.
 pub mod samples;
+#[cfg(test)]
+mod shape;
 
 #[cfg(test)]
 mod tests {

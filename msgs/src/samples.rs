@@ -7,7 +7,16 @@ pub fn all() -> Vec<Message> {
     let stamp = Time { sec: 12, nanosec: 345_678_901 };
     let header = Header { stamp, frame_id: "qube".into() };
     vec![
-        QubeState { stamp, episode_id: 7, step: 2499, alpha: -0.0030679615757712823, beta: 0.25, voltage: -9.75, status: QubeState::STATUS_FAILED }.into(),
+        QubeState {
+            stamp,
+            episode_id: 7,
+            step: 2499,
+            alpha: -0.0030679615757712823,
+            beta: 0.25,
+            voltage: -9.75,
+            status: QubeState::STATUS_FAILED,
+        }
+        .into(),
         QubeCommand { stamp, episode_id: 7, step: 2498, voltage: 3.125 }.into(),
         EpisodeRequest {
             episode_id: 70,
@@ -22,7 +31,19 @@ pub fn all() -> Vec<Message> {
             initial_state: [0.01, -0.02, 0.05, -0.08],
         }
         .into(),
-        EpisodeResult { episode_id: 70, candidate_id: 3, mean_reward: -17.5, steps: 1234, stable: false, failed: true, fail_time: 2.468, fault: false, realised_delay: 1.5e-4, jitter: 2.5e-6 }.into(),
+        EpisodeResult {
+            episode_id: 70,
+            candidate_id: 3,
+            mean_reward: -17.5,
+            steps: 1234,
+            stable: false,
+            failed: true,
+            fail_time: 2.468,
+            fault: false,
+            realised_delay: 1.5e-4,
+            jitter: 2.5e-6,
+        }
+        .into(),
         Candidate { candidate_id: 3, gains: [0.35, -12.5, 1.25, -0.875], method: "mobo-gm".into() }.into(),
         Evaluation {
             candidate_id: 3,
@@ -43,7 +64,13 @@ pub fn all() -> Vec<Message> {
             objective_names: vec!["performance".into(), "gain_margin".into()],
             points: vec![
                 ParetoPoint { candidate_id: 1, gains: [1.0, 2.0, 3.0, 4.0], objectives: vec![0.5, 0.25], on_front: true, outlier: false },
-                ParetoPoint { candidate_id: 2, gains: [-1.0, -2.0, -3.0, -4.0], objectives: vec![0.125, 0.75], on_front: false, outlier: true },
+                ParetoPoint {
+                    candidate_id: 2,
+                    gains: [-1.0, -2.0, -3.0, -4.0],
+                    objectives: vec![0.125, 0.75],
+                    on_front: false,
+                    outlier: true,
+                },
             ],
             elbow_candidate_id: 1,
         }

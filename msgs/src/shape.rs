@@ -83,7 +83,13 @@ impl ser::Serializer for Recorder {
     fn serialize_newtype_struct<T: ?Sized + Serialize>(self, _: &'static str, v: &T) -> Result<Shape, ShapeError> {
         v.serialize(self)
     }
-    fn serialize_newtype_variant<T: ?Sized + Serialize>(self, _: &'static str, _: u32, _: &'static str, _: &T) -> Result<Shape, ShapeError> {
+    fn serialize_newtype_variant<T: ?Sized + Serialize>(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: &T,
+    ) -> Result<Shape, ShapeError> {
         Err(ShapeError("enum".into()))
     }
     fn serialize_seq(self, len: Option<usize>) -> Result<SeqRec, ShapeError> {
@@ -95,7 +101,13 @@ impl ser::Serializer for Recorder {
     fn serialize_tuple_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeTupleStruct, ShapeError> {
         Err(ShapeError("tuple struct".into()))
     }
-    fn serialize_tuple_variant(self, _: &'static str, _: u32, _: &'static str, _: usize) -> Result<Self::SerializeTupleVariant, ShapeError> {
+    fn serialize_tuple_variant(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: usize,
+    ) -> Result<Self::SerializeTupleVariant, ShapeError> {
         Err(ShapeError("enum".into()))
     }
     fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, ShapeError> {
@@ -104,7 +116,13 @@ impl ser::Serializer for Recorder {
     fn serialize_struct(self, name: &'static str, _: usize) -> Result<StructRec, ShapeError> {
         Ok(StructRec { name, fields: Vec::new() })
     }
-    fn serialize_struct_variant(self, _: &'static str, _: u32, _: &'static str, _: usize) -> Result<Self::SerializeStructVariant, ShapeError> {
+    fn serialize_struct_variant(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: usize,
+    ) -> Result<Self::SerializeStructVariant, ShapeError> {
         Err(ShapeError("enum".into()))
     }
 }
@@ -194,10 +212,7 @@ mod tests {
                         let full = definition::qualify(nested, pkg);
                         let short = full.rsplit('/').next().unwrap();
                         let leaked: &'static str = Box::leak(short.to_string().into_boxed_str());
-                        let fields = shape_from_msg(&full)
-                            .into_iter()
-                            .map(|(n, s)| (&*Box::leak(n.into_boxed_str()), s))
-                            .collect();
+                        let fields = shape_from_msg(&full).into_iter().map(|(n, s)| (&*Box::leak(n.into_boxed_str()), s)).collect();
                         Shape::Struct(leaked, fields)
                     }
                 };

@@ -13,10 +13,7 @@ pub struct Time {
 impl Time {
     /// A time from nanoseconds since the epoch of the clock (sim time starts at 0).
     pub fn from_nanos(ns: u64) -> Self {
-        Self {
-            sec: (ns / 1_000_000_000) as i32,
-            nanosec: (ns % 1_000_000_000) as u32,
-        }
+        Self { sec: (ns / 1_000_000_000) as i32, nanosec: (ns % 1_000_000_000) as u32 }
     }
 
     pub fn as_nanos(&self) -> i64 {

@@ -24,37 +24,19 @@ pub fn default_filter_a(ts: f64) -> f64 {
 /// LQR gains θ = −K of Q = diag(q), R = r for the nominal model linearised about upright.
 /// `discrete`: the ZOH model at `ts` with the per-sample cost Σ xᵀQx + R u² (the episode reward's form);
 /// otherwise the continuous ∫ xᵀQx + R u² (`ts` unused).
-pub fn lqr_gains(
-    model: &QubeModel,
-    q: [f64; 4],
-    r: f64,
-    discrete: bool,
-    ts: f64,
-) -> Result<[f64; 4], AnalysisError> {
+pub fn lqr_gains(model: &QubeModel, q: [f64; 4], r: f64, discrete: bool, ts: f64) -> Result<[f64; 4], AnalysisError> {
     if !(r.is_finite() && r > 0.0) {
-        return Err(AnalysisError::InvalidArgument {
-            name: "r",
-            value: r.to_string(),
-            reason: "must be > 0",
-        });
+        return Err(AnalysisError::InvalidArgument { name: "r", value: r.to_string(), reason: "must be > 0" });
     }
     if q.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
-        return Err(AnalysisError::InvalidArgument {
-            name: "q",
-            value: format!("{q:?}"),
-            reason: "must be finite and >= 0",
-        });
+        return Err(AnalysisError::InvalidArgument { name: "q", value: format!("{q:?}"), reason: "must be finite and >= 0" });
     }
     let lin = linearize(&model.coefficients());
     let qm = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(&q));
     let rm = DMatrix::from_element(1, 1, r);
     let k = if discrete {
         if !(ts.is_finite() && ts > 0.0) {
-            return Err(AnalysisError::InvalidArgument {
-                name: "ts",
-                value: ts.to_string(),
-                reason: "must be > 0",
-            });
+            return Err(AnalysisError::InvalidArgument { name: "ts", value: ts.to_string(), reason: "must be > 0" });
         }
         let (ad, bd) = zoh(&lin.a, &lin.b, ts);
         lqr_discrete(&ad, &bd, &qm, &rm)?
@@ -65,25 +47,12 @@ pub fn lqr_gains(
 }
 
 /// ρ of the sampled Qube loop u_k = κ θ [α_{k−d}, β_{k−d}, v_α, v_β] (see [`SampledLoop`]).
-pub fn spectral_radius(
-    model: &QubeModel,
-    theta: [f64; 4],
-    kappa: f64,
-    d: usize,
-    ts: f64,
-    filter_a: f64,
-) -> Result<f64, AnalysisError> {
+pub fn spectral_radius(model: &QubeModel, theta: [f64; 4], kappa: f64, d: usize, ts: f64, filter_a: f64) -> Result<f64, AnalysisError> {
     SampledLoop::qube(&model.coefficients(), ts, filter_a)?.spectral_radius(&theta, kappa, d)
 }
 
 /// Smallest κ* ≤ 1 with the loop stable on all of [κ*, 1] at delay d; None if κ = 1 is unstable.
-pub fn lower_gain_margin(
-    model: &QubeModel,
-    theta: [f64; 4],
-    d: usize,
-    ts: f64,
-    filter_a: f64,
-) -> Result<Option<f64>, AnalysisError> {
+pub fn lower_gain_margin(model: &QubeModel, theta: [f64; 4], d: usize, ts: f64, filter_a: f64) -> Result<Option<f64>, AnalysisError> {
     SampledLoop::qube(&model.coefficients(), ts, filter_a)?.lower_gain_margin(&theta, d)
 }
 
@@ -130,31 +99,15 @@ mod tests {
     fn qube_care_and_dare_have_zero_residual_and_stable_loops() {
         let (a, b, q, r) = qube();
         let x = care(&a, &b, &q, &r).unwrap();
-        assert!(
-            care_residual(&a, &b, &q, &r, &x) < 1e-9 * x.abs().max(),
-            "CARE residual"
-        );
+        assert!(care_residual(&a, &b, &q, &r, &x) < 1e-9 * x.abs().max(), "CARE residual");
         let k = lqr_continuous(&a, &b, &q, &r).unwrap();
-        assert!(
-            (&a - &b * &k)
-                .complex_eigenvalues()
-                .iter()
-                .all(|e| e.re < 0.0)
-        );
+        assert!((&a - &b * &k).complex_eigenvalues().iter().all(|e| e.re < 0.0));
 
         let (ad, bd) = zoh(&a, &b, TS);
         let xd = dare(&ad, &bd, &q, &r).unwrap();
-        assert!(
-            dare_residual(&ad, &bd, &q, &r, &xd) < 1e-9 * xd.abs().max(),
-            "DARE residual"
-        );
+        assert!(dare_residual(&ad, &bd, &q, &r, &xd) < 1e-9 * xd.abs().max(), "DARE residual");
         let kd = lqr_discrete(&ad, &bd, &q, &r).unwrap();
-        assert!(
-            (&ad - &bd * &kd)
-                .complex_eigenvalues()
-                .iter()
-                .all(|e| e.norm() < 1.0)
-        );
+        assert!((&ad - &bd * &kd).complex_eigenvalues().iter().all(|e| e.norm() < 1.0));
     }
 
     #[test]
@@ -164,10 +117,7 @@ mod tests {
         let kc = lqr_gains(&m, Q, R, false, TS).unwrap();
         let kd = lqr_gains(&m, Q, R, true, 1e-5).unwrap();
         for i in 0..4 {
-            assert!(
-                (kc[i] - kd[i]).abs() < 1e-3 * kc[i].abs().max(1.0),
-                "{kc:?} vs {kd:?}"
-            );
+            assert!((kc[i] - kd[i]).abs() < 1e-3 * kc[i].abs().max(1.0), "{kc:?} vs {kd:?}");
         }
     }
 
@@ -178,10 +128,7 @@ mod tests {
         // positive: to bring α > 0 back the loop first pushes further out, tipping β > 0, and the β loop
         // then drives the arm back (the non-minimum-phase arm).
         let th = lqr_gains(&QubeModel::default(), Q, R, false, TS).unwrap();
-        assert!(
-            th[1] < 0.0 && th[1].abs() > 10.0 * th[0].abs() && th[0] > 0.0,
-            "{th:?}"
-        );
+        assert!(th[1] < 0.0 && th[1].abs() > 10.0 * th[0].abs() && th[0] > 0.0, "{th:?}");
         // Kalman's return-difference identity at s → 0: α is a pure integrator (the zero pole's right
         // eigenvector is e_α), so the 1/s² terms on both sides give |K_α| = √(q_α / R) exactly.
         assert!((th[0].abs() - (1.0f64 / 8.0).sqrt()).abs() < 1e-6, "{th:?}");
@@ -197,14 +144,7 @@ mod tests {
 
     /// The loop of `SampledLoop`, written out as the controller runs it, on the linear ZOH plant.
     /// Returns the growth rate (‖x_N‖ / ‖x_M‖)^(1/(N−M)).
-    fn simulated_growth(
-        ad: &DMatrix<f64>,
-        bd: &DMatrix<f64>,
-        theta: &[f64],
-        kappa: f64,
-        d: usize,
-        a: f64,
-    ) -> f64 {
+    fn simulated_growth(ad: &DMatrix<f64>, bd: &DMatrix<f64>, theta: &[f64], kappa: f64, d: usize, a: f64) -> f64 {
         let n = ad.nrows();
         let m = theta.len() / 2;
         let mut x = DMatrix::from_fn(n, 1, |i, _| 0.01 * (i as f64 + 1.0).sin());
@@ -220,11 +160,7 @@ mod tests {
             }
             let y: Vec<f64> = (0..m).map(|i| x[i]).collect();
             history.push_front(y);
-            let z = if history.len() > d {
-                history[d].clone()
-            } else {
-                vec![0.0; m]
-            };
+            let z = if history.len() > d { history[d].clone() } else { vec![0.0; m] };
             history.truncate(d + 1);
             let mut u = 0.0;
             for i in 0..m {
@@ -260,10 +196,7 @@ mod tests {
         for (kappa, d) in [(1.0, 0), (1.0, 5), (0.3, 2), (0.05, 0), (3.0, 12)] {
             let rho = lp.spectral_radius(&th, kappa, d).unwrap();
             let growth = simulated_growth(&ad, &bd, &th, kappa, d, a);
-            assert!(
-                (rho - growth).abs() < 2e-3,
-                "κ = {kappa}, d = {d}: ρ = {rho}, simulated {growth}"
-            );
+            assert!((rho - growth).abs() < 2e-3, "κ = {kappa}, d = {d}: ρ = {rho}, simulated {growth}");
         }
     }
 
@@ -274,41 +207,14 @@ mod tests {
         let (lambda, theta, t): (f64, f64, f64) = (10.0, -40.0, 0.01);
         let phi = (lambda * t).exp();
         let gamma = (phi - 1.0) / lambda;
-        let lp = SampledLoop::new(
-            DMatrix::from_element(1, 1, phi),
-            DMatrix::from_element(1, 1, gamma),
-            1,
-            t,
-            0.5,
-        )
-        .unwrap();
+        let lp = SampledLoop::new(DMatrix::from_element(1, 1, phi), DMatrix::from_element(1, 1, gamma), 1, t, 0.5).unwrap();
         let lower = lp.lower_gain_margin(&[theta, 0.0], 0).unwrap().unwrap();
-        let upper = lp
-            .upper_gain_margin(&[theta, 0.0], 0, 100.0)
-            .unwrap()
-            .unwrap();
-        let (lower_exact, upper_exact) = (
-            (1.0 - phi) / (gamma * theta),
-            (-1.0 - phi) / (gamma * theta),
-        );
-        assert!(
-            (lower - lower_exact).abs() < 1e-6,
-            "{lower} vs {lower_exact}"
-        );
-        assert!(
-            (upper - upper_exact).abs() < 1e-6,
-            "{upper} vs {upper_exact}"
-        );
-        assert_eq!(
-            lp.upper_gain_margin(&[theta, 0.0], 0, 2.0).unwrap(),
-            Some(2.0),
-            "capped"
-        );
-        assert_eq!(
-            lp.lower_gain_margin(&[-1.0, 0.0], 0).unwrap(),
-            None,
-            "κ = 1 unstable"
-        );
+        let upper = lp.upper_gain_margin(&[theta, 0.0], 0, 100.0).unwrap().unwrap();
+        let (lower_exact, upper_exact) = ((1.0 - phi) / (gamma * theta), (-1.0 - phi) / (gamma * theta));
+        assert!((lower - lower_exact).abs() < 1e-6, "{lower} vs {lower_exact}");
+        assert!((upper - upper_exact).abs() < 1e-6, "{upper} vs {upper_exact}");
+        assert_eq!(lp.upper_gain_margin(&[theta, 0.0], 0, 2.0).unwrap(), Some(2.0), "capped");
+        assert_eq!(lp.lower_gain_margin(&[-1.0, 0.0], 0).unwrap(), None, "κ = 1 unstable");
     }
 
     #[test]
@@ -316,14 +222,7 @@ mod tests {
         // x_{k+1} = x_k − K x_{k−d} (integrator, ZOH): z^{d+1} − z^d + K = 0 is stable iff
         // 0 < K < 2 sin(π / (2(2d + 1))).
         let t = 0.01;
-        let lp = SampledLoop::new(
-            DMatrix::from_element(1, 1, 1.0),
-            DMatrix::from_element(1, 1, t),
-            1,
-            t,
-            0.3,
-        )
-        .unwrap();
+        let lp = SampledLoop::new(DMatrix::from_element(1, 1, 1.0), DMatrix::from_element(1, 1, t), 1, t, 0.3).unwrap();
         let bound = |d: usize| 2.0 * (std::f64::consts::PI / (2.0 * (2 * d + 1) as f64)).sin();
         for big_k in [1.5, 0.9, 0.3, 0.1, 0.05] {
             let theta = [-big_k / t, 0.0];
@@ -334,22 +233,12 @@ mod tests {
         // And the gain margin at a delay: κ* = bound(d) / K.
         let theta = [-0.2 / t, 0.0];
         let upper = lp.upper_gain_margin(&theta, 3, 100.0).unwrap().unwrap();
-        assert!(
-            (upper - bound(3) / 0.2).abs() < 1e-6,
-            "{upper} vs {}",
-            bound(3) / 0.2
-        );
+        assert!((upper - bound(3) / 0.2).abs() < 1e-6, "{upper} vs {}", bound(3) / 0.2);
     }
 
     /// Runs the nonlinear plant (quantised encoders) under u_k = κ θ [z_k, v_k] with z delayed by d;
     /// returns the largest |β| (rad) over the last second of `seconds`, or None if |β| passed 20°.
-    fn nonlinear_run(
-        profile: &str,
-        theta: [f64; 4],
-        kappa: f64,
-        d: usize,
-        seconds: f64,
-    ) -> Option<f64> {
+    fn nonlinear_run(profile: &str, theta: [f64; 4], kappa: f64, d: usize, seconds: f64) -> Option<f64> {
         let cfg = furuta_plant::PlantConfig::default();
         let x0 = [0.0, 2f64.to_radians(), 0.0, 0.0];
         let mut plant = furuta_plant::Plant::new(&cfg, profile, "standard", 1, x0).unwrap();
@@ -386,9 +275,7 @@ mod tests {
         // The analysis and the simulator share sign conventions and loop timing: 10 % inside a margin
         // the quantised nonlinear plant stays up (|β| ≤ 4° over the last second, the paper's judge),
         // 10 % outside it does not (it falls, or saturation holds it in a growing oscillation).
-        let stays_up = |th, kappa, d| {
-            nonlinear_run("nominal", th, kappa, d, 20.0).is_some_and(|b| b <= 4f64.to_radians())
-        };
+        let stays_up = |th, kappa, d| nonlinear_run("nominal", th, kappa, d, 20.0).is_some_and(|b| b <= 4f64.to_radians());
         let m = QubeModel::default();
         let a = default_filter_a(TS);
         let th = lqr_gains(&m, Q, R, true, TS).unwrap();
@@ -403,10 +290,7 @@ mod tests {
     #[test]
     fn wrong_gain_count_is_an_error() {
         let lp = SampledLoop::qube(&QubeModel::default().coefficients(), TS, 0.9).unwrap();
-        assert!(matches!(
-            lp.spectral_radius(&[1.0, 2.0], 1.0, 0),
-            Err(AnalysisError::Dimensions { .. })
-        ));
+        assert!(matches!(lp.spectral_radius(&[1.0, 2.0], 1.0, 0), Err(AnalysisError::Dimensions { .. })));
     }
 
     #[test]
@@ -419,23 +303,14 @@ mod tests {
         println!("continuous LQR θ = {kc:?}");
         println!("discrete   LQR θ = {kd:?}");
         let lin = linearize(&m.coefficients());
-        println!(
-            "open-loop poles {:?}",
-            lin.a.complex_eigenvalues().as_slice()
-        );
+        println!("open-loop poles {:?}", lin.a.complex_eigenvalues().as_slice());
         let kcm = DMatrix::from_row_slice(1, 4, &kc);
-        println!(
-            "continuous closed-loop poles {:?}",
-            (&lin.a + &lin.b * kcm).complex_eigenvalues().as_slice()
-        );
+        println!("continuous closed-loop poles {:?}", (&lin.a + &lin.b * kcm).complex_eigenvalues().as_slice());
         let (ad, bd) = zoh(&lin.a, &lin.b, TS);
         let kdm = DMatrix::from_row_slice(1, 4, &kd);
         let zd = (&ad + &bd * kdm).complex_eigenvalues();
         println!("discrete closed-loop poles (z) {:?}", zd.as_slice());
-        println!(
-            "  as s = ln z / Ts {:?}",
-            zd.iter().map(|z| z.ln() / TS).collect::<Vec<_>>()
-        );
+        println!("  as s = ln z / Ts {:?}", zd.iter().map(|z| z.ln() / TS).collect::<Vec<_>>());
         // A high-gain controller: discrete LQR with heavier state weights and cheap input.
         let high = lqr_gains(&m, [30.0, 300.0, 1.0, 1.0], 0.5, true, TS).unwrap();
         let cases = [
@@ -447,9 +322,7 @@ mod tests {
             ("cont. θ", kc),
         ];
         let cfg = furuta_plant::PlantConfig::default();
-        let twin = *furuta_plant::Plant::new(&cfg, "twin", "standard", 0, [0.0; 4])
-            .unwrap()
-            .coefficients();
+        let twin = *furuta_plant::Plant::new(&cfg, "twin", "standard", 0, [0.0; 4]).unwrap().coefficients();
         let tl = SampledLoop::qube(&twin, TS, a).unwrap();
         println!(
             "twin (linearised friction F/w), θ_LQR: lower {:?}, upper {:?}, delay {:?}",

@@ -37,14 +37,8 @@ pub fn linearize(c: &Coefficients) -> Linearization {
 /// truncation error is below 0.5²¹/21! ≈ 1e-26 relative).
 pub fn expm(m: &DMatrix<f64>) -> DMatrix<f64> {
     let n = m.nrows();
-    let norm1 = (0..m.ncols())
-        .map(|j| m.column(j).abs().sum())
-        .fold(0.0, f64::max);
-    let squarings = if norm1 > 0.5 {
-        (norm1 / 0.5).log2().ceil() as i32
-    } else {
-        0
-    };
+    let norm1 = (0..m.ncols()).map(|j| m.column(j).abs().sum()).fold(0.0, f64::max);
+    let squarings = if norm1 > 0.5 { (norm1 / 0.5).log2().ceil() as i32 } else { 0 };
     let x = m / 2f64.powi(squarings);
     let mut term = DMatrix::<f64>::identity(n, n);
     let mut sum = term.clone();
@@ -65,10 +59,7 @@ pub fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, ts: f64) -> (DMatrix<f64>, DMatri
     aug.view_mut((0, 0), (n, n)).copy_from(&(a * ts));
     aug.view_mut((0, n), (n, m)).copy_from(&(b * ts));
     let e = expm(&aug);
-    (
-        e.view((0, 0), (n, n)).into_owned(),
-        e.view((0, n), (n, m)).into_owned(),
-    )
+    (e.view((0, 0), (n, n)).into_owned(), e.view((0, n), (n, m)).into_owned())
 }
 
 #[cfg(test)]
@@ -98,28 +89,14 @@ mod tests {
     fn analytic_jacobian_matches_central_differences() {
         let cfg = PlantConfig::default();
         let nominal = QubeModel::default().coefficients();
-        let long = *Plant::new(&cfg, "nominal", "mass_10g_long", 0, [0.0; 4])
-            .unwrap()
-            .coefficients();
-        let twin = *Plant::new(&cfg, "twin", "mass_5g", 0, [0.0; 4])
-            .unwrap()
-            .coefficients();
+        let long = *Plant::new(&cfg, "nominal", "mass_10g_long", 0, [0.0; 4]).unwrap().coefficients();
+        let twin = *Plant::new(&cfg, "twin", "mass_5g", 0, [0.0; 4]).unwrap().coefficients();
         for c in [nominal, long, twin] {
             let lin = linearize(&c);
             let (a, b) = numerical_jacobian(&c);
             let scale = a.abs().max();
-            assert!(
-                (&lin.a - &a).abs().max() < 1e-6 * scale,
-                "A {} vs {}",
-                lin.a,
-                a
-            );
-            assert!(
-                (&lin.b - &b).abs().max() < 1e-6 * b.abs().max(),
-                "B {} vs {}",
-                lin.b,
-                b
-            );
+            assert!((&lin.a - &a).abs().max() < 1e-6 * scale, "A {} vs {}", lin.a, a);
+            assert!((&lin.b - &b).abs().max() < 1e-6 * b.abs().max(), "B {} vs {}", lin.b, b);
         }
         // And through the free function the brief names.
         let m = QubeModel::default();
@@ -145,17 +122,10 @@ mod tests {
         // ẋ = λ x + u: Ad = e^{λT}, Bd = (e^{λT} − 1)/λ; a large λT exercises the squaring.
         let t = 0.5;
         for lambda in [-30.0, -1.0, 10.55, 40.0] {
-            let (ad, bd) = zoh(
-                &DMatrix::from_element(1, 1, lambda),
-                &DMatrix::from_element(1, 1, 1.0),
-                t,
-            );
+            let (ad, bd) = zoh(&DMatrix::from_element(1, 1, lambda), &DMatrix::from_element(1, 1, 1.0), t);
             let e = (lambda * t).exp();
             assert!((ad[(0, 0)] - e).abs() < 1e-12 * e.max(1.0), "λ = {lambda}");
-            assert!(
-                (bd[(0, 0)] - (e - 1.0) / lambda).abs() < 1e-12 * e.max(1.0),
-                "λ = {lambda}"
-            );
+            assert!((bd[(0, 0)] - (e - 1.0) / lambda).abs() < 1e-12 * e.max(1.0), "λ = {lambda}");
         }
         // exp([[0, ω], [−ω, 0]]) = [[cos ω, sin ω], [−sin ω, cos ω]].
         let w = 7.3;

@@ -31,39 +31,16 @@ pub struct SampledLoop {
 
 impl SampledLoop {
     /// `ad` (n×n), `bd` (n×1); the first `measured` plant states are the measured positions.
-    pub fn new(
-        ad: DMatrix<f64>,
-        bd: DMatrix<f64>,
-        measured: usize,
-        ts: f64,
-        filter_a: f64,
-    ) -> Result<Self, AnalysisError> {
+    pub fn new(ad: DMatrix<f64>, bd: DMatrix<f64>, measured: usize, ts: f64, filter_a: f64) -> Result<Self, AnalysisError> {
         let n = ad.nrows();
         if !ad.is_square() || bd.shape() != (n, 1) || measured == 0 || measured > n {
-            let detail = format!(
-                "Ad {:?}, Bd {:?}, measured {measured}",
-                ad.shape(),
-                bd.shape()
-            );
-            return Err(AnalysisError::Dimensions {
-                what: "SampledLoop",
-                detail,
-            });
+            let detail = format!("Ad {:?}, Bd {:?}, measured {measured}", ad.shape(), bd.shape());
+            return Err(AnalysisError::Dimensions { what: "SampledLoop", detail });
         }
         if !(ts.is_finite() && ts > 0.0) {
-            return Err(AnalysisError::InvalidArgument {
-                name: "ts",
-                value: ts.to_string(),
-                reason: "must be > 0",
-            });
+            return Err(AnalysisError::InvalidArgument { name: "ts", value: ts.to_string(), reason: "must be > 0" });
         }
-        Ok(SampledLoop {
-            ad,
-            bd,
-            measured,
-            ts,
-            filter_a,
-        })
+        Ok(SampledLoop { ad, bd, measured, ts, filter_a })
     }
 
     /// The Qube linearised about upright, ZOH at `ts`, measuring [α, β].
@@ -74,19 +51,11 @@ impl SampledLoop {
     }
 
     /// Φ of the augmented loop for gains θ = [position gains (m); velocity gains (m)], factor κ, delay d.
-    pub fn closed_loop_matrix(
-        &self,
-        theta: &[f64],
-        kappa: f64,
-        d: usize,
-    ) -> Result<DMatrix<f64>, AnalysisError> {
+    pub fn closed_loop_matrix(&self, theta: &[f64], kappa: f64, d: usize) -> Result<DMatrix<f64>, AnalysisError> {
         let (n, m) = (self.ad.nrows(), self.measured);
         if theta.len() != 2 * m {
             let detail = format!("theta has {} gains, the loop needs {}", theta.len(), 2 * m);
-            return Err(AnalysisError::Dimensions {
-                what: "closed_loop_matrix",
-                detail,
-            });
+            return Err(AnalysisError::Dimensions { what: "closed_loop_matrix", detail });
         }
         let big_n = n + m * d + 2 * m;
         let line = |j: usize| n + (j - 1) * m; // first index of y_{k−j}, j = 1 … d
@@ -130,12 +99,7 @@ impl SampledLoop {
     }
 
     /// ρ(Φ): the loop is stable iff < 1.
-    pub fn spectral_radius(
-        &self,
-        theta: &[f64],
-        kappa: f64,
-        d: usize,
-    ) -> Result<f64, AnalysisError> {
+    pub fn spectral_radius(&self, theta: &[f64], kappa: f64, d: usize) -> Result<f64, AnalysisError> {
         let phi = self.closed_loop_matrix(theta, kappa, d)?;
         spectral_radius_of(phi)
     }
@@ -164,12 +128,7 @@ impl SampledLoop {
 
     /// Largest κ* ∈ [1, kappa_max] with the loop stable for every κ in [1, κ*] (scan ratio
     /// `UPPER_SCAN_RATIO`); None if κ = 1 is unstable; kappa_max if stable up to there.
-    pub fn upper_gain_margin(
-        &self,
-        theta: &[f64],
-        d: usize,
-        kappa_max: f64,
-    ) -> Result<Option<f64>, AnalysisError> {
+    pub fn upper_gain_margin(&self, theta: &[f64], d: usize, kappa_max: f64) -> Result<Option<f64>, AnalysisError> {
         if !self.stable(theta, 1.0, d)? {
             return Ok(None);
         }
@@ -186,12 +145,7 @@ impl SampledLoop {
 
     /// Largest d ≤ d_max (samples) with the loop stable for every delay 0 … d at gain factor κ;
     /// None if d = 0 is unstable.
-    pub fn delay_margin(
-        &self,
-        theta: &[f64],
-        kappa: f64,
-        d_max: usize,
-    ) -> Result<Option<usize>, AnalysisError> {
+    pub fn delay_margin(&self, theta: &[f64], kappa: f64, d_max: usize) -> Result<Option<usize>, AnalysisError> {
         let mut margin = None;
         for d in 0..=d_max {
             if !self.stable(theta, kappa, d)? {
@@ -203,13 +157,7 @@ impl SampledLoop {
     }
 
     /// Between an unstable and a stable κ, the stable end of the boundary.
-    fn bisect(
-        &self,
-        theta: &[f64],
-        d: usize,
-        mut unstable: f64,
-        mut stable: f64,
-    ) -> Result<f64, AnalysisError> {
+    fn bisect(&self, theta: &[f64], d: usize, mut unstable: f64, mut stable: f64) -> Result<f64, AnalysisError> {
         for _ in 0..BISECTIONS {
             let mid = 0.5 * (unstable + stable);
             if self.stable(theta, mid, d)? {
@@ -225,14 +173,7 @@ impl SampledLoop {
 /// Largest eigenvalue modulus, via the real Schur form.
 pub fn spectral_radius_of(m: DMatrix<f64>) -> Result<f64, AnalysisError> {
     let n = m.nrows();
-    let schur =
-        Schur::try_new(m, f64::EPSILON, 1000 * n.max(1)).ok_or(AnalysisError::NotConverged {
-            what: "Schur decomposition",
-            iterations: 1000 * n.max(1),
-        })?;
-    Ok(schur
-        .complex_eigenvalues()
-        .iter()
-        .map(|e| e.norm())
-        .fold(0.0, f64::max))
+    let schur = Schur::try_new(m, f64::EPSILON, 1000 * n.max(1))
+        .ok_or(AnalysisError::NotConverged { what: "Schur decomposition", iterations: 1000 * n.max(1) })?;
+    Ok(schur.complex_eigenvalues().iter().map(|e| e.norm()).fold(0.0, f64::max))
 }

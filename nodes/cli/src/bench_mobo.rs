@@ -44,7 +44,15 @@ pub fn run(args: &BenchMoboArgs) -> anyhow::Result<()> {
     };
     let json = args.json;
     if !json {
-        println!("# {} method={} model={} seed={} init={} iters={}", opts.problem.name(), args.method, args.model, args.seed, args.init, args.iters);
+        println!(
+            "# {} method={} model={} seed={} init={} iters={}",
+            opts.problem.name(),
+            args.method,
+            args.model,
+            args.seed,
+            args.init,
+            args.iters
+        );
         println!("# eval  hypervolume   fit_s    acq_s");
     }
     let summary = bench::run(&opts, |r| {

@@ -90,7 +90,14 @@ pub fn run(args: &BenchRealtimeArgs) -> anyhow::Result<()> {
         for p in extra {
             ros_args.extend(["-p".to_string(), p.to_string()]);
         }
-        NodeProcess { name: kind.into(), pkg: "furuta_mobo".into(), exec: "furuta".into(), args: vec!["node".into(), kind.into()], ros_args, shutdown_on_exit: true }
+        NodeProcess {
+            name: kind.into(),
+            pkg: "furuta_mobo".into(),
+            exec: "furuta".into(),
+            args: vec!["node".into(), kind.into()],
+            ros_args,
+            shutdown_on_exit: true,
+        }
     };
     let plan = LaunchPlan {
         file: "furuta bench realtime".into(),
@@ -110,7 +117,8 @@ pub fn run(args: &BenchRealtimeArgs) -> anyhow::Result<()> {
     run?;
     let mut s = stamps.borrow_mut();
     let n = s.latencies_us.len();
-    let (p50, p99, max) = (percentile(&mut s.latencies_us, 50.0), percentile(&mut s.latencies_us, 99.0), percentile(&mut s.latencies_us, 100.0));
+    let (p50, p99, max) =
+        (percentile(&mut s.latencies_us, 50.0), percentile(&mut s.latencies_us, 99.0), percentile(&mut s.latencies_us, 100.0));
     let tick_p99 = s.tick_p99_us.iter().copied().fold(0.0, f64::max);
     let tick_max = s.tick_max_us.iter().copied().fold(0.0, f64::max);
     println!("realtime loop over DDS (plant and controller in two processes, loopback), {} episodes of 5 s:", args.episodes);

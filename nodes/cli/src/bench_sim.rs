@@ -105,7 +105,8 @@ pub fn run(args: &BenchSimArgs) -> anyhow::Result<()> {
     let episode_s = best(args.reps * 20, || runner.run_episode(&spec, None));
     let report = runner.evaluate(0, gains, RobustnessKind::Gain, "standard")?;
     let direct_eval_s = best(args.reps, || runner.evaluate(0, gains, RobustnessKind::Gain, "standard"));
-    let composed_eval_s = best(args.reps, || evaluate_composed(&configs, args.sim.plant.as_str(), &[gains], RobustnessKind::Gain, "standard", Vec::new()));
+    let composed_eval_s =
+        best(args.reps, || evaluate_composed(&configs, args.sim.plant.as_str(), &[gains], RobustnessKind::Gain, "standard", Vec::new()));
     let routing_ns = (0..args.reps).map(|_| routing_ns_per_message(2_000_000)).fold(f64::INFINITY, f64::min);
     let steps = outcome.steps;
     if args.json {
@@ -119,8 +120,16 @@ pub fn run(args: &BenchSimArgs) -> anyhow::Result<()> {
         );
         return Ok(());
     }
-    println!("one {} s episode ({steps} steps, LQR, direct runner): {:.3} ms ({:.0} ns/step)", spec.duration, episode_s * 1e3, episode_s * 1e9 / steps as f64);
-    println!("one candidate evaluation ({} episodes: {} performance + gain-margin search + re-check):", report.episodes, configs.evaluator.performance_episodes);
+    println!(
+        "one {} s episode ({steps} steps, LQR, direct runner): {:.3} ms ({:.0} ns/step)",
+        spec.duration,
+        episode_s * 1e3,
+        episode_s * 1e9 / steps as f64
+    );
+    println!(
+        "one candidate evaluation ({} episodes: {} performance + gain-margin search + re-check):",
+        report.episodes, configs.evaluator.performance_episodes
+    );
     println!("    direct runner   {:.1} ms", direct_eval_s * 1e3);
     println!("    composed graph  {:.1} ms", composed_eval_s * 1e3);
     println!("composed executor routing: {routing_ns:.1} ns per message (two trivial nodes, 2e6 messages)");

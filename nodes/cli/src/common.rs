@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use anyhow::Context as _;
 use clap::{Args, ValueEnum};
 use furuta_evaluator::{EvaluatorError, RobustnessKind};
-use furuta_plant::PlantError;
 use furuta_graph::{Configs, GraphError};
+use furuta_plant::PlantError;
 
 /// Bad input from the user (arguments, files): exit code 2.
 #[derive(Debug)]
@@ -136,9 +136,7 @@ pub fn parse_gains(text: &str, configs: &Configs) -> anyhow::Result<[f64; 4]> {
         return default_lqr(configs);
     }
     let values = parse_list(text, "--gains")?;
-    let gains: [f64; 4] = values
-        .try_into()
-        .map_err(|v: Vec<f64>| input_error(format!("--gains takes 4 numbers, got {}", v.len())))?;
+    let gains: [f64; 4] = values.try_into().map_err(|v: Vec<f64>| input_error(format!("--gains takes 4 numbers, got {}", v.len())))?;
     if let Some((i, g)) = gains.iter().enumerate().find(|(_, g)| !g.is_finite()) {
         return Err(input_error(format!("--gains: θ[{i}] = {g} is not finite")));
     }

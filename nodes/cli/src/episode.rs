@@ -63,12 +63,24 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<()> {
     let outcome = runner.run_episode(&spec, Some(&mut rows))?;
     let file = std::fs::File::create(&args.csv).map_err(|e| input_error(format!("cannot create {}: {e}", args.csv.display())))?;
     let mut out = std::io::BufWriter::new(file);
-    writeln!(out, "t,alpha_true,beta_true,alpha_dot_true,beta_dot_true,alpha_measured,beta_measured,alpha_dot_estimated,beta_dot_estimated,u")?;
+    writeln!(
+        out,
+        "t,alpha_true,beta_true,alpha_dot_true,beta_dot_true,alpha_measured,beta_measured,alpha_dot_estimated,beta_dot_estimated,u"
+    )?;
     for r in &rows {
         writeln!(
             out,
             "{},{},{},{},{},{},{},{},{},{}",
-            r.t, r.alpha_true, r.beta_true, r.alpha_dot_true, r.beta_dot_true, r.alpha_measured, r.beta_measured, r.alpha_dot_estimated, r.beta_dot_estimated, r.u
+            r.t,
+            r.alpha_true,
+            r.beta_true,
+            r.alpha_dot_true,
+            r.beta_dot_true,
+            r.alpha_measured,
+            r.beta_measured,
+            r.alpha_dot_estimated,
+            r.beta_dot_estimated,
+            r.u
         )?;
     }
     out.flush().with_context(|| format!("writing {}", args.csv.display()))?;

@@ -61,12 +61,24 @@ pub fn run(args: &EvaluateArgs) -> anyhow::Result<()> {
     }
     let unit = serde_json::to_value(configs.evaluator.angle_unit)?;
     println!("controller   theta = {}", fmt_gains(&gains));
-    println!("setup        plant {profile}, scenario {}, seed {}, reward angles in {}", args.scenario, configs.evaluator.seed, unit.as_str().unwrap_or("?"));
-    println!("performance  return {:.4} (mean of {} episodes), normalised {:.4}", summary.performance_raw, configs.evaluator.performance_episodes, summary.performance);
+    println!(
+        "setup        plant {profile}, scenario {}, seed {}, reward angles in {}",
+        args.scenario,
+        configs.evaluator.seed,
+        unit.as_str().unwrap_or("?")
+    );
+    println!(
+        "performance  return {:.4} (mean of {} episodes), normalised {:.4}",
+        summary.performance_raw, configs.evaluator.performance_episodes, summary.performance
+    );
     let raw = match summary.robustness_kind.as_str() {
         "gain" => format!("kappa_min = {:.2}", summary.robustness_raw),
         "upper-gain" => format!("kappa_max = {:.2}", summary.robustness_raw),
-        "delay" => format!("delay margin = {:.4} s ({} samples)", summary.robustness_raw, (summary.robustness_raw * configs.evaluator.sample_rate_hz).round()),
+        "delay" => format!(
+            "delay margin = {:.4} s ({} samples)",
+            summary.robustness_raw,
+            (summary.robustness_raw * configs.evaluator.sample_rate_hz).round()
+        ),
         _ => "-".to_string(),
     };
     println!("robustness   {} : {raw}, normalised {:.4}", summary.robustness_kind.as_str(), summary.robustness);

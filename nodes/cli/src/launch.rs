@@ -31,14 +31,27 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<std::process::ExitCode> {
     let plan = parse_launch(&text, &args.file, &launch_args).map_err(|e| input_error(e.to_string()))?;
     for node in &plan.nodes {
         if node.exec != "furuta" {
-            return Err(input_error(format!("{}: node `{}` runs `{}`; this launcher starts `furuta` nodes only", args.file.display(), node.name, node.exec)));
+            return Err(input_error(format!(
+                "{}: node `{}` runs `{}`; this launcher starts `furuta` nodes only",
+                args.file.display(),
+                node.name,
+                node.exec
+            )));
         }
         match node.args.as_slice() {
             [cmd, spec] if cmd == "node" => {
                 let ros_args: Vec<&str> = node.ros_args.iter().map(String::as_str).collect();
-                furuta_dds::launch::check(spec, &ros_args).map_err(|e| input_error(format!("{}: node `{}`: {}", args.file.display(), node.name, e.one_line())))?;
+                furuta_dds::launch::check(spec, &ros_args)
+                    .map_err(|e| input_error(format!("{}: node `{}`: {}", args.file.display(), node.name, e.one_line())))?;
             }
-            other => return Err(input_error(format!("{}: node `{}` has args=\"{}\"; expected \"node KIND\"", args.file.display(), node.name, other.join(" ")))),
+            other => {
+                return Err(input_error(format!(
+                    "{}: node `{}` has args=\"{}\"; expected \"node KIND\"",
+                    args.file.display(),
+                    node.name,
+                    other.join(" ")
+                )));
+            }
         }
     }
     if args.check {

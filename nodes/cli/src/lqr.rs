@@ -23,9 +23,8 @@ pub struct LqrArgs {
 
 pub fn run(args: &LqrArgs) -> anyhow::Result<()> {
     let configs = Configs::load(&[])?;
-    let q: [f64; 4] = parse_list(&args.q, "--q")?
-        .try_into()
-        .map_err(|v: Vec<f64>| input_error(format!("--q takes 4 numbers, got {}", v.len())))?;
+    let q: [f64; 4] =
+        parse_list(&args.q, "--q")?.try_into().map_err(|v: Vec<f64>| input_error(format!("--q takes 4 numbers, got {}", v.len())))?;
     if q.iter().any(|v| !v.is_finite() || *v < 0.0) || !(args.r.is_finite() && args.r > 0.0) {
         return Err(input_error("--q must be finite and >= 0, --r finite and > 0"));
     }

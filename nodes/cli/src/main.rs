@@ -2,10 +2,10 @@
 //! arguments and the parameter files, then hands over to the graph; bad input exits with code 2 and
 //! one line naming the problem, a failure while running with code 1.
 
-mod bench_mobo;
-mod bench_realtime;
 mod bag;
 mod bench_dds;
+mod bench_mobo;
+mod bench_realtime;
 mod bench_sim;
 mod common;
 mod episode;

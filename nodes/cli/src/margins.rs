@@ -70,8 +70,22 @@ pub fn run(args: &MarginsArgs) -> anyhow::Result<()> {
     println!("performance: return {:.4}, normalised {:.4}", lower.performance_raw, lower.performance);
     println!();
     println!("{:<22} {:>12} {:>12}   empirical resolution", "margin", "analytic", "empirical");
-    println!("{:<22} {:>12} {:>12}   grid step {}{}", "lower gain kappa_min", show(analytic_lower, 3), show(empirical(&lower), 3), ev.lower_gain_grid.step, if lower.outlier { " (outlier)" } else { "" });
-    println!("{:<22} {:>12} {:>12}   grid step {} (capped at {kappa_max}){}", "upper gain kappa_max", show(analytic_upper, 3), show(empirical(&upper), 3), ev.upper_gain_grid.step, if upper.outlier { " (outlier)" } else { "" });
+    println!(
+        "{:<22} {:>12} {:>12}   grid step {}{}",
+        "lower gain kappa_min",
+        show(analytic_lower, 3),
+        show(empirical(&lower), 3),
+        ev.lower_gain_grid.step,
+        if lower.outlier { " (outlier)" } else { "" }
+    );
+    println!(
+        "{:<22} {:>12} {:>12}   grid step {} (capped at {kappa_max}){}",
+        "upper gain kappa_max",
+        show(analytic_upper, 3),
+        show(empirical(&upper), 3),
+        ev.upper_gain_grid.step,
+        if upper.outlier { " (outlier)" } else { "" }
+    );
     println!(
         "{:<22} {:>12} {:>12}   1 sample = {} ms (capped at {d_max}){}",
         "delay d* (samples)",

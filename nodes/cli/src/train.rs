@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Args;
-use furuta_graph::report::write_run_dir;
 use furuta_dds::{DdsExecutor, DdsOptions, Ready};
+use furuta_graph::report::write_run_dir;
 use furuta_graph::train::Training;
 use furuta_graph::{TrainMethod, TrainOptions, train};
 use furuta_launch::{LaunchPlan, NodeProcess, Supervisor};
@@ -107,16 +107,16 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     });
     let metadata = [("command_line".to_string(), std::env::args().collect::<Vec<_>>().join(" "))].into_iter().collect();
     let options = TrainOptions {
-            method,
-            iterations: args.iterations,
-            seed: args.sim.seed,
-            out: out.clone(),
-            resume,
-            profile: args.sim.plant.as_str().to_string(),
-            scenario: args.scenario.clone(),
-            joint_state_every: args.joint_states_every,
-            progress: Some(progress),
-            metadata,
+        method,
+        iterations: args.iterations,
+        seed: args.sim.seed,
+        out: out.clone(),
+        resume,
+        profile: args.sim.plant.as_str().to_string(),
+        scenario: args.scenario.clone(),
+        joint_state_every: args.joint_states_every,
+        progress: Some(progress),
+        metadata,
     };
     let result = if args.distributed { train_distributed(&configs, options, args)? } else { train(&configs, options)? };
     let files = write_run_dir(&out, &result)?;
@@ -134,7 +134,14 @@ fn simulation_processes(training: &Training, args: &TrainArgs, domain: u16) -> L
         for p in extra {
             ros_args.extend(["-p".to_string(), p]);
         }
-        NodeProcess { name: kind.into(), pkg: "furuta_mobo".into(), exec: "furuta".into(), args: vec!["node".into(), kind.into()], ros_args, shutdown_on_exit: true }
+        NodeProcess {
+            name: kind.into(),
+            pkg: "furuta_mobo".into(),
+            exec: "furuta".into(),
+            args: vec!["node".into(), kind.into()],
+            ros_args,
+            shutdown_on_exit: true,
+        }
     };
     let mut plant = vec![format!("profile:={}", args.sim.plant.as_str()), format!("joint_state_every:={}", args.joint_states_every)];
     if args.realtime {
@@ -150,7 +157,11 @@ fn simulation_processes(training: &Training, args: &TrainArgs, domain: u16) -> L
 }
 
 /// Training with the simulation in three DDS processes and the optimiser and recorder here.
-fn train_distributed(configs: &furuta_graph::Configs, options: TrainOptions, args: &TrainArgs) -> anyhow::Result<furuta_graph::TrainResult> {
+fn train_distributed(
+    configs: &furuta_graph::Configs,
+    options: TrainOptions,
+    args: &TrainArgs,
+) -> anyhow::Result<furuta_graph::TrainResult> {
     use std::sync::Arc;
     use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -206,6 +217,11 @@ fn train_distributed(configs: &furuta_graph::Configs, options: TrainOptions, arg
     if code != 0 {
         tracing::warn!(code, "a node process did not stop cleanly");
     }
-    let stats = RunStats { published: stats.published, delivered: stats.delivered, node_errors: stats.node_errors, dropped_undeclared: stats.dropped_undeclared };
+    let stats = RunStats {
+        published: stats.published,
+        delivered: stats.delivered,
+        node_errors: stats.node_errors,
+        dropped_undeclared: stats.dropped_undeclared,
+    };
     Ok(training.finish(stats)?)
 }

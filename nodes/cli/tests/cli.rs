@@ -65,7 +65,10 @@ fn episode_writes_a_trajectory() {
     assert!(o.status.success(), "{}", stderr(&o));
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
-    assert_eq!(lines.next().unwrap(), "t,alpha_true,beta_true,alpha_dot_true,beta_dot_true,alpha_measured,beta_measured,alpha_dot_estimated,beta_dot_estimated,u");
+    assert_eq!(
+        lines.next().unwrap(),
+        "t,alpha_true,beta_true,alpha_dot_true,beta_dot_true,alpha_measured,beta_measured,alpha_dot_estimated,beta_dot_estimated,u"
+    );
     let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|x| x.parse().unwrap()).collect()).collect();
     assert_eq!(rows.len(), 2501);
     let res = 2.0 * std::f64::consts::PI / 2048.0;

@@ -33,9 +33,22 @@ fn observations(run: &Path) -> Vec<serde_json::Value> {
 }
 
 fn train_args(config: &Path, out: &Path, iterations: u32) -> Vec<String> {
-    ["train", "--method", "mobo-gm", "--seed", "3", "--quiet", "--iterations", &iterations.to_string(), "--config", &config.display().to_string(), "--out", &out.display().to_string()]
-        .map(String::from)
-        .to_vec()
+    [
+        "train",
+        "--method",
+        "mobo-gm",
+        "--seed",
+        "3",
+        "--quiet",
+        "--iterations",
+        &iterations.to_string(),
+        "--config",
+        &config.display().to_string(),
+        "--out",
+        &out.display().to_string(),
+    ]
+    .map(String::from)
+    .to_vec()
 }
 
 /// Processes whose environment carries `tag` (ours and the node processes they started).
@@ -58,7 +71,12 @@ fn distributed_training_equals_composed() {
     let composed = dir("composed");
     assert!(furuta().args(train_args(&config, &composed, 3)).status().unwrap().success());
     let distributed = dir("distributed");
-    let out = furuta().args(train_args(&config, &distributed, 3)).args(["--distributed", "--domain-id", "141"]).stderr(Stdio::piped()).output().unwrap();
+    let out = furuta()
+        .args(train_args(&config, &distributed, 3))
+        .args(["--distributed", "--domain-id", "141"])
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let expected = observations(&composed);
     assert_eq!(expected.len(), 6);
@@ -83,7 +101,13 @@ fn a_killed_distributed_run_leaves_no_node_behind_and_resumes() {
     let run = dir("killed");
     let tag = format!("FURUTA_TEST_TAG=kill-{}", std::process::id());
     let (key, value) = tag.split_once('=').unwrap();
-    let mut child = furuta().args(train_args(&config, &run, 6)).args(["--distributed", "--domain-id", "142"]).env(key, value).stderr(Stdio::null()).spawn().unwrap();
+    let mut child = furuta()
+        .args(train_args(&config, &run, 6))
+        .args(["--distributed", "--domain-id", "142"])
+        .env(key, value)
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
     let started = Instant::now();
     while observations(&run).len() < 4 {
         assert!(started.elapsed() < Duration::from_secs(120), "no progress");
@@ -99,7 +123,19 @@ fn a_killed_distributed_run_leaves_no_node_behind_and_resumes() {
         std::thread::sleep(Duration::from_millis(50));
     }
     let resumed = furuta()
-        .args(["train", "--method", "mobo-gm", "--quiet", "--iterations", "6", "--distributed", "--domain-id", "142", "--resume", &run.display().to_string()])
+        .args([
+            "train",
+            "--method",
+            "mobo-gm",
+            "--quiet",
+            "--iterations",
+            "6",
+            "--distributed",
+            "--domain-id",
+            "142",
+            "--resume",
+            &run.display().to_string(),
+        ])
         .stderr(Stdio::piped())
         .output()
         .unwrap();

@@ -74,7 +74,13 @@ fn a_launched_training_equals_the_composed_one_and_reports() {
 
     let launched = dir("launched");
     let train = root().join("launch_scripts/train.launch.xml");
-    let o = furuta(&["launch", train.to_str().unwrap(), &format!("out:={}", launched.display()), "iterations:=2", &format!("params_file:={}", params.display())]);
+    let o = furuta(&[
+        "launch",
+        train.to_str().unwrap(),
+        &format!("out:={}", launched.display()),
+        "iterations:=2",
+        &format!("params_file:={}", params.display()),
+    ]);
     let log = stderr(&o);
     assert!(o.status.success(), "{log}");
     for node in ["plant", "controller", "evaluator", "recorder", "optimizer"] {
@@ -93,6 +99,11 @@ fn a_launched_training_equals_the_composed_one_and_reports() {
     // The recorder, stopped by SIGINT from the launcher, finished its bag: the independent readers
     // accept it.
     let python = std::env::var("FURUTA_PYTHON").expect("FURUTA_PYTHON is not set: run the README's test command (tests/run.sh)");
-    let status = Command::new(python).arg(root().join("tests/python/validate_bag.py")).arg(launched.join("bag")).stdout(Stdio::null()).status().unwrap();
+    let status = Command::new(python)
+        .arg(root().join("tests/python/validate_bag.py"))
+        .arg(launched.join("bag"))
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
     assert!(status.success(), "validate_bag.py rejected the launched run's bag");
 }

@@ -27,7 +27,22 @@ fn observations(run: &Path) -> Vec<serde_json::Value> {
 fn killed_training_recovers_its_bag_and_resumes_to_the_same_result() {
     let config = dir("cfg").with_extension("yaml");
     std::fs::write(&config, SMALL).unwrap();
-    let args = |out: &Path| vec!["train".to_string(), "--method".into(), "mobo-dm".into(), "--iterations".into(), "40".into(), "--seed".into(), "9".into(), "--quiet".into(), "--config".into(), config.display().to_string(), "--out".into(), out.display().to_string()];
+    let args = |out: &Path| {
+        vec![
+            "train".to_string(),
+            "--method".into(),
+            "mobo-dm".into(),
+            "--iterations".into(),
+            "40".into(),
+            "--seed".into(),
+            "9".into(),
+            "--quiet".into(),
+            "--config".into(),
+            config.display().to_string(),
+            "--out".into(),
+            out.display().to_string(),
+        ]
+    };
 
     let straight = dir("straight");
     let status = furuta().args(args(&straight)).stdout(Stdio::null()).status().unwrap();

@@ -19,12 +19,7 @@ pub struct ControllerConfig {
 
 impl Default for ControllerConfig {
     fn default() -> Self {
-        Self {
-            sample_rate_hz: 500.0,
-            velocity_filter_cutoff: 50.0,
-            voltage_limit: 10.0,
-            max_delay_steps: 200,
-        }
+        Self { sample_rate_hz: 500.0, velocity_filter_cutoff: 50.0, voltage_limit: 10.0, max_delay_steps: 200 }
     }
 }
 
@@ -46,11 +41,7 @@ impl ControllerConfig {
             return bad("sample_rate_hz", self.sample_rate_hz, "must be finite and > 0");
         }
         if !(self.velocity_filter_cutoff.is_finite() && self.velocity_filter_cutoff >= 0.0) {
-            return bad(
-                "velocity_filter_cutoff",
-                self.velocity_filter_cutoff,
-                "must be finite and ≥ 0",
-            );
+            return bad("velocity_filter_cutoff", self.velocity_filter_cutoff, "must be finite and ≥ 0");
         }
         if !(self.voltage_limit.is_finite() && self.voltage_limit > 0.0) {
             return bad("voltage_limit", self.voltage_limit, "must be finite and > 0");

@@ -14,12 +14,7 @@ pub struct StateFeedback {
 
 impl StateFeedback {
     /// Checks the request against `cfg` and builds the law with empty filter and delay line.
-    pub fn new(
-        cfg: &ControllerConfig,
-        gains: [f64; 4],
-        kappa: f64,
-        delay_steps: u32,
-    ) -> Result<Self, ControllerError> {
+    pub fn new(cfg: &ControllerConfig, gains: [f64; 4], kappa: f64, delay_steps: u32) -> Result<Self, ControllerError> {
         cfg.validate()?;
         if let Some((index, &value)) = gains.iter().enumerate().find(|(_, g)| !g.is_finite()) {
             return Err(ControllerError::NonFiniteGain { index, value });
@@ -103,13 +98,7 @@ pub enum Controller {
 impl Controller {
     /// Starts a new episode's law. On a rejected request the controller goes Idle (0 V) rather than
     /// keeping the previous episode's gains running.
-    pub fn configure(
-        &mut self,
-        cfg: &ControllerConfig,
-        gains: [f64; 4],
-        kappa: f64,
-        delay_steps: u32,
-    ) -> Result<(), ControllerError> {
+    pub fn configure(&mut self, cfg: &ControllerConfig, gains: [f64; 4], kappa: f64, delay_steps: u32) -> Result<(), ControllerError> {
         *self = Controller::Idle;
         *self = Controller::Running(StateFeedback::new(cfg, gains, kappa, delay_steps)?);
         Ok(())
@@ -237,10 +226,7 @@ mod tests {
         assert!(StateFeedback::new(&cfg(), [1.0; 4], 1.0, 200).is_ok());
         assert!(StateFeedback::new(&cfg(), [1.0; 4], 0.0, 0).is_ok(), "κ = 0 is a valid (open) loop");
         let bad = ControllerConfig { voltage_limit: 0.0, ..cfg() };
-        assert!(matches!(
-            StateFeedback::new(&bad, [1.0; 4], 1.0, 0),
-            Err(ControllerError::InvalidConfig { field: "voltage_limit", .. })
-        ));
+        assert!(matches!(StateFeedback::new(&bad, [1.0; 4], 1.0, 0), Err(ControllerError::InvalidConfig { field: "voltage_limit", .. })));
     }
 
     #[test]

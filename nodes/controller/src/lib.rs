@@ -5,10 +5,10 @@
 //! *delayed* angles (so an injected delay delays the whole state estimate, as a slow sensor would).
 //! No transport and no I/O here: the node shell feeds measurements in and publishes what comes out.
 
-pub mod node;
 mod config;
 mod delay;
 mod feedback;
+pub mod node;
 mod velocity;
 
 pub use config::ControllerConfig;
@@ -20,11 +20,7 @@ pub use velocity::VelocityEstimator;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ControllerError {
     #[error("controller config: {field} = {value} is invalid ({reason})")]
-    InvalidConfig {
-        field: &'static str,
-        value: f64,
-        reason: &'static str,
-    },
+    InvalidConfig { field: &'static str, value: f64, reason: &'static str },
     #[error("controller request: gain θ[{index}] = {value} is not finite")]
     NonFiniteGain { index: usize, value: f64 },
     #[error("controller request: gain factor κ = {0} must be finite and ≥ 0")]

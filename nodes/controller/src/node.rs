@@ -139,7 +139,12 @@ mod tests {
         assert!(node.on_message("", &request(2, [0.0, f64::NAN, 0.0, 0.0]), &mut probe).is_err());
         node.on_message("", &state(2, 0, 0.1), &mut probe).unwrap();
         assert_eq!(commands(&probe)[0].voltage, 0.0);
-        node.on_message("", &QubeState { episode_id: 2, step: 1, status: QubeState::STATUS_FAILED, ..Default::default() }.into(), &mut probe).unwrap();
+        node.on_message(
+            "",
+            &QubeState { episode_id: 2, step: 1, status: QubeState::STATUS_FAILED, ..Default::default() }.into(),
+            &mut probe,
+        )
+        .unwrap();
         assert_eq!(commands(&probe).len(), 1, "no answer to a final sample");
     }
 }

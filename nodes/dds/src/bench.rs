@@ -322,7 +322,8 @@ pub fn run(opts: &DdsBenchOptions) -> Result<DdsBenchReport, DdsError> {
     // and one command, as in the raw ping-pong.
     let domain = opts.domain_id + 1;
     let configs = furuta_graph::Configs::load(&[]).map_err(|e| DdsError::Setup(e.to_string()))?;
-    let plant = furuta_plant::node::PlantNode::new("plant", configs.plant.clone(), "nominal", 0).map_err(|e| DdsError::Setup(e.to_string()))?;
+    let plant =
+        furuta_plant::node::PlantNode::new("plant", configs.plant.clone(), "nominal", 0).map_err(|e| DdsError::Setup(e.to_string()))?;
     let mut peers = Peers(vec![Peers::spawn(&opts.program, &opts.program_args, "controller", &[], domain)?]);
     let report = std::rc::Rc::new(std::cell::Cell::new((0u64, f64::NAN)));
     let driver = Driver {

@@ -2,8 +2,8 @@
 
 use std::collections::{BTreeSet, HashMap, VecDeque};
 use std::net::Ipv4Addr;
-use std::sync::{Arc, Mutex};
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use furuta_msgs::{Clock, Message, RosMessage};
@@ -365,7 +365,8 @@ impl DdsExecutor {
         if self.opts.discovery == DiscoveryRange::Localhost {
             builder = builder.with_only_networks([Ipv4Addr::LOCALHOST]);
         }
-        let participant = builder.build().map_err(|e| DdsError::Setup(format!("DDS participant on domain {}: {e:?}", self.opts.domain_id)))?;
+        let participant =
+            builder.build().map_err(|e| DdsError::Setup(format!("DDS participant on domain {}: {e:?}", self.opts.domain_id)))?;
         let own_guid = participant.guid();
         let own_gid_prefix = prefix_of(Gid::from(participant.guid()));
         let mut status = participant.status_listener();
@@ -610,7 +611,13 @@ impl DdsExecutor {
         missing
     }
 
-    fn on_status(&mut self, event: DomainParticipantStatusEvent, own: GUID, writers: &HashMap<GUID, usize>, readers: &HashMap<GUID, usize>) {
+    fn on_status(
+        &mut self,
+        event: DomainParticipantStatusEvent,
+        own: GUID,
+        writers: &HashMap<GUID, usize>,
+        readers: &HashMap<GUID, usize>,
+    ) {
         match event {
             DomainParticipantStatusEvent::RemoteReaderMatched { local_writer, remote_reader } if remote_reader.prefix != own.prefix => {
                 if let Some(&t) = writers.get(&local_writer) {

@@ -33,11 +33,11 @@ use std::path::PathBuf;
 
 use furuta_graph::train::Training;
 use furuta_graph::{Configs, GraphError, TrainMethod, TrainOptions};
+use furuta_plant::node::PlantNode;
 use furuta_recorder::WriterOptions;
 use furuta_recorder::node::RecorderNode;
-use furuta_runtime::topics;
-use furuta_plant::node::PlantNode;
 use furuta_runtime::Node;
+use furuta_runtime::topics;
 
 use crate::rosargs::RosArgs;
 use crate::{DdsError, DdsOptions, DdsStats, Ready, run_nodes};
@@ -171,7 +171,8 @@ fn parse_bool(value: &str) -> Option<bool> {
 pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Result<(Box<dyn Node>, Vec<Ready>), LaunchError> {
     Ok(match kind {
         "plant" => {
-            let plant = PlantNode::new("plant", configs.plant.clone(), &options.profile, options.joint_state_every).map_err(GraphError::from)?;
+            let plant =
+                PlantNode::new("plant", configs.plant.clone(), &options.profile, options.joint_state_every).map_err(GraphError::from)?;
             let plant = if options.realtime { plant.realtime(options.hold_limit) } else { plant };
             (Box::new(plant), vec![])
         }
@@ -194,7 +195,10 @@ pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Resul
                 },
             )?;
             // It speaks first: wait for an evaluator to hear candidates and answer them.
-            let ready = vec![Ready::Subscribers { topic: topics::CANDIDATE.into(), count: options.listeners }, Ready::Publishers { topic: topics::EVALUATION.into(), count: 1 }];
+            let ready = vec![
+                Ready::Subscribers { topic: topics::CANDIDATE.into(), count: options.listeners },
+                Ready::Publishers { topic: topics::EVALUATION.into(), count: 1 },
+            ];
             (training.optimizer_node(), ready)
         }
         "recorder" => {
@@ -268,7 +272,10 @@ pub fn check<S: AsRef<str>>(spec: &str, args: &[S]) -> Result<(), LaunchError> {
     for kind in &kinds {
         match kind.as_str() {
             "optimizer" => {
-                let out = node_options.out.clone().ok_or_else(|| LaunchError::Usage("the optimizer needs its run directory: -p out:=DIR".into()))?;
+                let out = node_options
+                    .out
+                    .clone()
+                    .ok_or_else(|| LaunchError::Usage("the optimizer needs its run directory: -p out:=DIR".into()))?;
                 furuta_graph::train::optimizer_config(&configs)?;
                 let has_run = out.join(furuta_graph::train::CHECKPOINT_FILE).exists();
                 if node_options.resume && !has_run {
@@ -279,7 +286,10 @@ pub fn check<S: AsRef<str>>(spec: &str, args: &[S]) -> Result<(), LaunchError> {
                 }
             }
             "recorder" => {
-                let bag = node_options.bag.clone().ok_or_else(|| LaunchError::Usage("the recorder needs its bag directory: -p bag:=DIR".into()))?;
+                let bag = node_options
+                    .bag
+                    .clone()
+                    .ok_or_else(|| LaunchError::Usage("the recorder needs its bag directory: -p bag:=DIR".into()))?;
                 if bag.exists() {
                     return Err(LaunchError::Usage(format!("-p bag:={}: already exists; a bag is never overwritten", bag.display())));
                 }
@@ -398,7 +408,19 @@ mod tests {
     fn builds_nodes_with_overrides_options_and_remaps() {
         let p = prep(
             "plant+controller",
-            &["--ros-args", "-p", "profile:=twin", "-p", "plant:substeps:=3", "-r", "__ns:=/lab", "-r", "/qube/state:=/s", "-p", "use_sim_time:=true"],
+            &[
+                "--ros-args",
+                "-p",
+                "profile:=twin",
+                "-p",
+                "plant:substeps:=3",
+                "-r",
+                "__ns:=/lab",
+                "-r",
+                "/qube/state:=/s",
+                "-p",
+                "use_sim_time:=true",
+            ],
         )
         .unwrap();
         assert_eq!(p.kinds, ["plant", "controller"]);

@@ -80,13 +80,13 @@
 //! to 127.0.0.1 (`with_only_networks`); [`DdsOptions::from_env`] reads `ROS_DOMAIN_ID`,
 //! `ROS_AUTOMATIC_DISCOVERY_RANGE` and `ROS_LOCALHOST_ONLY`.
 
+pub mod bench;
 mod executor;
 pub mod launch;
 mod options;
 pub mod qos;
 pub mod rosargs;
 mod transport;
-pub mod bench;
 
 pub use executor::{DdsExecutor, DdsStats, StopHandle, run_nodes};
 pub use options::{DdsOptions, DiscoveryRange, Ready};

@@ -75,7 +75,9 @@ impl RosArgs {
         match from {
             "__node" | "__name" => {
                 if !valid_base_name(to) {
-                    return Err(DdsError::Usage(format!("-r __node:={to}: a node name is letters, digits and _, not starting with a digit")));
+                    return Err(DdsError::Usage(format!(
+                        "-r __node:={to}: a node name is letters, digits and _, not starting with a digit"
+                    )));
                 }
                 self.node_name = Some(to.to_string());
             }
@@ -145,7 +147,14 @@ mod tests {
 
     #[test]
     fn refuses_what_it_does_not_know() {
-        for bad in [&["-p", "a:=1"][..], &["--ros-args", "-p", "a=1"], &["--ros-args", "-r", "x"], &["--ros-args", "-x"], &["--ros-args", "-r", "__node:=9x"], &["--ros-args", "-p"]] {
+        for bad in [
+            &["-p", "a:=1"][..],
+            &["--ros-args", "-p", "a=1"],
+            &["--ros-args", "-r", "x"],
+            &["--ros-args", "-x"],
+            &["--ros-args", "-r", "__node:=9x"],
+            &["--ros-args", "-p"],
+        ] {
             let err = RosArgs::parse(bad).unwrap_err();
             assert!(matches!(err, DdsError::Usage(_)), "{bad:?}: {err}");
         }

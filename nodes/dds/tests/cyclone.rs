@@ -12,10 +12,10 @@ use std::process::{Child, Command, Stdio};
 use std::rc::Rc;
 use std::time::Duration;
 
+use furuta_dds::{DdsOptions, Ready, run_nodes};
 use furuta_evaluator::node::EvaluatorNode;
 use furuta_graph::{CandidateSource, evaluate_composed};
 use furuta_msgs::{Evaluation, QubeState, Time};
-use furuta_dds::{DdsOptions, Ready, run_nodes};
 use furuta_runtime::topics;
 use serde_json::Value;
 use support::*;

@@ -8,10 +8,10 @@ use std::rc::Rc;
 use std::time::{Duration, Instant};
 
 use furuta_controller::node::ControllerNode;
+use furuta_dds::{DdsExecutor, DdsOptions, Ready, run_nodes};
 use furuta_evaluator::node::EvaluatorNode;
 use furuta_graph::{CandidateSource, evaluate_composed};
 use furuta_msgs::{EpisodeRequest, Message, QubeCommand, QubeState, RosMessage};
-use furuta_dds::{DdsExecutor, DdsOptions, Ready, run_nodes};
 use furuta_plant::node::PlantNode;
 use furuta_runtime::{Node, topics};
 use support::*;
@@ -122,7 +122,8 @@ fn undecodable_samples_are_dropped_and_the_node_keeps_running() {
 
     // No readiness handshake here: repeat until the controller answers (early samples are lost
     // while discovery runs), with a garbage sample before every valid state.
-    let request = EpisodeRequest { episode_id: 7, gains: LQR, kappa: 1.0, duration: 1.0, scenario: "standard".into(), ..Default::default() };
+    let request =
+        EpisodeRequest { episode_id: 7, gains: LQR, kappa: 1.0, duration: 1.0, scenario: "standard".into(), ..Default::default() };
     let deadline = Instant::now() + Duration::from_secs(20);
     let mut answered = None;
     let mut step = 0;

@@ -81,7 +81,12 @@ fn a_killed_controller_means_zero_volts_a_fault_and_a_rerun() {
     // while the dead controller still trips the watchdog.
     configs.evaluator.max_fault_retries = 10;
     let params_arg = params.to_str().unwrap().to_string();
-    let mut plant = NodeProcess::start(&dir, "plant", &["--ros-args", "--params-file", &params_arg, "-p", "timing:=realtime", "-p", "hold_limit:=25"], domain);
+    let mut plant = NodeProcess::start(
+        &dir,
+        "plant",
+        &["--ros-args", "--params-file", &params_arg, "-p", "timing:=realtime", "-p", "hold_limit:=25"],
+        domain,
+    );
     let start_controller = {
         let (dir, params_arg) = (dir.clone(), params_arg.clone());
         move || NodeProcess::start(&dir, "controller", &["--ros-args", "--params-file", &params_arg], domain)
@@ -126,5 +131,10 @@ fn a_killed_controller_means_zero_volts_a_fault_and_a_rerun() {
     // Every faulted episode was re-run (the first re-run may fault too, while the new controller
     // is still being discovered): episodes = clean ones + faulted ones.
     let faults = s.results.iter().filter(|r| r.fault).count();
-    assert!(evaluations[0].stable_nominal && evaluations[0].episodes as usize == performance_episodes + faults, "{:?} {:?}", evaluations[0], s.results);
+    assert!(
+        evaluations[0].stable_nominal && evaluations[0].episodes as usize == performance_episodes + faults,
+        "{:?} {:?}",
+        evaluations[0],
+        s.results
+    );
 }

@@ -1,9 +1,6 @@
 use serde::Serialize;
 
-use crate::{
-    EpisodeOutcome, EvaluatorConfig, EvaluatorError, MarginResult, MarginSearch, MarginStep, RobustnessKind,
-    SplitMix64, mix,
-};
+use crate::{EpisodeOutcome, EvaluatorConfig, EvaluatorError, MarginResult, MarginSearch, MarginStep, RobustnessKind, SplitMix64, mix};
 
 /// One episode to run (mirrors `EpisodeRequest.msg`; angles in rad).
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -243,9 +240,7 @@ impl CandidateEvaluator {
                         (Phase::Search, kappa, delay, self.cfg.episode_duration)
                     }
                     MarginStep::Done(result) => {
-                        let recheck = self.cfg.recheck.enabled
-                            && result.normalised >= self.cfg.recheck.threshold
-                            && result.level.is_some();
+                        let recheck = self.cfg.recheck.enabled && result.normalised >= self.cfg.recheck.threshold && result.level.is_some();
                         self.stage = match result.level {
                             Some(level) if recheck => Stage::Recheck { level },
                             _ => Stage::Done,
@@ -381,15 +376,7 @@ mod tests {
     const DEG: f64 = std::f64::consts::PI / 180.0;
 
     fn outcome(stable: bool, mean_reward: f64) -> EpisodeOutcome {
-        EpisodeOutcome {
-            mean_reward,
-            steps: 2500,
-            stable,
-            failed: false,
-            fail_time: 0.0,
-            fault: false,
-            missed: 0,
-        }
+        EpisodeOutcome { mean_reward, steps: 2500, stable, failed: false, fail_time: 0.0, fault: false, missed: 0 }
     }
 
     /// The scripted plant: stable iff κ ≥ 0.37 and d ≤ 12; the return depends on the initial state.
@@ -401,10 +388,7 @@ mod tests {
     }
 
     /// Runs an evaluation to its end with `plant`; returns the report and every spec issued.
-    fn drive(
-        ev: &mut CandidateEvaluator,
-        mut plant: impl FnMut(&EpisodeSpec) -> EpisodeOutcome,
-    ) -> (EvaluationReport, Vec<EpisodeSpec>) {
+    fn drive(ev: &mut CandidateEvaluator, mut plant: impl FnMut(&EpisodeSpec) -> EpisodeOutcome) -> (EvaluationReport, Vec<EpisodeSpec>) {
         let mut specs = Vec::new();
         loop {
             match ev.next() {
@@ -467,10 +451,8 @@ mod tests {
         assert!((r.robustness - 0.2).abs() < 1e-15);
         assert_eq!(r.episodes, 33);
         let delays: Vec<u32> = specs[10..].iter().map(|s| s.delay_steps).collect();
-        let expected: Vec<u32> = [(0, 5), (30, 1), (15, 1), (7, 5), (11, 5), (13, 1), (12, 5)]
-            .iter()
-            .flat_map(|&(d, n)| std::iter::repeat_n(d, n))
-            .collect();
+        let expected: Vec<u32> =
+            [(0, 5), (30, 1), (15, 1), (7, 5), (11, 5), (13, 1), (12, 5)].iter().flat_map(|&(d, n)| std::iter::repeat_n(d, n)).collect();
         assert_eq!(delays, expected);
         assert!(specs.iter().all(|s| s.kappa == 1.0));
     }
@@ -619,20 +601,14 @@ mod tests {
     #[test]
     fn wrong_or_unknown_ids_are_errors() {
         let mut ev = evaluator(RobustnessKind::Gain);
-        assert_eq!(
-            ev.report(0, outcome(true, -1.0)),
-            Err(EvaluatorError::NoEpisodePending { candidate_id: 7, got: 0 })
-        );
+        assert_eq!(ev.report(0, outcome(true, -1.0)), Err(EvaluatorError::NoEpisodePending { candidate_id: 7, got: 0 }));
         let Next::Run(spec) = ev.next() else { panic!() };
         assert_eq!(ev.next(), Next::Run(spec.clone()), "next repeats the pending episode");
         assert_eq!(
             ev.report(spec.episode_id + 5, outcome(true, -1.0)),
             Err(EvaluatorError::WrongEpisode { candidate_id: 7, expected: spec.episode_id, got: spec.episode_id + 5 })
         );
-        assert!(matches!(
-            ev.report(spec.episode_id, outcome(true, f64::NAN)),
-            Err(EvaluatorError::InvalidOutcome { .. })
-        ));
+        assert!(matches!(ev.report(spec.episode_id, outcome(true, f64::NAN)), Err(EvaluatorError::InvalidOutcome { .. })));
         ev.report(spec.episode_id, outcome(true, -1.0)).unwrap();
         assert!(matches!(ev.report(spec.episode_id, outcome(true, -1.0)), Err(EvaluatorError::NoEpisodePending { .. })));
         let Next::Run(second) = ev.next() else { panic!() };
@@ -651,7 +627,9 @@ mod tests {
     fn summary_serialises_with_the_message_keys() {
         let (r, _) = drive(&mut evaluator(RobustnessKind::UpperGain), oracle);
         let json = serde_json::to_value(r.summary()).unwrap();
-        for key in ["performance_raw", "performance", "robustness_raw", "robustness", "robustness_kind", "episodes", "stable_nominal", "outlier"] {
+        for key in
+            ["performance_raw", "performance", "robustness_raw", "robustness", "robustness_kind", "episodes", "stable_nominal", "outlier"]
+        {
             assert!(json.get(key).is_some(), "missing {key}: {json}");
         }
         assert_eq!(json["robustness_kind"], "upper-gain");

@@ -27,9 +27,7 @@ impl GridSpec {
         if (intervals - n).abs() > 1e-6 || n > 100_000.0 {
             return bad(format!("(stop − start) / step = {intervals} is not a whole number ≤ 100000"));
         }
-        Ok((0..=n as usize)
-            .map(|i| ((self.start + i as f64 * self.step) * 1e12).round() / 1e12)
-            .collect())
+        Ok((0..=n as usize).map(|i| ((self.start + i as f64 * self.step) * 1e12).round() / 1e12).collect())
     }
 }
 
@@ -181,9 +179,7 @@ impl EvaluatorConfig {
             "weights must be finite and ≥ 0",
         )?;
         check(
-            self.performance_floor.is_finite()
-                && self.performance_floor < self.performance_knee
-                && self.performance_knee < 0.0,
+            self.performance_floor.is_finite() && self.performance_floor < self.performance_knee && self.performance_knee < 0.0,
             "performance_floor/performance_knee",
             "need floor < knee < 0",
         )?;
@@ -197,11 +193,7 @@ impl EvaluatorConfig {
         )?;
         check(self.recheck.threshold.is_finite(), "recheck.threshold", "must be finite")?;
         check(positive(self.recheck.duration), "recheck.duration", "must be finite and > 0")?;
-        check(
-            !self.recheck.enabled || self.recheck.runs >= 1,
-            "recheck.runs",
-            "must be ≥ 1 when the re-check is enabled",
-        )?;
+        check(!self.recheck.enabled || self.recheck.runs >= 1, "recheck.runs", "must be ≥ 1 when the re-check is enabled")?;
         Ok(())
     }
 }
@@ -273,10 +265,7 @@ mod tests {
         let d = EvaluatorConfig::default;
         assert_eq!(field_of(EvaluatorConfig { sample_rate_hz: -1.0, ..d() }), "sample_rate_hz");
         assert_eq!(field_of(EvaluatorConfig { runs_per_level: 0, ..d() }), "runs_per_level");
-        assert_eq!(
-            field_of(EvaluatorConfig { performance_knee: -600.0, ..d() }),
-            "performance_floor/performance_knee"
-        );
+        assert_eq!(field_of(EvaluatorConfig { performance_knee: -600.0, ..d() }), "performance_floor/performance_knee");
         let grid = GridSpec { start: 0.01, stop: 0.9, step: 0.01 };
         assert_eq!(field_of(EvaluatorConfig { lower_gain_grid: grid, ..d() }), "lower_gain_grid");
         let grid = GridSpec { start: 1.0, stop: 5.0, step: 0.3 };

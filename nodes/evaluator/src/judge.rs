@@ -103,13 +103,7 @@ impl EpisodeJudge {
     /// Feeds one sample; returns whether the episode is over. Samples after the end are ignored (a
     /// plant may send a closing sample); a step that does not increase is an error. A non-finite
     /// sample makes the episode a fault.
-    pub fn push(
-        &mut self,
-        step: u32,
-        alpha_meas: f64,
-        beta_meas: f64,
-        commanded_u: f64,
-    ) -> Result<bool, EvaluatorError> {
+    pub fn push(&mut self, step: u32, alpha_meas: f64, beta_meas: f64, commanded_u: f64) -> Result<bool, EvaluatorError> {
         if self.is_done() {
             return Ok(true);
         }

@@ -6,17 +6,15 @@
 //! - [`CandidateEvaluator`]: the whole evaluation of one candidate as an ask/tell state machine
 //!   (performance episodes, margin search, long re-check), free of any plant and any transport.
 
-pub mod node;
 mod candidate;
 mod config;
 mod judge;
 mod margin;
+pub mod node;
 mod reward;
 mod seed;
 
-pub use candidate::{
-    CandidateEvaluator, EpisodeRecord, EpisodeSpec, EvaluationReport, EvaluationSummary, Next, Phase,
-};
+pub use candidate::{CandidateEvaluator, EpisodeRecord, EpisodeSpec, EvaluationReport, EvaluationSummary, Next, Phase};
 pub use config::{EvaluatorConfig, GridSpec, RecheckConfig};
 pub use judge::{EpisodeJudge, EpisodeOutcome};
 pub use margin::{MarginResult, MarginSearch, MarginStep, RobustnessKind};

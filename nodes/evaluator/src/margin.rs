@@ -32,7 +32,9 @@ impl RobustnessKind {
 #[derive(Debug, Clone, PartialEq)]
 pub enum MarginStep {
     /// Run one episode at this level (κ, or a delay in samples) and `tell` whether it was stable.
-    Run { level: f64 },
+    Run {
+        level: f64,
+    },
     Done(MarginResult),
 }
 
@@ -266,7 +268,8 @@ mod tests {
         let (r, _) = drive(&mut MarginSearch::new(RobustnessKind::Gain, &grid(RobustnessKind::Gain), 5, 0.002).unwrap(), all_stable);
         assert_eq!((r.level, r.raw), (Some(0.01), 0.01));
         assert!((r.normalised - 0.99).abs() < 1e-12);
-        let (r, _) = drive(&mut MarginSearch::new(RobustnessKind::UpperGain, &grid(RobustnessKind::UpperGain), 5, 0.002).unwrap(), all_stable);
+        let (r, _) =
+            drive(&mut MarginSearch::new(RobustnessKind::UpperGain, &grid(RobustnessKind::UpperGain), 5, 0.002).unwrap(), all_stable);
         assert_eq!((r.level, r.normalised), (Some(5.0), 1.0));
         let (r, _) = drive(&mut MarginSearch::new(RobustnessKind::Delay, &grid(RobustnessKind::Delay), 5, 0.002).unwrap(), all_stable);
         assert_eq!((r.level, r.normalised), (Some(60.0), 1.0));

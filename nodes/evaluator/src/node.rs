@@ -4,7 +4,9 @@
 
 use std::collections::{BTreeMap, VecDeque};
 
-use furuta_msgs::{Candidate, DiagnosticArray, DiagnosticStatus, EpisodeRequest, EpisodeResult, Evaluation, Header, KeyValue, Message, QubeState, Time};
+use furuta_msgs::{
+    Candidate, DiagnosticArray, DiagnosticStatus, EpisodeRequest, EpisodeResult, Evaluation, Header, KeyValue, Message, QubeState, Time,
+};
 use furuta_runtime::{Context, Interface, Node, NodeError, TopicSpec, topics};
 use tracing::error;
 
@@ -278,7 +280,10 @@ impl Node for EvaluatorNode {
                     return Ok(());
                 }
                 let Some(state) = episode.unanswered.remove(&command.step) else {
-                    return Err(NodeError::new(&self.name, format!("command for step {} of episode {} without its state", command.step, command.episode_id)));
+                    return Err(NodeError::new(
+                        &self.name,
+                        format!("command for step {} of episode {} without its state", command.step, command.episode_id),
+                    ));
                 };
                 episode.latency_sum += (command.stamp.as_nanos() - state.stamp.as_nanos()) as f64 * 1e-9;
                 episode.latency_count += 1;

@@ -43,11 +43,7 @@ pub fn normalise_performance(ret: f64, floor: f64, knee: f64) -> f64 {
         return 0.0;
     }
     let ret = ret.clamp(floor, 0.0);
-    if ret <= knee {
-        0.5 * (ret - floor) / (knee - floor)
-    } else {
-        0.5 + 0.5 * (ret - knee) / (0.0 - knee)
-    }
+    if ret <= knee { 0.5 * (ret - floor) / (knee - floor) } else { 0.5 + 0.5 * (ret - knee) / (0.0 - knee) }
 }
 
 #[cfg(test)]

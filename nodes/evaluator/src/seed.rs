@@ -45,13 +45,7 @@ mod tests {
     fn matches_the_reference_stream() {
         // First outputs of the reference C implementation (splitmix64.c, Vigna) seeded with 1234567.
         let mut g = SplitMix64::new(1234567);
-        let expected = [
-            6457827717110365317u64,
-            3203168211198807973,
-            9817491932198370423,
-            4593380528125082431,
-            16408922859458223821,
-        ];
+        let expected = [6457827717110365317u64, 3203168211198807973, 9817491932198370423, 4593380528125082431, 16408922859458223821];
         for e in expected {
             assert_eq!(g.next_u64(), e);
         }

@@ -92,7 +92,13 @@ impl DirectRunner {
     }
 
     /// The whole evaluation of one candidate (performance, margin search, re-check).
-    pub fn evaluate(&self, candidate_id: u32, gains: [f64; 4], kind: RobustnessKind, scenario: &str) -> Result<EvaluationReport, GraphError> {
+    pub fn evaluate(
+        &self,
+        candidate_id: u32,
+        gains: [f64; 4],
+        kind: RobustnessKind,
+        scenario: &str,
+    ) -> Result<EvaluationReport, GraphError> {
         let mut evaluator = CandidateEvaluator::new(&self.configs.evaluator, candidate_id, gains, kind, scenario)?;
         loop {
             match evaluator.next() {

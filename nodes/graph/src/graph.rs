@@ -24,11 +24,8 @@ pub struct CandidateSource {
 
 impl CandidateSource {
     pub fn new(gains: &[[f64; 4]], method: &str) -> Self {
-        let candidates = gains
-            .iter()
-            .enumerate()
-            .map(|(i, g)| Candidate { candidate_id: i as u32, gains: *g, method: method.to_string() })
-            .collect();
+        let candidates =
+            gains.iter().enumerate().map(|(i, g)| Candidate { candidate_id: i as u32, gains: *g, method: method.to_string() }).collect();
         Self { candidates, evaluations: Vec::new() }
     }
 }
@@ -116,7 +113,16 @@ pub fn graph_topics(configs: &Configs) -> Result<Vec<TopicSpec>, GraphError> {
     let mut exec = ComposedExecutor::new();
     let none = HashMap::new();
     exec.add(Box::new(CandidateSource::new(&[], "")), &none)?;
-    exec.add(Box::new(furuta_optimizer::node::OptimizerNode::new("optimizer", furuta_optimizer::Optimizer::new(crate::train::optimizer_config(configs)?).map_err(|e| GraphError::Inconsistent(e.to_string()))?, "mobo-gm", vec![])), &none)?;
+    exec.add(
+        Box::new(furuta_optimizer::node::OptimizerNode::new(
+            "optimizer",
+            furuta_optimizer::Optimizer::new(crate::train::optimizer_config(configs)?)
+                .map_err(|e| GraphError::Inconsistent(e.to_string()))?,
+            "mobo-gm",
+            vec![],
+        )),
+        &none,
+    )?;
     exec.add(Box::new(EvaluatorNode::new("evaluator", configs.evaluator.clone(), RobustnessKind::Gain, "standard")?), &none)?;
     exec.add(Box::new(ControllerNode::new("controller", configs.controller.clone())?), &none)?;
     exec.add(Box::new(PlantNode::new("plant", configs.plant.clone(), "nominal", 1)?), &none)?;
@@ -160,7 +166,12 @@ pub fn evaluate_composed(
     let stats = exec.shutdown();
     let evaluations = std::mem::take(&mut source.borrow_mut().evaluations);
     if evaluations.len() != gains.len() {
-        return Err(GraphError::Run(format!("graph stopped with {} of {} evaluations (node errors: {})", evaluations.len(), gains.len(), stats.node_errors)));
+        return Err(GraphError::Run(format!(
+            "graph stopped with {} of {} evaluations (node errors: {})",
+            evaluations.len(),
+            gains.len(),
+            stats.node_errors
+        )));
     }
     let reports = std::mem::take(&mut evaluator.borrow_mut().reports);
     Ok(ComposedEvaluation { evaluations, reports, stats })

@@ -34,7 +34,11 @@ fn csv_row(o: &Observation, on_front: bool) -> String {
         let _ = write!(row, ",{y}");
     }
     let e = &o.evaluation;
-    let _ = writeln!(row, ",{},{},{},{},{},{},{}", e.performance_raw, e.robustness_raw, e.robustness_kind, e.episodes, e.stable_nominal, e.outlier, on_front);
+    let _ = writeln!(
+        row,
+        ",{},{},{},{},{},{},{}",
+        e.performance_raw, e.robustness_raw, e.robustness_kind, e.episodes, e.stable_nominal, e.outlier, on_front
+    );
     row
 }
 
@@ -47,7 +51,9 @@ pub fn write_run_dir(dir: &Path, result: &TrainResult) -> Result<RunFiles, Graph
         plot_svg: dir.join("pareto_front.svg"),
         summary_md: dir.join("summary.md"),
     };
-    let write = |path: &Path, text: String| std::fs::write(path, text).map_err(|e| GraphError::Run(format!("cannot write {}: {e}", path.display())));
+    let write = |path: &Path, text: String| {
+        std::fs::write(path, text).map_err(|e| GraphError::Run(format!("cannot write {}: {e}", path.display())))
+    };
     let observations = &result.checkpoint.observations;
     let on_front: Vec<bool> = result.front.points.iter().map(|p| p.on_front).collect();
     let names = &result.front.objective_names;
@@ -95,7 +101,10 @@ pub fn front_svg(observations: &[Observation], on_front: &[bool], elbow: Option<
         (m + x * (w - 2.0 * m), h - m - y * (h - 2.0 * m))
     };
     let mut s = String::new();
-    let _ = writeln!(s, r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="12">"#);
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="12">"#
+    );
     let _ = writeln!(s, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
     let _ = writeln!(s, r#"<rect x="{m}" y="{m}" width="{}" height="{}" fill="none" stroke="black"/>"#, w - 2.0 * m, h - 2.0 * m);
     for t in 0..=4 {
@@ -108,8 +117,19 @@ pub fn front_svg(observations: &[Observation], on_front: &[bool], elbow: Option<
     let x_label = names.first().map_or("performance", String::as_str);
     let y_label = if two_d { names[1].as_str() } else { "evaluation (fraction of the run)" };
     let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="middle">{x_label} (normalised)</text>"#, w / 2.0, h - 15.0);
-    let _ = writeln!(s, r#"<text x="15" y="{}" text-anchor="middle" transform="rotate(-90 15 {})">{y_label} (normalised)</text>"#, h / 2.0, h / 2.0);
-    let _ = writeln!(s, r#"<text x="{}" y="30" text-anchor="middle" font-size="14">{} evaluations, {} on the front</text>"#, w / 2.0, observations.len(), on_front.iter().filter(|f| **f).count());
+    let _ = writeln!(
+        s,
+        r#"<text x="15" y="{}" text-anchor="middle" transform="rotate(-90 15 {})">{y_label} (normalised)</text>"#,
+        h / 2.0,
+        h / 2.0
+    );
+    let _ = writeln!(
+        s,
+        r#"<text x="{}" y="30" text-anchor="middle" font-size="14">{} evaluations, {} on the front</text>"#,
+        w / 2.0,
+        observations.len(),
+        on_front.iter().filter(|f| **f).count()
+    );
     // The front's staircase, in order of the first objective.
     let mut front: Vec<(f64, f64)> = observations.iter().enumerate().filter(|(i, _)| on_front[*i]).map(|(i, o)| point(o, i)).collect();
     front.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -123,7 +143,18 @@ pub fn front_svg(observations: &[Observation], on_front: &[bool], elbow: Option<
     for (i, o) in observations.iter().enumerate() {
         let (x, y) = point(o, i);
         if o.evaluation.outlier {
-            let _ = writeln!(s, r#"<path d="M {} {} L {} {} M {} {} L {} {}" stroke="darkorange" stroke-width="2"/>"#, x - 4.0, y - 4.0, x + 4.0, y + 4.0, x - 4.0, y + 4.0, x + 4.0, y - 4.0);
+            let _ = writeln!(
+                s,
+                r#"<path d="M {} {} L {} {} M {} {} L {} {}" stroke="darkorange" stroke-width="2"/>"#,
+                x - 4.0,
+                y - 4.0,
+                x + 4.0,
+                y + 4.0,
+                x - 4.0,
+                y + 4.0,
+                x + 4.0,
+                y - 4.0
+            );
         } else if on_front[i] {
             let _ = writeln!(s, r#"<circle cx="{x}" cy="{y}" r="4" fill="crimson"/>"#);
         } else {
@@ -136,11 +167,19 @@ pub fn front_svg(observations: &[Observation], on_front: &[bool], elbow: Option<
             let _ = writeln!(s, r#"<text x="{lx}" y="{}" fill="navy" text-anchor="{anchor}">elbow #{}</text>"#, y - 8.0, o.candidate_id);
         }
     }
-    let legend = [("grey", "observation"), ("crimson", "Pareto front"), ("darkorange", "outlier (failed re-check)"), ("navy", "elbow controller")];
+    let legend =
+        [("grey", "observation"), ("crimson", "Pareto front"), ("darkorange", "outlier (failed re-check)"), ("navy", "elbow controller")];
     for (k, (colour, label)) in legend.iter().enumerate() {
         let y = m + 16.0 + 16.0 * k as f64;
         // Upper left: low performance with a high margin is the emptiest corner.
-        let _ = writeln!(s, r#"<circle cx="{}" cy="{}" r="4" fill="{colour}"/><text x="{}" y="{}">{label}</text>"#, m + 12.0, y - 4.0, m + 22.0, y);
+        let _ = writeln!(
+            s,
+            r#"<circle cx="{}" cy="{}" r="4" fill="{colour}"/><text x="{}" y="{}">{label}</text>"#,
+            m + 12.0,
+            y - 4.0,
+            m + 22.0,
+            y
+        );
     }
     s.push_str("</svg>\n");
     s
@@ -164,7 +203,8 @@ fn summary(result: &TrainResult, elbow: Option<&Observation>, files: &RunFiles) 
     let episodes: u32 = result.checkpoint.observations.iter().map(|o| o.evaluation.episodes).sum();
     let _ = writeln!(s, "| episodes simulated | {episodes} |");
     if let Some(bag) = &result.bag {
-        let _ = writeln!(s, "| bag | `{}`: {} messages, {:.1} MB |", result.bag_dir.display(), bag.message_count, bag.size_bytes as f64 / 1e6);
+        let _ =
+            writeln!(s, "| bag | `{}`: {} messages, {:.1} MB |", result.bag_dir.display(), bag.message_count, bag.size_bytes as f64 / 1e6);
     }
     let _ = writeln!(s);
     match elbow {
@@ -172,11 +212,20 @@ fn summary(result: &TrainResult, elbow: Option<&Observation>, files: &RunFiles) 
             let _ = writeln!(s, "## Elbow controller (candidate {})\n", e.candidate_id);
             let _ = writeln!(s, "θ = [{:.4}, {:.4}, {:.4}, {:.4}] (u = θ·[α, β, α̇, β̇])\n", e.gains[0], e.gains[1], e.gains[2], e.gains[3]);
             let _ = writeln!(s, "- performance: return {:.3}, normalised {:.3}", e.evaluation.performance_raw, e.evaluation.performance);
-            let _ = writeln!(s, "- robustness ({}): raw {:.4}, normalised {:.3}", e.evaluation.robustness_kind, e.evaluation.robustness_raw, e.evaluation.robustness);
+            let _ = writeln!(
+                s,
+                "- robustness ({}): raw {:.4}, normalised {:.3}",
+                e.evaluation.robustness_kind, e.evaluation.robustness_raw, e.evaluation.robustness
+            );
             let _ = writeln!(
                 s,
                 "\nReproduce its evaluation: `furuta evaluate --gains={},{},{},{} --robustness {} --seed {}`\n",
-                e.gains[0], e.gains[1], e.gains[2], e.gains[3], if e.evaluation.robustness_kind == "none" { "none" } else { e.evaluation.robustness_kind.as_str() }, result.seed
+                e.gains[0],
+                e.gains[1],
+                e.gains[2],
+                e.gains[3],
+                if e.evaluation.robustness_kind == "none" { "none" } else { e.evaluation.robustness_kind.as_str() },
+                result.seed
             );
         }
         None => {
@@ -195,7 +244,17 @@ fn summary(result: &TrainResult, elbow: Option<&Observation>, files: &RunFiles) 
     for (o, p) in result.checkpoint.observations.iter().zip(&result.front.points) {
         if p.on_front {
             let ys: Vec<String> = o.objectives.iter().map(|y| format!("{y:.3}")).collect();
-            let _ = writeln!(s, "| {} | [{:.3}, {:.3}, {:.3}, {:.3}] | {} | {} |", o.candidate_id, o.gains[0], o.gains[1], o.gains[2], o.gains[3], ys.join(" | "), o.evaluation.outlier);
+            let _ = writeln!(
+                s,
+                "| {} | [{:.3}, {:.3}, {:.3}, {:.3}] | {} | {} |",
+                o.candidate_id,
+                o.gains[0],
+                o.gains[1],
+                o.gains[2],
+                o.gains[3],
+                ys.join(" | "),
+                o.evaluation.outlier
+            );
         }
     }
     let outliers = result.checkpoint.observations.iter().filter(|o| o.evaluation.outlier).count();

@@ -24,7 +24,13 @@ pub struct ScenarioRow {
 }
 
 /// Run `gains` `runs` times in each of `scenarios` (initial states and noise from `seed`).
-pub fn scenario_table(runner: &DirectRunner, gains: [f64; 4], scenarios: &[&str], runs: u32, seed: u64) -> Result<Vec<ScenarioRow>, GraphError> {
+pub fn scenario_table(
+    runner: &DirectRunner,
+    gains: [f64; 4],
+    scenarios: &[&str],
+    runs: u32,
+    seed: u64,
+) -> Result<Vec<ScenarioRow>, GraphError> {
     let mut runner = runner.clone();
     runner.configs.evaluator.angle_unit = AngleUnit::Rad;
     let mut rows = Vec::new();
@@ -78,7 +84,14 @@ pub fn scenario_markdown(rows: &[ScenarioRow]) -> String {
     let mut s = String::from("| scenario | E[R] (rad) | failure rate | mean failure time | stable runs |\n|---|---|---|---|---|\n");
     for r in rows {
         let t = r.mean_failure_time.map_or("-".to_string(), |t| format!("{t:.2} s"));
-        s.push_str(&format!("| {} | {:.4} | {:.0} % | {t} | {}/{} |\n", r.scenario, r.expected_return, 100.0 * r.failure_rate, r.stable_runs, r.runs));
+        s.push_str(&format!(
+            "| {} | {:.4} | {:.0} % | {t} | {}/{} |\n",
+            r.scenario,
+            r.expected_return,
+            100.0 * r.failure_rate,
+            r.stable_runs,
+            r.runs
+        ));
     }
     s
 }
@@ -103,7 +116,8 @@ mod tests {
             let mut trace = Vec::new();
             rad.run_episode(&test_spec(&rad, lqr, "motor_noise", 1, run, 1), Some(&mut trace)).unwrap();
             let steps = &trace[..trace.len() - 1]; // the closing sample is not judged
-            sum += steps.iter().map(|r| -(r.alpha_measured.powi(2) + 10.0 * r.beta_measured.powi(2) + 8.0 * r.u.powi(2))).sum::<f64>() / steps.len() as f64;
+            sum += steps.iter().map(|r| -(r.alpha_measured.powi(2) + 10.0 * r.beta_measured.powi(2) + 8.0 * r.u.powi(2))).sum::<f64>()
+                / steps.len() as f64;
         }
         assert!((rows[1].expected_return - sum / 5.0).abs() < 1e-12, "{} vs {}", rows[1].expected_return, sum / 5.0);
         let falling = scenario_table(&runner, [0.0; 4], &["standard"], 3, 1).unwrap();

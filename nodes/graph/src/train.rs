@@ -114,7 +114,12 @@ pub struct TrainOptions {
 
 impl std::fmt::Debug for TrainOptions {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("TrainOptions").field("method", &self.method).field("iterations", &self.iterations).field("out", &self.out).field("resume", &self.resume).finish()
+        f.debug_struct("TrainOptions")
+            .field("method", &self.method)
+            .field("iterations", &self.iterations)
+            .field("out", &self.out)
+            .field("resume", &self.resume)
+            .finish()
     }
 }
 
@@ -202,24 +207,35 @@ impl Training {
         configs.evaluator.seed = opt_cfg.seed;
         opt_cfg.validate().map_err(|e| GraphError::Inconsistent(format!("optimizer: {e}")))?;
         if !configs.plant.scenarios.contains_key(&opts.scenario) {
-            return Err(furuta_plant::PlantError::UnknownScenario { name: opts.scenario.clone(), known: configs.plant.scenario_names() }.into());
+            return Err(
+                furuta_plant::PlantError::UnknownScenario { name: opts.scenario.clone(), known: configs.plant.scenario_names() }.into()
+            );
         }
         let io = |what: &str, path: &Path, e: std::io::Error| GraphError::Run(format!("{what} {}: {e}", path.display()));
         let checkpoint_path = opts.out.join(CHECKPOINT_FILE);
         let optimizer = if opts.resume {
             let text = std::fs::read_to_string(&checkpoint_path).map_err(|e| io("cannot read the checkpoint", &checkpoint_path, e))?;
-            let mut checkpoint: Checkpoint =
-                serde_json::from_str(&text).map_err(|e| GraphError::Run(format!("checkpoint {} is not valid: {e}", checkpoint_path.display())))?;
+            let mut checkpoint: Checkpoint = serde_json::from_str(&text)
+                .map_err(|e| GraphError::Run(format!("checkpoint {} is not valid: {e}", checkpoint_path.display())))?;
             if checkpoint.method_name != opts.method.name() {
-                return Err(GraphError::Inconsistent(format!("run {} was trained with {}, not {}", opts.out.display(), checkpoint.method_name, opts.method.name())));
+                return Err(GraphError::Inconsistent(format!(
+                    "run {} was trained with {}, not {}",
+                    opts.out.display(),
+                    checkpoint.method_name,
+                    opts.method.name()
+                )));
             }
             // A resumed run may extend the budget; everything else stays as it was, the seed included.
             checkpoint.optimizer.config.iterations = opt_cfg.iterations.max(checkpoint.optimizer.config.iterations);
             configs.evaluator.seed = checkpoint.optimizer.config.seed;
-            OptimizerNode::resume("optimizer", checkpoint, opts.method.objective_names()).map_err(|e| GraphError::Run(format!("resume: {e}")))?
+            OptimizerNode::resume("optimizer", checkpoint, opts.method.objective_names())
+                .map_err(|e| GraphError::Run(format!("resume: {e}")))?
         } else {
             if checkpoint_path.exists() {
-                return Err(GraphError::Inconsistent(format!("{} already holds a run: pass --resume to continue it, or choose another --out", opts.out.display())));
+                return Err(GraphError::Inconsistent(format!(
+                    "{} already holds a run: pass --resume to continue it, or choose another --out",
+                    opts.out.display()
+                )));
             }
             std::fs::create_dir_all(&opts.out).map_err(|e| io("cannot create", &opts.out, e))?;
             let parameters = opts.out.join(PARAMETERS_FILE);
@@ -278,7 +294,10 @@ impl Training {
     /// The recorder of this run, into a new bag directory of the run (`bag`, then `bag_resume_N`,
     /// so a resume never touches what was recorded); `topics` gives their QoS.
     pub fn recorder_node(&mut self, topics: &[TopicSpec]) -> Result<Box<dyn Node>, GraphError> {
-        let bag_dir = (0..).map(|i| self.out.join(if i == 0 { "bag".to_string() } else { format!("bag_resume_{i}") })).find(|p| !p.exists()).expect("unbounded");
+        let bag_dir = (0..)
+            .map(|i| self.out.join(if i == 0 { "bag".to_string() } else { format!("bag_resume_{i}") }))
+            .find(|p| !p.exists())
+            .expect("unbounded");
         let mut metadata = self.metadata.clone();
         metadata.insert("method".into(), self.method.name().into());
         metadata.insert("seed".into(), self.seed.to_string());
@@ -292,8 +311,15 @@ impl Training {
             ("evaluator".to_string(), serde_yaml_ng::to_string(&c.evaluator).unwrap_or_default()),
             ("optimizer".to_string(), serde_yaml_ng::to_string(self.optimizer.borrow().optimizer().config()).unwrap_or_default()),
         ]);
-        let recorder = RecorderNode::create("recorder", &bag_dir, "bag", WriterOptions::default(), topics, &[("furuta_run".into(), metadata), ("furuta_config".into(), config_record)])
-            .map_err(|e| GraphError::Run(format!("recorder: {e}")))?;
+        let recorder = RecorderNode::create(
+            "recorder",
+            &bag_dir,
+            "bag",
+            WriterOptions::default(),
+            topics,
+            &[("furuta_run".into(), metadata), ("furuta_config".into(), config_record)],
+        )
+        .map_err(|e| GraphError::Run(format!("recorder: {e}")))?;
         let recorder = Rc::new(RefCell::new(recorder));
         let node = Shared::boxed(&recorder);
         self.recorder = Some((recorder, bag_dir));
@@ -309,7 +335,11 @@ impl Training {
         let node = self.optimizer.borrow();
         if !node.optimizer().finished() {
             let budget = node.optimizer().config().n_init + node.optimizer().config().iterations;
-            return Err(GraphError::Run(format!("the graph stopped after {} of {budget} evaluations (node errors: {})", node.observations().len(), stats.node_errors)));
+            return Err(GraphError::Run(format!(
+                "the graph stopped after {} of {budget} evaluations (node errors: {})",
+                node.observations().len(),
+                stats.node_errors
+            )));
         }
         let front = node.front_message();
         let elbow = node.observations().iter().find(|o| o.candidate_id == front.elbow_candidate_id);
@@ -356,16 +386,25 @@ pub fn train(configs: &Configs, opts: TrainOptions) -> Result<TrainResult, Graph
 /// driven by a launch file: `furuta report DIR`.
 pub fn load_result(dir: &Path, profile: &str, scenario: &str) -> Result<TrainResult, GraphError> {
     let checkpoint_path = dir.join(CHECKPOINT_FILE);
-    let text = std::fs::read_to_string(&checkpoint_path).map_err(|e| GraphError::Run(format!("cannot read {}: {e}", checkpoint_path.display())))?;
-    let checkpoint: Checkpoint = serde_json::from_str(&text).map_err(|e| GraphError::Run(format!("checkpoint {} is not valid: {e}", checkpoint_path.display())))?;
+    let text = std::fs::read_to_string(&checkpoint_path)
+        .map_err(|e| GraphError::Run(format!("cannot read {}: {e}", checkpoint_path.display())))?;
+    let checkpoint: Checkpoint =
+        serde_json::from_str(&text).map_err(|e| GraphError::Run(format!("checkpoint {} is not valid: {e}", checkpoint_path.display())))?;
     let method: TrainMethod = checkpoint.method_name.parse().map_err(GraphError::Inconsistent)?;
     let mut configs = Configs::load(&[&dir.join(PARAMETERS_FILE)])?;
     let seed = checkpoint.optimizer.config.seed;
     configs.evaluator.seed = seed;
-    let node = OptimizerNode::resume("optimizer", checkpoint.clone(), method.objective_names()).map_err(|e| GraphError::Run(format!("checkpoint: {e}")))?;
+    let node = OptimizerNode::resume("optimizer", checkpoint.clone(), method.objective_names())
+        .map_err(|e| GraphError::Run(format!("checkpoint: {e}")))?;
     let front = node.front_message();
     let elbow_tests = match node.observations().iter().find(|o| o.candidate_id == front.elbow_candidate_id) {
-        Some(e) => crate::scenarios::scenario_table(&crate::DirectRunner::new(configs.clone(), profile)?, e.gains, crate::scenarios::TEST_SCENARIOS, 5, seed)?,
+        Some(e) => crate::scenarios::scenario_table(
+            &crate::DirectRunner::new(configs.clone(), profile)?,
+            e.gains,
+            crate::scenarios::TEST_SCENARIOS,
+            5,
+            seed,
+        )?,
         None => Vec::new(),
     };
     let bag_dir = dir.join("bag");

@@ -54,7 +54,15 @@ impl Ctx<'_> {
     fn only(&self, node: roxmltree::Node, allowed: &[&str]) -> Result<(), LaunchError> {
         for a in node.attributes() {
             if !allowed.contains(&a.name()) {
-                return Err(self.err(node, format!("<{}> has no attribute `{}` in this launcher (known: {})", node.tag_name().name(), a.name(), allowed.join(", "))));
+                return Err(self.err(
+                    node,
+                    format!(
+                        "<{}> has no attribute `{}` in this launcher (known: {})",
+                        node.tag_name().name(),
+                        a.name(),
+                        allowed.join(", ")
+                    ),
+                ));
             }
         }
         Ok(())
@@ -70,8 +78,15 @@ impl Ctx<'_> {
             let end = after.find(')').ok_or_else(|| self.err(node, format!("unclosed substitution in `{text}`")))?;
             let mut words = after[..end].split_whitespace();
             let value = match (words.next(), words.next(), words.next()) {
-                (Some("var"), Some(name), None) => self.vars.get(name).cloned().ok_or_else(|| self.err(node, format!("$(var {name}): no such argument (pass {name}:=VALUE)")))?,
-                (Some("env"), Some(name), default) => std::env::var(name).ok().or(default.map(str::to_string)).ok_or_else(|| self.err(node, format!("$(env {name}): not set and no default")))?,
+                (Some("var"), Some(name), None) => self
+                    .vars
+                    .get(name)
+                    .cloned()
+                    .ok_or_else(|| self.err(node, format!("$(var {name}): no such argument (pass {name}:=VALUE)")))?,
+                (Some("env"), Some(name), default) => std::env::var(name)
+                    .ok()
+                    .or(default.map(str::to_string))
+                    .ok_or_else(|| self.err(node, format!("$(env {name}): not set and no default")))?,
                 (Some("dirname"), None, None) => self.dir.clone(),
                 _ => return Err(self.err(node, format!("substitution `$({})` is not supported (var, env, dirname)", &after[..end]))),
             };
@@ -86,8 +101,10 @@ impl Ctx<'_> {
 /// Parse `text` (the launch file at `file`) with the command line's `name:=value` arguments.
 pub fn parse_launch(text: &str, file: &Path, cli_args: &[(String, String)]) -> Result<LaunchPlan, LaunchError> {
     let file_name = file.display().to_string();
-    let doc = roxmltree::Document::parse(text).map_err(|e| LaunchError::File { file: file_name.clone(), message: format!("not valid XML: {e}") })?;
-    let dir = file.parent().map(|d| if d.as_os_str().is_empty() { Path::new(".") } else { d }).unwrap_or(Path::new(".")).display().to_string();
+    let doc = roxmltree::Document::parse(text)
+        .map_err(|e| LaunchError::File { file: file_name.clone(), message: format!("not valid XML: {e}") })?;
+    let dir =
+        file.parent().map(|d| if d.as_os_str().is_empty() { Path::new(".") } else { d }).unwrap_or(Path::new(".")).display().to_string();
     let mut ctx = Ctx { file: file_name.clone(), dir, vars: BTreeMap::new(), doc: &doc };
     let root = doc.root_element();
     if root.tag_name().name() != "launch" {
@@ -121,7 +138,10 @@ pub fn parse_launch(text: &str, file: &Path, cli_args: &[(String, String)]) -> R
     }
     for name in given.keys() {
         if !declared.contains(name) {
-            return Err(LaunchError::File { file: file_name, message: format!("argument `{name}` is not declared (declared: {})", declared.join(", ")) });
+            return Err(LaunchError::File {
+                file: file_name,
+                message: format!("argument `{name}` is not declared (declared: {})", declared.join(", ")),
+            });
         }
     }
     if nodes.is_empty() {
@@ -202,7 +222,8 @@ mod tests {
         );
         assert_eq!(plan.nodes[1].ros_args[3..], ["-p".to_string(), "domain_hint:=7".to_string()]);
         assert_eq!(plan.args["cfg"], "launch_scripts/cfg.yaml");
-        let twin = parse_launch(FILE, Path::new("x.launch.xml"), &[("domain".into(), "1".into()), ("profile".into(), "twin".into())]).unwrap();
+        let twin =
+            parse_launch(FILE, Path::new("x.launch.xml"), &[("domain".into(), "1".into()), ("profile".into(), "twin".into())]).unwrap();
         assert_eq!(twin.nodes[0].ros_args[6], "profile:=twin");
     }
 
@@ -215,13 +236,19 @@ mod tests {
             (FILE.replace("namespace=", "namespase="), vec![("domain".into(), "1".into())], "no attribute `namespase`"),
             (FILE.replace("$(var profile)", "$(var profil)"), vec![("domain".into(), "1".into())], "$(var profil): no such argument"),
             (FILE.replace("</launch>", ""), vec![], "not valid XML"),
-            (FILE.replace("<remap from=\"/qube/state\" to=\"/qube1/state\"/>", "<param from=\"/nonexistent.yaml\"/>"), vec![("domain".into(), "1".into())], "`/nonexistent.yaml` does not exist"),
+            (
+                FILE.replace("<remap from=\"/qube/state\" to=\"/qube1/state\"/>", "<param from=\"/nonexistent.yaml\"/>"),
+                vec![("domain".into(), "1".into())],
+                "`/nonexistent.yaml` does not exist",
+            ),
         ];
         for (text, args, needle) in cases {
             let err = parse_launch(&text, Path::new("f.launch.xml"), &args).unwrap_err().to_string();
             assert!(err.contains(needle) && err.starts_with("f.launch.xml"), "expected `{needle}` in: {err}");
         }
-        let err = parse_launch(FILE, Path::new("f.launch.xml"), &[("domain".into(), "1".into()), ("extra".into(), "2".into())]).unwrap_err().to_string();
+        let err = parse_launch(FILE, Path::new("f.launch.xml"), &[("domain".into(), "1".into()), ("extra".into(), "2".into())])
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("argument `extra` is not declared"), "{err}");
     }
 }

@@ -37,7 +37,15 @@ pub fn expected_excess(c: f64, mu: f64, sigma: f64) -> (f64, f64, f64) {
 /// `front` must be the non-dominated points above `r`, sorted by f1 descending.
 pub fn ehvi_2d(front: &[Vec<f64>], r: &[f64], mu: [f64; 2], sigma: [f64; 2]) -> (f64, [f64; 2], [f64; 2]) {
     let n = front.len();
-    let a = |i: usize| if i == 0 { f64::INFINITY } else if i <= n { front[i - 1][0] } else { r[0] };
+    let a = |i: usize| {
+        if i == 0 {
+            f64::INFINITY
+        } else if i <= n {
+            front[i - 1][0]
+        } else {
+            r[0]
+        }
+    };
     let b = |i: usize| if i == 0 { r[1] } else { front[i - 1][1] };
     let (mut v, mut dmu, mut ds) = (0.0, [0.0; 2], [0.0; 2]);
     for i in 0..=n {
@@ -124,11 +132,7 @@ impl Acquisition {
         match self {
             Acquisition::Ehvi { front, reference, boxes } => {
                 let s: Vec<f64> = (0..m).map(|j| sd(p.cov[j * m + j])).collect();
-                if m == 2 {
-                    ehvi_2d(front, reference, [p.mean[0], p.mean[1]], [s[0], s[1]]).0
-                } else {
-                    ehvi_boxes(boxes, &p.mean, &s).0
-                }
+                if m == 2 { ehvi_2d(front, reference, [p.mean[0], p.mean[1]], [s[0], s[1]]).0 } else { ehvi_boxes(boxes, &p.mean, &s).0 }
             }
             Acquisition::EhviCorrelated { boxes, z } => {
                 let l = cov_cholesky(&p.cov, m);
@@ -501,11 +505,7 @@ mod tests {
         let model = Surrogate::Icm(Gp::new(spec, x, &y, params).unwrap());
         let reference = [-1.0, -1.0];
         let best = y.iter().map(|r| r[0]).fold(f64::NEG_INFINITY, f64::max);
-        let acqs = [
-            Acquisition::ehvi(&y, &reference),
-            Acquisition::ehvi_correlated(&y, &reference, 256, 1),
-            Acquisition::ei(best),
-        ];
+        let acqs = [Acquisition::ehvi(&y, &reference), Acquisition::ehvi_correlated(&y, &reference, 256, 1), Acquisition::ei(best)];
         let x0 = [0.37, 0.61];
         for (ai, acq) in acqs.iter().enumerate() {
             let (v, g) = acq.value_grad(&model.predict_grad(&x0));

@@ -119,9 +119,7 @@ impl OptimizerConfig {
             .or_else(|| doc.get("/optimizer"))
             .or_else(|| doc.get("/**"))
             .ok_or_else(|| OptError::Config("no `optimizer:` (or `/**`) entry in the parameter file".into()))?;
-        let params = node
-            .get("ros__parameters")
-            .ok_or_else(|| OptError::Config("the optimizer entry has no `ros__parameters`".into()))?;
+        let params = node.get("ros__parameters").ok_or_else(|| OptError::Config("the optimizer entry has no `ros__parameters`".into()))?;
         let cfg: Self = serde_yaml_ng::from_value(params.clone()).map_err(|e| OptError::Config(format!("optimizer parameters: {e}")))?;
         cfg.validate()?;
         Ok(cfg)

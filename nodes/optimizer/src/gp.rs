@@ -461,8 +461,7 @@ impl Gp {
         let c = &self.cond;
         let (k, dk) = self.kstar(x);
         // t[a][b] = P_ab k*
-        let t: Vec<Vec<DVector<f64>>> =
-            (0..m).map(|a| (0..m).map(|b| c.p.view((a * n, b * n), (n, n)) * &k).collect()).collect();
+        let t: Vec<Vec<DVector<f64>>> = (0..m).map(|a| (0..m).map(|b| c.p.view((a * n, b * n), (n, n)) * &k).collect()).collect();
         let q = DMatrix::from_fn(m, m, |a, b| k.dot(&t[a][b]));
         let ka: Vec<f64> = (0..m).map(|a| k.dot(&c.alpha.rows(a * n, n))).collect();
         let mut mean = vec![0.0; m];
@@ -629,8 +628,7 @@ fn lml_grad_kron(spec: &GpSpec, train: &Train, params: &GpParams, want_grad: boo
     let y = DMatrix::from_column_slice(n, m, train.ys.as_slice());
     let z = (v.tr_mul(&y) * &amat).component_mul(&w);
     let alpha = v * z * amat.transpose();
-    let logdet = n as f64 * noise.iter().map(|x| x.ln()).sum::<f64>()
-        + w.iter().map(|x| -x.ln()).sum::<f64>();
+    let logdet = n as f64 * noise.iter().map(|x| x.ln()).sum::<f64>() + w.iter().map(|x| -x.ln()).sum::<f64>();
     let lml = -0.5 * y.dot(&alpha) - 0.5 * logdet - 0.5 * (m * n) as f64 * LN_2PI;
     if !lml.is_finite() {
         return Err(OptError::NonFinite { what: "log marginal likelihood" });
@@ -967,15 +965,24 @@ mod tests {
         // log N(u; μ, σ²) for log θ equals log LogNormal(θ) + log θ (Jacobian); check against
         // the lognormal density written out in θ.
         let spec = GpSpec::new(1, 2, 1);
-        let p = GpParams { log_lengthscales: vec![0.3], log_signal_std: -0.2, w: vec![0.4, -0.7], log_kappa: vec![-1.0, 0.5], log_noise_var: vec![-5.0, -4.0] };
-        let lognormal = |t: f64, mu: f64, s: f64| -((t.ln() - mu).powi(2)) / (2.0 * s * s) - (t * s * (2.0 * std::f64::consts::PI).sqrt()).ln();
+        let p = GpParams {
+            log_lengthscales: vec![0.3],
+            log_signal_std: -0.2,
+            w: vec![0.4, -0.7],
+            log_kappa: vec![-1.0, 0.5],
+            log_noise_var: vec![-5.0, -4.0],
+        };
+        let lognormal =
+            |t: f64, mu: f64, s: f64| -((t.ln() - mu).powi(2)) / (2.0 * s * s) - (t * s * (2.0 * std::f64::consts::PI).sqrt()).ln();
         let half_normal = |k: f64| (2.0 / (2.0 * std::f64::consts::PI).sqrt()).ln() - 0.5 * k * k;
         let normal = |w: f64| -0.5 * w * w - 0.5 * (2.0 * std::f64::consts::PI).ln();
-        let want = lognormal(0.3f64.exp(), 1.0, 3.0) + 0.3
-            + lognormal((-0.2f64).exp(), 0.35, 1.0) - 0.2
-            + normal(0.4) + normal(-0.7)
-            + half_normal((-1.0f64).exp()) - 1.0
-            + half_normal(0.5f64.exp()) + 0.5;
+        let want = lognormal(0.3f64.exp(), 1.0, 3.0) + 0.3 + lognormal((-0.2f64).exp(), 0.35, 1.0) - 0.2
+            + normal(0.4)
+            + normal(-0.7)
+            + half_normal((-1.0f64).exp())
+            - 1.0
+            + half_normal(0.5f64.exp())
+            + 0.5;
         let (lp, g) = spec.log_prior(&p.to_vec());
         assert!((lp - want).abs() < 1e-12, "{lp} vs {want}");
         let u = p.to_vec();

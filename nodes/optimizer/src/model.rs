@@ -138,12 +138,8 @@ impl Surrogate {
             Surrogate::Independent(v) => {
                 let m = v.len();
                 let d = x.len();
-                let mut p = PredictionGrad {
-                    mean: vec![0.0; m],
-                    cov: vec![0.0; m * m],
-                    dmean: vec![0.0; m * d],
-                    dcov: vec![0.0; m * m * d],
-                };
+                let mut p =
+                    PredictionGrad { mean: vec![0.0; m], cov: vec![0.0; m * m], dmean: vec![0.0; m * d], dcov: vec![0.0; m * m * d] };
                 for (j, g) in v.iter().enumerate() {
                     let q = g.predict_grad(x);
                     p.mean[j] = q.mean[0];

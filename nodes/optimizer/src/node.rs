@@ -124,7 +124,11 @@ impl OptimizerNode {
     }
 
     pub fn checkpoint_data(&self) -> Checkpoint {
-        Checkpoint { optimizer: self.optimizer.state().clone(), observations: self.observations.clone(), method_name: self.method_name.clone() }
+        Checkpoint {
+            optimizer: self.optimizer.state().clone(),
+            observations: self.observations.clone(),
+            method_name: self.method_name.clone(),
+        }
     }
 
     fn budget(&self) -> usize {

@@ -11,17 +11,14 @@ pub fn dominates(a: &[f64], b: &[f64]) -> bool {
 /// Indices of the non-dominated points (the first of exact duplicates is kept).
 pub fn pareto_indices(points: &[Vec<f64>]) -> Vec<usize> {
     (0..points.len())
-        .filter(|&i| {
-            !points.iter().enumerate().any(|(j, q)| (dominates(q, &points[i])) || (j < i && q == &points[i]))
-        })
+        .filter(|&i| !points.iter().enumerate().any(|(j, q)| (dominates(q, &points[i])) || (j < i && q == &points[i])))
         .collect()
 }
 
 /// The non-dominated observations strictly better than the reference point in every
 /// objective (those are the ones that contribute hypervolume).
 pub fn front_above(points: &[Vec<f64>], reference: &[f64]) -> Vec<Vec<f64>> {
-    let above: Vec<Vec<f64>> =
-        points.iter().filter(|p| p.iter().zip(reference).all(|(a, r)| a > r)).cloned().collect();
+    let above: Vec<Vec<f64>> = points.iter().filter(|p| p.iter().zip(reference).all(|(a, r)| a > r)).cloned().collect();
     pareto_indices(&above).into_iter().map(|i| above[i].clone()).collect()
 }
 
@@ -107,11 +104,7 @@ impl BoxDecomposition {
             // Upper corner of the cell in the first m−1 objectives.
             let corner: Vec<f64> = (0..m - 1).map(|j| grid[j][idx[j] + 1]).collect();
             // Points dominating that corner dominate the cell up to their last coordinate.
-            let top = front
-                .iter()
-                .filter(|p| (0..m - 1).all(|j| p[j] >= corner[j]))
-                .map(|p| p[m - 1])
-                .fold(reference[m - 1], f64::max);
+            let top = front.iter().filter(|p| (0..m - 1).all(|j| p[j] >= corner[j])).map(|p| p[m - 1]).fold(reference[m - 1], f64::max);
             let mut lo: Vec<f64> = (0..m - 1).map(|j| grid[j][idx[j]]).collect();
             lo.push(top);
             let mut hi = corner;
@@ -203,9 +196,7 @@ pub fn knee_index(front: &[Vec<f64>]) -> Option<usize> {
     let m = front[0].len();
     let lo: Vec<f64> = (0..m).map(|j| front.iter().map(|p| p[j]).fold(f64::INFINITY, f64::min)).collect();
     let hi: Vec<f64> = (0..m).map(|j| front.iter().map(|p| p[j]).fold(f64::NEG_INFINITY, f64::max)).collect();
-    let norm = |p: &[f64]| -> Vec<f64> {
-        (0..m).map(|j| if hi[j] > lo[j] { (p[j] - lo[j]) / (hi[j] - lo[j]) } else { 1.0 }).collect()
-    };
+    let norm = |p: &[f64]| -> Vec<f64> { (0..m).map(|j| if hi[j] > lo[j] { (p[j] - lo[j]) / (hi[j] - lo[j]) } else { 1.0 }).collect() };
     let z: Vec<Vec<f64>> = front.iter().map(|p| norm(p)).collect();
     if m == 2 && front.len() > 2 {
         // Extremes: best in f1, best in f2; chord from A = (1, a2) to B = (b1, 1).

@@ -154,16 +154,7 @@ mod tests {
     #[test]
     fn first_points_match_published_sequence() {
         // The classic 2-D Sobol points (e.g. Bratley & Fox; scipy scramble=False).
-        let want = [
-            [0.0, 0.0],
-            [0.5, 0.5],
-            [0.75, 0.25],
-            [0.25, 0.75],
-            [0.375, 0.375],
-            [0.875, 0.875],
-            [0.625, 0.125],
-            [0.125, 0.625],
-        ];
+        let want = [[0.0, 0.0], [0.5, 0.5], [0.75, 0.25], [0.25, 0.75], [0.375, 0.375], [0.875, 0.875], [0.625, 0.125], [0.125, 0.625]];
         let s = Sobol::new(2).unwrap();
         for (i, w) in want.iter().enumerate() {
             assert_eq!(s.point(i as u64), w.to_vec(), "point {i}");

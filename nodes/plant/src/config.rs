@@ -83,19 +83,11 @@ pub struct Scenario {
 
 impl Scenario {
     fn noise(motor_noise_std: f64, encoder_noise: bool) -> Self {
-        Scenario {
-            motor_noise_std,
-            encoder_noise,
-            ..Scenario::default()
-        }
+        Scenario { motor_noise_std, encoder_noise, ..Scenario::default() }
     }
 
     fn mass(added_mass: f64, added_mass_beyond_tip: f64) -> Self {
-        Scenario {
-            added_mass,
-            added_mass_beyond_tip,
-            ..Scenario::default()
-        }
+        Scenario { added_mass, added_mass_beyond_tip, ..Scenario::default() }
     }
 }
 
@@ -121,10 +113,7 @@ impl Default for PlantConfig {
             max_pendulum_speed: 200.0,
             model: QubeModel::default(),
             twin: TwinProfile::default(),
-            scenarios: scenarios
-                .into_iter()
-                .map(|(n, s)| (n.to_string(), s))
-                .collect(),
+            scenarios: scenarios.into_iter().map(|(n, s)| (n.to_string(), s)).collect(),
         }
     }
 }
@@ -137,9 +126,7 @@ impl PlantConfig {
         let params = root
             .get(node_name)
             .and_then(|node| node.get("ros__parameters"))
-            .ok_or_else(|| {
-                PlantError::Yaml(format!("no `{node_name}: ros__parameters:` section"))
-            })?;
+            .ok_or_else(|| PlantError::Yaml(format!("no `{node_name}: ros__parameters:` section")))?;
         let cfg: PlantConfig = serde_yaml_ng::from_value(params.clone()).map_err(yaml_err)?;
         cfg.validate()?;
         Ok(cfg)
@@ -152,11 +139,7 @@ impl PlantConfig {
 
     /// Names of the scenarios, comma separated (for error messages).
     pub fn scenario_names(&self) -> String {
-        self.scenarios
-            .keys()
-            .cloned()
-            .collect::<Vec<_>>()
-            .join(", ")
+        self.scenarios.keys().cloned().collect::<Vec<_>>().join(", ")
     }
 
     /// Checks every number the plant relies on.
@@ -175,18 +158,10 @@ impl PlantConfig {
             }
         }
         if self.substeps < 2 {
-            return Err(PlantError::invalid(
-                "substeps",
-                self.substeps,
-                "must be >= 2",
-            ));
+            return Err(PlantError::invalid("substeps", self.substeps, "must be >= 2"));
         }
         if self.encoder_counts_per_rev == 0 {
-            return Err(PlantError::invalid(
-                "encoder_counts_per_rev",
-                0,
-                "must be > 0",
-            ));
+            return Err(PlantError::invalid("encoder_counts_per_rev", 0, "must be > 0"));
         }
         let non_negative = [
             ("twin.dr", self.twin.dr),
@@ -202,10 +177,7 @@ impl PlantConfig {
         self.model.validate()?;
         for (name, s) in &self.scenarios {
             let fields = [s.motor_noise_std, s.added_mass, s.added_mass_beyond_tip];
-            if fields.iter().any(|v| !v.is_finite())
-                || s.motor_noise_std < 0.0
-                || s.added_mass < 0.0
-            {
+            if fields.iter().any(|v| !v.is_finite()) || s.motor_noise_std < 0.0 || s.added_mass < 0.0 {
                 return Err(PlantError::InvalidScenario { name: name.clone() });
             }
         }
@@ -228,32 +200,23 @@ mod tests {
     #[test]
     fn unknown_key_is_rejected_by_name() {
         let text = YAML.replace("substeps: 2", "substeps: 2\n    sub_steps: 4");
-        let err = PlantConfig::from_ros_yaml(&text, "plant")
-            .unwrap_err()
-            .to_string();
+        let err = PlantConfig::from_ros_yaml(&text, "plant").unwrap_err().to_string();
         assert!(err.contains("sub_steps"), "{err}");
         // Also one level down, inside the model.
         let text = YAML.replace("rm: 8.4", "rm: 8.4\n      rn: 8.4");
-        let err = PlantConfig::from_ros_yaml(&text, "plant")
-            .unwrap_err()
-            .to_string();
+        let err = PlantConfig::from_ros_yaml(&text, "plant").unwrap_err().to_string();
         assert!(err.contains("rn"), "{err}");
     }
 
     #[test]
     fn missing_node_section_is_reported() {
-        let err = PlantConfig::from_ros_yaml(YAML, "controller")
-            .unwrap_err()
-            .to_string();
+        let err = PlantConfig::from_ros_yaml(YAML, "controller").unwrap_err().to_string();
         assert!(err.contains("controller"), "{err}");
     }
 
     #[test]
     fn too_few_substeps_are_rejected() {
-        let cfg = PlantConfig {
-            substeps: 1,
-            ..PlantConfig::default()
-        };
+        let cfg = PlantConfig { substeps: 1, ..PlantConfig::default() };
         let err = cfg.validate().unwrap_err().to_string();
         assert!(err.contains("substeps"), "{err}");
     }

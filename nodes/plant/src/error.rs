@@ -29,11 +29,7 @@ pub enum PlantError {
     #[error("unknown scenario `{name}`; known scenarios: {known}")]
     UnknownScenario { name: String, known: String },
     #[error("invalid plant config: {field} = {value}: {reason}")]
-    InvalidConfig {
-        field: &'static str,
-        value: String,
-        reason: &'static str,
-    },
+    InvalidConfig { field: &'static str, value: String, reason: &'static str },
     #[error("invalid scenario `{name}`: noise std and added mass must be finite and >= 0")]
     InvalidScenario { name: String },
     #[error("initial state {state:?} rejected: {fault}")]
@@ -48,10 +44,6 @@ pub enum PlantError {
 
 impl PlantError {
     pub(crate) fn invalid(field: &'static str, value: impl Display, reason: &'static str) -> Self {
-        PlantError::InvalidConfig {
-            field,
-            value: value.to_string(),
-            reason,
-        }
+        PlantError::InvalidConfig { field, value: value.to_string(), reason }
     }
 }

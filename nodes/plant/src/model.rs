@@ -91,12 +91,7 @@ impl QubeModel {
                 return Err(PlantError::invalid(field, value, "must be finite and > 0"));
             }
         }
-        let non_negative = [
-            ("model.jr", self.jr()),
-            ("model.jp", self.jp()),
-            ("model.dr", self.dr),
-            ("model.dp", self.dp),
-        ];
+        let non_negative = [("model.jr", self.jr()), ("model.jp", self.jp()), ("model.dr", self.dr), ("model.dp", self.dp)];
         for (field, value) in non_negative {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(PlantError::invalid(field, value, "must be finite and >= 0"));
@@ -227,12 +222,7 @@ impl Coefficients {
 /// x + a·y.
 #[inline]
 fn axpy(x: &[f64; 4], a: f64, y: &[f64; 4]) -> [f64; 4] {
-    [
-        x[0] + a * y[0],
-        x[1] + a * y[1],
-        x[2] + a * y[2],
-        x[3] + a * y[3],
-    ]
+    [x[0] + a * y[0], x[1] + a * y[1], x[2] + a * y[2], x[3] + a * y[3]]
 }
 
 /// ẋ = f(x, V) of the model as configured (no added mass, no friction); for linearisation checks.
@@ -251,11 +241,7 @@ pub(crate) mod tests {
         let er = [ca, sa, 0.0];
         let et = [-sa, ca, 0.0];
         let (sb, cb) = beta.sin_cos();
-        [
-            lr * er[0] - l * sb * et[0],
-            lr * er[1] - l * sb * et[1],
-            l * cb,
-        ]
+        [lr * er[0] - l * sb * et[0], lr * er[1] - l * sb * et[1], l * cb]
     }
 
     /// Speed² of that point, by a central difference of its position along (α̇, β̇): independent of
@@ -301,10 +287,7 @@ pub(crate) mod tests {
             // Generalised gravity force on β is −∂V/∂β; the model's is ΔgS sinβ.
             let v = |b: f64| m * model.g * point_position(model.lr, l, 0.4, b)[2];
             let force = -(v(beta + 1e-6) - v(beta - 1e-6)) / 2e-6;
-            assert!(
-                ((with.gs - base.gs) * beta.sin() - force).abs() < 1e-8,
-                "gS at β={beta}"
-            );
+            assert!(((with.gs - base.gs) * beta.sin() - force).abs() < 1e-8, "gS at β={beta}");
         }
         // The J0 term DESIGN §4 leaves out is really there.
         assert!((with.j0 - base.j0 - m * model.lr * model.lr).abs() < 1e-15);
@@ -317,10 +300,7 @@ pub(crate) mod tests {
         let model = QubeModel::default();
         let c = model.coefficients();
         for &beta in &[0.0, 0.7, -2.0] {
-            let t = |ad, bd| {
-                cartesian_energy(&model, &[], &[0.0, beta, ad, bd])
-                    - cartesian_energy(&model, &[], &[0.0, beta, 0.0, 0.0])
-            };
+            let t = |ad, bd| cartesian_energy(&model, &[], &[0.0, beta, ad, bd]) - cartesian_energy(&model, &[], &[0.0, beta, 0.0, 0.0]);
             let m = c.mass_matrix(beta);
             assert!((2.0 * t(1.0, 0.0) - m[0][0]).abs() < 1e-10);
             assert!((2.0 * t(0.0, 1.0) - m[1][1]).abs() < 1e-10);
@@ -355,10 +335,7 @@ pub(crate) mod tests {
         poles.sort_by(f64::total_cmp);
         let expected = [-30.05, -6.12, 0.0, 10.55];
         for (p, e) in poles.iter().zip(expected) {
-            assert!(
-                (p - e).abs() < 0.05,
-                "poles {poles:?}, expected {expected:?}"
-            );
+            assert!((p - e).abs() < 0.05, "poles {poles:?}, expected {expected:?}");
         }
     }
 
@@ -387,33 +364,21 @@ pub(crate) mod tests {
         let reference = run(20_000);
         let err = |n| {
             let x = run(n);
-            (0..4)
-                .map(|i| (x[i] - reference[i]).abs())
-                .fold(0.0, f64::max)
+            (0..4).map(|i| (x[i] - reference[i]).abs()).fold(0.0, f64::max)
         };
         // Halving the step must divide the error by 2⁴ = 16.
         for n in [50, 100] {
             let ratio = err(n) / err(2 * n);
-            assert!(
-                (13.0..19.0).contains(&ratio),
-                "error ratio {ratio} at n = {n}"
-            );
+            assert!((13.0..19.0).contains(&ratio), "error ratio {ratio} at n = {n}");
         }
     }
 
     #[test]
     fn frictionless_unpowered_pendulum_conserves_energy() {
         // kt ≈ 0 removes the back-EMF damping, which acts even at 0 V.
-        let model = QubeModel {
-            dr: 0.0,
-            dp: 0.0,
-            kt: 1e-300,
-            ..QubeModel::default()
-        };
+        let model = QubeModel { dr: 0.0, dp: 0.0, kt: 1e-300, ..QubeModel::default() };
         let masses = [(0.005, model.lp)];
-        let c = model
-            .coefficients()
-            .with_point_mass(masses[0].0, masses[0].1);
+        let c = model.coefficients().with_point_mass(masses[0].0, masses[0].1);
         let mut x = swing();
         let e0 = cartesian_energy(&model, &masses, &x);
         let mut worst: f64 = 0.0;

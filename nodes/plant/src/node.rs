@@ -43,7 +43,9 @@ pub fn episode_samples(duration: f64, rate_hz: f64) -> u32 {
 pub enum Timing {
     Lockstep,
     /// Ticks from the executor; a command older than `hold_limit` samples is a communication fault.
-    Realtime { hold_limit: u32 },
+    Realtime {
+        hold_limit: u32,
+    },
 }
 
 struct Running {
@@ -116,7 +118,8 @@ impl PlantNode {
         let stamp = self.stamp(ctx);
         let Some(run) = &mut self.episode else { return };
         let m = run.plant.measure();
-        let status = forced.unwrap_or_else(|| sample_status(run.step, run.samples, m.beta, run.request.failure_angle, run.plant.fault().is_some()));
+        let status =
+            forced.unwrap_or_else(|| sample_status(run.step, run.samples, m.beta, run.request.failure_angle, run.plant.fault().is_some()));
         let state = QubeState {
             stamp,
             episode_id: run.request.episode_id,
@@ -190,7 +193,11 @@ fn diagnostics(node: &str, run: &Running, status: u8, stamp: Time) -> Diagnostic
         status: vec![DiagnosticStatus {
             level,
             name: format!("{node}: loop timing"),
-            message: if status == QubeState::STATUS_COMM_FAULT { "stale commands: episode aborted at 0 V".into() } else { "episode ended".into() },
+            message: if status == QubeState::STATUS_COMM_FAULT {
+                "stale commands: episode aborted at 0 V".into()
+            } else {
+                "episode ended".into()
+            },
             hardware_id: "sim".into(),
             values: vec![
                 kv("episode_id", run.request.episode_id.to_string()),
@@ -230,7 +237,16 @@ impl Node for PlantNode {
                 let plant = Plant::new(&self.cfg, &self.profile, &request.scenario, request.seed, request.initial_state)
                     .map_err(|e| NodeError::new(&self.name, format!("episode {}: {e}", request.episode_id)))?;
                 let samples = episode_samples(request.duration, self.cfg.sample_rate_hz);
-                self.episode = Some(Running { request: request.clone(), plant, step: 0, samples, latest: None, held: 0.0, lateness_us: Vec::new(), started: false });
+                self.episode = Some(Running {
+                    request: request.clone(),
+                    plant,
+                    step: 0,
+                    samples,
+                    latest: None,
+                    held: 0.0,
+                    lateness_us: Vec::new(),
+                    started: false,
+                });
                 if self.timing == Timing::Lockstep {
                     self.publish_sample(None, ctx);
                 }
@@ -305,7 +321,16 @@ mod tests {
     }
 
     fn request() -> Message {
-        EpisodeRequest { episode_id: 4, duration: 1.0, failure_angle: 0.35, scenario: "standard".into(), initial_state: [0.0, 0.01, 0.0, 0.0], kappa: 1.0, ..Default::default() }.into()
+        EpisodeRequest {
+            episode_id: 4,
+            duration: 1.0,
+            failure_angle: 0.35,
+            scenario: "standard".into(),
+            initial_state: [0.0, 0.01, 0.0, 0.0],
+            kappa: 1.0,
+            ..Default::default()
+        }
+        .into()
     }
 
     fn states(p: &Probe) -> Vec<QubeState> {
@@ -338,7 +363,11 @@ mod tests {
         let last = s.last().unwrap();
         assert_eq!((last.step, last.status), (2 + 5 + 1, QubeState::STATUS_COMM_FAULT));
         assert!(s[..s.len() - 1].iter().all(|s| s.status == QubeState::STATUS_RUNNING));
-        let diag = probe.out.iter().find_map(|(_, m)| if let Message::DiagnosticArray(d) = m { Some(d.clone()) } else { None }).expect("diagnostics at the episode's end");
+        let diag = probe
+            .out
+            .iter()
+            .find_map(|(_, m)| if let Message::DiagnosticArray(d) = m { Some(d.clone()) } else { None })
+            .expect("diagnostics at the episode's end");
         assert_eq!(diag.status[0].level, DiagnosticStatus::ERROR);
         // After the fault nothing is stepped or published any more.
         let count = states(&probe).len();

@@ -44,21 +44,12 @@ pub struct Plant {
 
 impl Plant {
     /// profile: "nominal" | "twin"; scenario: a key of `cfg.scenarios`.
-    pub fn new(
-        cfg: &PlantConfig,
-        profile: &str,
-        scenario: &str,
-        seed: u64,
-        initial_state: [f64; 4],
-    ) -> Result<Plant, PlantError> {
+    pub fn new(cfg: &PlantConfig, profile: &str, scenario: &str, seed: u64, initial_state: [f64; 4]) -> Result<Plant, PlantError> {
         cfg.validate()?;
         let sc = cfg
             .scenarios
             .get(scenario)
-            .ok_or_else(|| PlantError::UnknownScenario {
-                name: scenario.to_string(),
-                known: cfg.scenario_names(),
-            })?;
+            .ok_or_else(|| PlantError::UnknownScenario { name: scenario.to_string(), known: cfg.scenario_names() })?;
         let mut coeffs = cfg.model.coefficients();
         let (latency, offsets) = match profile {
             "nominal" => (0, [0, 0]),
@@ -72,9 +63,7 @@ impl Plant {
                 (t.latency_samples as usize, t.encoder_offset_counts)
             }
             other => {
-                return Err(PlantError::UnknownProfile {
-                    name: other.to_string(),
-                });
+                return Err(PlantError::UnknownProfile { name: other.to_string() });
             }
         };
         if sc.added_mass > 0.0 {
@@ -106,10 +95,7 @@ impl Plant {
             last_measurement: None,
         };
         if let Some(fault) = plant.check(&initial_state) {
-            return Err(PlantError::InvalidInitialState {
-                state: initial_state,
-                fault,
-            });
+            return Err(PlantError::InvalidInitialState { state: initial_state, fault });
         }
         Ok(plant)
     }
@@ -127,10 +113,7 @@ impl Plant {
             }
             self.encoders[i].angle(counts)
         };
-        let m = Measurement {
-            alpha: read(0, self.state[0]),
-            beta: read(1, self.state[1]),
-        };
+        let m = Measurement { alpha: read(0, self.state[0]), beta: read(1, self.state[1]) };
         self.last_measurement = Some(m);
         m
     }
@@ -173,10 +156,7 @@ impl Plant {
         self.steps += 1;
         if let Some(fault) = self.check(&x) {
             self.fault = Some((self.steps, fault));
-            return Err(PlantError::Diverged {
-                step: self.steps,
-                fault,
-            });
+            return Err(PlantError::Diverged { step: self.steps, fault });
         }
         self.state = x;
         Ok(())
@@ -222,22 +202,13 @@ impl Plant {
             return Some(Fault::NonFiniteState);
         }
         if x[0].abs() > self.max_arm_angle {
-            return Some(Fault::ArmAngle {
-                value: x[0].abs(),
-                limit: self.max_arm_angle,
-            });
+            return Some(Fault::ArmAngle { value: x[0].abs(), limit: self.max_arm_angle });
         }
         if x[2].abs() > self.max_arm_speed {
-            return Some(Fault::ArmSpeed {
-                value: x[2].abs(),
-                limit: self.max_arm_speed,
-            });
+            return Some(Fault::ArmSpeed { value: x[2].abs(), limit: self.max_arm_speed });
         }
         if x[3].abs() > self.max_pendulum_speed {
-            return Some(Fault::PendulumSpeed {
-                value: x[3].abs(),
-                limit: self.max_pendulum_speed,
-            });
+            return Some(Fault::PendulumSpeed { value: x[3].abs(), limit: self.max_pendulum_speed });
         }
         None
     }
@@ -267,11 +238,7 @@ mod tests {
             }
         }
         for i in 0..4 {
-            assert!(
-                (p.state()[i] - fine[i]).abs() < 1e-7,
-                "state {:?} vs {fine:?}",
-                p.state()
-            );
+            assert!((p.state()[i] - fine[i]).abs() < 1e-7, "state {:?} vs {fine:?}", p.state());
         }
     }
 
@@ -320,31 +287,15 @@ mod tests {
     fn encoders_report_quantised_angles_with_the_twin_offset() {
         let res = std::f64::consts::TAU / 2048.0;
         let mut p = plant("nominal", "standard", [10.4 * res, -3.6 * res, 0.0, 0.0]);
-        assert_eq!(
-            p.measure(),
-            Measurement {
-                alpha: 10.0 * res,
-                beta: -4.0 * res
-            }
-        );
+        assert_eq!(p.measure(), Measurement { alpha: 10.0 * res, beta: -4.0 * res });
         let mut t = plant("twin", "standard", [10.4 * res, -3.6 * res, 0.0, 0.0]);
-        assert_eq!(
-            t.measure(),
-            Measurement {
-                alpha: 11.0 * res,
-                beta: -3.0 * res
-            }
-        );
+        assert_eq!(t.measure(), Measurement { alpha: 11.0 * res, beta: -3.0 * res });
     }
 
     #[test]
     fn motor_noise_has_the_configured_std() {
         // Hanging pendulum, 0 V commanded: the applied voltage is the noise itself.
-        let mut p = plant(
-            "nominal",
-            "motor_noise",
-            [0.0, std::f64::consts::PI, 0.0, 0.0],
-        );
+        let mut p = plant("nominal", "motor_noise", [0.0, std::f64::consts::PI, 0.0, 0.0]);
         let n = 20_000;
         let (mut s1, mut s2) = (0.0, 0.0);
         for _ in 0..n {
@@ -380,8 +331,7 @@ mod tests {
     fn same_seed_same_run_other_seed_other_noise() {
         let cfg = PlantConfig::default();
         let run = |seed| {
-            let mut p =
-                Plant::new(&cfg, "nominal", "motor_noise", seed, [0.0, 0.02, 0.0, 0.0]).unwrap();
+            let mut p = Plant::new(&cfg, "nominal", "motor_noise", seed, [0.0, 0.02, 0.0, 0.0]).unwrap();
             for _ in 0..100 {
                 p.step(0.0).unwrap();
             }
@@ -394,16 +344,9 @@ mod tests {
     #[test]
     fn unknown_scenario_and_profile_are_named() {
         let cfg = PlantConfig::default();
-        let err = Plant::new(&cfg, "nominal", "mass_3g", 0, [0.0; 4])
-            .unwrap_err()
-            .to_string();
-        assert!(
-            err.contains("mass_3g") && err.contains("mass_10g_long") && err.contains("standard"),
-            "{err}"
-        );
-        let err = Plant::new(&cfg, "real", "standard", 0, [0.0; 4])
-            .unwrap_err()
-            .to_string();
+        let err = Plant::new(&cfg, "nominal", "mass_3g", 0, [0.0; 4]).unwrap_err().to_string();
+        assert!(err.contains("mass_3g") && err.contains("mass_10g_long") && err.contains("standard"), "{err}");
+        let err = Plant::new(&cfg, "real", "standard", 0, [0.0; 4]).unwrap_err().to_string();
         assert!(err.contains("real") && err.contains("twin"), "{err}");
     }
 
@@ -411,10 +354,7 @@ mod tests {
     fn added_mass_scenario_changes_the_dynamics() {
         let cfg = PlantConfig::default();
         let p = plant("nominal", "mass_10g_long", [0.0; 4]);
-        let expected = cfg
-            .model
-            .coefficients()
-            .with_point_mass(0.010, cfg.model.lp + 0.08);
+        let expected = cfg.model.coefficients().with_point_mass(0.010, cfg.model.lp + 0.08);
         assert_eq!(*p.coefficients(), expected);
     }
 
@@ -434,18 +374,8 @@ mod tests {
 
     #[test]
     fn divergence_faults_and_freezes_the_plant() {
-        let cfg = PlantConfig {
-            max_arm_speed: 5.0,
-            ..PlantConfig::default()
-        };
-        let mut p = Plant::new(
-            &cfg,
-            "nominal",
-            "standard",
-            0,
-            [0.0, std::f64::consts::PI, 0.0, 0.0],
-        )
-        .unwrap();
+        let cfg = PlantConfig { max_arm_speed: 5.0, ..PlantConfig::default() };
+        let mut p = Plant::new(&cfg, "nominal", "standard", 0, [0.0, std::f64::consts::PI, 0.0, 0.0]).unwrap();
         let mut result = Ok(());
         for _ in 0..1000 {
             result = p.step(10.0);
@@ -453,20 +383,13 @@ mod tests {
                 break;
             }
         }
-        let Err(PlantError::Diverged {
-            step,
-            fault: Fault::ArmSpeed { value, limit },
-        }) = result
-        else {
+        let Err(PlantError::Diverged { step, fault: Fault::ArmSpeed { value, limit } }) = result else {
             panic!("expected an arm-speed divergence, got {result:?}");
         };
         assert!(value > 5.0 && limit == 5.0);
         assert_eq!(p.fault().map(|f| f.0), Some(step));
         let frozen = p.state();
-        assert!(
-            frozen[2].abs() <= 5.0,
-            "kept the last state within the bounds"
-        );
+        assert!(frozen[2].abs() <= 5.0, "kept the last state within the bounds");
         let m = p.measure();
         assert!(matches!(p.step(0.0), Err(PlantError::Faulted { .. })));
         assert_eq!(p.state(), frozen);
@@ -480,16 +403,7 @@ mod tests {
         let mut p = Plant::new(&cfg, "nominal", "standard", 0, [0.0; 4]).unwrap();
         let before = p.measure();
         let err = p.step(10.0).unwrap_err();
-        assert!(
-            matches!(
-                err,
-                PlantError::Diverged {
-                    fault: Fault::NonFiniteState,
-                    ..
-                }
-            ),
-            "{err}"
-        );
+        assert!(matches!(err, PlantError::Diverged { fault: Fault::NonFiniteState, .. }), "{err}");
         assert!(p.state().iter().all(|v| v.is_finite()));
         assert_eq!(p.measure(), before);
     }
@@ -497,34 +411,17 @@ mod tests {
     #[test]
     fn bad_initial_state_is_rejected() {
         let cfg = PlantConfig::default();
-        let err =
-            Plant::new(&cfg, "nominal", "standard", 0, [0.0, f64::NAN, 0.0, 0.0]).unwrap_err();
-        assert!(matches!(
-            err,
-            PlantError::InvalidInitialState {
-                fault: Fault::NonFiniteState,
-                ..
-            }
-        ));
+        let err = Plant::new(&cfg, "nominal", "standard", 0, [0.0, f64::NAN, 0.0, 0.0]).unwrap_err();
+        assert!(matches!(err, PlantError::InvalidInitialState { fault: Fault::NonFiniteState, .. }));
         let err = Plant::new(&cfg, "nominal", "standard", 0, [0.0, 0.0, 0.0, 500.0]).unwrap_err();
-        assert!(matches!(
-            err,
-            PlantError::InvalidInitialState {
-                fault: Fault::PendulumSpeed { .. },
-                ..
-            }
-        ));
+        assert!(matches!(err, PlantError::InvalidInitialState { fault: Fault::PendulumSpeed { .. }, .. }));
     }
 
     #[test]
     #[ignore = "timing, run by hand: cargo test --release -p furuta-plant -- --ignored --nocapture"]
     fn step_timing() {
         // Best of 5 runs of 2500 steps (one 5 s episode), to see past other load on the machine.
-        for (profile, scenario) in [
-            ("nominal", "standard"),
-            ("twin", "standard"),
-            ("twin", "motor_noise"),
-        ] {
+        for (profile, scenario) in [("nominal", "standard"), ("twin", "standard"), ("twin", "motor_noise")] {
             let mut best = f64::INFINITY;
             for _ in 0..5 {
                 let mut p = plant(profile, scenario, [0.0, std::f64::consts::PI, 0.0, 0.0]);
@@ -536,10 +433,7 @@ mod tests {
                 }
                 best = best.min(t0.elapsed().as_secs_f64() / 2500.0);
             }
-            println!(
-                "{profile}/{scenario}: {:.3} µs per measure + step",
-                best * 1e6
-            );
+            println!("{profile}/{scenario}: {:.3} µs per measure + step", best * 1e6);
         }
     }
 }

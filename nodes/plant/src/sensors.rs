@@ -13,10 +13,7 @@ pub struct Encoder {
 
 impl Encoder {
     pub fn new(counts_per_rev: u32, offset_counts: i64) -> Self {
-        Encoder {
-            resolution: std::f64::consts::TAU / f64::from(counts_per_rev),
-            offset_counts,
-        }
+        Encoder { resolution: std::f64::consts::TAU / f64::from(counts_per_rev), offset_counts }
     }
 
     /// The count the encoder reports for a true angle, before noise: round(angle / res) + offset.
@@ -47,10 +44,7 @@ mod tests {
     fn quantisation_rounds_to_the_nearest_count_and_adds_the_offset() {
         let e = Encoder::new(2048, 0);
         let res = std::f64::consts::TAU / 2048.0;
-        assert!(
-            (res - 0.0030680).abs() < 1e-7,
-            "DESIGN §3 quotes 0.0030680 rad/count"
-        );
+        assert!((res - 0.0030680).abs() < 1e-7, "DESIGN §3 quotes 0.0030680 rad/count");
         assert_eq!(e.counts(10.4 * res), 10);
         assert_eq!(e.counts(10.6 * res), 11);
         assert_eq!(e.counts(-10.6 * res), -11);

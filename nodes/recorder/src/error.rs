@@ -4,30 +4,17 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum BagError {
     #[error("{}: {what}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        what: &'static str,
-        source: std::io::Error,
-    },
+    Io { path: PathBuf, what: &'static str, source: std::io::Error },
 
     #[error("{}: corrupt MCAP at byte {offset}: {what}", path.display())]
-    Corrupt {
-        path: PathBuf,
-        offset: u64,
-        what: String,
-    },
+    Corrupt { path: PathBuf, offset: u64, what: String },
 
     #[error(
         "{}: truncated MCAP, {what} at byte {offset} (file is {len} bytes; was the recorder killed? \
          `furuta bag recover` keeps every complete chunk)",
         path.display()
     )]
-    Truncated {
-        path: PathBuf,
-        offset: u64,
-        len: u64,
-        what: String,
-    },
+    Truncated { path: PathBuf, offset: u64, len: u64, what: String },
 
     #[error("{}: not an MCAP file (no MCAP magic at byte 0)", path.display())]
     NotMcap { path: PathBuf },
@@ -56,13 +43,6 @@ pub enum BagError {
 
 pub type Result<T, E = BagError> = std::result::Result<T, E>;
 
-pub(crate) fn io<'a>(
-    path: &'a std::path::Path,
-    what: &'static str,
-) -> impl FnOnce(std::io::Error) -> BagError + 'a {
-    move |source| BagError::Io {
-        path: path.to_path_buf(),
-        what,
-        source,
-    }
+pub(crate) fn io<'a>(path: &'a std::path::Path, what: &'static str) -> impl FnOnce(std::io::Error) -> BagError + 'a {
+    move |source| BagError::Io { path: path.to_path_buf(), what, source }
 }

@@ -19,9 +19,7 @@ mod writer;
 mod yaml;
 
 pub use error::{BagError, Result};
-pub use reader::{
-    BagInfo, BagReader, ChannelInfo, Message, Messages, TopicInfo, info, resolve_bag_file,
-};
+pub use reader::{BagInfo, BagReader, ChannelInfo, Message, Messages, TopicInfo, info, resolve_bag_file};
 pub use recover::{RecoverReport, recover};
 pub use writer::{BagWriter, ChannelId, Compression, LIBRARY, WriterOptions};
 pub use yaml::{Durability, History, Qos, Reliability};

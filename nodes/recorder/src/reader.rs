@@ -24,17 +24,11 @@ pub fn resolve_bag_file(path: &Path) -> Result<PathBuf> {
         .collect();
     files.sort();
     match files.len() {
-        0 => Err(BagError::NoBagFile {
-            path: path.to_path_buf(),
-        }),
+        0 => Err(BagError::NoBagFile { path: path.to_path_buf() }),
         1 => Ok(files.remove(0)),
         _ => Err(BagError::SeveralBagFiles {
             path: path.to_path_buf(),
-            files: files
-                .iter()
-                .map(|f| f.file_name().unwrap().to_string_lossy().into_owned())
-                .collect::<Vec<_>>()
-                .join(", "),
+            files: files.iter().map(|f| f.file_name().unwrap().to_string_lossy().into_owned()).collect::<Vec<_>>().join(", "),
         }),
     }
 }
@@ -71,17 +65,9 @@ pub(crate) fn scan(path: &Path, mut visit: impl FnMut(Event<'_>) -> Result<()>) 
     let mut r = BufReader::with_capacity(1 << 20, file);
     let mut magic = [0u8; 8];
     if file_len < 8 || r.read_exact(&mut magic).is_err() || &magic != rec::MAGIC {
-        return Err(BagError::NotMcap {
-            path: path.to_path_buf(),
-        });
+        return Err(BagError::NotMcap { path: path.to_path_buf() });
     }
-    let mut end = ScanEnd {
-        file_len,
-        good_end: 8,
-        complete: false,
-        stop: None,
-        chunks: Vec::new(),
-    };
+    let mut end = ScanEnd { file_len, good_end: 8, complete: false, stop: None, chunks: Vec::new() };
     let mut pos = 8u64;
     let mut content = Vec::new();
     let mut first = true;
@@ -93,10 +79,7 @@ pub(crate) fn scan(path: &Path, mut visit: impl FnMut(Event<'_>) -> Result<()>) 
             break;
         }
         if file_len - pos < rec::RECORD_PREFIX as u64 {
-            end.stop = Some((
-                pos,
-                format!("partial record header ({} bytes)", file_len - pos),
-            ));
+            end.stop = Some((pos, format!("partial record header ({} bytes)", file_len - pos)));
             break;
         }
         let mut prefix = [0u8; rec::RECORD_PREFIX];
@@ -105,10 +88,7 @@ pub(crate) fn scan(path: &Path, mut visit: impl FnMut(Event<'_>) -> Result<()>) 
         let len = u64::from_le_bytes(prefix[1..].try_into().unwrap());
         let avail = file_len - pos - rec::RECORD_PREFIX as u64;
         if len > avail {
-            end.stop = Some((
-                pos,
-                format!("record 0x{opcode:02x} needs {len} bytes, file has {avail} left"),
-            ));
+            end.stop = Some((pos, format!("record 0x{opcode:02x} needs {len} bytes, file has {avail} left")));
             break;
         }
         content.clear();
@@ -153,13 +133,7 @@ pub(crate) fn scan(path: &Path, mut visit: impl FnMut(Event<'_>) -> Result<()>) 
             op::CHUNK => {
                 let parsed = rec::decode_chunk(&content).and_then(|c| {
                     let data = c.decompress()?;
-                    Ok((
-                        c.message_start_time,
-                        c.message_end_time,
-                        c.compression,
-                        c.records.len(),
-                        data,
-                    ))
+                    Ok((c.message_start_time, c.message_end_time, c.compression, c.records.len(), data))
                 });
                 let (start, stop_t, compression, compressed_size, data) = match parsed {
                     Ok(p) => p,
@@ -196,11 +170,7 @@ pub(crate) fn scan(path: &Path, mut visit: impl FnMut(Event<'_>) -> Result<()>) 
                 end.good_end = rec_end;
                 break;
             }
-            op::FOOTER
-            | op::CHUNK_INDEX
-            | op::STATISTICS
-            | op::SUMMARY_OFFSET
-            | op::METADATA_INDEX => {
+            op::FOOTER | op::CHUNK_INDEX | op::STATISTICS | op::SUMMARY_OFFSET | op::METADATA_INDEX => {
                 end.stop = bad(format!("summary record 0x{opcode:02x} before Data End"));
                 break;
             }
@@ -224,10 +194,7 @@ fn split_records(data: &[u8]) -> std::result::Result<Vec<Event<'_>>, (usize, Str
             op::CHANNEL => Event::Channel(rec::decode_channel(content).map_err(|e| (off, e))?),
             op::MESSAGE => Event::Message(rec::decode_message(content).map_err(|e| (off, e))?),
             other => {
-                return Err((
-                    off,
-                    format!("record 0x{other:02x} is not allowed in a chunk"),
-                ));
+                return Err((off, format!("record 0x{other:02x} is not allowed in a chunk")));
             }
         };
         out.push(ev);
@@ -287,12 +254,7 @@ impl BagReader {
         if file_len < 8 || f.read_exact(&mut head).is_err() || &head != rec::MAGIC {
             return Err(BagError::NotMcap { path });
         }
-        let truncated = |what: &str| BagError::Truncated {
-            path: path.clone(),
-            offset: file_len,
-            len: file_len,
-            what: what.into(),
-        };
+        let truncated = |what: &str| BagError::Truncated { path: path.clone(), offset: file_len, len: file_len, what: what.into() };
         if file_len < min {
             return Err(truncated("file ends before a footer"));
         }
@@ -305,11 +267,7 @@ impl BagReader {
         let summary_start = c.u64("summary_start").unwrap();
         let _summary_offset_start = c.u64("summary_offset_start").unwrap();
         let summary_crc = c.u32("summary_crc").unwrap();
-        let corrupt = |offset: u64, what: String| BagError::Corrupt {
-            path: path.clone(),
-            offset,
-            what,
-        };
+        let corrupt = |offset: u64, what: String| BagError::Corrupt { path: path.clone(), offset, what };
 
         let mut me = Self {
             path: path.clone(),
@@ -350,17 +308,9 @@ impl BagReader {
             me.chunks = end.chunks;
         } else {
             if summary_start < 8 || summary_start > footer_at {
-                return Err(corrupt(
-                    footer_at,
-                    format!("footer summary_start {summary_start} outside the file"),
-                ));
+                return Err(corrupt(footer_at, format!("footer summary_start {summary_start} outside the file")));
             }
-            let summary = read_at(
-                &mut f,
-                &path,
-                summary_start,
-                (footer_at - summary_start) as usize,
-            )?;
+            let summary = read_at(&mut f, &path, summary_start, (footer_at - summary_start) as usize)?;
             if summary_crc != 0 {
                 let mut h = crc32fast::Hasher::new();
                 h.update(&summary);
@@ -382,9 +332,7 @@ impl BagReader {
                         op::CHANNEL => channel_recs.push(rec::decode_channel(content)?),
                         op::CHUNK_INDEX => me.chunks.push(rec::decode_chunk_index(content)?),
                         op::STATISTICS => me.stats = Some(rec::decode_statistics(content)?),
-                        op::METADATA_INDEX => {
-                            me.metadata_index.push(rec::decode_metadata_index(content)?)
-                        }
+                        op::METADATA_INDEX => me.metadata_index.push(rec::decode_metadata_index(content)?),
                         _ => {}
                     }
                     Ok(())
@@ -397,21 +345,14 @@ impl BagReader {
             let info = ChannelInfo {
                 id: c.id,
                 type_name: schema.map(|s| s.name.clone()).unwrap_or_default(),
-                schema_text: schema
-                    .map(|s| String::from_utf8_lossy(&s.data).into_owned())
-                    .unwrap_or_default(),
-                offered_qos_profiles: c
-                    .metadata
-                    .get("offered_qos_profiles")
-                    .cloned()
-                    .unwrap_or_default(),
+                schema_text: schema.map(|s| String::from_utf8_lossy(&s.data).into_owned()).unwrap_or_default(),
+                offered_qos_profiles: c.metadata.get("offered_qos_profiles").cloned().unwrap_or_default(),
                 topic: c.topic,
                 message_encoding: c.message_encoding,
             };
             me.channels.insert(c.id, Arc::new(info));
         }
-        me.chunks
-            .sort_by_key(|c| (c.message_start_time, c.chunk_start_offset));
+        me.chunks.sort_by_key(|c| (c.message_start_time, c.chunk_start_offset));
         Ok(me)
     }
 
@@ -430,16 +371,10 @@ impl BagReader {
         for (offset, len, _) in &self.metadata_index {
             let b = read_at(&mut f, &self.path, *offset, *len as usize)?;
             let mut c = Cur::new(&b);
-            let corrupt = |what: String| BagError::Corrupt {
-                path: self.path.clone(),
-                offset: *offset,
-                what,
-            };
+            let corrupt = |what: String| BagError::Corrupt { path: self.path.clone(), offset: *offset, what };
             let (opcode, content) = c.record().map_err(corrupt)?;
             if opcode != op::METADATA {
-                return Err(corrupt(format!(
-                    "metadata index points at record 0x{opcode:02x}"
-                )));
+                return Err(corrupt(format!("metadata index points at record 0x{opcode:02x}")));
             }
             out.push(rec::decode_metadata(content).map_err(corrupt)?);
         }
@@ -450,75 +385,40 @@ impl BagReader {
     /// at a time, so memory stays at about one chunk unless chunks overlap in time.
     pub fn messages(&self) -> Result<Messages<'_>> {
         let file = File::open(&self.path).map_err(io(&self.path, "open"))?;
-        Ok(Messages {
-            reader: self,
-            file,
-            next_chunk: 0,
-            heap: BinaryHeap::new(),
-            failed: false,
-        })
+        Ok(Messages { reader: self, file, next_chunk: 0, heap: BinaryHeap::new(), failed: false })
     }
 
-    fn load_chunk(
-        &self,
-        f: &mut File,
-        i: usize,
-        heap: &mut BinaryHeap<Reverse<Pending>>,
-    ) -> Result<()> {
+    fn load_chunk(&self, f: &mut File, i: usize, heap: &mut BinaryHeap<Reverse<Pending>>) -> Result<()> {
         let ci = &self.chunks[i];
         let at = ci.chunk_start_offset;
-        let corrupt = |what: String| BagError::Corrupt {
-            path: self.path.clone(),
-            offset: at,
-            what,
-        };
-        if at
-            .checked_add(ci.chunk_length)
-            .is_none_or(|e| e > self.file_len)
-        {
-            return Err(corrupt(format!(
-                "chunk index points past the end of the file ({} bytes)",
-                self.file_len
-            )));
+        let corrupt = |what: String| BagError::Corrupt { path: self.path.clone(), offset: at, what };
+        if at.checked_add(ci.chunk_length).is_none_or(|e| e > self.file_len) {
+            return Err(corrupt(format!("chunk index points past the end of the file ({} bytes)", self.file_len)));
         }
         let b = read_at(f, &self.path, at, ci.chunk_length as usize)?;
         let mut c = Cur::new(&b);
         let (opcode, content) = c.record().map_err(corrupt)?;
         if opcode != op::CHUNK {
-            return Err(corrupt(format!(
-                "chunk index points at record 0x{opcode:02x}"
-            )));
+            return Err(corrupt(format!("chunk index points at record 0x{opcode:02x}")));
         }
-        let data = rec::decode_chunk(content)
-            .and_then(|c| c.decompress())
-            .map_err(corrupt)?;
+        let data = rec::decode_chunk(content).and_then(|c| c.decompress()).map_err(corrupt)?;
         let mut c = Cur::new(&data);
         let mut k = 0usize;
         while !c.is_empty() {
             let off = data.len() - c.remaining();
-            let (opcode, content) = c
-                .record()
-                .map_err(|e| corrupt(format!("at uncompressed offset {off}: {e}")))?;
+            let (opcode, content) = c.record().map_err(|e| corrupt(format!("at uncompressed offset {off}: {e}")))?;
             if opcode != op::MESSAGE {
                 continue;
             }
-            let m = rec::decode_message(content)
-                .map_err(|e| corrupt(format!("at uncompressed offset {off}: {e}")))?;
-            let channel = self.channels.get(&m.channel_id).cloned().ok_or_else(|| {
-                corrupt(format!(
-                    "message at uncompressed offset {off} is on unknown channel {}",
-                    m.channel_id
-                ))
-            })?;
+            let m = rec::decode_message(content).map_err(|e| corrupt(format!("at uncompressed offset {off}: {e}")))?;
+            let channel = self
+                .channels
+                .get(&m.channel_id)
+                .cloned()
+                .ok_or_else(|| corrupt(format!("message at uncompressed offset {off} is on unknown channel {}", m.channel_id)))?;
             heap.push(Reverse(Pending {
                 key: (m.log_time, i, k),
-                msg: Message {
-                    channel,
-                    sequence: m.sequence,
-                    log_time: m.log_time,
-                    publish_time: m.publish_time,
-                    data: m.data.to_vec(),
-                },
+                msg: Message { channel, sequence: m.sequence, log_time: m.log_time, publish_time: m.publish_time, data: m.data.to_vec() },
             }));
             k += 1;
         }
@@ -568,10 +468,7 @@ impl Iterator for Messages<'_> {
         let chunks = &self.reader.chunks;
         // Load every chunk that may hold a message earlier than the earliest one pending.
         while self.next_chunk < chunks.len()
-            && self
-                .heap
-                .peek()
-                .is_none_or(|Reverse(p)| chunks[self.next_chunk].message_start_time <= p.key.0)
+            && self.heap.peek().is_none_or(|Reverse(p)| chunks[self.next_chunk].message_start_time <= p.key.0)
         {
             let i = self.next_chunk;
             self.next_chunk += 1;
@@ -589,17 +486,9 @@ fn read_at(f: &mut File, path: &Path, offset: u64, len: usize) -> Result<Vec<u8>
     let mut b = vec![0; len];
     f.read_exact(&mut b).map_err(|e| {
         if e.kind() == std::io::ErrorKind::UnexpectedEof {
-            BagError::Corrupt {
-                path: path.to_path_buf(),
-                offset,
-                what: format!("{len} bytes to read, the file ends first"),
-            }
+            BagError::Corrupt { path: path.to_path_buf(), offset, what: format!("{len} bytes to read, the file ends first") }
         } else {
-            BagError::Io {
-                path: path.to_path_buf(),
-                what: "read",
-                source: e,
-            }
+            BagError::Io { path: path.to_path_buf(), what: "read", source: e }
         }
     })?;
     Ok(b)
@@ -647,10 +536,7 @@ pub fn info(path: impl AsRef<Path>) -> Result<BagInfo> {
         Some(s) => s.clone(),
         None => {
             // No Statistics record: count by reading.
-            let mut s = StatisticsRec {
-                message_start_time: u64::MAX,
-                ..Default::default()
-            };
+            let mut s = StatisticsRec { message_start_time: u64::MAX, ..Default::default() };
             for m in r.messages()? {
                 let m = m?;
                 s.message_count += 1;
@@ -684,11 +570,7 @@ pub fn info(path: impl AsRef<Path>) -> Result<BagInfo> {
                 type_name: c.type_name.clone(),
                 serialization_format: c.message_encoding.clone(),
                 offered_qos_profiles: c.offered_qos_profiles.clone(),
-                message_count: stats
-                    .channel_message_counts
-                    .get(&c.id)
-                    .copied()
-                    .unwrap_or(0),
+                message_count: stats.channel_message_counts.get(&c.id).copied().unwrap_or(0),
             })
             .collect(),
     })
@@ -696,45 +578,19 @@ pub fn info(path: impl AsRef<Path>) -> Result<BagInfo> {
 
 impl fmt::Display for BagInfo {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let file = self
-            .path
-            .file_name()
-            .map(|n| n.to_string_lossy())
-            .unwrap_or_default();
-        let compression = if self.compression.is_empty() {
-            "none"
-        } else {
-            &self.compression
-        };
+        let file = self.path.file_name().map(|n| n.to_string_lossy()).unwrap_or_default();
+        let compression = if self.compression.is_empty() { "none" } else { &self.compression };
         writeln!(f)?;
         writeln!(f, "Files:             {file}")?;
         writeln!(f, "Bag size:          {}", human_size(self.size_bytes))?;
         writeln!(f, "Storage id:        mcap")?;
         writeln!(f, "Duration:          {}s", secs(self.duration_ns()))?;
-        writeln!(
-            f,
-            "Start:             {} ({})",
-            utc_date(self.start_ns),
-            secs(self.start_ns)
-        )?;
-        writeln!(
-            f,
-            "End:               {} ({})",
-            utc_date(self.end_ns),
-            secs(self.end_ns)
-        )?;
+        writeln!(f, "Start:             {} ({})", utc_date(self.start_ns), secs(self.start_ns))?;
+        writeln!(f, "End:               {} ({})", utc_date(self.end_ns), secs(self.end_ns))?;
         writeln!(f, "Messages:          {}", self.message_count)?;
-        writeln!(
-            f,
-            "Compression:       {compression} ({} chunks)",
-            self.chunk_count
-        )?;
+        writeln!(f, "Compression:       {compression} ({} chunks)", self.chunk_count)?;
         for (i, t) in self.topics.iter().enumerate() {
-            let lead = if i == 0 {
-                "Topic information: "
-            } else {
-                "                   "
-            };
+            let lead = if i == 0 { "Topic information: " } else { "                   " };
             writeln!(
                 f,
                 "{lead}Topic: {} | Type: {} | Count: {} | Serialization Format: {}",
@@ -760,11 +616,7 @@ fn human_size(b: u64) -> String {
         v /= 1024.0;
         i += 1;
     }
-    if i == 0 {
-        format!("{b} B")
-    } else {
-        format!("{v:.1} {}", U[i])
-    }
+    if i == 0 { format!("{b} B") } else { format!("{v:.1} {}", U[i]) }
 }
 
 /// `Mon dd yyyy hh:mm:ss.nnnnnnnnn` in UTC, as `ros2 bag info` prints (it uses local time).
@@ -782,17 +634,8 @@ fn utc_date(ns: u64) -> String {
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + i64::from(m <= 2);
-    const MON: [&str; 12] = [
-        "Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec",
-    ];
-    format!(
-        "{} {d:>2} {y} {:02}:{:02}:{:02}.{:09}",
-        MON[(m - 1) as usize],
-        rem / 3600,
-        rem % 3600 / 60,
-        rem % 60,
-        ns % 1_000_000_000
-    )
+    const MON: [&str; 12] = ["Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec"];
+    format!("{} {d:>2} {y} {:02}:{:02}:{:02}.{:09}", MON[(m - 1) as usize], rem / 3600, rem % 3600 / 60, rem % 60, ns % 1_000_000_000)
 }
 
 #[cfg(test)]
@@ -802,10 +645,7 @@ mod tests {
     #[test]
     fn dates() {
         assert_eq!(utc_date(0), "Jan  1 1970 00:00:00.000000000");
-        assert_eq!(
-            utc_date(1_698_325_236_557_000_000),
-            "Oct 26 2023 13:00:36.557000000"
-        );
+        assert_eq!(utc_date(1_698_325_236_557_000_000), "Oct 26 2023 13:00:36.557000000");
         assert_eq!(human_size(1536), "1.5 KiB");
     }
 }

@@ -109,14 +109,7 @@ pub(crate) const MESSAGE_OVERHEAD: usize = RECORD_PREFIX + 2 + 4 + 8 + 8;
 
 /// Hot path: one message record, no closure, one reserve.
 #[inline]
-pub(crate) fn encode_message(
-    b: &mut Vec<u8>,
-    channel: u16,
-    seq: u32,
-    log: u64,
-    publish: u64,
-    data: &[u8],
-) {
+pub(crate) fn encode_message(b: &mut Vec<u8>, channel: u16, seq: u32, log: u64, publish: u64, data: &[u8]) {
     b.reserve(MESSAGE_OVERHEAD + data.len());
     b.push(op::MESSAGE);
     put_u64(b, (MESSAGE_OVERHEAD - RECORD_PREFIX + data.len()) as u64);
@@ -231,8 +224,7 @@ impl StatisticsRec {
         let mut m = c.sub32("channel_message_counts")?;
         while !m.is_empty() {
             let ch = m.u16("channel_message_counts channel")?;
-            s.channel_message_counts
-                .insert(ch, m.u64("channel_message_counts count")?);
+            s.channel_message_counts.insert(ch, m.u64("channel_message_counts count")?);
         }
         Ok(s)
     }
@@ -265,10 +257,7 @@ impl<'a> Cur<'a> {
     }
     pub fn take(&mut self, n: usize, what: &str) -> Result<&'a [u8], String> {
         if self.buf.len() < n {
-            return Err(format!(
-                "{what}: needs {n} bytes, record has {} left",
-                self.buf.len()
-            ));
+            return Err(format!("{what}: needs {n} bytes, record has {} left", self.buf.len()));
         }
         let (a, rest) = self.buf.split_at(n);
         self.buf = rest;
@@ -314,10 +303,7 @@ impl<'a> Cur<'a> {
         let opcode = self.u8("record opcode")?;
         let len = self.u64("record length")?;
         if len > self.buf.len() as u64 {
-            return Err(format!(
-                "record 0x{opcode:02x} claims {len} bytes, only {} left",
-                self.buf.len()
-            ));
+            return Err(format!("record 0x{opcode:02x} claims {len} bytes, only {} left", self.buf.len()));
         }
         Ok((opcode, self.take(len as usize, "record content")?))
     }
@@ -383,14 +369,7 @@ pub(crate) fn decode_chunk(content: &[u8]) -> Result<ChunkRef<'_>, String> {
     let compression = c.string("chunk compression")?;
     let n = c.u64("chunk records length")?;
     let records = c.take(usize::try_from(n).unwrap_or(usize::MAX), "chunk records")?;
-    Ok(ChunkRef {
-        message_start_time,
-        message_end_time,
-        uncompressed_size,
-        uncompressed_crc,
-        compression,
-        records,
-    })
+    Ok(ChunkRef { message_start_time, message_end_time, uncompressed_size, uncompressed_crc, compression, records })
 }
 
 impl ChunkRef<'_> {
@@ -408,24 +387,16 @@ impl ChunkRef<'_> {
                 out
             }
             other => {
-                return Err(format!(
-                    "chunk compression {other:?} is not supported (lz4 or none)"
-                ));
+                return Err(format!("chunk compression {other:?} is not supported (lz4 or none)"));
             }
         };
         if out.len() as u64 != size {
-            return Err(format!(
-                "chunk decompresses to {} bytes, header says {size}",
-                out.len()
-            ));
+            return Err(format!("chunk decompresses to {} bytes, header says {size}", out.len()));
         }
         if self.uncompressed_crc != 0 {
             let crc = crc32fast::hash(&out);
             if crc != self.uncompressed_crc {
-                return Err(format!(
-                    "chunk CRC mismatch: computed {crc:08x}, stored {:08x}",
-                    self.uncompressed_crc
-                ));
+                return Err(format!("chunk CRC mismatch: computed {crc:08x}, stored {:08x}", self.uncompressed_crc));
             }
         }
         Ok(out)
@@ -440,9 +411,7 @@ pub(crate) fn decode_statistics(content: &[u8]) -> Result<StatisticsRec, String>
     StatisticsRec::decode(&mut Cur::new(content))
 }
 
-pub(crate) fn decode_metadata(
-    content: &[u8],
-) -> Result<(String, BTreeMap<String, String>), String> {
+pub(crate) fn decode_metadata(content: &[u8]) -> Result<(String, BTreeMap<String, String>), String> {
     let mut c = Cur::new(content);
     let name = c.string("metadata name")?;
     Ok((name, c.str_map("metadata map")?))
@@ -460,12 +429,7 @@ mod tests {
 
     #[test]
     fn records_round_trip() {
-        let s = SchemaRec {
-            id: 1,
-            name: "a/msg/B".into(),
-            encoding: "ros2msg".into(),
-            data: b"int32 x".to_vec(),
-        };
+        let s = SchemaRec { id: 1, name: "a/msg/B".into(), encoding: "ros2msg".into(), data: b"int32 x".to_vec() };
         let mut b = Vec::new();
         s.encode(&mut b);
         let mut c = Cur::new(&b);
@@ -479,10 +443,7 @@ mod tests {
         let (o, content) = Cur::new(&b).record().unwrap();
         assert_eq!(o, op::MESSAGE);
         let m = decode_message(content).unwrap();
-        assert_eq!(
-            (m.channel_id, m.sequence, m.log_time, m.publish_time, m.data),
-            (7, 3, 10, 11, &[1u8, 2, 3][..])
-        );
+        assert_eq!((m.channel_id, m.sequence, m.log_time, m.publish_time, m.data), (7, 3, 10, 11, &[1u8, 2, 3][..]));
     }
 
     #[test]

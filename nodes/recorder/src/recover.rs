@@ -37,26 +37,14 @@ pub fn recover(path: impl AsRef<Path>) -> Result<RecoverReport> {
         Some("") => Compression::None,
         _ => Compression::Lz4,
     };
-    let mut core = McapCore::create(
-        &tmp,
-        WriterOptions {
-            compression,
-            ..Default::default()
-        },
-    )?;
+    let mut core = McapCore::create(&tmp, WriterOptions { compression, ..Default::default() })?;
     let mut messages = 0u64;
     let end = scan(&file, |ev| {
         match ev {
             Event::Schema(s) => core.add_schema(s)?,
             Event::Channel(c) => core.add_channel(c)?,
             Event::Message(m) => {
-                core.write(
-                    m.channel_id,
-                    Some(m.sequence),
-                    m.log_time,
-                    m.publish_time,
-                    m.data,
-                )?;
+                core.write(m.channel_id, Some(m.sequence), m.log_time, m.publish_time, m.data)?;
                 messages += 1;
             }
             // rosbag2's own record describes the whole bag: it is rebuilt on finish.
@@ -78,25 +66,14 @@ pub fn recover(path: impl AsRef<Path>) -> Result<RecoverReport> {
     drop(core);
     std::fs::rename(&tmp, &file).map_err(io(&file, "rename recovered file into place"))?;
     if let Some(dir) = file.parent() {
-        write_metadata_yaml(
-            if dir.as_os_str().is_empty() {
-                Path::new(".")
-            } else {
-                dir
-            },
-            &yaml,
-        )?;
+        write_metadata_yaml(if dir.as_os_str().is_empty() { Path::new(".") } else { dir }, &yaml)?;
     }
     let report = RecoverReport {
         path: file,
         original_size: end.file_len,
         messages_kept: messages,
         chunks_kept: end.chunks.len() as u64,
-        bytes_dropped: if end.complete {
-            0
-        } else {
-            end.file_len - end.good_end
-        },
+        bytes_dropped: if end.complete { 0 } else { end.file_len - end.good_end },
         was_complete: end.complete,
         stopped_at: end.stop,
     };
@@ -117,9 +94,7 @@ fn first_chunk_compression(path: &Path) -> Result<Option<String>> {
     let mut r = BufReader::new(f);
     let mut magic = [0u8; 8];
     if r.read_exact(&mut magic).is_err() || &magic != rec::MAGIC {
-        return Err(BagError::NotMcap {
-            path: path.to_path_buf(),
-        });
+        return Err(BagError::NotMcap { path: path.to_path_buf() });
     }
     let mut pos = 8u64;
     let mut prefix = [0u8; rec::RECORD_PREFIX];
@@ -132,10 +107,7 @@ fn first_chunk_compression(path: &Path) -> Result<Option<String>> {
             }
             let clen = u32::from_le_bytes(head[28..32].try_into().unwrap()).min(64) as usize;
             let mut name = vec![0; clen];
-            return Ok(r
-                .read_exact(&mut name)
-                .ok()
-                .map(|_| String::from_utf8_lossy(&name).into_owned()));
+            return Ok(r.read_exact(&mut name).ok().map(|_| String::from_utf8_lossy(&name).into_owned()));
         }
         pos += rec::RECORD_PREFIX as u64 + n;
         if r.seek(SeekFrom::Start(pos)).is_err() {

@@ -42,11 +42,7 @@ pub struct WriterOptions {
 
 impl Default for WriterOptions {
     fn default() -> Self {
-        Self {
-            compression: Compression::Lz4,
-            chunk_size: 1 << 20,
-            max_chunk_duration_ns: 1_000_000_000,
-        }
+        Self { compression: Compression::Lz4, chunk_size: 1 << 20, max_chunk_duration_ns: 1_000_000_000 }
     }
 }
 
@@ -110,30 +106,16 @@ pub(crate) struct McapCore {
 
 impl McapCore {
     pub fn create(path: &Path, opts: WriterOptions) -> Result<Self> {
-        let file = File::options()
-            .write(true)
-            .create_new(true)
-            .open(path)
-            .map_err(|e| {
-                if e.kind() == std::io::ErrorKind::AlreadyExists {
-                    BagError::AlreadyExists {
-                        path: path.to_path_buf(),
-                    }
-                } else {
-                    BagError::Io {
-                        path: path.to_path_buf(),
-                        what: "create",
-                        source: e,
-                    }
-                }
-            })?;
+        let file = File::options().write(true).create_new(true).open(path).map_err(|e| {
+            if e.kind() == std::io::ErrorKind::AlreadyExists {
+                BagError::AlreadyExists { path: path.to_path_buf() }
+            } else {
+                BagError::Io { path: path.to_path_buf(), what: "create", source: e }
+            }
+        })?;
         let mut core = Self {
             path: path.to_path_buf(),
-            out: Out {
-                w: BufWriter::with_capacity(256 << 10, file),
-                pos: 0,
-                crc: Default::default(),
-            },
+            out: Out { w: BufWriter::with_capacity(256 << 10, file), pos: 0, crc: Default::default() },
             opts,
             schemas: Vec::new(),
             schema_in_file: Vec::new(),
@@ -143,10 +125,7 @@ impl McapCore {
             chunk_end: 0,
             chunk_msgs: 0,
             compressed: Vec::new(),
-            stats: StatisticsRec {
-                message_start_time: u64::MAX,
-                ..Default::default()
-            },
+            stats: StatisticsRec { message_start_time: u64::MAX, ..Default::default() },
             chunk_indexes: Vec::new(),
             metadata_indexes: Vec::new(),
             finished: false,
@@ -191,14 +170,7 @@ impl McapCore {
         if i >= self.channels.len() {
             self.channels.resize_with(i + 1, || None);
         }
-        self.channels[i] = Some(ChannelState {
-            rec: c,
-            count: 0,
-            next_seq: 1,
-            index: Vec::new(),
-            index_sorted: true,
-            in_file: false,
-        });
+        self.channels[i] = Some(ChannelState { rec: c, count: 0, next_seq: 1, index: Vec::new(), index_sorted: true, in_file: false });
         Ok(())
     }
 
@@ -208,18 +180,9 @@ impl McapCore {
 
     /// Appends one message; `sequence` None numbers the channel's messages 1, 2, 3 …
     #[inline]
-    pub fn write(
-        &mut self,
-        channel: u16,
-        sequence: Option<u32>,
-        log_time: u64,
-        publish_time: u64,
-        data: &[u8],
-    ) -> Result<()> {
+    pub fn write(&mut self, channel: u16, sequence: Option<u32>, log_time: u64, publish_time: u64, data: &[u8]) -> Result<()> {
         // Time bound first, so a chunk never spans more than the configured log time.
-        if self.chunk_msgs > 0
-            && log_time.saturating_sub(self.chunk_start) >= self.opts.max_chunk_duration_ns
-        {
+        if self.chunk_msgs > 0 && log_time.saturating_sub(self.chunk_start) >= self.opts.max_chunk_duration_ns {
             self.close_chunk()?;
         }
         let Some(Some(ch)) = self.channels.get_mut(channel as usize) else {
@@ -263,8 +226,7 @@ impl McapCore {
         rec::encode_metadata(&mut b, name, map);
         let offset = self.out.pos;
         self.emit(&b, "write metadata")?;
-        self.metadata_indexes
-            .push((offset, b.len() as u64, name.to_string()));
+        self.metadata_indexes.push((offset, b.len() as u64, name.to_string()));
         self.stats.metadata_count += 1;
         self.flush_os()
     }
@@ -296,18 +258,11 @@ impl McapCore {
             Compression::None => &self.chunk,
             Compression::Lz4 => &self.compressed,
         };
-        let (start, end) = if self.chunk_msgs == 0 {
-            (0, 0)
-        } else {
-            (self.chunk_start, self.chunk_end)
-        };
+        let (start, end) = if self.chunk_msgs == 0 { (0, 0) } else { (self.chunk_start, self.chunk_end) };
         let name = compression.mcap_name();
         let mut head = Vec::with_capacity(64);
         head.push(op::CHUNK);
-        rec::put_u64(
-            &mut head,
-            (8 + 8 + 8 + 4 + 4 + name.len() + 8 + records.len()) as u64,
-        );
+        rec::put_u64(&mut head, (8 + 8 + 8 + 4 + 4 + name.len() + 8 + records.len()) as u64);
         rec::put_u64(&mut head, start);
         rec::put_u64(&mut head, end);
         rec::put_u64(&mut head, self.chunk.len() as u64);
@@ -316,16 +271,12 @@ impl McapCore {
         rec::put_u64(&mut head, records.len() as u64);
         let compressed_size = records.len() as u64;
         let chunk_start_offset = self.out.pos;
-        self.out
-            .write(&head)
-            .map_err(io(&self.path, "write chunk"))?;
+        self.out.write(&head).map_err(io(&self.path, "write chunk"))?;
         let records: &[u8] = match compression {
             Compression::None => &self.chunk,
             Compression::Lz4 => &self.compressed,
         };
-        self.out
-            .write(records)
-            .map_err(io(&self.path, "write chunk"))?;
+        self.out.write(records).map_err(io(&self.path, "write chunk"))?;
         let chunk_length = self.out.pos - chunk_start_offset;
 
         let mut idx = Vec::new();
@@ -349,9 +300,7 @@ impl McapCore {
             ch.index.clear();
             ch.index_sorted = true;
         }
-        self.out
-            .write(&idx)
-            .map_err(io(&self.path, "write message index"))?;
+        self.out.write(&idx).map_err(io(&self.path, "write message index"))?;
         self.chunk_indexes.push(ChunkIndexRec {
             message_start_time: start,
             message_end_time: end,
@@ -381,13 +330,7 @@ impl McapCore {
         s.schema_count = self.schemas.len() as u16;
         s.channel_count = self.channels.iter().flatten().count() as u32;
         // Only channels that have messages, as the C++ and Go writers do (doctor rejects others).
-        s.channel_message_counts = self
-            .channels
-            .iter()
-            .flatten()
-            .filter(|c| c.count > 0)
-            .map(|c| (c.rec.id, c.count))
-            .collect();
+        s.channel_message_counts = self.channels.iter().flatten().filter(|c| c.count > 0).map(|c| (c.rec.id, c.count)).collect();
         s
     }
 
@@ -401,12 +344,7 @@ impl McapCore {
                 let md = |k: &str| c.rec.metadata.get(k).cloned().unwrap_or_default();
                 let info = TopicInfo {
                     name: c.rec.topic.clone(),
-                    type_name: self
-                        .schemas
-                        .iter()
-                        .find(|s| s.id == c.rec.schema_id)
-                        .map(|s| s.name.clone())
-                        .unwrap_or_default(),
+                    type_name: self.schemas.iter().find(|s| s.id == c.rec.schema_id).map(|s| s.name.clone()).unwrap_or_default(),
                     serialization_format: c.rec.message_encoding.clone(),
                     offered_qos_profiles: md("offered_qos_profiles"),
                     message_count: c.count,
@@ -420,11 +358,7 @@ impl McapCore {
     /// footer; returns what metadata.yaml needs.
     pub fn finish(&mut self) -> Result<BagInfo> {
         if self.finished {
-            return Err(BagError::Io {
-                path: self.path.clone(),
-                what: "finish",
-                source: std::io::Error::other("bag already finished"),
-            });
+            return Err(BagError::Io { path: self.path.clone(), what: "finish", source: std::io::Error::other("bag already finished") });
         }
         self.finished = true;
         self.close_chunk()?;
@@ -441,16 +375,9 @@ impl McapCore {
             c.rec.encode(&mut b);
         }
         self.emit(&b, "write schemas and channels")?;
-        let file_name = self
-            .path
-            .file_name()
-            .map(|f| f.to_string_lossy().into_owned())
-            .unwrap_or_default();
+        let file_name = self.path.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
         let serialized = self.metadata_yaml(&file_name, false);
-        self.write_metadata(
-            "rosbag2",
-            &BTreeMap::from([("serialized_metadata".to_string(), serialized)]),
-        )?;
+        self.write_metadata("rosbag2", &BTreeMap::from([("serialized_metadata".to_string(), serialized)]))?;
 
         let data_crc = self.out.take_crc();
         let mut b = Vec::new();
@@ -465,23 +392,13 @@ impl McapCore {
             let at = summary.len();
             f(summary);
             if summary.len() > at {
-                groups.push((
-                    opcode,
-                    summary_start + at as u64,
-                    (summary.len() - at) as u64,
-                ));
+                groups.push((opcode, summary_start + at as u64, (summary.len() - at) as u64));
             }
         };
-        group(&mut summary, op::SCHEMA, &mut |b| {
-            self.schemas.iter().for_each(|s| s.encode(b))
-        });
-        group(&mut summary, op::CHANNEL, &mut |b| {
-            self.channels.iter().flatten().for_each(|c| c.rec.encode(b))
-        });
+        group(&mut summary, op::SCHEMA, &mut |b| self.schemas.iter().for_each(|s| s.encode(b)));
+        group(&mut summary, op::CHANNEL, &mut |b| self.channels.iter().flatten().for_each(|c| c.rec.encode(b)));
         group(&mut summary, op::STATISTICS, &mut |b| stats.encode(b));
-        group(&mut summary, op::CHUNK_INDEX, &mut |b| {
-            self.chunk_indexes.iter().for_each(|c| c.encode(b))
-        });
+        group(&mut summary, op::CHUNK_INDEX, &mut |b| self.chunk_indexes.iter().for_each(|c| c.encode(b)));
         group(&mut summary, op::METADATA_INDEX, &mut |b| {
             for (o, l, n) in &self.metadata_indexes {
                 rec::record(b, op::METADATA_INDEX, |b| {
@@ -517,12 +434,7 @@ impl McapCore {
             message_count: stats.message_count,
             start_ns: stats.message_start_time,
             end_ns: stats.message_end_time,
-            compression: if stats.chunk_count == 0 {
-                ""
-            } else {
-                self.opts.compression.mcap_name()
-            }
-            .to_string(),
+            compression: if stats.chunk_count == 0 { "" } else { self.opts.compression.mcap_name() }.to_string(),
             chunk_count: stats.chunk_count as u64,
             library: LIBRARY.to_string(),
             topics: self.topics().into_iter().map(|(t, _)| t).collect(),
@@ -550,11 +462,7 @@ impl McapCore {
                 })
                 .collect(),
         };
-        if file {
-            md.to_file_yaml()
-        } else {
-            md.to_serialized()
-        }
+        if file { md.to_file_yaml() } else { md.to_serialized() }
     }
 }
 
@@ -588,13 +496,7 @@ impl BagWriter {
         let dir = dir.as_ref().to_path_buf();
         std::fs::create_dir_all(&dir).map_err(io(&dir, "create bag directory"))?;
         let core = McapCore::create(&dir.join(format!("{bag_name}_0.mcap")), options)?;
-        Ok(Self {
-            dir,
-            core,
-            schema_ids: HashMap::new(),
-            topics: HashMap::new(),
-            done: false,
-        })
+        Ok(Self { dir, core, schema_ids: HashMap::new(), topics: HashMap::new(), done: false })
     }
 
     /// The MCAP file being written.
@@ -604,37 +506,20 @@ impl BagWriter {
 
     /// Declares a topic. `type_name` is `pkg/msg/Type`, `schema_text` its `.msg` text with nested
     /// definitions appended rosbag2-style; one schema per type, shared by its topics.
-    pub fn add_channel(
-        &mut self,
-        topic: &str,
-        type_name: &str,
-        schema_text: &str,
-        qos: &Qos,
-    ) -> Result<ChannelId> {
+    pub fn add_channel(&mut self, topic: &str, type_name: &str, schema_text: &str, qos: &Qos) -> Result<ChannelId> {
         if let Some(&id) = self.topics.get(topic) {
-            return Err(BagError::DuplicateTopic {
-                topic: topic.to_string(),
-                id,
-            });
+            return Err(BagError::DuplicateTopic { topic: topic.to_string(), id });
         }
         let schema_id = match self.schema_ids.get(type_name) {
             Some(&id) => {
-                let s = self
-                    .core
-                    .schemas()
-                    .iter()
-                    .find(|s| s.id == id)
-                    .expect("registered schema");
+                let s = self.core.schemas().iter().find(|s| s.id == id).expect("registered schema");
                 if s.data != schema_text.as_bytes() {
-                    return Err(BagError::SchemaMismatch {
-                        type_name: type_name.to_string(),
-                    });
+                    return Err(BagError::SchemaMismatch { type_name: type_name.to_string() });
                 }
                 id
             }
             None => {
-                let id = u16::try_from(self.schema_ids.len() + 1)
-                    .map_err(|_| BagError::TooManyChannels)?;
+                let id = u16::try_from(self.schema_ids.len() + 1).map_err(|_| BagError::TooManyChannels)?;
                 self.core.add_schema(SchemaRec {
                     id,
                     name: type_name.to_string(),
@@ -663,15 +548,8 @@ impl BagWriter {
     /// Records one CDR message (with its 4-byte encapsulation header). `log_time_ns` is when the
     /// recorder received it, `publish_time_ns` when it was sent (rosbag2's recv/send stamps).
     #[inline]
-    pub fn write(
-        &mut self,
-        channel: ChannelId,
-        log_time_ns: u64,
-        publish_time_ns: u64,
-        cdr: &[u8],
-    ) -> Result<()> {
-        self.core
-            .write(channel.0, None, log_time_ns, publish_time_ns, cdr)
+    pub fn write(&mut self, channel: ChannelId, log_time_ns: u64, publish_time_ns: u64, cdr: &[u8]) -> Result<()> {
+        self.core.write(channel.0, None, log_time_ns, publish_time_ns, cdr)
     }
 
     /// An MCAP Metadata record (the run's config, seed, versions …), written and flushed at once.
@@ -692,13 +570,7 @@ impl BagWriter {
     fn finish_inner(&mut self) -> Result<BagInfo> {
         self.done = true;
         let info = self.core.finish()?;
-        let file_name = self
-            .core
-            .path()
-            .file_name()
-            .unwrap()
-            .to_string_lossy()
-            .into_owned();
+        let file_name = self.core.path().file_name().unwrap().to_string_lossy().into_owned();
         write_metadata_yaml(&self.dir, &self.core.metadata_yaml(&file_name, true))?;
         Ok(info)
     }

@@ -33,25 +33,15 @@ pub enum History {
 
 impl Qos {
     pub fn reliable(depth: u32) -> Self {
-        Self {
-            reliability: Reliability::Reliable,
-            durability: Durability::Volatile,
-            history: History::KeepLast(depth),
-        }
+        Self { reliability: Reliability::Reliable, durability: Durability::Volatile, history: History::KeepLast(depth) }
     }
 
     pub fn best_effort(depth: u32) -> Self {
-        Self {
-            reliability: Reliability::BestEffort,
-            ..Self::reliable(depth)
-        }
+        Self { reliability: Reliability::BestEffort, ..Self::reliable(depth) }
     }
 
     pub fn transient_local(self) -> Self {
-        Self {
-            durability: Durability::TransientLocal,
-            ..self
-        }
+        Self { durability: Durability::TransientLocal, ..self }
     }
 
     /// rosbag2's serialisation of a one-profile list, in the integer enum form (metadata version
@@ -113,11 +103,7 @@ impl BagMetadata<'_> {
         let _ = writeln!(s, "{i}version: {METADATA_VERSION}");
         let _ = writeln!(s, "{i}storage_identifier: mcap");
         let _ = writeln!(s, "{i}duration:\n{i}  nanoseconds: {}", self.duration_ns);
-        let _ = writeln!(
-            s,
-            "{i}starting_time:\n{i}  nanoseconds_since_epoch: {}",
-            self.starting_time_ns
-        );
+        let _ = writeln!(s, "{i}starting_time:\n{i}  nanoseconds_since_epoch: {}", self.starting_time_ns);
         let _ = writeln!(s, "{i}message_count: {}", self.message_count);
         if self.topics.is_empty() {
             let _ = writeln!(s, "{i}topics_with_message_count: []");
@@ -128,42 +114,18 @@ impl BagMetadata<'_> {
             let _ = writeln!(s, "{i}  - topic_metadata:");
             let _ = writeln!(s, "{i}      name: {}", quote(t.name));
             let _ = writeln!(s, "{i}      type: {}", quote(t.type_name));
-            let _ = writeln!(
-                s,
-                "{i}      serialization_format: {}",
-                quote(t.serialization_format)
-            );
-            let _ = writeln!(
-                s,
-                "{i}      offered_qos_profiles: {}",
-                quote(t.offered_qos_profiles)
-            );
-            let _ = writeln!(
-                s,
-                "{i}      type_description_hash: {}",
-                quote(t.type_description_hash)
-            );
+            let _ = writeln!(s, "{i}      serialization_format: {}", quote(t.serialization_format));
+            let _ = writeln!(s, "{i}      offered_qos_profiles: {}", quote(t.offered_qos_profiles));
+            let _ = writeln!(s, "{i}      type_description_hash: {}", quote(t.type_description_hash));
             let _ = writeln!(s, "{i}    message_count: {}", t.message_count);
         }
         let _ = writeln!(s, "{i}compression_format: \"\"");
         let _ = writeln!(s, "{i}compression_mode: \"\"");
-        let _ = writeln!(
-            s,
-            "{i}relative_file_paths:\n{i}  - {}",
-            quote(self.file_name)
-        );
+        let _ = writeln!(s, "{i}relative_file_paths:\n{i}  - {}", quote(self.file_name));
         let _ = writeln!(s, "{i}files:");
         let _ = writeln!(s, "{i}  - path: {}", quote(self.file_name));
-        let _ = writeln!(
-            s,
-            "{i}    starting_time:\n{i}      nanoseconds_since_epoch: {}",
-            self.starting_time_ns
-        );
-        let _ = writeln!(
-            s,
-            "{i}    duration:\n{i}      nanoseconds: {}",
-            self.duration_ns
-        );
+        let _ = writeln!(s, "{i}    starting_time:\n{i}      nanoseconds_since_epoch: {}", self.starting_time_ns);
+        let _ = writeln!(s, "{i}    duration:\n{i}      nanoseconds: {}", self.duration_ns);
         let _ = writeln!(s, "{i}    message_count: {}", self.message_count);
         // An empty map, not `~`: yaml-cpp's map conversion rejects a null node.
         let _ = writeln!(s, "{i}custom_data: {{}}");
@@ -212,12 +174,7 @@ mod tests {
         let y = Qos::best_effort(10).to_rosbag2_yaml();
         assert!(y.starts_with("- history: 1\n  depth: 10\n  reliability: 2\n  durability: 2\n  deadline:\n    sec: 9223372036\n"), "{y}");
         assert!(y.ends_with("avoid_ros_namespace_conventions: false"));
-        assert!(
-            Qos::reliable(1)
-                .transient_local()
-                .to_rosbag2_yaml()
-                .contains("durability: 1")
-        );
+        assert!(Qos::reliable(1).transient_local().to_rosbag2_yaml().contains("durability: 1"));
     }
 
     #[test]

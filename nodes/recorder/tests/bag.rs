@@ -9,9 +9,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use common::*;
-use furuta_recorder::{
-    BagError, BagReader, BagWriter, Compression, Qos, WriterOptions, info, recover,
-};
+use furuta_recorder::{BagError, BagReader, BagWriter, Compression, Qos, WriterOptions, info, recover};
 
 #[test]
 fn round_trip_through_our_reader_and_info() {
@@ -19,81 +17,38 @@ fn round_trip_through_our_reader_and_info() {
         let dir = test_dir(&format!("round_trip_{compression:?}"));
         let mut w = BagWriter::create(&dir, "run", small_chunks(compression)).unwrap();
         let ch = add_channels(&mut w);
-        w.write_metadata("config", &BTreeMap::from([("seed".into(), "42".into())]))
-            .unwrap();
+        w.write_metadata("config", &BTreeMap::from([("seed".into(), "42".into())])).unwrap();
         let sent = write_run(&mut w, &ch, 2000, 1_700_000_000_000_000_000);
         let finished = w.finish().unwrap();
 
         assert_eq!(read_all(&dir), as_tuples(&sent));
         let i = info(&dir).unwrap();
-        assert_eq!(
-            i, finished,
-            "info() from the file agrees with what finish() reported"
-        );
+        assert_eq!(i, finished, "info() from the file agrees with what finish() reported");
         assert_eq!(i.message_count, sent.len() as u64);
         assert_eq!(i.start_ns, sent[0].log_time);
         assert_eq!(i.end_ns, sent.last().unwrap().log_time);
         assert!(i.chunk_count > 10, "small chunks: {}", i.chunk_count);
-        assert_eq!(
-            i.compression,
-            if compression == Compression::Lz4 {
-                "lz4"
-            } else {
-                ""
-            }
-        );
-        let counts: BTreeMap<_, _> = i
-            .topics
-            .iter()
-            .map(|t| (t.name.as_str(), t.message_count))
-            .collect();
-        assert_eq!(
-            counts,
-            BTreeMap::from([("/chatter", 200), ("/clock", 2000), ("/qube/sample", 2000)])
-        );
+        assert_eq!(i.compression, if compression == Compression::Lz4 { "lz4" } else { "" });
+        let counts: BTreeMap<_, _> = i.topics.iter().map(|t| (t.name.as_str(), t.message_count)).collect();
+        assert_eq!(counts, BTreeMap::from([("/chatter", 200), ("/clock", 2000), ("/qube/sample", 2000)]));
         let text = i.to_string();
         assert!(text.contains("Storage id:        mcap"), "{text}");
         assert!(text.contains("Topic: /qube/sample | Type: furuta_test/msg/Sample | Count: 2000 | Serialization Format: cdr"), "{text}");
-        assert!(
-            text.contains(
-                "Start:             Nov 14 2023 22:13:20.000000000 (1700000000.000000000)"
-            ),
-            "{text}"
-        );
+        assert!(text.contains("Start:             Nov 14 2023 22:13:20.000000000 (1700000000.000000000)"), "{text}");
 
         let r = BagReader::open(dir.join("run_0.mcap")).unwrap();
         let md = r.metadata().unwrap();
-        assert_eq!(
-            md[0],
-            (
-                "config".into(),
-                BTreeMap::from([("seed".into(), "42".into())])
-            )
-        );
-        assert_eq!(
-            md[1].0, "rosbag2",
-            "rosbag2's serialized_metadata record comes last"
-        );
+        assert_eq!(md[0], ("config".into(), BTreeMap::from([("seed".into(), "42".into())])));
+        assert_eq!(md[1].0, "rosbag2", "rosbag2's serialized_metadata record comes last");
         assert!(md[1].1["serialized_metadata"].contains("message_count: 4200"));
         let sample = r.channels().find(|c| c.topic == "/qube/sample").unwrap();
         assert_eq!(sample.type_name, SAMPLE_TYPE);
         assert_eq!(sample.schema_text, sample_schema());
-        assert_eq!(
-            sample.offered_qos_profiles,
-            Qos::best_effort(10).to_rosbag2_yaml()
-        );
+        assert_eq!(sample.offered_qos_profiles, Qos::best_effort(10).to_rosbag2_yaml());
 
         let yaml = std::fs::read_to_string(dir.join("metadata.yaml")).unwrap();
-        assert!(
-            yaml.starts_with(
-                "rosbag2_bagfile_information:\n  version: 8\n  storage_identifier: mcap\n"
-            ),
-            "{yaml}"
-        );
-        assert!(
-            yaml.contains("  relative_file_paths:\n    - \"run_0.mcap\"\n"),
-            "{yaml}"
-        );
+        assert!(yaml.starts_with("rosbag2_bagfile_information:\n  version: 8\n  storage_identifier: mcap\n"), "{yaml}");
+        assert!(yaml.contains("  relative_file_paths:\n    - \"run_0.mcap\"\n"), "{yaml}");
     }
 }
 
@@ -101,9 +56,7 @@ fn round_trip_through_our_reader_and_info() {
 fn out_of_order_log_times_come_back_sorted() {
     let dir = test_dir("out_of_order");
     let mut w = BagWriter::create(&dir, "run", small_chunks(Compression::Lz4)).unwrap();
-    let ch = w
-        .add_channel("/chatter", STRING_TYPE, STRING_SCHEMA, &Qos::reliable(10))
-        .unwrap();
+    let ch = w.add_channel("/chatter", STRING_TYPE, STRING_SCHEMA, &Qos::reliable(10)).unwrap();
     // Times jump back and forth across chunk boundaries.
     let times: Vec<u64> = (0..3000u64).map(|i| (i * 7919) % 3001 * 1000).collect();
     for &t in &times {
@@ -120,19 +73,12 @@ fn out_of_order_log_times_come_back_sorted() {
 fn misuse_is_named() {
     let dir = test_dir("misuse");
     let mut w = BagWriter::create(&dir, "run", WriterOptions::default()).unwrap();
-    w.add_channel("/a", STRING_TYPE, STRING_SCHEMA, &Qos::reliable(1))
-        .unwrap();
-    let e = w
-        .add_channel("/a", STRING_TYPE, STRING_SCHEMA, &Qos::reliable(1))
-        .unwrap_err();
+    w.add_channel("/a", STRING_TYPE, STRING_SCHEMA, &Qos::reliable(1)).unwrap();
+    let e = w.add_channel("/a", STRING_TYPE, STRING_SCHEMA, &Qos::reliable(1)).unwrap_err();
     assert!(matches!(e, BagError::DuplicateTopic { .. }), "{e}");
-    let e = w
-        .add_channel("/b", STRING_TYPE, "int32 other\n", &Qos::reliable(1))
-        .unwrap_err();
+    let e = w.add_channel("/b", STRING_TYPE, "int32 other\n", &Qos::reliable(1)).unwrap_err();
     assert!(e.to_string().contains("std_msgs/msg/String"), "{e}");
-    let e = w
-        .write(furuta_recorder::ChannelId(9), 0, 0, &[0, 1, 0, 0])
-        .unwrap_err();
+    let e = w.write(furuta_recorder::ChannelId(9), 0, 0, &[0, 1, 0, 0]).unwrap_err();
     assert!(e.to_string().contains("no channel 9"), "{e}");
     drop(w); // finishes on drop
     assert!(info(&dir).is_ok());
@@ -176,17 +122,14 @@ fn truncation_at_many_offsets_keeps_every_complete_chunk() {
         let dir = test_dir(&format!("truncate_src_{compression:?}"));
         let mut w = BagWriter::create(&dir, "run", small_chunks(compression)).unwrap();
         let ch = add_channels(&mut w);
-        w.write_metadata("config", &BTreeMap::from([("k".into(), "v".into())]))
-            .unwrap();
+        w.write_metadata("config", &BTreeMap::from([("k".into(), "v".into())])).unwrap();
         let sent = as_tuples(&write_run(&mut w, &ch, 1500, 5_000_000_000));
         w.finish().unwrap();
         let full = std::fs::read(dir.join("run_0.mcap")).unwrap();
         let ends = chunk_ends(&full);
         assert!(ends.len() > 10);
 
-        let mut offsets: Vec<u64> = (0..150)
-            .map(|i| 8 + i * (full.len() as u64 - 8) / 150)
-            .collect();
+        let mut offsets: Vec<u64> = (0..150).map(|i| 8 + i * (full.len() as u64 - 8) / 150).collect();
         for &(e, _) in &ends {
             offsets.extend([e - 1, e, e + 1]);
         }
@@ -201,29 +144,18 @@ fn truncation_at_many_offsets_keeps_every_complete_chunk() {
             std::fs::write(&f, &full[..cut as usize]).unwrap();
             if cut < full.len() as u64 {
                 let e = BagReader::open(&f).unwrap_err();
-                assert!(
-                    matches!(e, BagError::Truncated { .. } | BagError::NotMcap { .. }),
-                    "cut {cut}: {e}"
-                );
+                assert!(matches!(e, BagError::Truncated { .. } | BagError::NotMcap { .. }), "cut {cut}: {e}");
             }
             if cut < 8 + 9 {
                 // Not even a whole header: nothing to recover.
                 continue;
             }
             let rep = recover(&f).unwrap_or_else(|e| panic!("cut {cut}: {e}"));
-            let want: u64 = ends
-                .iter()
-                .filter(|&&(e, _)| e <= cut)
-                .map(|&(_, n)| n)
-                .sum();
+            let want: u64 = ends.iter().filter(|&&(e, _)| e <= cut).map(|&(_, n)| n).sum();
             assert_eq!(rep.messages_kept, want, "cut {cut}: {rep:?}");
             let got = read_all(&work);
             assert_eq!(got.len() as u64, want, "cut {cut}");
-            assert_eq!(
-                got[..],
-                sent[..got.len()],
-                "cut {cut}: recovered messages are a prefix of the sent ones"
-            );
+            assert_eq!(got[..], sent[..got.len()], "cut {cut}: recovered messages are a prefix of the sent ones");
             assert!(got.len() >= last_kept);
             last_kept = got.len();
             let i = info(&work).unwrap();
@@ -233,10 +165,7 @@ fn truncation_at_many_offsets_keeps_every_complete_chunk() {
             assert!(again.was_complete && again.messages_kept == want && again.bytes_dropped == 0);
             if cut >= ends[0].0 {
                 let md = BagReader::open(&f).unwrap().metadata().unwrap();
-                assert_eq!(
-                    md[0].0, "config",
-                    "metadata written before the chunks survives"
-                );
+                assert_eq!(md[0].0, "config", "metadata written before the chunks survives");
             }
             std::fs::remove_file(&f).unwrap();
         }
@@ -258,16 +187,9 @@ fn corrupt_chunk_is_named_by_offset() {
     b[victim] ^= 0xff;
     std::fs::write(&path, &b).unwrap();
     let r = BagReader::open(&path).unwrap();
-    let e = r
-        .messages()
-        .unwrap()
-        .find_map(|m| m.err())
-        .expect("a corrupt chunk fails");
+    let e = r.messages().unwrap().find_map(|m| m.err()).expect("a corrupt chunk fails");
     let msg = e.to_string();
-    assert!(
-        msg.contains(&format!("byte {}", ends[0].0)) || msg.contains("corrupt MCAP at byte"),
-        "{msg}"
-    );
+    assert!(msg.contains(&format!("byte {}", ends[0].0)) || msg.contains("corrupt MCAP at byte"), "{msg}");
     // Recovery keeps the first chunk only.
     let rep = recover(&path).unwrap();
     assert_eq!(rep.messages_kept, ends[0].1);
@@ -282,22 +204,13 @@ fn child_recorder() {
         return;
     };
     let mut w = BagWriter::create(&dir, "run", WriterOptions::default()).unwrap();
-    let ch = w
-        .add_channel(
-            "/qube/sample",
-            SAMPLE_TYPE,
-            &sample_schema(),
-            &Qos::best_effort(10),
-        )
-        .unwrap();
-    w.write_metadata("config", &BTreeMap::from([("seed".into(), "7".into())]))
-        .unwrap();
+    let ch = w.add_channel("/qube/sample", SAMPLE_TYPE, &sample_schema(), &Qos::best_effort(10)).unwrap();
+    w.write_metadata("config", &BTreeMap::from([("seed".into(), "7".into())])).unwrap();
     let mut out = std::io::stdout().lock();
     let start = Instant::now();
     for k in 0u32.. {
         let t = u64::from(k) * 2_000_000; // 500 Hz: the 1 s bound closes a chunk every 500
-        w.write(ch, t, t, &sample_cdr(0, 0, k, f64::from(k), 0))
-            .unwrap();
+        w.write(ch, t, t, &sample_cdr(0, 0, k, f64::from(k), 0)).unwrap();
         if k % 1000 == 999 {
             w.flush().unwrap();
             let _ = writeln!(out, "durable {}", k + 1);
@@ -308,10 +221,7 @@ fn child_recorder() {
         if k % 97 == 0 {
             std::thread::sleep(Duration::from_micros(300));
         }
-        assert!(
-            start.elapsed() < Duration::from_secs(60),
-            "parent never killed us"
-        );
+        assert!(start.elapsed() < Duration::from_secs(60), "parent never killed us");
     }
 }
 
@@ -320,13 +230,7 @@ fn killed_recorder_keeps_every_flushed_message() {
     let dir = test_dir("killed");
     let bag = dir.join("bag");
     let mut child = Command::new(std::env::current_exe().unwrap())
-        .args([
-            "--exact",
-            "child_recorder",
-            "--ignored",
-            "--nocapture",
-            "--test-threads=1",
-        ])
+        .args(["--exact", "child_recorder", "--ignored", "--nocapture", "--test-threads=1"])
         .env("FURUTA_REC_CHILD_DIR", &bag)
         .stdout(Stdio::piped())
         .spawn()
@@ -356,43 +260,20 @@ fn killed_recorder_keeps_every_flushed_message() {
     // Lines sent after our count was taken are flushed too.
     durable = durable.max(rx.try_iter().last().unwrap_or(0));
     assert!(durable >= 30_000, "child stopped early");
-    assert!(
-        !bag.join("metadata.yaml").exists(),
-        "a killed recorder wrote no metadata.yaml"
-    );
-    assert!(matches!(
-        BagReader::open(&bag),
-        Err(BagError::Truncated { .. })
-    ));
+    assert!(!bag.join("metadata.yaml").exists(), "a killed recorder wrote no metadata.yaml");
+    assert!(matches!(BagReader::open(&bag), Err(BagError::Truncated { .. })));
 
     let rep = recover(&bag).unwrap();
     assert!(!rep.was_complete);
     let got = read_all(&bag);
     assert_eq!(got.len() as u64, rep.messages_kept);
-    assert!(
-        rep.messages_kept >= durable,
-        "{rep:?} but {durable} were reported flushed"
-    );
-    assert_eq!(
-        rep.messages_kept % 500,
-        0,
-        "only whole chunks are kept: {rep:?}"
-    );
+    assert!(rep.messages_kept >= durable, "{rep:?} but {durable} were reported flushed");
+    assert_eq!(rep.messages_kept % 500, 0, "only whole chunks are kept: {rep:?}");
     for (k, m) in got.iter().enumerate() {
-        assert_eq!(
-            m.3,
-            sample_cdr(0, 0, k as u32, k as f64, 0),
-            "message {k} is the {k}th sent"
-        );
+        assert_eq!(m.3, sample_cdr(0, 0, k as u32, k as f64, 0), "message {k} is the {k}th sent");
     }
     let md = BagReader::open(&bag).unwrap().metadata().unwrap();
-    assert_eq!(
-        md[0],
-        (
-            "config".into(),
-            BTreeMap::from([("seed".into(), "7".into())])
-        )
-    );
+    assert_eq!(md[0], ("config".into(), BTreeMap::from([("seed".into(), "7".into())])));
     eprintln!("killed after {durable} flushed; recovered {rep:?}");
 }
 
@@ -403,18 +284,8 @@ fn killed_recorder_keeps_every_flushed_message() {
 fn write_speed() {
     for compression in [Compression::Lz4, Compression::None] {
         let dir = test_dir(&format!("speed_{compression:?}"));
-        let mut w = BagWriter::create(
-            &dir,
-            "run",
-            WriterOptions {
-                compression,
-                ..Default::default()
-            },
-        )
-        .unwrap();
-        let ch = w
-            .add_channel("/chatter", STRING_TYPE, STRING_SCHEMA, &Qos::reliable(10))
-            .unwrap();
+        let mut w = BagWriter::create(&dir, "run", WriterOptions { compression, ..Default::default() }).unwrap();
+        let ch = w.add_channel("/chatter", STRING_TYPE, STRING_SCHEMA, &Qos::reliable(10)).unwrap();
         // ~100-byte payloads with varying content (a counter and floats), not all zeros.
         let n = 5_000_000u64;
         let mut payload = vec![0u8; 100];
@@ -444,48 +315,14 @@ fn write_speed() {
 fn episode_size() {
     for compression in [Compression::Lz4, Compression::None] {
         let dir = test_dir(&format!("episode_{compression:?}"));
-        let mut w = BagWriter::create(
-            &dir,
-            "run",
-            WriterOptions {
-                compression,
-                ..Default::default()
-            },
-        )
-        .unwrap();
-        let state = w
-            .add_channel(
-                "/qube/state",
-                "furuta_msgs/msg/QubeState",
-                "x",
-                &Qos::best_effort(10),
-            )
-            .unwrap();
-        let cmd = w
-            .add_channel(
-                "/qube/command",
-                "furuta_msgs/msg/QubeCommand",
-                "x",
-                &Qos::best_effort(10),
-            )
-            .unwrap();
-        let clock = w
-            .add_channel("/clock", CLOCK_TYPE, &clock_schema(), &Qos::best_effort(1))
-            .unwrap();
-        let js = w
-            .add_channel(
-                "/qube/joint_states",
-                "sensor_msgs/msg/JointState",
-                "x",
-                &Qos::best_effort(10),
-            )
-            .unwrap();
+        let mut w = BagWriter::create(&dir, "run", WriterOptions { compression, ..Default::default() }).unwrap();
+        let state = w.add_channel("/qube/state", "furuta_msgs/msg/QubeState", "x", &Qos::best_effort(10)).unwrap();
+        let cmd = w.add_channel("/qube/command", "furuta_msgs/msg/QubeCommand", "x", &Qos::best_effort(10)).unwrap();
+        let clock = w.add_channel("/clock", CLOCK_TYPE, &clock_schema(), &Qos::best_effort(1)).unwrap();
+        let js = w.add_channel("/qube/joint_states", "sensor_msgs/msg/JointState", "x", &Qos::best_effort(10)).unwrap();
         for k in 0..2500u64 {
             let t = k * 2_000_000;
-            let (a, b) = (
-                (k as f64 * 0.013).sin() * 0.3,
-                (k as f64 * 0.021).cos() * 0.05,
-            );
+            let (a, b) = ((k as f64 * 0.013).sin() * 0.3, (k as f64 * 0.021).cos() * 0.05);
             let stamp = clock_cdr(t);
             // QubeState: stamp, episode_id, step, alpha, beta, voltage, status = 45 B.
             let mut s = stamp.clone();

@@ -35,17 +35,9 @@ fn validate(bag: &Path, sent: &[Sent], extra: &[&str]) {
         .args(extra)
         .output()
         .unwrap_or_else(|e| panic!("running {}: {e}", python().display()));
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
     eprintln!("validate_bag.py {}:\n{text}", bag.display());
-    assert!(
-        out.status.success(),
-        "independent readers rejected {}:\n{text}",
-        bag.display()
-    );
+    assert!(out.status.success(), "independent readers rejected {}:\n{text}", bag.display());
     assert!(text.contains("all checks passed"), "{text}");
 }
 
@@ -54,21 +46,8 @@ fn write_bag(name: &str, opts: WriterOptions, rounds: u32) -> (PathBuf, Vec<Sent
     let mut w = BagWriter::create(&dir, "run", opts).unwrap();
     let ch = add_channels(&mut w);
     // A topic that never gets a message (as /diagnostics may be).
-    w.add_channel(
-        "/unused",
-        "std_msgs/msg/Empty",
-        "",
-        &furuta_recorder::Qos::reliable(1),
-    )
-    .unwrap();
-    w.write_metadata(
-        "config",
-        &BTreeMap::from([
-            ("seed".into(), "42".into()),
-            ("yaml".into(), "a: 1\n".into()),
-        ]),
-    )
-    .unwrap();
+    w.add_channel("/unused", "std_msgs/msg/Empty", "", &furuta_recorder::Qos::reliable(1)).unwrap();
+    w.write_metadata("config", &BTreeMap::from([("seed".into(), "42".into()), ("yaml".into(), "a: 1\n".into())])).unwrap();
     let sent = write_run(&mut w, &ch, rounds, 1_000_000_000);
     w.finish().unwrap();
     (dir, sent)
@@ -101,10 +80,7 @@ fn independent_readers_accept_a_recovered_bag() {
     drop(file);
     std::fs::remove_file(dir.join("metadata.yaml")).unwrap();
     let rep = recover(&dir).unwrap();
-    assert!(
-        rep.messages_kept > 0 && (rep.messages_kept as usize) < sent.len(),
-        "{rep:?}"
-    );
+    assert!(rep.messages_kept > 0 && (rep.messages_kept as usize) < sent.len(), "{rep:?}");
     validate(&dir, &sent[..rep.messages_kept as usize], &[]);
 }
 

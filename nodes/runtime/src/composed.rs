@@ -133,7 +133,14 @@ fn call(slot: &mut Slot, topics: &[Topic], bus: &mut Bus, what: Call<'_>) {
 
 impl ComposedExecutor {
     pub fn new() -> Self {
-        Self { slots: Vec::new(), topics: Vec::new(), topic_index: HashMap::new(), wildcard: Vec::new(), bus: Bus::default(), started: false }
+        Self {
+            slots: Vec::new(),
+            topics: Vec::new(),
+            topic_index: HashMap::new(),
+            wildcard: Vec::new(),
+            bus: Bus::default(),
+            started: false,
+        }
     }
 
     /// Add a node; `remap` maps the node's topic names to the graph's (`-r from:=to`).

@@ -7,12 +7,10 @@ use std::path::{Path, PathBuf};
 
 use furuta_recorder::{BagWriter, ChannelId, Qos, WriterOptions};
 
-pub const SEP: &str =
-    "================================================================================";
+pub const SEP: &str = "================================================================================";
 
 pub const STRING_TYPE: &str = "std_msgs/msg/String";
-pub const STRING_SCHEMA: &str =
-    "# This was originally provided as an example message.\nstring data\n";
+pub const STRING_SCHEMA: &str = "# This was originally provided as an example message.\nstring data\n";
 
 pub const SAMPLE_TYPE: &str = "furuta_test/msg/Sample";
 pub fn sample_schema() -> String {
@@ -25,9 +23,7 @@ pub fn sample_schema() -> String {
 
 pub const CLOCK_TYPE: &str = "rosgraph_msgs/msg/Clock";
 pub fn clock_schema() -> String {
-    format!(
-        "builtin_interfaces/Time clock\n\n{SEP}\nMSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
-    )
+    format!("builtin_interfaces/Time clock\n\n{SEP}\nMSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n")
 }
 
 const CDR_LE: [u8; 4] = [0, 1, 0, 0];
@@ -78,20 +74,9 @@ pub struct Channels {
 
 pub fn add_channels(w: &mut BagWriter) -> Channels {
     Channels {
-        chatter: w
-            .add_channel("/chatter", STRING_TYPE, STRING_SCHEMA, &Qos::reliable(10))
-            .unwrap(),
-        sample: w
-            .add_channel(
-                "/qube/sample",
-                SAMPLE_TYPE,
-                &sample_schema(),
-                &Qos::best_effort(10),
-            )
-            .unwrap(),
-        clock: w
-            .add_channel("/clock", CLOCK_TYPE, &clock_schema(), &Qos::best_effort(1))
-            .unwrap(),
+        chatter: w.add_channel("/chatter", STRING_TYPE, STRING_SCHEMA, &Qos::reliable(10)).unwrap(),
+        sample: w.add_channel("/qube/sample", SAMPLE_TYPE, &sample_schema(), &Qos::best_effort(10)).unwrap(),
+        clock: w.add_channel("/clock", CLOCK_TYPE, &clock_schema(), &Qos::best_effort(1)).unwrap(),
     }
 }
 
@@ -108,18 +93,9 @@ pub fn write_run(w: &mut BagWriter, ch: &Channels, n: u32, t0: u64) -> Vec<Sent>
             log_time: t,
             publish_time: t,
             data: clock,
-            fields: vec![
-                ("clock.sec", (t / 1_000_000_000).to_string()),
-                ("clock.nanosec", (t % 1_000_000_000).to_string()),
-            ],
+            fields: vec![("clock.sec", (t / 1_000_000_000).to_string()), ("clock.nanosec", (t % 1_000_000_000).to_string())],
         });
-        let s = sample_cdr(
-            (t / 1_000_000_000) as i32,
-            (t % 1_000_000_000) as u32,
-            k,
-            alpha,
-            (k % 2) as u8,
-        );
+        let s = sample_cdr((t / 1_000_000_000) as i32, (t % 1_000_000_000) as u32, k, alpha, (k % 2) as u8);
         w.write(ch.sample, t + 1, t, &s).unwrap();
         sent.push(Sent {
             topic: "/qube/sample",
@@ -170,11 +146,7 @@ pub fn json_string(s: &str) -> String {
 pub fn expect_json(sent: &[Sent]) -> String {
     let mut s = String::from("{\"messages\": [\n");
     for (i, m) in sent.iter().enumerate() {
-        let fields: Vec<String> = m
-            .fields
-            .iter()
-            .map(|(k, v)| format!("\"{k}\": {v}"))
-            .collect();
+        let fields: Vec<String> = m.fields.iter().map(|(k, v)| format!("\"{k}\": {v}")).collect();
         let _ = writeln!(
             s,
             "{{\"topic\": \"{}\", \"log_time\": {}, \"publish_time\": {}, \"fields\": {{{}}}}}{}",
@@ -191,9 +163,7 @@ pub fn expect_json(sent: &[Sent]) -> String {
 
 /// A fresh, empty directory under the target dir's tmp (kept on failure for a look).
 pub fn test_dir(name: &str) -> PathBuf {
-    let base = std::env::var_os("CARGO_TARGET_TMPDIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(std::env::temp_dir);
+    let base = std::env::var_os("CARGO_TARGET_TMPDIR").map(PathBuf::from).unwrap_or_else(std::env::temp_dir);
     let d = base.join("furuta-recorder-tests").join(name);
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
@@ -201,32 +171,15 @@ pub fn test_dir(name: &str) -> PathBuf {
 }
 
 pub fn small_chunks(compression: furuta_recorder::Compression) -> WriterOptions {
-    WriterOptions {
-        compression,
-        chunk_size: 8 << 10,
-        ..Default::default()
-    }
+    WriterOptions { compression, chunk_size: 8 << 10, ..Default::default() }
 }
 
 /// Messages read back with our reader, as (topic, log_time, publish_time, data).
 pub fn read_all(path: &Path) -> Vec<(String, u64, u64, Vec<u8>)> {
     let r = furuta_recorder::BagReader::open(path).unwrap();
-    r.messages()
-        .unwrap()
-        .map(|m| m.unwrap())
-        .map(|m| (m.channel.topic.clone(), m.log_time, m.publish_time, m.data))
-        .collect()
+    r.messages().unwrap().map(|m| m.unwrap()).map(|m| (m.channel.topic.clone(), m.log_time, m.publish_time, m.data)).collect()
 }
 
 pub fn as_tuples(sent: &[Sent]) -> Vec<(String, u64, u64, Vec<u8>)> {
-    sent.iter()
-        .map(|s| {
-            (
-                s.topic.to_string(),
-                s.log_time,
-                s.publish_time,
-                s.data.clone(),
-            )
-        })
-        .collect()
+    sent.iter().map(|s| (s.topic.to_string(), s.log_time, s.publish_time, s.data.clone())).collect()
 }
