@@ -43,7 +43,7 @@ fn shipped_launch_files_check_and_bad_ones_start_nothing() {
     let broken = dir("broken").with_extension("launch.xml");
     let text = std::fs::read_to_string(&sim).unwrap();
     let cases: Vec<(String, Vec<String>, &str)> = vec![
-        (text.replace("namespace", "namespace").replace("<node pkg", "<node colour=\"red\" pkg"), vec![], "no attribute `colour`"),
+        (text.replace("<node pkg", "<node colour=\"red\" pkg"), vec![], "no attribute `colour`"),
         (text.clone(), vec!["robustness:=sideways".into()], "unknown variant `sideways`"),
         (text.clone(), vec!["profil:=twin".into()], "argument `profil` is not declared"),
         (text.replace("config/plant.yaml", "config/plant_typo.yaml"), vec![], "plant_typo.yaml` does not exist"),

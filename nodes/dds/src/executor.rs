@@ -560,6 +560,10 @@ impl DdsExecutor {
 
     fn start_tickers(&self, ticks: &Arc<Mutex<Vec<(usize, Instant)>>>) -> Vec<Ticker> {
         let mut tickers = Vec::new();
+        // The ticks run on this thread: it gets the clock thread's realtime priority too.
+        if self.slots.iter().any(|s| s.node.tick_period().is_some()) {
+            furuta_runtime::ticker::raise_priority();
+        }
         for (index, slot) in self.slots.iter().enumerate() {
             if let Some(period) = slot.node.tick_period() {
                 let (ticks, waker) = (ticks.clone(), self.stop.waker.clone());

@@ -27,6 +27,7 @@ impl Ticker {
         let thread = std::thread::Builder::new()
             .name("ticker".into())
             .spawn(move || {
+                raise_priority();
                 let start = Instant::now();
                 let mut k: u64 = 0;
                 while !flag.load(Ordering::Relaxed) {
@@ -60,6 +61,19 @@ impl Ticker {
 impl Drop for Ticker {
     fn drop(&mut self) {
         self.stop();
+    }
+}
+
+/// Ask for realtime scheduling (SCHED_FIFO) for the calling thread: a 500 Hz clock must not wait
+/// for the scheduler behind ordinary threads. Needs root or an rtprio limit; without it the thread
+/// keeps the normal policy (logged once), and the lateness shows in the plant's /diagnostics.
+pub fn raise_priority() {
+    use thread_priority::{RealtimeThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy, set_thread_priority_and_policy, thread_native_id};
+    let policy = ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo);
+    let priority = ThreadPriority::Crossplatform(50u8.try_into().expect("50 is a valid priority"));
+    if let Err(e) = set_thread_priority_and_policy(thread_native_id(), priority, policy) {
+        static ONCE: std::sync::Once = std::sync::Once::new();
+        ONCE.call_once(|| tracing::info!("no realtime scheduling for the clock thread ({e:?}); running at normal priority"));
     }
 }
 
