@@ -85,20 +85,8 @@ pub fn run(args: &BenchRealtimeArgs) -> anyhow::Result<()> {
     configs.evaluator.performance_episodes = args.episodes;
     let gains = default_lqr(&configs)?;
     let exe = std::env::current_exe()?;
-    let process = |kind: &str, extra: &[&str]| {
-        let mut ros_args = vec!["--ros-args".to_string()];
-        for p in extra {
-            ros_args.extend(["-p".to_string(), p.to_string()]);
-        }
-        NodeProcess {
-            name: kind.into(),
-            pkg: "furuta_mobo".into(),
-            exec: "furuta".into(),
-            args: vec!["node".into(), kind.into()],
-            ros_args,
-            shutdown_on_exit: true,
-        }
-    };
+    let process =
+        |kind: &str, extra: &[&str]| NodeProcess::furuta_node(kind, extra.iter().flat_map(|p| ["-p".to_string(), p.to_string()]).collect());
     let plan = LaunchPlan {
         file: "furuta bench realtime".into(),
         args: Default::default(),

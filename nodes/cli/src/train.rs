@@ -130,18 +130,9 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
 fn simulation_processes(training: &Training, args: &TrainArgs, domain: u16) -> LaunchPlan {
     let params = training.out().join(furuta_graph::train::PARAMETERS_FILE).display().to_string();
     let node = |kind: &str, extra: Vec<String>| {
-        let mut ros_args = vec!["--ros-args".to_string(), "--params-file".into(), params.clone()];
-        for p in extra {
-            ros_args.extend(["-p".to_string(), p]);
-        }
-        NodeProcess {
-            name: kind.into(),
-            pkg: "furuta_mobo".into(),
-            exec: "furuta".into(),
-            args: vec!["node".into(), kind.into()],
-            ros_args,
-            shutdown_on_exit: true,
-        }
+        let mut ros_args = vec!["--params-file".to_string(), params.clone()];
+        ros_args.extend(extra.into_iter().flat_map(|p| ["-p".to_string(), p]));
+        NodeProcess::furuta_node(kind, ros_args)
     };
     let mut plant = vec![format!("profile:={}", args.sim.plant.as_str()), format!("joint_state_every:={}", args.joint_states_every)];
     if args.realtime {

@@ -20,6 +20,22 @@ pub struct NodeProcess {
     pub shutdown_on_exit: bool,
 }
 
+impl NodeProcess {
+    /// `furuta node KIND --ros-args ROS_ARGS…`, ended with the launch when it ends.
+    pub fn furuta_node(kind: &str, ros_args: Vec<String>) -> Self {
+        let mut all = vec!["--ros-args".to_string()];
+        all.extend(ros_args);
+        Self {
+            name: kind.into(),
+            pkg: "furuta_mobo".into(),
+            exec: "furuta".into(),
+            args: vec!["node".into(), kind.into()],
+            ros_args: all,
+            shutdown_on_exit: true,
+        }
+    }
+}
+
 /// A parsed launch file.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct LaunchPlan {

@@ -19,20 +19,8 @@ pub struct Observation {
     pub candidate_id: u32,
     pub gains: [f64; 4],
     pub objectives: Vec<f64>,
-    pub evaluation: EvaluationRecord,
-}
-
-/// The evaluation fields kept for the report (the message, as plain data).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct EvaluationRecord {
-    pub performance_raw: f64,
-    pub performance: f64,
-    pub robustness_raw: f64,
-    pub robustness: f64,
-    pub robustness_kind: String,
-    pub episodes: u32,
-    pub stable_nominal: bool,
-    pub outlier: bool,
+    /// The evaluation as the evaluator sent it.
+    pub evaluation: Evaluation,
 }
 
 /// The node's checkpoint: the optimiser state plus the observation records.
@@ -234,16 +222,7 @@ impl Node for OptimizerNode {
             candidate_id: evaluation.candidate_id,
             gains: evaluation.gains,
             objectives: y,
-            evaluation: EvaluationRecord {
-                performance_raw: evaluation.performance_raw,
-                performance: evaluation.performance,
-                robustness_raw: evaluation.robustness_raw,
-                robustness: evaluation.robustness,
-                robustness_kind: evaluation.robustness_kind.clone(),
-                episodes: evaluation.episodes,
-                stable_nominal: evaluation.stable_nominal,
-                outlier: evaluation.outlier,
-            },
+            evaluation: evaluation.clone(),
         });
         self.pending = None;
         self.save_checkpoint();

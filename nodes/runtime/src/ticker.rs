@@ -68,7 +68,9 @@ impl Drop for Ticker {
 /// for the scheduler behind ordinary threads. Needs root or an rtprio limit; without it the thread
 /// keeps the normal policy (logged once), and the lateness shows in the plant's /diagnostics.
 pub fn raise_priority() {
-    use thread_priority::{RealtimeThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy, set_thread_priority_and_policy, thread_native_id};
+    use thread_priority::{
+        RealtimeThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy, set_thread_priority_and_policy, thread_native_id,
+    };
     let policy = ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo);
     let priority = ThreadPriority::Crossplatform(50u8.try_into().expect("50 is a valid priority"));
     if let Err(e) = set_thread_priority_and_policy(thread_native_id(), priority, policy) {
