@@ -37,6 +37,8 @@ struct Stamps {
     latencies_us: Vec<f64>,
     tick_p99_us: Vec<f64>,
     tick_max_us: Vec<f64>,
+    clock_p99_us: Vec<f64>,
+    clock_max_us: Vec<f64>,
     faults: u32,
 }
 
@@ -68,9 +70,16 @@ impl Node for Stamps {
             Message::DiagnosticArray(d) => {
                 for status in d.status.iter().filter(|s| s.name.ends_with("loop timing")) {
                     let value = |key: &str| status.values.iter().find(|kv| kv.key == key).and_then(|kv| kv.value.parse::<f64>().ok());
-                    if let (Some(p99), Some(max)) = (value("tick_lateness_p99_us"), value("tick_lateness_max_us")) {
+                    if let (Some(p99), Some(max), Some(c99), Some(cmax)) = (
+                        value("tick_lateness_p99_us"),
+                        value("tick_lateness_max_us"),
+                        value("clock_jitter_p99_us"),
+                        value("clock_jitter_max_us"),
+                    ) {
                         self.tick_p99_us.push(p99);
                         self.tick_max_us.push(max);
+                        self.clock_p99_us.push(c99);
+                        self.clock_max_us.push(cmax);
                     }
                 }
             }
@@ -109,9 +118,14 @@ pub fn run(args: &BenchRealtimeArgs) -> anyhow::Result<()> {
         (percentile(&mut s.latencies_us, 50.0), percentile(&mut s.latencies_us, 99.0), percentile(&mut s.latencies_us, 100.0));
     let tick_p99 = s.tick_p99_us.iter().copied().fold(0.0, f64::max);
     let tick_max = s.tick_max_us.iter().copied().fold(0.0, f64::max);
+    let clock_p99 = s.clock_p99_us.iter().copied().fold(0.0, f64::max);
+    let clock_max = s.clock_max_us.iter().copied().fold(0.0, f64::max);
     println!("realtime loop over DDS (plant and controller in two processes, loopback), {} episodes of 5 s:", args.episodes);
     println!("  state -> command latency over {n} steps: p50 {p50:.0} us, p99 {p99:.0} us, max {max:.0} us");
-    println!("  plant tick lateness (500 Hz, absolute deadlines): worst episode p99 {tick_p99:.0} us, max {tick_max:.0} us");
+    println!("  plant clock jitter (500 Hz clock thread, absolute deadlines): worst episode p99 {clock_p99:.0} us, max {clock_max:.0} us");
+    println!(
+        "  plant sample lateness (deadline -> sample taken on the executor thread): worst episode p99 {tick_p99:.0} us, max {tick_max:.0} us"
+    );
     println!("  communication faults: {}", s.faults);
     if let Some(e) = source.borrow().evaluations.first() {
         println!("  LQR performance under realtime timing: return {:.4} (normalised {:.4})", e.performance_raw, e.performance);

@@ -224,8 +224,8 @@ fn system_ns() -> u64 {
 enum Call<'a> {
     Start,
     Message(&'a str, &'a Message),
-    /// A tick of the node's own clock, this late after its deadline (ns).
-    Tick(u64),
+    /// A tick of the node's own clock.
+    Tick(furuta_runtime::Tick),
     Shutdown,
 }
 
@@ -238,8 +238,8 @@ fn call(slot: &mut Slot, topics: &[Topic], bus: &mut Bus, use_sim_time: bool, wh
             outbox.bus.stats.delivered += 1;
             node.on_message(topic, message, &mut outbox)
         }
-        Call::Tick(lateness_ns) => {
-            node.on_tick(lateness_ns, &mut outbox);
+        Call::Tick(tick) => {
+            node.on_tick(tick, &mut outbox);
             Ok(())
         }
         Call::Shutdown => {
@@ -445,7 +445,7 @@ impl DdsExecutor {
         let mut result = Ok(());
         // Nodes with their own clock (the realtime plant): a ticker thread per node queues each
         // deadline and wakes the poll; the tick runs here, on the executor thread, like a message.
-        let ticks: Arc<Mutex<Vec<(usize, Instant)>>> = Arc::default();
+        let ticks: Arc<Mutex<Vec<(usize, Instant, u64)>>> = Arc::default();
         let mut tickers: Vec<Ticker> = Vec::new();
 
         loop {
@@ -522,10 +522,11 @@ impl DdsExecutor {
             for topic in fired {
                 self.take(topic, &own_gid_prefix, &mut bus);
             }
-            let due: Vec<(usize, Instant)> = std::mem::take(&mut *ticks.lock().unwrap_or_else(|p| p.into_inner()));
-            for (index, deadline) in due {
-                let lateness = Instant::now().saturating_duration_since(deadline).as_nanos() as u64;
-                call(&mut self.slots[index], &self.topics, &mut bus, self.opts.use_sim_time, Call::Tick(lateness));
+            let due: Vec<(usize, Instant, u64)> = std::mem::take(&mut *ticks.lock().unwrap_or_else(|p| p.into_inner()));
+            for (index, deadline, clock_lateness_ns) in due {
+                let lateness_ns = Instant::now().saturating_duration_since(deadline).as_nanos() as u64;
+                let tick = furuta_runtime::Tick { clock_lateness_ns, lateness_ns };
+                call(&mut self.slots[index], &self.topics, &mut bus, self.opts.use_sim_time, Call::Tick(tick));
                 self.route(&mut bus);
             }
             let sim = self.opts.use_sim_time;
@@ -558,7 +559,7 @@ impl DdsExecutor {
         result.map(|()| bus.stats)
     }
 
-    fn start_tickers(&self, ticks: &Arc<Mutex<Vec<(usize, Instant)>>>) -> Vec<Ticker> {
+    fn start_tickers(&self, ticks: &Arc<Mutex<Vec<(usize, Instant, u64)>>>) -> Vec<Ticker> {
         let mut tickers = Vec::new();
         // The ticks run on this thread: it gets the clock thread's realtime priority too.
         if self.slots.iter().any(|s| s.node.tick_period().is_some()) {
@@ -569,7 +570,7 @@ impl DdsExecutor {
                 let (ticks, waker) = (ticks.clone(), self.stop.waker.clone());
                 tickers.push(Ticker::start(period, move |_, lateness| {
                     let deadline = Instant::now() - lateness;
-                    ticks.lock().unwrap_or_else(|p| p.into_inner()).push((index, deadline));
+                    ticks.lock().unwrap_or_else(|p| p.into_inner()).push((index, deadline, lateness.as_nanos() as u64));
                     let _ = waker.wake();
                     true
                 }));

@@ -102,8 +102,8 @@ impl<N: Node> Node for Shared<N> {
     fn tick_period(&self) -> Option<std::time::Duration> {
         self.inner.borrow().tick_period()
     }
-    fn on_tick(&mut self, lateness_ns: u64, ctx: &mut dyn Context) {
-        self.inner.borrow_mut().on_tick(lateness_ns, ctx)
+    fn on_tick(&mut self, tick: furuta_runtime::Tick, ctx: &mut dyn Context) {
+        self.inner.borrow_mut().on_tick(tick, ctx)
     }
 }
 

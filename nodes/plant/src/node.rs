@@ -13,7 +13,7 @@
 //! failure angle, when the motor is switched off (0 V) as the hardware bridge does.
 
 use furuta_msgs::{Clock, DiagnosticArray, DiagnosticStatus, EpisodeRequest, Header, JointState, KeyValue, Message, QubeState, Time};
-use furuta_runtime::{Context, Interface, Node, NodeError, TopicSpec, ticker::percentile, topics};
+use furuta_runtime::{Context, Interface, Node, NodeError, Tick, TopicSpec, ticker::percentile, topics};
 use tracing::warn;
 
 use crate::{Plant, PlantConfig};
@@ -57,8 +57,9 @@ struct Running {
     latest: Option<(u32, f64)>,
     /// Realtime: the voltage held until the next tick.
     held: f64,
-    /// Realtime: how late each tick was (µs), for `/diagnostics`.
+    /// Realtime: how late each sample was taken, and how late the clock fired (µs), for `/diagnostics`.
     lateness_us: Vec<f64>,
+    clock_lateness_us: Vec<f64>,
     started: bool,
 }
 
@@ -155,9 +156,10 @@ impl PlantNode {
     }
 
     /// Realtime: one tick of the plant's clock.
-    fn tick(&mut self, lateness_ns: u64, hold_limit: u32, ctx: &mut dyn Context) {
+    fn tick(&mut self, tick: Tick, hold_limit: u32, ctx: &mut dyn Context) {
         let Some(run) = &mut self.episode else { return };
-        run.lateness_us.push(lateness_ns as f64 * 1e-3);
+        run.lateness_us.push(tick.lateness_ns as f64 * 1e-3);
+        run.clock_lateness_us.push(tick.clock_lateness_ns as f64 * 1e-3);
         if !run.started {
             run.started = true;
             run.held = 0.0;
@@ -186,6 +188,8 @@ impl PlantNode {
 fn diagnostics(node: &str, run: &Running, status: u8, stamp: Time) -> DiagnosticArray {
     let mut lateness = run.lateness_us.clone();
     let (p50, p99, max) = (percentile(&mut lateness, 50.0), percentile(&mut lateness, 99.0), percentile(&mut lateness, 100.0));
+    let mut clock = run.clock_lateness_us.clone();
+    let (c50, c99, cmax) = (percentile(&mut clock, 50.0), percentile(&mut clock, 99.0), percentile(&mut clock, 100.0));
     let level = if status == QubeState::STATUS_COMM_FAULT { DiagnosticStatus::ERROR } else { DiagnosticStatus::OK };
     let kv = |key: &str, value: String| KeyValue { key: key.into(), value };
     DiagnosticArray {
@@ -205,6 +209,9 @@ fn diagnostics(node: &str, run: &Running, status: u8, stamp: Time) -> Diagnostic
                 kv("tick_lateness_p50_us", format!("{p50:.1}")),
                 kv("tick_lateness_p99_us", format!("{p99:.1}")),
                 kv("tick_lateness_max_us", format!("{max:.1}")),
+                kv("clock_jitter_p50_us", format!("{c50:.1}")),
+                kv("clock_jitter_p99_us", format!("{c99:.1}")),
+                kv("clock_jitter_max_us", format!("{cmax:.1}")),
                 kv("status", status.to_string()),
             ],
         }],
@@ -245,6 +252,7 @@ impl Node for PlantNode {
                     latest: None,
                     held: 0.0,
                     lateness_us: Vec::new(),
+                    clock_lateness_us: Vec::new(),
                     started: false,
                 });
                 if self.timing == Timing::Lockstep {
@@ -292,9 +300,9 @@ impl Node for PlantNode {
         }
     }
 
-    fn on_tick(&mut self, lateness_ns: u64, ctx: &mut dyn Context) {
+    fn on_tick(&mut self, tick: Tick, ctx: &mut dyn Context) {
         if let Timing::Realtime { hold_limit } = self.timing {
-            self.tick(lateness_ns, hold_limit, ctx);
+            self.tick(tick, hold_limit, ctx);
         }
     }
 }
@@ -344,10 +352,10 @@ mod tests {
         let mut probe = Probe::default();
         node.on_message("", &request(), &mut probe).unwrap();
         assert!(states(&probe).is_empty(), "realtime publishes on ticks only");
-        node.on_tick(0, &mut probe); // state 0
+        node.on_tick(Tick::default(), &mut probe); // state 0
         for k in 0..3u32 {
             node.on_message("", &QubeCommand { episode_id: 4, step: k, voltage: 2.0, ..Default::default() }.into(), &mut probe).unwrap();
-            node.on_tick(0, &mut probe);
+            node.on_tick(Tick::default(), &mut probe);
         }
         let s = states(&probe);
         assert_eq!(s.iter().map(|s| s.step).collect::<Vec<_>>(), vec![0, 1, 2, 3]);
@@ -357,7 +365,7 @@ mod tests {
         // The controller dies: no command for steps 3, 4, … The 5th tick after the last answered
         // state (2) sees a command 5 samples old: 0 V, comm fault, episode over.
         for _ in 0..10 {
-            node.on_tick(0, &mut probe);
+            node.on_tick(Tick::default(), &mut probe);
         }
         let s = states(&probe);
         let last = s.last().unwrap();
@@ -371,7 +379,7 @@ mod tests {
         assert_eq!(diag.status[0].level, DiagnosticStatus::ERROR);
         // After the fault nothing is stepped or published any more.
         let count = states(&probe).len();
-        node.on_tick(0, &mut probe);
+        node.on_tick(Tick::default(), &mut probe);
         assert_eq!(states(&probe).len(), count);
     }
 
@@ -381,7 +389,7 @@ mod tests {
         assert_eq!(node.tick_period(), None);
         let mut probe = Probe::default();
         node.on_message("", &request(), &mut probe).unwrap();
-        node.on_tick(0, &mut probe);
+        node.on_tick(Tick::default(), &mut probe);
         node.on_message("", &QubeCommand { episode_id: 4, step: 7, voltage: 1.0, ..Default::default() }.into(), &mut probe).unwrap();
         node.on_message("", &QubeCommand { episode_id: 9, step: 0, voltage: 1.0, ..Default::default() }.into(), &mut probe).unwrap();
         assert_eq!(states(&probe).len(), 1, "only the episode's first state");

@@ -71,6 +71,14 @@ impl NodeError {
     }
 }
 
+/// How late a tick was: when the clock thread fired after its deadline, and when the node was called
+/// (the executor's wake-up on top).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Tick {
+    pub clock_lateness_ns: u64,
+    pub lateness_ns: u64,
+}
+
 /// What a node can do while it handles a message: publish, read the clock, ask to stop.
 pub trait Context {
     /// Publish on one of the node's declared topics (by the node's own name for it).
@@ -100,6 +108,6 @@ pub trait Node {
     fn tick_period(&self) -> Option<std::time::Duration> {
         None
     }
-    /// One tick of the node's clock; `lateness_ns` is how late it was called after its deadline.
-    fn on_tick(&mut self, _lateness_ns: u64, _ctx: &mut dyn Context) {}
+    /// One tick of the node's clock.
+    fn on_tick(&mut self, _tick: Tick, _ctx: &mut dyn Context) {}
 }
