@@ -96,8 +96,8 @@ impl Default for OptimizerConfig {
             n_init: 10,
             iterations: 200,
             seed: 0,
-            // Placeholder box around the LQR gains; the lead sets it.
-            bounds: vec![[-5.0, 5.0], [-60.0, 60.0], [-5.0, 5.0], [-10.0, 10.0]],
+            // The gain box of config/optimizer.yaml (why it is this box is said there).
+            bounds: vec![[-1.0, 3.0], [-60.0, 0.0], [-1.0, 3.0], [-6.0, 0.0]],
             objectives: 2,
             reference_point: vec![0.0, 0.0],
             model: ModelKind::Icm,
@@ -175,6 +175,8 @@ mod tests {
         assert_eq!(c.reference_point, vec![0.0, 0.0]);
         assert_eq!(c.n_init, 10);
         assert_eq!(c.model, ModelKind::Icm);
+        // The file is the source of the defaults; `Default` (used for keys a file leaves out) agrees.
+        assert_eq!(c, OptimizerConfig::default());
     }
 
     #[test]
