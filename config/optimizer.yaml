@@ -9,10 +9,10 @@ optimizer:
     objectives: 2             # normalised performance, normalised robustness (both maximised)
     reference_point: [0.0, 0.0]
     # Box of the 4 gains θ = [k_alpha, k_beta, k_alpha_dot, k_beta_dot] (u = θ·x). It contains the
-    # discrete LQR of Q = diag(1, 10, 0, 0), R = 8, θ ≈ [0.35, -19.7, 0.79, -1.24], and 2x that LQR;
-    # 26 % of uniform draws give a stable sampled linear loop (fewer pass the stability box), so most
-    # random gains are unstable, as the paper's box.
-    bounds: [[-1.0, 3.0], [-60.0, 0.0], [-1.0, 3.0], [-6.0, 0.0]]
+    # discrete LQR of Q = diag(1, 10, 0, 0), R = 8, θ ≈ [0.35, -19.7, 0.79, -1.24], up to 6x that LQR;
+    # 29 % of uniform draws give a stable sampled linear loop (fewer pass the stability box), so most
+    # random gains are unstable, as the paper's box. (A box half as wide put the front on its edges.)
+    bounds: [[-2.0, 6.0], [-120.0, 0.0], [-2.0, 6.0], [-12.0, 0.0]]
     model: icm                # icm | independent
     icm_rank: 1               # rank of W in B = W Wᵀ + diag(κ)
     scalarization: objective  # scalar-bo only: objective (EI on scalar_objective) | chebyshev (ParEGO)

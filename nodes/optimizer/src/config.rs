@@ -97,7 +97,7 @@ impl Default for OptimizerConfig {
             iterations: 200,
             seed: 0,
             // The gain box of config/optimizer.yaml (why it is this box is said there).
-            bounds: vec![[-1.0, 3.0], [-60.0, 0.0], [-1.0, 3.0], [-6.0, 0.0]],
+            bounds: vec![[-2.0, 6.0], [-120.0, 0.0], [-2.0, 6.0], [-12.0, 0.0]],
             objectives: 2,
             reference_point: vec![0.0, 0.0],
             model: ModelKind::Icm,
