@@ -23,7 +23,25 @@ fn temp(name: &str) -> std::path::PathBuf {
 
 #[test]
 fn every_command_has_help() {
-    for cmd in [vec![], vec!["lqr"], vec!["evaluate"], vec!["margins"], vec!["episode"], vec!["bench", "sim"]] {
+    let commands: Vec<Vec<&str>> = vec![
+        vec![],
+        vec!["lqr"],
+        vec!["evaluate"],
+        vec!["margins"],
+        vec!["episode"],
+        vec!["scenarios"],
+        vec!["train"],
+        vec!["report"],
+        vec!["node"],
+        vec!["launch"],
+        vec!["bag", "info"],
+        vec!["bag", "recover"],
+        vec!["bench", "sim"],
+        vec!["bench", "dds"],
+        vec!["bench", "realtime"],
+        vec!["bench", "mobo"],
+    ];
+    for cmd in commands {
         let mut args = cmd.clone();
         args.push("--help");
         let o = furuta(&args);
