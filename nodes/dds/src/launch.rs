@@ -5,7 +5,7 @@
 //! # Configuration
 //! The typed configs are the shipped defaults (`config/*.yaml`), then each `--params-file` in order,
 //! then the `-p` overrides, merged by [`furuta_graph::Configs::from_params`]. Sections are named by
-//! the node kind (`plant`, `controller`, `evaluator`) or `/**`, whatever `__node` says.
+//! the node kind (`plant`, `controller`, `evaluator`, …) or `/**`, and for a renamed node (`-r __node:=NAME`) also `NAME`, which wins.
 //! `-p name:=value` applies to every node of the process; `-p plant:name:=value` to one.
 //!
 //! # Node options
@@ -321,6 +321,10 @@ fn parse<S: AsRef<str>>(spec: &str, args: &[S], base: DdsOptions) -> Result<Pars
     for file in &ros.params_files {
         params.add_file(file).map_err(GraphError::from)?;
     }
+    // A renamed node (`-r __node:=plant2`) reads its own section of the files too, as in ROS 2.
+    if let Some(name) = &ros.node_name {
+        params.alias(name, &kinds[0]);
+    }
     let mut node_options = NodeOptions::default();
     for assignment in &ros.params {
         let (name, value) = assignment.split_once(":=").expect("checked by RosArgs");
@@ -429,6 +433,16 @@ mod tests {
         assert_eq!(p.options.namespace, "/lab");
         assert_eq!(p.options.resolve("/qube/state"), "/s");
         assert!(p.options.ready.is_empty());
+        let dir = std::env::temp_dir().join(format!("furuta-launch-alias-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("eval2.yaml");
+        std::fs::write(&file, "eval2:\n  ros__parameters:\n    runs_per_level: 3\n").unwrap();
+        let p = prep("evaluator", &["--ros-args", "--params-file", file.to_str().unwrap(), "-r", "__node:=eval2"]).unwrap();
+        assert_eq!(p.options.node_names.get("evaluator").map(String::as_str), Some("eval2"));
+        let parsed =
+            parse("evaluator", &["--ros-args", "--params-file", file.to_str().unwrap(), "-r", "__node:=eval2"], DdsOptions::localhost(0))
+                .unwrap();
+        assert_eq!(parsed.configs.evaluator.runs_per_level, 3, "the renamed node's own section is read");
         let p = prep("evaluator", &["--ros-args", "-p", "performance_episodes:=2", "-r", "__node:=eval2"]).unwrap();
         assert_eq!(p.options.ready, Ready::evaluator());
         assert_eq!(p.options.node_names.get("evaluator").map(String::as_str), Some("eval2"));

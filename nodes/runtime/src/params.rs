@@ -93,6 +93,18 @@ impl ParamSet {
         }
     }
 
+    /// Make the section of node `from` (if any) also apply to node `to`, on top of `to`'s own: a
+    /// node running under another name (`__node:=`) reads the section of its new name.
+    pub fn alias(&mut self, from: &str, to: &str) {
+        let (from, to) = (normalise(from), normalise(to));
+        if from == to {
+            return;
+        }
+        if let Some((_, params)) = self.nodes.iter().find(|(n, _)| *n == from).cloned() {
+            self.merge_node(to, params);
+        }
+    }
+
     /// The merged parameters of `node` (`/**` first, then its own) as its typed config.
     pub fn node<T: DeserializeOwned>(&self, node: &str) -> Result<T, ParamError> {
         let node = normalise(node);
