@@ -171,7 +171,7 @@ fn train_distributed(
     ];
     dds.ready_timeout = std::time::Duration::from_secs(30);
     let mut training = Training::prepare(configs, options)?;
-    let topics = furuta_graph::graph::graph_topics(&training.configs)?;
+    let topics = topics::graph();
     let mut exec = DdsExecutor::new(dds.clone())?;
     exec.add(training.optimizer_node())?;
     exec.add(training.recorder_node(&topics)?)?;

@@ -253,24 +253,6 @@ fn call(slot: &mut Slot, topics: &[Topic], bus: &mut Bus, use_sim_time: bool, wh
     }
 }
 
-/// The graph's topics with the types and QoS the nodes declare, for nodes that subscribe to every
-/// topic (`*`, the recorder): DDS has no wildcard subscription.
-fn graph_topics() -> Vec<(&'static str, &'static str, Qos)> {
-    use furuta_msgs::*;
-    vec![
-        (topics::STATE, QubeState::TYPE_NAME, topics::LOOP),
-        (topics::COMMAND, QubeCommand::TYPE_NAME, topics::LOOP),
-        (topics::JOINT_STATES, JointState::TYPE_NAME, topics::SENSOR),
-        (topics::CLOCK, Clock::TYPE_NAME, topics::CLOCK_QOS),
-        (topics::EPISODE_REQUEST, EpisodeRequest::TYPE_NAME, topics::EPISODE),
-        (topics::EPISODE_RESULT, EpisodeResult::TYPE_NAME, topics::EPISODE),
-        (topics::CANDIDATE, Candidate::TYPE_NAME, topics::OPTIMIZATION),
-        (topics::EVALUATION, Evaluation::TYPE_NAME, topics::OPTIMIZATION),
-        (topics::PARETO_FRONT, ParetoFront::TYPE_NAME, topics::LATCHED),
-        (topics::DIAGNOSTICS, DiagnosticArray::TYPE_NAME, topics::DEFAULT),
-    ]
-}
-
 impl DdsExecutor {
     pub fn new(opts: DdsOptions) -> Result<Self, DdsError> {
         let poll = Poll::new().map_err(|e| DdsError::Setup(format!("mio poll: {e}")))?;
@@ -351,8 +333,9 @@ impl DdsExecutor {
         // Wildcard subscribers (and sim time) need readers on topics no local node declares.
         if !self.wildcard.is_empty() {
             let owner = self.wildcard[0];
-            for (name, type_name, q) in graph_topics() {
-                let t = self.topic("executor", name, type_name, q, owner)?;
+            // DDS has no wildcard subscription: read every topic of the graph.
+            for spec in topics::graph() {
+                let t = self.topic("executor", &spec.name, spec.type_name, spec.qos, owner)?;
                 self.topics[t].subscribe = true;
             }
         }

@@ -206,8 +206,7 @@ pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Resul
             if bag.exists() {
                 return Err(LaunchError::Usage(format!("-p bag:={}: already exists; a bag is never overwritten", bag.display())));
             }
-            let topics = furuta_graph::graph::graph_topics(configs)?;
-            let recorder = RecorderNode::create("recorder", &bag, "bag", WriterOptions::default(), &topics, &[])
+            let recorder = RecorderNode::create("recorder", &bag, "bag", WriterOptions::default(), &topics::graph(), &[])
                 .map_err(|e| LaunchError::Usage(format!("recorder: {e}")))?;
             (Box::new(recorder), vec![])
         }

@@ -107,28 +107,6 @@ impl<N: Node> Node for Shared<N> {
     }
 }
 
-/// Every topic of the training graph with its type and QoS (as the nodes declare them), for a
-/// recorder that runs apart from the nodes (DDS has no wildcard subscription).
-pub fn graph_topics(configs: &Configs) -> Result<Vec<TopicSpec>, GraphError> {
-    let mut exec = ComposedExecutor::new();
-    let none = HashMap::new();
-    exec.add(Box::new(CandidateSource::new(&[], "")), &none)?;
-    exec.add(
-        Box::new(furuta_optimizer::node::OptimizerNode::new(
-            "optimizer",
-            furuta_optimizer::Optimizer::new(crate::train::optimizer_config(configs)?)
-                .map_err(|e| GraphError::Inconsistent(e.to_string()))?,
-            "mobo-gm",
-            vec![],
-        )),
-        &none,
-    )?;
-    exec.add(Box::new(EvaluatorNode::new("evaluator", configs.evaluator.clone(), RobustnessKind::Gain, "standard")?), &none)?;
-    exec.add(Box::new(ControllerNode::new("controller", configs.controller.clone())?), &none)?;
-    exec.add(Box::new(PlantNode::new("plant", configs.plant.clone(), "nominal", 1)?), &none)?;
-    Ok(exec.topics())
-}
-
 /// The result of evaluating candidates over the composed graph.
 #[derive(Debug, Clone)]
 pub struct ComposedEvaluation {
@@ -175,4 +153,29 @@ pub fn evaluate_composed(
     }
     let reports = std::mem::take(&mut evaluator.borrow_mut().reports);
     Ok(ComposedEvaluation { evaluations, reports, stats })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use furuta_optimizer::node::OptimizerNode;
+
+    #[test]
+    fn the_graph_topic_table_is_what_the_nodes_declare() {
+        let configs = Configs::load(&[]).unwrap();
+        let optimizer = furuta_optimizer::Optimizer::new(crate::train::optimizer_config(&configs).unwrap()).unwrap();
+        let mut exec = ComposedExecutor::new();
+        let none = HashMap::new();
+        exec.add(Box::new(OptimizerNode::new("optimizer", optimizer, "mobo-gm", vec![])), &none).unwrap();
+        exec.add(Box::new(EvaluatorNode::new("evaluator", configs.evaluator.clone(), RobustnessKind::Gain, "standard").unwrap()), &none)
+            .unwrap();
+        exec.add(Box::new(ControllerNode::new("controller", configs.controller.clone()).unwrap()), &none).unwrap();
+        exec.add(Box::new(PlantNode::new("plant", configs.plant.clone(), "nominal", 1).unwrap()), &none).unwrap();
+        let key = |t: &TopicSpec| (t.name.clone(), t.type_name, format!("{:?}", t.qos));
+        let mut declared: Vec<_> = exec.topics().iter().map(key).collect();
+        let mut table: Vec<_> = topics::graph().iter().map(key).collect();
+        declared.sort();
+        table.sort();
+        assert_eq!(declared, table);
+    }
 }

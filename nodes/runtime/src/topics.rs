@@ -1,7 +1,12 @@
 //! The graph's topic names and QoS (DESIGN §2). Nodes use these names; remapping changes what they
 //! become on the wire.
 
-use crate::{Durability, Qos, Reliability};
+use furuta_msgs::{
+    Candidate, Clock, DiagnosticArray, EpisodeRequest, EpisodeResult, Evaluation, JointState, ParetoFront, QubeCommand, QubeState,
+    RosMessage,
+};
+
+use crate::{Durability, Qos, Reliability, TopicSpec};
 
 pub const STATE: &str = "/qube/state";
 pub const COMMAND: &str = "/qube/command";
@@ -28,3 +33,24 @@ pub const OPTIMIZATION: Qos = Qos { reliability: Reliability::Reliable, durabili
 pub const LATCHED: Qos = Qos { reliability: Reliability::Reliable, durability: Durability::TransientLocal, depth: 1 };
 /// `/diagnostics`, as ROS 2 defaults.
 pub const DEFAULT: Qos = Qos { reliability: Reliability::Reliable, durability: Durability::Volatile, depth: 10 };
+
+/// Every topic of the training graph with its type and QoS, as the nodes declare them (a test in
+/// furuta-graph keeps the two in step). A recorder that runs apart from the nodes subscribes these:
+/// DDS has no wildcard subscription.
+pub fn graph() -> Vec<TopicSpec> {
+    [
+        (STATE, QubeState::TYPE_NAME, LOOP),
+        (COMMAND, QubeCommand::TYPE_NAME, LOOP),
+        (JOINT_STATES, JointState::TYPE_NAME, SENSOR),
+        (CLOCK, Clock::TYPE_NAME, CLOCK_QOS),
+        (EPISODE_REQUEST, EpisodeRequest::TYPE_NAME, EPISODE),
+        (EPISODE_RESULT, EpisodeResult::TYPE_NAME, EPISODE),
+        (CANDIDATE, Candidate::TYPE_NAME, OPTIMIZATION),
+        (EVALUATION, Evaluation::TYPE_NAME, OPTIMIZATION),
+        (PARETO_FRONT, ParetoFront::TYPE_NAME, LATCHED),
+        (DIAGNOSTICS, DiagnosticArray::TYPE_NAME, DEFAULT),
+    ]
+    .into_iter()
+    .map(|(name, type_name, qos)| TopicSpec::new(name, type_name, qos))
+    .collect()
+}
