@@ -5,7 +5,8 @@ use std::cell::RefCell;
 use std::rc::Rc;
 
 use furuta_e2e::{configs, lqr, scale};
-use furuta_evaluator::{EpisodeSpec, RobustnessKind};
+use furuta_evaluator::RobustnessKind;
+use furuta_evaluator::node::spec_of_request;
 use furuta_graph::{DirectRunner, evaluate_composed};
 use furuta_msgs::Message;
 use furuta_runtime::{ALL_TOPICS, Context, Interface, Node, NodeError, TopicSpec, topics};
@@ -66,18 +67,7 @@ fn recorded_requests_resimulate_to_the_recorded_results() {
     assert_eq!(requests.len(), results.len());
     for (request, result) in requests.iter().zip(&results) {
         assert_eq!(request.episode_id, result.episode_id);
-        let spec = EpisodeSpec {
-            episode_id: request.episode_id,
-            candidate_id: request.candidate_id,
-            gains: request.gains,
-            kappa: request.kappa,
-            delay_steps: request.delay_steps,
-            duration: request.duration,
-            failure_angle: request.failure_angle,
-            seed: request.seed,
-            scenario: request.scenario.clone(),
-            initial_state: request.initial_state,
-        };
+        let spec = spec_of_request(request);
         let outcome = runner.run_episode(&spec, None).unwrap();
         assert_eq!(outcome.mean_reward.to_bits(), result.mean_reward.to_bits(), "episode {}", request.episode_id);
         assert_eq!(

@@ -28,6 +28,23 @@ pub fn evaluation_message(report: &EvaluationReport) -> Evaluation {
     }
 }
 
+/// The episode spec of a request message (the inverse of [`request_message`]), e.g. to re-run a
+/// recorded episode.
+pub fn spec_of_request(request: &EpisodeRequest) -> EpisodeSpec {
+    EpisodeSpec {
+        episode_id: request.episode_id,
+        candidate_id: request.candidate_id,
+        gains: request.gains,
+        kappa: request.kappa,
+        delay_steps: request.delay_steps,
+        duration: request.duration,
+        failure_angle: request.failure_angle,
+        seed: request.seed,
+        scenario: request.scenario.clone(),
+        initial_state: request.initial_state,
+    }
+}
+
 /// The request message of an episode spec.
 pub fn request_message(spec: &EpisodeSpec) -> EpisodeRequest {
     EpisodeRequest {
