@@ -25,9 +25,6 @@ pub enum BagError {
     #[error("{}: no MCAP file in bag directory", path.display())]
     NoBagFile { path: PathBuf },
 
-    #[error("{}: bag directory holds several MCAP files ({files}); name one", path.display())]
-    SeveralBagFiles { path: PathBuf, files: String },
-
     #[error("topic {topic:?} is already recorded (channel {id})")]
     DuplicateTopic { topic: String, id: u16 },
 
@@ -39,10 +36,23 @@ pub enum BagError {
 
     #[error("more than 65535 channels or schemas")]
     TooManyChannels,
+
+    #[error("{}: MCAP: {source}", path.display())]
+    Mcap { path: PathBuf, source: mcap::McapError },
+
+    #[error("{}: already exists; recovery writes a new bag and keeps the damaged one, so name a new output", path.display())]
+    OutputExists { path: PathBuf },
+
+    #[error("topic pattern {pattern:?}: {reason}")]
+    BadPattern { pattern: String, reason: String },
 }
 
 pub type Result<T, E = BagError> = std::result::Result<T, E>;
 
 pub(crate) fn io<'a>(path: &'a std::path::Path, what: &'static str) -> impl FnOnce(std::io::Error) -> BagError + 'a {
     move |source| BagError::Io { path: path.to_path_buf(), what, source }
+}
+
+pub(crate) fn mcap_err(path: &std::path::Path) -> impl FnOnce(mcap::McapError) -> BagError + '_ {
+    move |source| BagError::Mcap { path: path.to_path_buf(), source }
 }

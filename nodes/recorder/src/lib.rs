@@ -1,25 +1,31 @@
-//! furuta-recorder: every topic of a run into one MCAP file, written as rosbag2's MCAP storage
-//! writes it, so `ros2 bag info/play`, Foxglove, PlotJuggler, rosbags and our replay tools read it.
+//! furuta-recorder: every topic of a run into a rosbag2 bag of MCAP files, on the `mcap` crate,
+//! written as rosbag2's MCAP storage writes them, so `ros2 bag info/play`, Foxglove, PlotJuggler,
+//! rosbags and our replay tools read them. What is ours is only what rosbag2 adds to MCAP:
+//! metadata.yaml, the QoS YAML of each channel, the `.msg` schema texts (given by the caller) and
+//! the `rosbag2` / `serialized_metadata` record.
 //!
-//! - [`BagWriter`]: `<dir>/<bag>_0.mcap` + `<dir>/metadata.yaml`; chunked (lz4 or none), each
-//!   closed chunk handed to the OS at once, so a SIGKILL loses at most the open chunk.
-//! - [`recover`]: rewrites a killed recorder's file, keeping every complete chunk.
+//! - [`BagWriter`]: `<dir>/<bag>_0.mcap` (split into `_1`, `_2` … by size or duration) +
+//!   `<dir>/metadata.yaml`; chunked (zstd, lz4 or none), each closed chunk handed to the OS at
+//!   once, so a SIGKILL loses at most the open chunk.
+//! - [`recover`]: a new bag from a killed recorder's or a damaged bag, keeping every complete
+//!   chunk and the complete messages of a cut-off zstd chunk; the input is only read.
 //! - [`info`] / [`BagInfo`]: what `ros2 bag info` shows.
-//! - [`BagReader`]: messages in log-time order, for replay.
+//! - [`BagReader`]: messages in log-time order through the indexes, by topic and time.
+//! - [`TopicFilter`]: include/exclude by name and regex, as `ros2 bag record`.
 //!
-//! The writer takes schema text and CDR bytes as given (no dependency on the message crate):
-//! payloads must already start with the CDR encapsulation header `00 01 00 00`.
+//! Payloads must already start with the CDR encapsulation header `00 01 00 00`.
 
 mod error;
+mod filter;
 pub mod node;
 mod reader;
-mod records;
 mod recover;
 mod writer;
 mod yaml;
 
 pub use error::{BagError, Result};
-pub use reader::{BagInfo, BagReader, ChannelInfo, Message, Messages, TopicInfo, info, resolve_bag_file};
-pub use recover::{RecoverReport, recover};
+pub use filter::TopicFilter;
+pub use reader::{BagInfo, BagReader, ChannelInfo, Message, Messages, ReadFilter, TopicInfo, bag_files, info};
+pub use recover::{FileRecovery, RecoverReport, default_recovery_output, recover};
 pub use writer::{BagWriter, ChannelId, Compression, LIBRARY, WriterOptions};
-pub use yaml::{Durability, History, Qos, Reliability};
+pub use yaml::{qos_from_yaml, qos_to_yaml};

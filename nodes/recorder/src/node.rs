@@ -8,31 +8,17 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
 use furuta_msgs::{Message, definition};
-use furuta_runtime::{ALL_TOPICS, Context, Interface, Node, NodeError, TopicSpec, topics};
+use furuta_runtime::{ALL_TOPICS, Context, Interface, Node, NodeError, Qos, TopicSpec, topics};
 use tracing::error;
 
-use crate::{BagInfo, BagWriter, ChannelId, Durability, History, Qos, Reliability, WriterOptions};
-
-/// The bag's QoS form of a graph QoS.
-pub fn bag_qos(qos: &furuta_runtime::Qos) -> Qos {
-    Qos {
-        reliability: match qos.reliability {
-            furuta_runtime::Reliability::Reliable => Reliability::Reliable,
-            furuta_runtime::Reliability::BestEffort => Reliability::BestEffort,
-        },
-        durability: match qos.durability {
-            furuta_runtime::Durability::Volatile => Durability::Volatile,
-            furuta_runtime::Durability::TransientLocal => Durability::TransientLocal,
-        },
-        history: History::KeepLast(qos.depth as u32),
-    }
-}
+use crate::{BagInfo, BagWriter, ChannelId, TopicFilter, WriterOptions};
 
 pub struct RecorderNode {
     name: String,
     writer: Option<BagWriter>,
-    channels: HashMap<String, ChannelId>,
+    channels: HashMap<String, Option<ChannelId>>,
     qos: HashMap<String, Qos>,
+    filter: TopicFilter,
     written: u64,
     info: Option<BagInfo>,
 }
@@ -58,8 +44,22 @@ impl RecorderNode {
         for (record, map) in metadata {
             writer.write_metadata(record, map)?;
         }
-        let qos = topics.iter().map(|t| (t.name.clone(), bag_qos(&t.qos))).collect();
-        Ok(Self { name: name.to_string(), writer: Some(writer), channels: HashMap::new(), qos, written: 0, info: None })
+        let qos = topics.iter().map(|t| (t.name.clone(), t.qos)).collect();
+        Ok(Self {
+            name: name.to_string(),
+            writer: Some(writer),
+            channels: HashMap::new(),
+            qos,
+            filter: TopicFilter::all(),
+            written: 0,
+            info: None,
+        })
+    }
+
+    /// Record only the topics the filter accepts.
+    pub fn with_filter(mut self, filter: TopicFilter) -> Self {
+        self.filter = filter;
+        self
     }
 
     /// Messages written so far.
@@ -78,13 +78,18 @@ impl RecorderNode {
     fn record(&mut self, topic: &str, message: &Message, time_ns: u64) -> Result<(), String> {
         let Some(writer) = self.writer.as_mut() else { return Err("bag already closed".into()) };
         let channel = match self.channels.get(topic) {
-            Some(&channel) => channel,
+            Some(&Some(channel)) => channel,
+            Some(None) => return Ok(()), // not selected
+            None if !self.filter.accepts(topic) => {
+                self.channels.insert(topic.to_string(), None);
+                return Ok(());
+            }
             None => {
                 let type_name = message.type_name();
                 let schema = definition::schema_text(type_name)?;
-                let qos = self.qos.get(topic).copied().unwrap_or(Qos::reliable(10));
+                let qos = self.qos.get(topic).copied().unwrap_or(topics::DEFAULT);
                 let channel = writer.add_channel(topic, type_name, &schema, &qos).map_err(|e| e.to_string())?;
-                self.channels.insert(topic.to_string(), channel);
+                self.channels.insert(topic.to_string(), Some(channel));
                 channel
             }
         };

@@ -1,213 +1,78 @@
-//! Reading bags: a linear scan (for recovery and summary-less files), [`BagReader`] for replay,
-//! and [`info`].
+//! Reading bags through the `mcap` crate: summaries, indexed reads (by topic and log time, in
+//! log-time order) over every file of a bag directory, metadata records, and [`info`].
 
-use std::cmp::Reverse;
-use std::collections::{BTreeMap, BinaryHeap};
+use std::collections::{BTreeMap, HashSet};
 use std::fmt;
 use std::fs::File;
-use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use crate::error::{BagError, Result, io};
-use crate::records::{self as rec, ChannelRec, ChunkIndexRec, Cur, SchemaRec, StatisticsRec, op};
+use mcap::sans_io::indexed_reader::{IndexedReadEvent, IndexedReader, IndexedReaderOptions};
+use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader};
 
-/// Resolves a bag directory to its single MCAP file; a file path is returned as is.
-pub fn resolve_bag_file(path: &Path) -> Result<PathBuf> {
+use crate::error::{BagError, Result, io, mcap_err};
+
+pub(crate) const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+
+/// The MCAP files of a bag: a file path as is; a directory's files as its metadata.yaml lists them
+/// (`relative_file_paths`), else its `*.mcap` files in split order (`bag_2` before `bag_10`).
+pub fn bag_files(path: &Path) -> Result<Vec<PathBuf>> {
     if !path.is_dir() {
-        return Ok(path.to_path_buf());
+        if !path.exists() {
+            return Err(BagError::Io {
+                path: path.to_path_buf(),
+                what: "open",
+                source: std::io::Error::from(std::io::ErrorKind::NotFound),
+            });
+        }
+        return Ok(vec![path.to_path_buf()]);
+    }
+    if let Ok(yaml) = std::fs::read_to_string(path.join("metadata.yaml")) {
+        let listed = listed_files(&yaml);
+        if !listed.is_empty() && listed.iter().all(|f| path.join(f).is_file()) {
+            return Ok(listed.iter().map(|f| path.join(f)).collect());
+        }
     }
     let mut files: Vec<PathBuf> = std::fs::read_dir(path)
         .map_err(io(path, "list bag directory"))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
         .collect();
-    files.sort();
-    match files.len() {
-        0 => Err(BagError::NoBagFile { path: path.to_path_buf() }),
-        1 => Ok(files.remove(0)),
-        _ => Err(BagError::SeveralBagFiles {
-            path: path.to_path_buf(),
-            files: files.iter().map(|f| f.file_name().unwrap().to_string_lossy().into_owned()).collect::<Vec<_>>().join(", "),
-        }),
+    files.sort_by_key(|p| {
+        let stem = p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let n = stem.rsplit('_').next().and_then(|n| n.parse::<u64>().ok()).unwrap_or(u64::MAX);
+        (stem.rsplit_once('_').map(|(a, _)| a.to_string()).unwrap_or(stem.clone()), n, stem)
+    });
+    if files.is_empty() {
+        return Err(BagError::NoBagFile { path: path.to_path_buf() });
     }
+    Ok(files)
 }
 
-// ------------------------------------------------------------------ linear scan
-
-/// What the linear scan hands its visitor, in file order.
-#[derive(Debug)]
-pub(crate) enum Event<'a> {
-    Schema(SchemaRec),
-    Channel(ChannelRec),
-    Message(rec::MessageRef<'a>),
-    Metadata(String, BTreeMap<String, String>),
-}
-
-/// How far the scan got.
-#[derive(Debug)]
-pub(crate) struct ScanEnd {
-    pub file_len: u64,
-    /// End of the last record that was complete and valid.
-    pub good_end: u64,
-    /// A Data End record was reached: the data section is whole.
-    pub complete: bool,
-    /// Why the scan stopped early, with the byte offset.
-    pub stop: Option<(u64, String)>,
-    pub chunks: Vec<ChunkIndexRec>,
-}
-
-/// Reads the data section record by record, visiting every record of every chunk that is whole and
-/// valid (decompresses, CRC and record framing check) and stopping at the first one that is not.
-pub(crate) fn scan(path: &Path, mut visit: impl FnMut(Event<'_>) -> Result<()>) -> Result<ScanEnd> {
-    let file = File::open(path).map_err(io(path, "open"))?;
-    let file_len = file.metadata().map_err(io(path, "stat"))?.len();
-    let mut r = BufReader::with_capacity(1 << 20, file);
-    let mut magic = [0u8; 8];
-    if file_len < 8 || r.read_exact(&mut magic).is_err() || &magic != rec::MAGIC {
-        return Err(BagError::NotMcap { path: path.to_path_buf() });
-    }
-    let mut end = ScanEnd { file_len, good_end: 8, complete: false, stop: None, chunks: Vec::new() };
-    let mut pos = 8u64;
-    let mut content = Vec::new();
-    let mut first = true;
-    loop {
-        if pos == file_len {
-            if !end.complete {
-                end.stop = Some((pos, "file ends without Data End record".into()));
-            }
-            break;
-        }
-        if file_len - pos < rec::RECORD_PREFIX as u64 {
-            end.stop = Some((pos, format!("partial record header ({} bytes)", file_len - pos)));
-            break;
-        }
-        let mut prefix = [0u8; rec::RECORD_PREFIX];
-        r.read_exact(&mut prefix).map_err(io(path, "read"))?;
-        let opcode = prefix[0];
-        let len = u64::from_le_bytes(prefix[1..].try_into().unwrap());
-        let avail = file_len - pos - rec::RECORD_PREFIX as u64;
-        if len > avail {
-            end.stop = Some((pos, format!("record 0x{opcode:02x} needs {len} bytes, file has {avail} left")));
-            break;
-        }
-        content.clear();
-        content.resize(len as usize, 0);
-        r.read_exact(&mut content).map_err(io(path, "read"))?;
-        let rec_end = pos + rec::RECORD_PREFIX as u64 + len;
-        if first && opcode != op::HEADER {
-            end.stop = Some((pos, format!("first record is 0x{opcode:02x}, not a Header")));
-            break;
-        }
-        first = false;
-        let bad = |what: String| Some((pos, what));
-        match opcode {
-            op::SCHEMA => match rec::decode_schema(&content) {
-                Ok(s) => visit(Event::Schema(s))?,
-                Err(e) => {
-                    end.stop = bad(e);
-                    break;
-                }
-            },
-            op::CHANNEL => match rec::decode_channel(&content) {
-                Ok(c) => visit(Event::Channel(c))?,
-                Err(e) => {
-                    end.stop = bad(e);
-                    break;
-                }
-            },
-            op::MESSAGE => match rec::decode_message(&content) {
-                Ok(m) => visit(Event::Message(m))?,
-                Err(e) => {
-                    end.stop = bad(e);
-                    break;
-                }
-            },
-            op::METADATA => match rec::decode_metadata(&content) {
-                Ok((n, m)) => visit(Event::Metadata(n, m))?,
-                Err(e) => {
-                    end.stop = bad(e);
-                    break;
-                }
-            },
-            op::CHUNK => {
-                let parsed = rec::decode_chunk(&content).and_then(|c| {
-                    let data = c.decompress()?;
-                    Ok((c.message_start_time, c.message_end_time, c.compression, c.records.len(), data))
-                });
-                let (start, stop_t, compression, compressed_size, data) = match parsed {
-                    Ok(p) => p,
-                    Err(e) => {
-                        end.stop = bad(e);
-                        break;
-                    }
-                };
-                // Check the whole chunk before visiting any of it: recovery keeps whole chunks only.
-                let inner = match split_records(&data) {
-                    Ok(v) => v,
-                    Err((off, e)) => {
-                        end.stop = bad(format!("chunk record at uncompressed offset {off}: {e}"));
-                        break;
-                    }
-                };
-                for ev in inner {
-                    visit(ev)?;
-                }
-                end.chunks.push(ChunkIndexRec {
-                    message_start_time: start,
-                    message_end_time: stop_t,
-                    chunk_start_offset: pos,
-                    chunk_length: rec_end - pos,
-                    message_index_offsets: BTreeMap::new(),
-                    message_index_length: 0,
-                    compression,
-                    compressed_size: compressed_size as u64,
-                    uncompressed_size: data.len() as u64,
-                });
-            }
-            op::DATA_END => {
-                end.complete = true;
-                end.good_end = rec_end;
-                break;
-            }
-            op::FOOTER | op::CHUNK_INDEX | op::STATISTICS | op::SUMMARY_OFFSET | op::METADATA_INDEX => {
-                end.stop = bad(format!("summary record 0x{opcode:02x} before Data End"));
-                break;
-            }
-            _ => {} // header, message indexes, attachments: nothing to keep
-        }
-        pos = rec_end;
-        end.good_end = pos;
-    }
-    Ok(end)
-}
-
-/// Parses a chunk's uncompressed records into events, or names the first bad one.
-fn split_records(data: &[u8]) -> std::result::Result<Vec<Event<'_>>, (usize, String)> {
-    let mut c = Cur::new(data);
+/// `relative_file_paths` of a metadata.yaml.
+fn listed_files(yaml: &str) -> Vec<String> {
     let mut out = Vec::new();
-    while !c.is_empty() {
-        let off = data.len() - c.remaining();
-        let (opcode, content) = c.record().map_err(|e| (off, e))?;
-        let ev = match opcode {
-            op::SCHEMA => Event::Schema(rec::decode_schema(content).map_err(|e| (off, e))?),
-            op::CHANNEL => Event::Channel(rec::decode_channel(content).map_err(|e| (off, e))?),
-            op::MESSAGE => Event::Message(rec::decode_message(content).map_err(|e| (off, e))?),
-            other => {
-                return Err((off, format!("record 0x{other:02x} is not allowed in a chunk")));
+    let mut inside = false;
+    for line in yaml.lines() {
+        let t = line.trim();
+        if t == "relative_file_paths:" {
+            inside = true;
+            continue;
+        }
+        if inside {
+            match t.strip_prefix("- ") {
+                Some(v) => out.push(v.trim().trim_matches('"').to_string()),
+                None => break,
             }
-        };
-        out.push(ev);
+        }
     }
-    Ok(out)
+    out
 }
-
-// ------------------------------------------------------------------ indexed reader
 
 /// A topic as recorded.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ChannelInfo {
-    pub id: u16,
     pub topic: String,
     /// `pkg/msg/Type` (the schema name).
     pub type_name: String,
@@ -230,232 +95,283 @@ pub struct Message {
     pub data: Vec<u8>,
 }
 
-/// Reads a finished MCAP file (or bag directory) through its summary.
-#[derive(Debug)]
+/// Which messages to read: topics (None: all) and a log-time range [start, end).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ReadFilter {
+    pub topics: Option<Vec<String>>,
+    pub start_ns: Option<u64>,
+    pub end_ns: Option<u64>,
+}
+
+impl ReadFilter {
+    pub fn topics<S: Into<String>>(topics: impl IntoIterator<Item = S>) -> Self {
+        Self { topics: Some(topics.into_iter().map(Into::into).collect()), ..Self::default() }
+    }
+}
+
+/// One file of a bag, through its summary.
+struct FileIndex {
+    path: PathBuf,
+    len: u64,
+    library: String,
+    summary: mcap::Summary,
+    /// This file's channel id → the bag's channel.
+    channels: BTreeMap<u16, Arc<ChannelInfo>>,
+}
+
+/// Reads a finished bag (an MCAP file, or a bag directory of one or more split files) through the
+/// files' summaries.
 pub struct BagReader {
     path: PathBuf,
-    file_len: u64,
-    library: String,
-    channels: BTreeMap<u16, Arc<ChannelInfo>>,
-    chunks: Vec<ChunkIndexRec>,
-    stats: Option<StatisticsRec>,
-    metadata_index: Vec<(u64, u64, String)>,
+    files: Vec<FileIndex>,
+    /// Every topic, in the order first seen.
+    channels: Vec<Arc<ChannelInfo>>,
+}
+
+impl fmt::Debug for BagReader {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("BagReader").field("path", &self.path).field("files", &self.files.len()).finish()
+    }
+}
+
+/// The summary of one MCAP file; a file without footer and summary (a killed recorder) is refused
+/// with [`BagError::Truncated`].
+pub(crate) fn read_summary(path: &Path) -> Result<(mcap::Summary, u64, String)> {
+    let mut f = File::open(path).map_err(io(path, "open"))?;
+    let len = f.metadata().map_err(io(path, "stat"))?.len();
+    let mut head = [0u8; 8];
+    if len < 8 || f.read_exact(&mut head).is_err() || &head != MAGIC {
+        return Err(BagError::NotMcap { path: path.to_path_buf() });
+    }
+    let mut tail = [0u8; 8];
+    f.seek(SeekFrom::Start(len.saturating_sub(8))).map_err(io(path, "seek"))?;
+    if len < 8 + 37 || f.read_exact(&mut tail).is_err() || &tail != MAGIC {
+        return Err(BagError::Truncated { path: path.to_path_buf(), offset: len, len, what: "no footer and closing magic at the end".into() });
+    }
+    let library = header_library(&mut f, path).unwrap_or_default();
+    f.seek(SeekFrom::Start(0)).map_err(io(path, "seek"))?;
+    let mut reader = SummaryReader::new_with_options(mcap::sans_io::summary_reader::SummaryReaderOptions::default().with_file_size(len));
+    while let Some(event) = reader.next_event() {
+        match event.map_err(|e| BagError::Corrupt { path: path.to_path_buf(), offset: 0, what: format!("summary: {e}") })? {
+            SummaryReadEvent::ReadRequest(need) => {
+                let n = f.read(reader.insert(need)).map_err(io(path, "read"))?;
+                reader.notify_read(n);
+            }
+            SummaryReadEvent::SeekRequest(to) => reader.notify_seeked(f.seek(to).map_err(io(path, "seek"))?),
+        }
+    }
+    let summary = reader.finish().ok_or_else(|| BagError::Corrupt { path: path.to_path_buf(), offset: 0, what: "no summary section".into() })?;
+    Ok((summary, len, library))
+}
+
+fn header_library(f: &mut File, path: &Path) -> Result<String> {
+    f.seek(SeekFrom::Start(8)).map_err(io(path, "seek"))?;
+    let mut prefix = [0u8; 9];
+    f.read_exact(&mut prefix).map_err(io(path, "read header"))?;
+    let n = u64::from_le_bytes(prefix[1..].try_into().expect("8 bytes")).min(1 << 16) as usize;
+    let mut body = vec![0; n];
+    f.read_exact(&mut body).map_err(io(path, "read header"))?;
+    match mcap::read::parse_record(prefix[0], &body) {
+        Ok(mcap::records::Record::Header(h)) => Ok(h.library),
+        _ => Ok(String::new()),
+    }
 }
 
 impl BagReader {
-    /// Opens a finished bag. A file without a footer (a killed recorder) is refused with
-    /// [`BagError::Truncated`]: run [`crate::recover`] first.
+    /// Opens a finished bag: a file, or a bag directory (all of its files).
     pub fn open(path: impl AsRef<Path>) -> Result<Self> {
-        let path = resolve_bag_file(path.as_ref())?;
-        let mut f = File::open(&path).map_err(io(&path, "open"))?;
-        let file_len = f.metadata().map_err(io(&path, "stat"))?.len();
-        let min = (8 + rec::FOOTER_LEN + 8) as u64;
-        let mut head = [0u8; 8];
-        if file_len < 8 || f.read_exact(&mut head).is_err() || &head != rec::MAGIC {
-            return Err(BagError::NotMcap { path });
-        }
-        let truncated = |what: &str| BagError::Truncated { path: path.clone(), offset: file_len, len: file_len, what: what.into() };
-        if file_len < min {
-            return Err(truncated("file ends before a footer"));
-        }
-        let footer_at = file_len - 8 - rec::FOOTER_LEN as u64;
-        let tail = read_at(&mut f, &path, footer_at, rec::FOOTER_LEN + 8)?;
-        if &tail[rec::FOOTER_LEN..] != rec::MAGIC || tail[0] != op::FOOTER {
-            return Err(truncated("no footer and closing magic at the end"));
-        }
-        let mut c = Cur::new(&tail[rec::RECORD_PREFIX..rec::FOOTER_LEN]);
-        let summary_start = c.u64("summary_start").unwrap();
-        let _summary_offset_start = c.u64("summary_offset_start").unwrap();
-        let summary_crc = c.u32("summary_crc").unwrap();
-        let corrupt = |offset: u64, what: String| BagError::Corrupt { path: path.clone(), offset, what };
-
-        let mut me = Self {
-            path: path.clone(),
-            file_len,
-            library: String::new(),
-            channels: BTreeMap::new(),
-            chunks: Vec::new(),
-            stats: None,
-            metadata_index: Vec::new(),
-        };
-        // Header: the library that wrote it.
-        let h = read_at(&mut f, &path, 8, rec::RECORD_PREFIX)?;
-        if h[0] == op::HEADER {
-            let n = u64::from_le_bytes(h[1..9].try_into().unwrap()).min(1 << 16) as usize;
-            let body = read_at(&mut f, &path, 17, n)?;
-            let mut c = Cur::new(&body);
-            let _profile = c.string("profile");
-            me.library = c.string("library").unwrap_or_default();
-        }
-
-        let mut schemas = BTreeMap::new();
-        let mut channel_recs = Vec::new();
-        if summary_start == 0 {
-            // No summary (other writers may omit it): build the index by scanning.
-            let end = scan(&path, |ev| {
-                match ev {
-                    Event::Schema(s) => {
-                        schemas.insert(s.id, s);
+        let path = path.as_ref().to_path_buf();
+        let mut files = Vec::new();
+        let mut channels: Vec<Arc<ChannelInfo>> = Vec::new();
+        for file in bag_files(&path)? {
+            let (summary, len, library) = read_summary(&file)?;
+            let mut ids: Vec<u16> = summary.channels.keys().copied().collect();
+            ids.sort();
+            let mut map = BTreeMap::new();
+            for id in ids {
+                let c = &summary.channels[&id];
+                let info = ChannelInfo {
+                    topic: c.topic.clone(),
+                    type_name: c.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+                    schema_text: c.schema.as_ref().map(|s| String::from_utf8_lossy(&s.data).into_owned()).unwrap_or_default(),
+                    message_encoding: c.message_encoding.clone(),
+                    offered_qos_profiles: c.metadata.get("offered_qos_profiles").cloned().unwrap_or_default(),
+                };
+                let shared = match channels.iter().find(|k| k.topic == info.topic) {
+                    Some(k) if **k == info => k.clone(),
+                    Some(_) => {
+                        return Err(BagError::Corrupt {
+                            path: file.clone(),
+                            offset: 0,
+                            what: format!("topic {} has another type, schema or QoS than in the bag's earlier files", info.topic),
+                        });
                     }
-                    Event::Channel(c) => channel_recs.push(c),
-                    _ => {}
-                }
-                Ok(())
-            })?;
-            if let Some((offset, what)) = end.stop.filter(|_| !end.complete) {
-                return Err(corrupt(offset, what));
-            }
-            me.chunks = end.chunks;
-        } else {
-            if summary_start < 8 || summary_start > footer_at {
-                return Err(corrupt(footer_at, format!("footer summary_start {summary_start} outside the file")));
-            }
-            let summary = read_at(&mut f, &path, summary_start, (footer_at - summary_start) as usize)?;
-            if summary_crc != 0 {
-                let mut h = crc32fast::Hasher::new();
-                h.update(&summary);
-                h.update(&tail[..rec::FOOTER_LEN - 4]);
-                if h.finalize() != summary_crc {
-                    return Err(corrupt(summary_start, "summary CRC mismatch".into()));
-                }
-            }
-            let mut c = Cur::new(&summary);
-            while !c.is_empty() {
-                let at = summary_start + (summary.len() - c.remaining()) as u64;
-                let (opcode, content) = c.record().map_err(|e| corrupt(at, e))?;
-                let r: std::result::Result<(), String> = (|| {
-                    match opcode {
-                        op::SCHEMA => {
-                            let s = rec::decode_schema(content)?;
-                            schemas.insert(s.id, s);
-                        }
-                        op::CHANNEL => channel_recs.push(rec::decode_channel(content)?),
-                        op::CHUNK_INDEX => me.chunks.push(rec::decode_chunk_index(content)?),
-                        op::STATISTICS => me.stats = Some(rec::decode_statistics(content)?),
-                        op::METADATA_INDEX => me.metadata_index.push(rec::decode_metadata_index(content)?),
-                        _ => {}
+                    None => {
+                        let k = Arc::new(info);
+                        channels.push(k.clone());
+                        k
                     }
-                    Ok(())
-                })();
-                r.map_err(|e| corrupt(at, e))?;
+                };
+                map.insert(id, shared);
             }
+            files.push(FileIndex { path: file, len, library, summary, channels: map });
         }
-        for c in channel_recs {
-            let schema = schemas.get(&c.schema_id);
-            let info = ChannelInfo {
-                id: c.id,
-                type_name: schema.map(|s| s.name.clone()).unwrap_or_default(),
-                schema_text: schema.map(|s| String::from_utf8_lossy(&s.data).into_owned()).unwrap_or_default(),
-                offered_qos_profiles: c.metadata.get("offered_qos_profiles").cloned().unwrap_or_default(),
-                topic: c.topic,
-                message_encoding: c.message_encoding,
-            };
-            me.channels.insert(c.id, Arc::new(info));
-        }
-        me.chunks.sort_by_key(|c| (c.message_start_time, c.chunk_start_offset));
-        Ok(me)
+        Ok(Self { path, files, channels })
     }
 
     pub fn path(&self) -> &Path {
         &self.path
     }
 
-    pub fn channels(&self) -> impl Iterator<Item = &Arc<ChannelInfo>> {
-        self.channels.values()
+    /// The bag's MCAP files, in order.
+    pub fn files(&self) -> Vec<&Path> {
+        self.files.iter().map(|f| f.path.as_path()).collect()
     }
 
-    /// The MCAP Metadata records (name, map), in file order; includes rosbag2's `rosbag2` record.
+    pub fn channels(&self) -> impl Iterator<Item = &Arc<ChannelInfo>> {
+        self.channels.iter()
+    }
+
+    /// The MCAP Metadata records (name, map) of the first file, in file order; includes rosbag2's
+    /// `rosbag2` record. (Every split file repeats the run's records.)
     pub fn metadata(&self) -> Result<Vec<(String, BTreeMap<String, String>)>> {
-        let mut f = File::open(&self.path).map_err(io(&self.path, "open"))?;
+        let Some(first) = self.files.first() else { return Ok(Vec::new()) };
+        let path = &first.path;
+        let mut f = File::open(path).map_err(io(path, "open"))?;
         let mut out = Vec::new();
-        for (offset, len, _) in &self.metadata_index {
-            let b = read_at(&mut f, &self.path, *offset, *len as usize)?;
-            let mut c = Cur::new(&b);
-            let corrupt = |what: String| BagError::Corrupt { path: self.path.clone(), offset: *offset, what };
-            let (opcode, content) = c.record().map_err(corrupt)?;
-            if opcode != op::METADATA {
-                return Err(corrupt(format!("metadata index points at record 0x{opcode:02x}")));
+        let mut indexes = first.summary.metadata_indexes.clone();
+        indexes.sort_by_key(|m| m.offset);
+        for m in &indexes {
+            let corrupt = |what: String| BagError::Corrupt { path: path.clone(), offset: m.offset, what };
+            if m.offset.checked_add(m.length).is_none_or(|e| e > first.len) || m.length < 9 {
+                return Err(corrupt("metadata index points past the end of the file".into()));
             }
-            out.push(rec::decode_metadata(content).map_err(corrupt)?);
+            f.seek(SeekFrom::Start(m.offset)).map_err(io(path, "seek"))?;
+            let mut b = vec![0; m.length as usize];
+            f.read_exact(&mut b).map_err(io(path, "read"))?;
+            match mcap::read::parse_record(b[0], &b[9..]) {
+                Ok(mcap::records::Record::Metadata(md)) => out.push((md.name, md.metadata)),
+                Ok(_) => return Err(corrupt("metadata index points at another record".into())),
+                Err(e) => return Err(corrupt(e.to_string())),
+            }
         }
         Ok(out)
     }
 
-    /// All messages in log-time order (ties in file order). Chunks are loaded lazily, one or a few
-    /// at a time, so memory stays at about one chunk unless chunks overlap in time.
+    /// One metadata record by name (the first file's).
+    pub fn metadata_record(&self, name: &str) -> Result<Option<BTreeMap<String, String>>> {
+        Ok(self.metadata()?.into_iter().find(|(n, _)| n == name).map(|(_, m)| m))
+    }
+
+    /// All messages in log-time order (ties in file order).
     pub fn messages(&self) -> Result<Messages<'_>> {
-        let file = File::open(&self.path).map_err(io(&self.path, "open"))?;
-        Ok(Messages { reader: self, file, next_chunk: 0, heap: BinaryHeap::new(), failed: false })
+        self.read(&ReadFilter::default())
     }
 
-    fn load_chunk(&self, f: &mut File, i: usize, heap: &mut BinaryHeap<Reverse<Pending>>) -> Result<()> {
-        let ci = &self.chunks[i];
-        let at = ci.chunk_start_offset;
-        let corrupt = |what: String| BagError::Corrupt { path: self.path.clone(), offset: at, what };
-        if at.checked_add(ci.chunk_length).is_none_or(|e| e > self.file_len) {
-            return Err(corrupt(format!("chunk index points past the end of the file ({} bytes)", self.file_len)));
+    /// The messages the filter selects, in log-time order, through the chunk and message indexes
+    /// (chunks without a selected topic or outside the time range are not read).
+    pub fn read(&self, filter: &ReadFilter) -> Result<Messages<'_>> {
+        Ok(Messages { reader: self, filter: filter.clone(), file: 0, current: None, failed: false })
+    }
+
+    fn open_file(&self, i: usize, filter: &ReadFilter) -> Result<FileMessages> {
+        let fi = &self.files[i];
+        let mut options = IndexedReaderOptions::new();
+        if let Some(topics) = &filter.topics {
+            let present: HashSet<&str> = fi.channels.values().map(|c| c.topic.as_str()).collect();
+            options = options.include_topics(topics.iter().filter(|t| present.contains(t.as_str())).cloned());
         }
-        let b = read_at(f, &self.path, at, ci.chunk_length as usize)?;
-        let mut c = Cur::new(&b);
-        let (opcode, content) = c.record().map_err(corrupt)?;
-        if opcode != op::CHUNK {
-            return Err(corrupt(format!("chunk index points at record 0x{opcode:02x}")));
+        if let Some(start) = filter.start_ns {
+            options = options.starting_at(start);
         }
-        let data = rec::decode_chunk(content).and_then(|c| c.decompress()).map_err(corrupt)?;
-        let mut c = Cur::new(&data);
-        let mut k = 0usize;
-        while !c.is_empty() {
-            let off = data.len() - c.remaining();
-            let (opcode, content) = c.record().map_err(|e| corrupt(format!("at uncompressed offset {off}: {e}")))?;
-            if opcode != op::MESSAGE {
-                continue;
-            }
-            let m = rec::decode_message(content).map_err(|e| corrupt(format!("at uncompressed offset {off}: {e}")))?;
-            let channel = self
-                .channels
-                .get(&m.channel_id)
-                .cloned()
-                .ok_or_else(|| corrupt(format!("message at uncompressed offset {off} is on unknown channel {}", m.channel_id)))?;
-            heap.push(Reverse(Pending {
-                key: (m.log_time, i, k),
-                msg: Message { channel, sequence: m.sequence, log_time: m.log_time, publish_time: m.publish_time, data: m.data.to_vec() },
-            }));
-            k += 1;
+        if let Some(end) = filter.end_ns {
+            options = options.ending_before(end);
         }
-        Ok(())
+        let reader = IndexedReader::new_with_options(&fi.summary, options).map_err(mcap_err(&fi.path))?;
+        let file = File::open(&fi.path).map_err(io(&fi.path, "open"))?;
+        Ok(FileMessages { reader, file, buffer: Vec::new() })
     }
 }
 
-#[derive(Debug)]
-struct Pending {
-    key: (u64, usize, usize),
-    msg: Message,
-}
-impl PartialEq for Pending {
-    fn eq(&self, o: &Self) -> bool {
-        self.key == o.key
-    }
-}
-impl Eq for Pending {}
-impl PartialOrd for Pending {
-    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Pending {
-    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
-        self.key.cmp(&o.key)
-    }
+struct FileMessages {
+    reader: IndexedReader,
+    file: File,
+    buffer: Vec<u8>,
 }
 
-/// Iterator over a bag's messages in log-time order; see [`BagReader::messages`].
-#[derive(Debug)]
+/// Iterator over a bag's messages; see [`BagReader::read`].
 pub struct Messages<'a> {
     reader: &'a BagReader,
-    file: File,
-    next_chunk: usize,
-    heap: BinaryHeap<Reverse<Pending>>,
+    filter: ReadFilter,
+    file: usize,
+    current: Option<FileMessages>,
     failed: bool,
+}
+
+impl fmt::Debug for Messages<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Messages").field("file", &self.file).finish()
+    }
+}
+
+impl Messages<'_> {
+    fn next_inner(&mut self) -> Result<Option<Message>> {
+        loop {
+            if self.current.is_none() {
+                if self.file >= self.reader.files.len() {
+                    return Ok(None);
+                }
+                // A filter of topics this file lacks reads nothing: skip it.
+                let fi = &self.reader.files[self.file];
+                let wanted = self.filter.topics.as_ref().is_none_or(|t| fi.channels.values().any(|c| t.contains(&c.topic)));
+                if !wanted {
+                    self.file += 1;
+                    continue;
+                }
+                self.current = Some(self.reader.open_file(self.file, &self.filter)?);
+            }
+            let fi = &self.reader.files[self.file];
+            let cur = self.current.as_mut().expect("opened above");
+            let event = cur.reader.next_event();
+            let Some(event) = event else {
+                self.current = None;
+                self.file += 1;
+                continue;
+            };
+            let corrupt = |what: String| BagError::Corrupt { path: fi.path.clone(), offset: 0, what };
+            match event.map_err(|e| corrupt(e.to_string()))? {
+                IndexedReadEvent::ReadChunkRequest { offset, length } => {
+                    if offset.checked_add(length as u64).is_none_or(|e| e > fi.len) {
+                        return Err(BagError::Corrupt {
+                            path: fi.path.clone(),
+                            offset,
+                            what: format!("chunk index points past the end of the file ({} bytes)", fi.len),
+                        });
+                    }
+                    cur.file.seek(SeekFrom::Start(offset)).map_err(io(&fi.path, "seek"))?;
+                    cur.buffer.resize(length, 0);
+                    cur.file.read_exact(&mut cur.buffer).map_err(io(&fi.path, "read"))?;
+                    cur.reader
+                        .insert_chunk_record_data(offset, &cur.buffer)
+                        .map_err(|e| BagError::Corrupt { path: fi.path.clone(), offset, what: format!("chunk: {e}") })?;
+                }
+                IndexedReadEvent::Message { header, data } => {
+                    let channel = fi
+                        .channels
+                        .get(&header.channel_id)
+                        .cloned()
+                        .ok_or_else(|| corrupt(format!("message on unknown channel {}", header.channel_id)))?;
+                    return Ok(Some(Message {
+                        channel,
+                        sequence: header.sequence,
+                        log_time: header.log_time,
+                        publish_time: header.publish_time,
+                        data: data.to_vec(),
+                    }));
+                }
+            }
+        }
+    }
 }
 
 impl Iterator for Messages<'_> {
@@ -465,33 +381,15 @@ impl Iterator for Messages<'_> {
         if self.failed {
             return None;
         }
-        let chunks = &self.reader.chunks;
-        // Load every chunk that may hold a message earlier than the earliest one pending.
-        while self.next_chunk < chunks.len()
-            && self.heap.peek().is_none_or(|Reverse(p)| chunks[self.next_chunk].message_start_time <= p.key.0)
-        {
-            let i = self.next_chunk;
-            self.next_chunk += 1;
-            if let Err(e) = self.reader.load_chunk(&mut self.file, i, &mut self.heap) {
+        match self.next_inner() {
+            Ok(Some(m)) => Some(Ok(m)),
+            Ok(None) => None,
+            Err(e) => {
                 self.failed = true;
-                return Some(Err(e));
+                Some(Err(e))
             }
         }
-        self.heap.pop().map(|Reverse(p)| Ok(p.msg))
     }
-}
-
-fn read_at(f: &mut File, path: &Path, offset: u64, len: usize) -> Result<Vec<u8>> {
-    f.seek(SeekFrom::Start(offset)).map_err(io(path, "seek"))?;
-    let mut b = vec![0; len];
-    f.read_exact(&mut b).map_err(|e| {
-        if e.kind() == std::io::ErrorKind::UnexpectedEof {
-            BagError::Corrupt { path: path.to_path_buf(), offset, what: format!("{len} bytes to read, the file ends first") }
-        } else {
-            BagError::Io { path: path.to_path_buf(), what: "read", source: e }
-        }
-    })?;
-    Ok(b)
 }
 
 // ------------------------------------------------------------------ info
@@ -509,14 +407,15 @@ pub struct TopicInfo {
 /// What `ros2 bag info` tells about a bag; `Display` prints it in that layout.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct BagInfo {
+    /// The bag (directory or file) as named.
     pub path: PathBuf,
+    pub files: Vec<PathBuf>,
     pub size_bytes: u64,
     pub message_count: u64,
     /// Log time of the first and last message (ns); both 0 for an empty bag.
     pub start_ns: u64,
     pub end_ns: u64,
-    /// Chunk compression: `lz4` or `` (none). Chunks that lz4 would not shrink are stored raw in an
-    /// lz4 bag, so a bag with any lz4 chunk says `lz4`.
+    /// Chunk compressions in use, e.g. `zstd`, `lz4`, `` (none); comma-separated if mixed.
     pub compression: String,
     pub chunk_count: u64,
     pub library: String,
@@ -529,48 +428,56 @@ impl BagInfo {
     }
 }
 
-/// Describes a finished bag (file or directory) from its summary.
+/// Describes a finished bag (file or directory) from its summaries.
 pub fn info(path: impl AsRef<Path>) -> Result<BagInfo> {
     let r = BagReader::open(path)?;
-    let stats = match &r.stats {
-        Some(s) => s.clone(),
-        None => {
-            // No Statistics record: count by reading.
-            let mut s = StatisticsRec { message_start_time: u64::MAX, ..Default::default() };
-            for m in r.messages()? {
-                let m = m?;
-                s.message_count += 1;
-                s.message_start_time = s.message_start_time.min(m.log_time);
-                s.message_end_time = s.message_end_time.max(m.log_time);
-                *s.channel_message_counts.entry(m.channel.id).or_default() += 1;
+    let mut counts: BTreeMap<String, u64> = BTreeMap::new();
+    let (mut messages, mut start, mut end, mut chunks) = (0u64, u64::MAX, 0u64, 0u64);
+    let mut compression: Vec<String> = Vec::new();
+    for f in &r.files {
+        let stats = match &f.summary.stats {
+            Some(s) => s.clone(),
+            None => {
+                return Err(BagError::Corrupt { path: f.path.clone(), offset: 0, what: "summary has no statistics record".into() });
             }
-            if s.message_count == 0 {
-                s.message_start_time = 0;
-            }
-            s
+        };
+        messages += stats.message_count;
+        if stats.message_count > 0 {
+            start = start.min(stats.message_start_time);
+            end = end.max(stats.message_end_time);
         }
-    };
-    let mut compression: Vec<&str> = r.chunks.iter().map(|c| c.compression.as_str()).filter(|c| !c.is_empty()).collect();
+        for (id, n) in &stats.channel_message_counts {
+            if let Some(c) = f.channels.get(id) {
+                *counts.entry(c.topic.clone()).or_default() += n;
+            }
+        }
+        chunks += f.summary.chunk_indexes.len() as u64;
+        compression.extend(f.summary.chunk_indexes.iter().map(|c| c.compression.clone()).filter(|c| !c.is_empty()));
+    }
     compression.sort();
     compression.dedup();
+    if messages == 0 {
+        start = 0;
+    }
     Ok(BagInfo {
         path: r.path.clone(),
-        size_bytes: r.file_len,
-        message_count: stats.message_count,
-        start_ns: stats.message_start_time,
-        end_ns: stats.message_end_time,
+        files: r.files.iter().map(|f| f.path.clone()).collect(),
+        size_bytes: r.files.iter().map(|f| f.len).sum(),
+        message_count: messages,
+        start_ns: start,
+        end_ns: end,
         compression: compression.join(","),
-        chunk_count: r.chunks.len() as u64,
-        library: r.library.clone(),
+        chunk_count: chunks,
+        library: r.files.first().map(|f| f.library.clone()).unwrap_or_default(),
         topics: r
             .channels
-            .values()
+            .iter()
             .map(|c| TopicInfo {
                 name: c.topic.clone(),
                 type_name: c.type_name.clone(),
                 serialization_format: c.message_encoding.clone(),
                 offered_qos_profiles: c.offered_qos_profiles.clone(),
-                message_count: stats.channel_message_counts.get(&c.id).copied().unwrap_or(0),
+                message_count: counts.get(&c.topic).copied().unwrap_or(0),
             })
             .collect(),
     })
@@ -578,10 +485,12 @@ pub fn info(path: impl AsRef<Path>) -> Result<BagInfo> {
 
 impl fmt::Display for BagInfo {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let file = self.path.file_name().map(|n| n.to_string_lossy()).unwrap_or_default();
         let compression = if self.compression.is_empty() { "none" } else { &self.compression };
         writeln!(f)?;
-        writeln!(f, "Files:             {file}")?;
+        for (i, file) in self.files.iter().enumerate() {
+            let name = file.file_name().map(|n| n.to_string_lossy()).unwrap_or_default();
+            writeln!(f, "{}{name}", if i == 0 { "Files:             " } else { "                   " })?;
+        }
         writeln!(f, "Bag size:          {}", human_size(self.size_bytes))?;
         writeln!(f, "Storage id:        mcap")?;
         writeln!(f, "Duration:          {}s", secs(self.duration_ns()))?;
@@ -647,5 +556,11 @@ mod tests {
         assert_eq!(utc_date(0), "Jan  1 1970 00:00:00.000000000");
         assert_eq!(utc_date(1_698_325_236_557_000_000), "Oct 26 2023 13:00:36.557000000");
         assert_eq!(human_size(1536), "1.5 KiB");
+    }
+
+    #[test]
+    fn listed_files_of_metadata_yaml() {
+        let y = "rosbag2_bagfile_information:\n  relative_file_paths:\n    - \"bag_0.mcap\"\n    - \"bag_1.mcap\"\n  files:\n";
+        assert_eq!(listed_files(y), vec!["bag_0.mcap", "bag_1.mcap"]);
     }
 }

@@ -1,32 +1,60 @@
-//! Writing a bag: [`BagWriter`] (rosbag2 bag directory) over [`McapCore`] (one MCAP file).
+//! Writing a bag: [`BagWriter`] (a rosbag2 bag directory, split into `<bag>_0.mcap`, `<bag>_1.mcap`,
+//! … when asked) over the `mcap` crate's [`mcap::Writer`], one per file.
 
+use std::cell::Cell;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
+use std::rc::Rc;
 
-use crate::error::{BagError, Result, io};
-use crate::records::{self as rec, ChannelRec, ChunkIndexRec, SchemaRec, StatisticsRec, op};
-use crate::yaml::{BagMetadata, Qos, TopicEntry};
+use furuta_runtime::Qos;
+use mcap::records::{MessageHeader, Metadata};
+
+use crate::error::{BagError, Result, io, mcap_err};
+use crate::yaml::{BagMetadata, FileEntry, TopicEntry, qos_to_yaml};
 use crate::{BagInfo, TopicInfo};
+
 
 /// The MCAP Header's library field.
 pub const LIBRARY: &str = concat!("furuta-recorder ", env!("CARGO_PKG_VERSION"));
 
-/// Chunk compression. rosbag2's own default is none; lz4 shrinks our float-heavy topics ~2–3×
-/// at a few hundred MB/s. No zstd: see DESIGN §6 (readers want a content size we'd have to add).
+/// Chunk compression. zstd by default: measured on a training's stream it gives the smallest
+/// bags at the recorder's required rate, and every reader we test decodes it (README, "Bags").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Compression {
     #[default]
+    Zstd,
     Lz4,
     None,
 }
 
 impl Compression {
-    pub(crate) fn mcap_name(self) -> &'static str {
+    pub fn name(self) -> &'static str {
         match self {
+            Compression::Zstd => "zstd",
             Compression::Lz4 => "lz4",
             Compression::None => "",
+        }
+    }
+
+    fn mcap(self) -> Option<mcap::Compression> {
+        match self {
+            Compression::Zstd => Some(mcap::Compression::Zstd),
+            Compression::Lz4 => Some(mcap::Compression::Lz4),
+            Compression::None => None,
+        }
+    }
+}
+
+impl std::str::FromStr for Compression {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "zstd" => Ok(Self::Zstd),
+            "lz4" => Ok(Self::Lz4),
+            "none" => Ok(Self::None),
+            other => Err(format!("unknown compression `{other}`; known: zstd, lz4, none")),
         }
     }
 }
@@ -34,15 +62,28 @@ impl Compression {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct WriterOptions {
     pub compression: Compression,
+    /// Compressor level (0: the library's default; zstd 1 … 19, lz4 0 … 12).
+    pub compression_level: u32,
     /// Close a chunk once its uncompressed records reach this many bytes.
-    pub chunk_size: usize,
+    pub chunk_size: u64,
     /// …or once it spans this much log time, so a crash loses at most this much of the run.
     pub max_chunk_duration_ns: u64,
+    /// Start a new file (`<bag>_N+1.mcap`) once the current one has this many bytes (0: never).
+    pub max_file_size: u64,
+    /// …or spans this much log time (0: never).
+    pub max_file_duration_ns: u64,
 }
 
 impl Default for WriterOptions {
     fn default() -> Self {
-        Self { compression: Compression::Lz4, chunk_size: 1 << 20, max_chunk_duration_ns: 1_000_000_000 }
+        Self {
+            compression: Compression::Zstd,
+            compression_level: 0,
+            chunk_size: 1 << 20,
+            max_chunk_duration_ns: 1_000_000_000,
+            max_file_size: 0,
+            max_file_duration_ns: 0,
+        }
     }
 }
 
@@ -50,62 +91,79 @@ impl Default for WriterOptions {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct ChannelId(pub u16);
 
-/// The file sink: counts bytes and keeps the running CRC the data section and summary need.
+/// The file under the mcap writer, counting its position so the writer can split by size.
 #[derive(Debug)]
-struct Out {
+struct Sink {
     w: BufWriter<File>,
-    pos: u64,
-    crc: crc32fast::Hasher,
+    pos: Rc<Cell<u64>>,
 }
 
-impl Out {
-    fn write(&mut self, b: &[u8]) -> std::io::Result<()> {
-        self.w.write_all(b)?;
-        self.crc.update(b);
-        self.pos += b.len() as u64;
-        Ok(())
+impl Write for Sink {
+    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+        let n = self.w.write(b)?;
+        self.pos.set(self.pos.get() + n as u64);
+        Ok(n)
     }
-    fn take_crc(&mut self) -> u32 {
-        std::mem::take(&mut self.crc).finalize()
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.w.flush()
     }
 }
 
+impl Seek for Sink {
+    fn seek(&mut self, to: SeekFrom) -> std::io::Result<u64> {
+        let p = self.w.seek(to)?;
+        self.pos.set(p);
+        Ok(p)
+    }
+}
+
+/// A topic declared on the bag.
 #[derive(Debug)]
-struct ChannelState {
-    rec: ChannelRec,
+struct Decl {
+    topic: String,
+    type_name: String,
+    schema_text: String,
+    qos_yaml: String,
     count: u64,
     next_seq: u32,
-    /// (log_time, offset in the open chunk's records) of this channel's messages in the open chunk.
-    index: Vec<(u64, u64)>,
-    index_sorted: bool,
-    in_file: bool,
 }
 
-/// One MCAP file written the way rosbag2's MCAP storage (the C++ McapWriter) writes it: schemas and
-/// channels inside the chunk before their first message, message indexes after each chunk, and a
-/// summary of schemas, channels, statistics, chunk and metadata indexes with summary offsets.
-#[derive(Debug)]
-pub(crate) struct McapCore {
+/// One MCAP file of the bag being written.
+struct FileWriter {
     path: PathBuf,
-    out: Out,
-    opts: WriterOptions,
-    schemas: Vec<SchemaRec>,
-    schema_in_file: Vec<bool>,
-    /// Indexed by channel id.
-    channels: Vec<Option<ChannelState>>,
-    chunk: Vec<u8>,
-    chunk_start: u64,
-    chunk_end: u64,
-    chunk_msgs: u64,
-    compressed: Vec<u8>,
-    stats: StatisticsRec,
-    chunk_indexes: Vec<ChunkIndexRec>,
-    metadata_indexes: Vec<(u64, u64, String)>,
-    finished: bool,
+    w: mcap::Writer<Sink>,
+    pos: Rc<Cell<u64>>,
+    /// Declared channel index → this file's channel id (added on its first message in the file).
+    channel_ids: Vec<Option<u16>>,
+    schema_ids: HashMap<String, u16>,
+    counts: Vec<u64>,
+    start: u64,
+    end: u64,
+    messages: u64,
+    /// Log time of the open chunk's first message.
+    chunk_start: Option<u64>,
 }
 
-impl McapCore {
-    pub fn create(path: &Path, opts: WriterOptions) -> Result<Self> {
+impl std::fmt::Debug for FileWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FileWriter").field("path", &self.path).field("messages", &self.messages).finish()
+    }
+}
+
+/// The mcap writer's options for our bags: rosbag2's profile, CRCs on, zstd single-threaded (the
+/// recorder shares the machine with the 500 Hz loop).
+pub(crate) fn mcap_options(opts: &WriterOptions) -> mcap::WriteOptions {
+    mcap::WriteOptions::new()
+        .profile("ros2")
+        .library(LIBRARY)
+        .compression(opts.compression.mcap())
+        .compression_level(opts.compression_level)
+        .compression_threads(0)
+        .chunk_size(Some(opts.chunk_size))
+}
+
+impl FileWriter {
+    fn create(path: &Path, opts: &WriterOptions) -> Result<Self> {
         let file = File::options().write(true).create_new(true).open(path).map_err(|e| {
             if e.kind() == std::io::ErrorKind::AlreadyExists {
                 BagError::AlreadyExists { path: path.to_path_buf() }
@@ -113,357 +171,277 @@ impl McapCore {
                 BagError::Io { path: path.to_path_buf(), what: "create", source: e }
             }
         })?;
-        let mut core = Self {
+        let pos = Rc::new(Cell::new(0));
+        let sink = Sink { w: BufWriter::with_capacity(256 << 10, file), pos: pos.clone() };
+        let mut w = mcap_options(opts).create(sink).map_err(mcap_err(path))?;
+        // The header reaches the OS at once, so even a recorder killed at once leaves an MCAP file.
+        w.flush().map_err(mcap_err(path))?;
+        Ok(Self {
             path: path.to_path_buf(),
-            out: Out { w: BufWriter::with_capacity(256 << 10, file), pos: 0, crc: Default::default() },
-            opts,
-            schemas: Vec::new(),
-            schema_in_file: Vec::new(),
-            channels: Vec::new(),
-            chunk: Vec::with_capacity(opts.chunk_size + (64 << 10)),
-            chunk_start: u64::MAX,
-            chunk_end: 0,
-            chunk_msgs: 0,
-            compressed: Vec::new(),
-            stats: StatisticsRec { message_start_time: u64::MAX, ..Default::default() },
-            chunk_indexes: Vec::new(),
-            metadata_indexes: Vec::new(),
-            finished: false,
-        };
-        let mut b = rec::MAGIC.to_vec();
-        rec::record(&mut b, op::HEADER, |b| {
-            rec::put_str(b, "ros2");
-            rec::put_str(b, LIBRARY);
-        });
-        core.emit(&b, "write header")?;
-        core.flush_os()?;
-        Ok(core)
-    }
-
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
-    fn emit(&mut self, b: &[u8], what: &'static str) -> Result<()> {
-        self.out.write(b).map_err(io(&self.path, what))
-    }
-
-    fn flush_os(&mut self) -> Result<()> {
-        self.out.w.flush().map_err(io(&self.path, "flush"))
-    }
-
-    /// Registers a schema under a given id (ids start at 1; 0 means "no schema" in MCAP).
-    pub fn add_schema(&mut self, s: SchemaRec) -> Result<()> {
-        let i = s.id as usize;
-        if self.schemas.iter().any(|x| x.id == s.id) {
-            return Ok(());
-        }
-        if i >= self.schema_in_file.len() {
-            self.schema_in_file.resize(i + 1, false);
-        }
-        self.schemas.push(s);
-        Ok(())
-    }
-
-    pub fn add_channel(&mut self, c: ChannelRec) -> Result<()> {
-        let i = c.id as usize;
-        if i >= self.channels.len() {
-            self.channels.resize_with(i + 1, || None);
-        }
-        self.channels[i] = Some(ChannelState { rec: c, count: 0, next_seq: 1, index: Vec::new(), index_sorted: true, in_file: false });
-        Ok(())
-    }
-
-    pub fn schemas(&self) -> &[SchemaRec] {
-        &self.schemas
-    }
-
-    /// Appends one message; `sequence` None numbers the channel's messages 1, 2, 3 …
-    #[inline]
-    pub fn write(&mut self, channel: u16, sequence: Option<u32>, log_time: u64, publish_time: u64, data: &[u8]) -> Result<()> {
-        // Time bound first, so a chunk never spans more than the configured log time.
-        if self.chunk_msgs > 0 && log_time.saturating_sub(self.chunk_start) >= self.opts.max_chunk_duration_ns {
-            self.close_chunk()?;
-        }
-        let Some(Some(ch)) = self.channels.get_mut(channel as usize) else {
-            return Err(BagError::UnknownChannel { id: channel });
-        };
-        if !ch.in_file {
-            ch.in_file = true;
-            let sid = ch.rec.schema_id as usize;
-            if self.schema_in_file.get(sid) == Some(&false) {
-                self.schema_in_file[sid] = true;
-                if let Some(s) = self.schemas.iter().find(|s| s.id as usize == sid) {
-                    s.encode(&mut self.chunk);
-                }
-            }
-            ch.rec.encode(&mut self.chunk);
-        }
-        let seq = sequence.unwrap_or(ch.next_seq);
-        ch.next_seq = seq.wrapping_add(1);
-        ch.count += 1;
-        if let Some(&(last, _)) = ch.index.last() {
-            ch.index_sorted &= last <= log_time;
-        }
-        ch.index.push((log_time, self.chunk.len() as u64));
-        rec::encode_message(&mut self.chunk, channel, seq, log_time, publish_time, data);
-        self.chunk_msgs += 1;
-        self.chunk_start = self.chunk_start.min(log_time);
-        self.chunk_end = self.chunk_end.max(log_time);
-        let s = &mut self.stats;
-        s.message_count += 1;
-        s.message_start_time = s.message_start_time.min(log_time);
-        s.message_end_time = s.message_end_time.max(log_time);
-        if self.chunk.len() >= self.opts.chunk_size {
-            self.close_chunk()?;
-        }
-        Ok(())
-    }
-
-    /// Writes a Metadata record straight into the data section (never inside a chunk) and flushes it.
-    pub fn write_metadata(&mut self, name: &str, map: &BTreeMap<String, String>) -> Result<()> {
-        let mut b = Vec::new();
-        rec::encode_metadata(&mut b, name, map);
-        let offset = self.out.pos;
-        self.emit(&b, "write metadata")?;
-        self.metadata_indexes.push((offset, b.len() as u64, name.to_string()));
-        self.stats.metadata_count += 1;
-        self.flush_os()
-    }
-
-    /// Closes the open chunk, writes it and its message indexes, and hands them to the OS
-    /// (write(2)), so a SIGKILL after this returns loses none of it.
-    pub fn close_chunk(&mut self) -> Result<()> {
-        if self.chunk.is_empty() {
-            return Ok(());
-        }
-        let mut compression = self.opts.compression;
-        if compression == Compression::Lz4 {
-            self.compressed.clear();
-            let info = lz4_flex::frame::FrameInfo::new().content_size(Some(self.chunk.len() as u64));
-            let mut enc = lz4_flex::frame::FrameEncoder::with_frame_info(info, &mut self.compressed);
-            enc.write_all(&self.chunk).map_err(io(&self.path, "lz4-compress chunk"))?;
-            enc.finish().map_err(|e| BagError::Io {
-                path: self.path.clone(),
-                what: "lz4-compress chunk",
-                source: std::io::Error::other(e),
-            })?;
-            // A small chunk (flushed at an episode's end) may not shrink: store it as it is, as
-            // readers and `mcap doctor` expect.
-            if self.compressed.len() >= self.chunk.len() {
-                compression = Compression::None;
-            }
-        }
-        let records: &[u8] = match compression {
-            Compression::None => &self.chunk,
-            Compression::Lz4 => &self.compressed,
-        };
-        let (start, end) = if self.chunk_msgs == 0 { (0, 0) } else { (self.chunk_start, self.chunk_end) };
-        let name = compression.mcap_name();
-        let mut head = Vec::with_capacity(64);
-        head.push(op::CHUNK);
-        rec::put_u64(&mut head, (8 + 8 + 8 + 4 + 4 + name.len() + 8 + records.len()) as u64);
-        rec::put_u64(&mut head, start);
-        rec::put_u64(&mut head, end);
-        rec::put_u64(&mut head, self.chunk.len() as u64);
-        rec::put_u32(&mut head, crc32fast::hash(&self.chunk));
-        rec::put_str(&mut head, name);
-        rec::put_u64(&mut head, records.len() as u64);
-        let compressed_size = records.len() as u64;
-        let chunk_start_offset = self.out.pos;
-        self.out.write(&head).map_err(io(&self.path, "write chunk"))?;
-        let records: &[u8] = match compression {
-            Compression::None => &self.chunk,
-            Compression::Lz4 => &self.compressed,
-        };
-        self.out.write(records).map_err(io(&self.path, "write chunk"))?;
-        let chunk_length = self.out.pos - chunk_start_offset;
-
-        let mut idx = Vec::new();
-        let mut message_index_offsets = BTreeMap::new();
-        for ch in self.channels.iter_mut().flatten() {
-            if ch.index.is_empty() {
-                continue;
-            }
-            if !ch.index_sorted {
-                ch.index.sort_by_key(|&(t, _)| t); // stable: equal times keep file order
-            }
-            message_index_offsets.insert(ch.rec.id, self.out.pos + idx.len() as u64);
-            rec::record(&mut idx, op::MESSAGE_INDEX, |b| {
-                rec::put_u16(b, ch.rec.id);
-                rec::put_u32(b, (ch.index.len() * 16) as u32);
-                for &(t, o) in &ch.index {
-                    rec::put_u64(b, t);
-                    rec::put_u64(b, o);
-                }
-            });
-            ch.index.clear();
-            ch.index_sorted = true;
-        }
-        self.out.write(&idx).map_err(io(&self.path, "write message index"))?;
-        self.chunk_indexes.push(ChunkIndexRec {
-            message_start_time: start,
-            message_end_time: end,
-            chunk_start_offset,
-            chunk_length,
-            message_index_offsets,
-            message_index_length: idx.len() as u64,
-            compression: name.to_string(),
-            compressed_size,
-            uncompressed_size: self.chunk.len() as u64,
-        });
-        self.stats.chunk_count += 1;
-        self.chunk.clear();
-        self.chunk_msgs = 0;
-        self.chunk_start = u64::MAX;
-        self.chunk_end = 0;
-        self.flush_os()
-    }
-
-    /// Statistics as they stand (for the bag metadata and [`BagInfo`]).
-    fn statistics(&self) -> StatisticsRec {
-        let mut s = self.stats.clone();
-        if s.message_count == 0 {
-            s.message_start_time = 0;
-            s.message_end_time = 0;
-        }
-        s.schema_count = self.schemas.len() as u16;
-        s.channel_count = self.channels.iter().flatten().count() as u32;
-        // Only channels that have messages, as the C++ and Go writers do (doctor rejects others).
-        s.channel_message_counts = self.channels.iter().flatten().filter(|c| c.count > 0).map(|c| (c.rec.id, c.count)).collect();
-        s
-    }
-
-    /// rosbag2's view of the topics: one per channel, the type being the schema name; with each
-    /// its `topic_type_hash`.
-    fn topics(&self) -> Vec<(TopicInfo, String)> {
-        self.channels
-            .iter()
-            .flatten()
-            .map(|c| {
-                let md = |k: &str| c.rec.metadata.get(k).cloned().unwrap_or_default();
-                let info = TopicInfo {
-                    name: c.rec.topic.clone(),
-                    type_name: self.schemas.iter().find(|s| s.id == c.rec.schema_id).map(|s| s.name.clone()).unwrap_or_default(),
-                    serialization_format: c.rec.message_encoding.clone(),
-                    offered_qos_profiles: md("offered_qos_profiles"),
-                    message_count: c.count,
-                };
-                (info, md("topic_type_hash"))
-            })
-            .collect()
-    }
-
-    /// Closes the last chunk, writes the `rosbag2` metadata record, the data end, summary and
-    /// footer; returns what metadata.yaml needs.
-    pub fn finish(&mut self) -> Result<BagInfo> {
-        if self.finished {
-            return Err(BagError::Io { path: self.path.clone(), what: "finish", source: std::io::Error::other("bag already finished") });
-        }
-        self.finished = true;
-        self.close_chunk()?;
-        // Schemas and channels that never got a message still need a data-section record (readers
-        // and `mcap doctor` match summary records against it); outside any chunk, as no message
-        // follows them.
-        let mut b = Vec::new();
-        for s in &self.schemas {
-            if !self.schema_in_file[s.id as usize] {
-                s.encode(&mut b);
-            }
-        }
-        for c in self.channels.iter().flatten().filter(|c| !c.in_file) {
-            c.rec.encode(&mut b);
-        }
-        self.emit(&b, "write schemas and channels")?;
-        let file_name = self.path.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
-        let serialized = self.metadata_yaml(&file_name, false);
-        self.write_metadata("rosbag2", &BTreeMap::from([("serialized_metadata".to_string(), serialized)]))?;
-
-        let data_crc = self.out.take_crc();
-        let mut b = Vec::new();
-        rec::record(&mut b, op::DATA_END, |b| rec::put_u32(b, data_crc));
-        self.emit(&b, "write data end")?;
-
-        let summary_start = self.out.pos;
-        let stats = self.statistics();
-        let mut summary = Vec::new();
-        let mut groups: Vec<(u8, u64, u64)> = Vec::new();
-        let mut group = |summary: &mut Vec<u8>, opcode: u8, f: &mut dyn FnMut(&mut Vec<u8>)| {
-            let at = summary.len();
-            f(summary);
-            if summary.len() > at {
-                groups.push((opcode, summary_start + at as u64, (summary.len() - at) as u64));
-            }
-        };
-        group(&mut summary, op::SCHEMA, &mut |b| self.schemas.iter().for_each(|s| s.encode(b)));
-        group(&mut summary, op::CHANNEL, &mut |b| self.channels.iter().flatten().for_each(|c| c.rec.encode(b)));
-        group(&mut summary, op::STATISTICS, &mut |b| stats.encode(b));
-        group(&mut summary, op::CHUNK_INDEX, &mut |b| self.chunk_indexes.iter().for_each(|c| c.encode(b)));
-        group(&mut summary, op::METADATA_INDEX, &mut |b| {
-            for (o, l, n) in &self.metadata_indexes {
-                rec::record(b, op::METADATA_INDEX, |b| {
-                    rec::put_u64(b, *o);
-                    rec::put_u64(b, *l);
-                    rec::put_str(b, n);
-                });
-            }
-        });
-        let summary_offset_start = summary_start + summary.len() as u64;
-        for (opcode, start, len) in groups {
-            rec::record(&mut summary, op::SUMMARY_OFFSET, |b| {
-                b.push(opcode);
-                rec::put_u64(b, start);
-                rec::put_u64(b, len);
-            });
-        }
-        // The footer CRC covers the summary and the footer up to (excluding) the CRC itself.
-        summary.push(op::FOOTER);
-        rec::put_u64(&mut summary, 20);
-        rec::put_u64(&mut summary, summary_start);
-        rec::put_u64(&mut summary, summary_offset_start);
-        let crc = crc32fast::hash(&summary);
-        rec::put_u32(&mut summary, crc);
-        summary.extend_from_slice(rec::MAGIC);
-        self.emit(&summary, "write summary")?;
-        self.flush_os()?;
-        let size = self.out.pos;
-        let stats = self.statistics();
-        Ok(BagInfo {
-            path: self.path.clone(),
-            size_bytes: size,
-            message_count: stats.message_count,
-            start_ns: stats.message_start_time,
-            end_ns: stats.message_end_time,
-            compression: if stats.chunk_count == 0 { "" } else { self.opts.compression.mcap_name() }.to_string(),
-            chunk_count: stats.chunk_count as u64,
-            library: LIBRARY.to_string(),
-            topics: self.topics().into_iter().map(|(t, _)| t).collect(),
+            w,
+            pos,
+            channel_ids: Vec::new(),
+            schema_ids: HashMap::new(),
+            counts: Vec::new(),
+            start: u64::MAX,
+            end: 0,
+            messages: 0,
+            chunk_start: None,
         })
     }
 
-    /// metadata.yaml (`file` true) or the `serialized_metadata` text of the `rosbag2` record.
-    pub fn metadata_yaml(&self, file_name: &str, file: bool) -> String {
-        let stats = self.statistics();
-        let topics = self.topics();
-        let md = BagMetadata {
-            file_name,
-            starting_time_ns: stats.message_start_time,
-            duration_ns: stats.message_end_time - stats.message_start_time,
-            message_count: stats.message_count,
-            topics: topics
-                .iter()
-                .map(|(t, hash)| TopicEntry {
-                    name: &t.name,
-                    type_name: &t.type_name,
-                    serialization_format: &t.serialization_format,
-                    offered_qos_profiles: &t.offered_qos_profiles,
-                    type_description_hash: hash,
-                    message_count: t.message_count,
-                })
-                .collect(),
+    fn channel(&mut self, index: usize, decl: &Decl) -> Result<u16> {
+        if index >= self.channel_ids.len() {
+            self.channel_ids.resize(index + 1, None);
+            self.counts.resize(index + 1, 0);
+        }
+        if let Some(id) = self.channel_ids[index] {
+            return Ok(id);
+        }
+        let schema_id = match self.schema_ids.get(&decl.type_name) {
+            Some(&id) => id,
+            None => {
+                let id = self.w.add_schema(&decl.type_name, "ros2msg", decl.schema_text.as_bytes()).map_err(mcap_err(&self.path))?;
+                self.schema_ids.insert(decl.type_name.clone(), id);
+                id
+            }
         };
-        if file { md.to_file_yaml() } else { md.to_serialized() }
+        let metadata = BTreeMap::from([
+            ("offered_qos_profiles".to_string(), decl.qos_yaml.clone()),
+            ("topic_type_hash".to_string(), String::new()),
+        ]);
+        let id = self.w.add_channel(schema_id, &decl.topic, "cdr", &metadata).map_err(mcap_err(&self.path))?;
+        self.channel_ids[index] = Some(id);
+        Ok(id)
     }
+
+    fn entry(&self) -> FileEntry {
+        let (start, end) = if self.messages == 0 { (0, 0) } else { (self.start, self.end) };
+        FileEntry {
+            name: self.path.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default(),
+            starting_time_ns: start,
+            duration_ns: end - start,
+            message_count: self.messages,
+        }
+    }
+}
+
+/// Records one run into a rosbag2 bag directory: `<dir>/<bag_name>_0.mcap` (then `_1`, `_2` … when
+/// splitting by size or duration) and, on [`finish`](Self::finish), `<dir>/metadata.yaml` naming
+/// every file. The run's metadata records ([`write_metadata`](Self::write_metadata)) are repeated in
+/// every file, so each file stands alone.
+///
+/// Crash safety: every closed chunk is written to the OS at once; chunks close after `chunk_size`
+/// bytes or `max_chunk_duration_ns` of log time, so a SIGKILL loses at most the open chunk, and
+/// [`crate::recover`] turns the rest into a valid bag. Call [`flush`](Self::flush) when messages
+/// pause (e.g. between episodes): the time bound only acts when a message arrives.
+#[derive(Debug)]
+pub struct BagWriter {
+    dir: PathBuf,
+    bag_name: String,
+    opts: WriterOptions,
+    file: Option<FileWriter>,
+    done_files: Vec<FileEntry>,
+    decls: Vec<Decl>,
+    topics: HashMap<String, u16>,
+    metadata: Vec<Metadata>,
+    done: bool,
+}
+
+impl BagWriter {
+    /// Creates `dir` if needed and `<dir>/<bag_name>_0.mcap`; fails if that file exists.
+    pub fn create(dir: impl AsRef<Path>, bag_name: &str, options: WriterOptions) -> Result<Self> {
+        let dir = dir.as_ref().to_path_buf();
+        std::fs::create_dir_all(&dir).map_err(io(&dir, "create bag directory"))?;
+        let file = FileWriter::create(&dir.join(format!("{bag_name}_0.mcap")), &options)?;
+        Ok(Self {
+            dir,
+            bag_name: bag_name.to_string(),
+            opts: options,
+            file: Some(file),
+            done_files: Vec::new(),
+            decls: Vec::new(),
+            topics: HashMap::new(),
+            metadata: Vec::new(),
+            done: false,
+        })
+    }
+
+    /// The MCAP file being written.
+    pub fn mcap_path(&self) -> &Path {
+        &self.file.as_ref().expect("open until finish").path
+    }
+
+    /// The bag directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Declares a topic. `type_name` is `pkg/msg/Type`, `schema_text` its `.msg` text with nested
+    /// definitions appended rosbag2-style; one schema per type, shared by its topics.
+    pub fn add_channel(&mut self, topic: &str, type_name: &str, schema_text: &str, qos: &Qos) -> Result<ChannelId> {
+        if let Some(&id) = self.topics.get(topic) {
+            return Err(BagError::DuplicateTopic { topic: topic.to_string(), id });
+        }
+        if let Some(d) = self.decls.iter().find(|d| d.type_name == type_name)
+            && d.schema_text != schema_text
+        {
+            return Err(BagError::SchemaMismatch { type_name: type_name.to_string() });
+        }
+        let id = u16::try_from(self.decls.len()).map_err(|_| BagError::TooManyChannels)?;
+        self.decls.push(Decl {
+            topic: topic.to_string(),
+            type_name: type_name.to_string(),
+            schema_text: schema_text.to_string(),
+            qos_yaml: qos_to_yaml(qos),
+            count: 0,
+            next_seq: 1,
+        });
+        self.topics.insert(topic.to_string(), id);
+        Ok(ChannelId(id))
+    }
+
+    /// Records one CDR message (with its 4-byte encapsulation header). `log_time_ns` is when the
+    /// recorder received it, `publish_time_ns` when it was sent (rosbag2's recv/send stamps).
+    /// Messages of a channel are numbered 1, 2, 3 … (rosbag2 writes 0 on all).
+    #[inline]
+    pub fn write(&mut self, channel: ChannelId, log_time_ns: u64, publish_time_ns: u64, cdr: &[u8]) -> Result<()> {
+        let index = channel.0 as usize;
+        if index >= self.decls.len() {
+            return Err(BagError::UnknownChannel { id: channel.0 });
+        }
+        self.split_if_due(log_time_ns)?;
+        let file = self.file.as_mut().expect("open until finish");
+        if let Some(first) = file.chunk_start {
+            if log_time_ns.saturating_sub(first) >= self.opts.max_chunk_duration_ns {
+                file.w.flush().map_err(mcap_err(&file.path))?;
+                file.chunk_start = Some(log_time_ns);
+            }
+        } else {
+            file.chunk_start = Some(log_time_ns);
+        }
+        let decl = &mut self.decls[index];
+        let channel_id = file.channel(index, decl)?;
+        let header = MessageHeader { channel_id, sequence: decl.next_seq, log_time: log_time_ns, publish_time: publish_time_ns };
+        file.w.write_to_known_channel(&header, cdr).map_err(mcap_err(&file.path))?;
+        decl.next_seq = decl.next_seq.wrapping_add(1);
+        decl.count += 1;
+        file.counts[index] += 1;
+        file.messages += 1;
+        file.start = file.start.min(log_time_ns);
+        file.end = file.end.max(log_time_ns);
+        Ok(())
+    }
+
+    fn split_if_due(&mut self, log_time_ns: u64) -> Result<()> {
+        let file = self.file.as_ref().expect("open until finish");
+        if file.messages == 0 {
+            return Ok(());
+        }
+        let by_size = self.opts.max_file_size > 0 && file.pos.get() >= self.opts.max_file_size;
+        let by_time = self.opts.max_file_duration_ns > 0 && log_time_ns.saturating_sub(file.start) >= self.opts.max_file_duration_ns;
+        if !(by_size || by_time) {
+            return Ok(());
+        }
+        let n = self.done_files.len() + 1;
+        let next = FileWriter::create(&self.dir.join(format!("{}_{n}.mcap", self.bag_name)), &self.opts)?;
+        let old = self.file.replace(next).expect("open until finish");
+        self.finish_file(old)?;
+        let records = self.metadata.clone();
+        let file = self.file.as_mut().expect("just opened");
+        for m in &records {
+            file.w.write_metadata(m).map_err(mcap_err(&file.path))?;
+        }
+        file.w.flush().map_err(mcap_err(&file.path))?;
+        Ok(())
+    }
+
+    /// An MCAP Metadata record (the run's config, seed, versions …), written and flushed at once,
+    /// and repeated at the start of every later file of the bag.
+    pub fn write_metadata(&mut self, name: &str, map: &BTreeMap<String, String>) -> Result<()> {
+        let m = Metadata { name: name.to_string(), metadata: map.clone() };
+        let file = self.file.as_mut().expect("open until finish");
+        file.w.write_metadata(&m).map_err(mcap_err(&file.path))?;
+        file.w.flush().map_err(mcap_err(&file.path))?;
+        self.metadata.push(m);
+        Ok(())
+    }
+
+    /// Closes the open chunk and hands it to the OS.
+    pub fn flush(&mut self) -> Result<()> {
+        let file = self.file.as_mut().expect("open until finish");
+        file.chunk_start = None;
+        file.w.flush().map_err(mcap_err(&file.path))
+    }
+
+    /// rosbag2's `serialized_metadata` of one file, then the summary and footer.
+    fn finish_file(&mut self, mut file: FileWriter) -> Result<()> {
+        let entry = file.entry();
+        let topics: Vec<(TopicInfo, String)> = self
+            .decls
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| file.channel_ids.get(*i).copied().flatten().is_some())
+            .map(|(i, d)| (topic_info(d, file.counts[i]), String::new()))
+            .collect();
+        let serialized = metadata_text(std::slice::from_ref(&entry), &topics, false);
+        let record = Metadata { name: "rosbag2".into(), metadata: BTreeMap::from([("serialized_metadata".to_string(), serialized)]) };
+        file.w.write_metadata(&record).map_err(mcap_err(&file.path))?;
+        // finish() writes the summary and footer and flushes the file.
+        file.w.finish().map_err(mcap_err(&file.path))?;
+        self.done_files.push(entry);
+        Ok(())
+    }
+
+    /// Writes the last file's summary and footer and metadata.yaml; returns what `info` would report.
+    pub fn finish(mut self) -> Result<BagInfo> {
+        self.finish_inner()
+    }
+
+    fn finish_inner(&mut self) -> Result<BagInfo> {
+        self.done = true;
+        let file = self.file.take().expect("finished once");
+        self.finish_file(file)?;
+        let topics: Vec<(TopicInfo, String)> = self.decls.iter().map(|d| (topic_info(d, d.count), String::new())).collect();
+        write_metadata_yaml(&self.dir, &metadata_text(&self.done_files, &topics, true))?;
+        // What a reader sees, from the files' summaries.
+        crate::info(&self.dir)
+    }
+}
+
+fn topic_info(d: &Decl, count: u64) -> TopicInfo {
+    TopicInfo {
+        name: d.topic.clone(),
+        type_name: d.type_name.clone(),
+        serialization_format: "cdr".into(),
+        offered_qos_profiles: d.qos_yaml.clone(),
+        message_count: count,
+    }
+}
+
+/// metadata.yaml (`file` true) or the `serialized_metadata` text of the `rosbag2` record.
+pub(crate) fn metadata_text(files: &[FileEntry], topics: &[(TopicInfo, String)], file: bool) -> String {
+    let with_messages: Vec<&FileEntry> = files.iter().filter(|f| f.message_count > 0).collect();
+    let start = with_messages.iter().map(|f| f.starting_time_ns).min().unwrap_or(0);
+    let end = with_messages.iter().map(|f| f.starting_time_ns + f.duration_ns).max().unwrap_or(0);
+    let md = BagMetadata {
+        files,
+        starting_time_ns: start,
+        duration_ns: end - start,
+        message_count: files.iter().map(|f| f.message_count).sum(),
+        topics: topics
+            .iter()
+            .map(|(t, hash)| TopicEntry {
+                name: &t.name,
+                type_name: &t.type_name,
+                serialization_format: &t.serialization_format,
+                offered_qos_profiles: &t.offered_qos_profiles,
+                type_description_hash: hash,
+                message_count: t.message_count,
+            })
+            .collect(),
+    };
+    if file { md.to_file_yaml() } else { md.to_serialized() }
 }
 
 /// Writes `metadata.yaml` into `dir` via a temporary file and rename, so a reader never sees half.
@@ -474,115 +452,11 @@ pub(crate) fn write_metadata_yaml(dir: &Path, text: &str) -> Result<()> {
     std::fs::rename(&tmp, &path).map_err(io(&path, "rename metadata.yaml into place"))
 }
 
-/// Records one run into a rosbag2 bag directory: `<dir>/<bag_name>_0.mcap` and, on
-/// [`finish`](Self::finish), `<dir>/metadata.yaml`.
-///
-/// Crash safety: every closed chunk is written to the OS at once; chunks close after
-/// `chunk_size` bytes or `max_chunk_duration_ns` of log time, so a SIGKILL loses at most the open
-/// chunk, and [`crate::recover`] turns the rest into a valid bag. Call [`flush`](Self::flush) when
-/// messages pause (e.g. between episodes): the time bound only acts when a message arrives.
-#[derive(Debug)]
-pub struct BagWriter {
-    dir: PathBuf,
-    core: McapCore,
-    schema_ids: HashMap<String, u16>,
-    topics: HashMap<String, u16>,
-    done: bool,
-}
-
-impl BagWriter {
-    /// Creates `dir` if needed and `<dir>/<bag_name>_0.mcap`; fails if that file exists.
-    pub fn create(dir: impl AsRef<Path>, bag_name: &str, options: WriterOptions) -> Result<Self> {
-        let dir = dir.as_ref().to_path_buf();
-        std::fs::create_dir_all(&dir).map_err(io(&dir, "create bag directory"))?;
-        let core = McapCore::create(&dir.join(format!("{bag_name}_0.mcap")), options)?;
-        Ok(Self { dir, core, schema_ids: HashMap::new(), topics: HashMap::new(), done: false })
-    }
-
-    /// The MCAP file being written.
-    pub fn mcap_path(&self) -> &Path {
-        self.core.path()
-    }
-
-    /// Declares a topic. `type_name` is `pkg/msg/Type`, `schema_text` its `.msg` text with nested
-    /// definitions appended rosbag2-style; one schema per type, shared by its topics.
-    pub fn add_channel(&mut self, topic: &str, type_name: &str, schema_text: &str, qos: &Qos) -> Result<ChannelId> {
-        if let Some(&id) = self.topics.get(topic) {
-            return Err(BagError::DuplicateTopic { topic: topic.to_string(), id });
-        }
-        let schema_id = match self.schema_ids.get(type_name) {
-            Some(&id) => {
-                let s = self.core.schemas().iter().find(|s| s.id == id).expect("registered schema");
-                if s.data != schema_text.as_bytes() {
-                    return Err(BagError::SchemaMismatch { type_name: type_name.to_string() });
-                }
-                id
-            }
-            None => {
-                let id = u16::try_from(self.schema_ids.len() + 1).map_err(|_| BagError::TooManyChannels)?;
-                self.core.add_schema(SchemaRec {
-                    id,
-                    name: type_name.to_string(),
-                    encoding: "ros2msg".into(),
-                    data: schema_text.as_bytes().to_vec(),
-                })?;
-                self.schema_ids.insert(type_name.to_string(), id);
-                id
-            }
-        };
-        let id = u16::try_from(self.topics.len() + 1).map_err(|_| BagError::TooManyChannels)?;
-        self.core.add_channel(ChannelRec {
-            id,
-            schema_id,
-            topic: topic.to_string(),
-            message_encoding: "cdr".into(),
-            metadata: BTreeMap::from([
-                ("offered_qos_profiles".to_string(), qos.to_rosbag2_yaml()),
-                ("topic_type_hash".to_string(), String::new()),
-            ]),
-        })?;
-        self.topics.insert(topic.to_string(), id);
-        Ok(ChannelId(id))
-    }
-
-    /// Records one CDR message (with its 4-byte encapsulation header). `log_time_ns` is when the
-    /// recorder received it, `publish_time_ns` when it was sent (rosbag2's recv/send stamps).
-    #[inline]
-    pub fn write(&mut self, channel: ChannelId, log_time_ns: u64, publish_time_ns: u64, cdr: &[u8]) -> Result<()> {
-        self.core.write(channel.0, None, log_time_ns, publish_time_ns, cdr)
-    }
-
-    /// An MCAP Metadata record (the run's config, seed, versions …), written and flushed at once.
-    pub fn write_metadata(&mut self, name: &str, map: &BTreeMap<String, String>) -> Result<()> {
-        self.core.write_metadata(name, map)
-    }
-
-    /// Closes the open chunk and hands it to the OS.
-    pub fn flush(&mut self) -> Result<()> {
-        self.core.close_chunk()
-    }
-
-    /// Writes the summary, footer and metadata.yaml; returns what `info` would report.
-    pub fn finish(mut self) -> Result<BagInfo> {
-        self.finish_inner()
-    }
-
-    fn finish_inner(&mut self) -> Result<BagInfo> {
-        self.done = true;
-        let info = self.core.finish()?;
-        let file_name = self.core.path().file_name().unwrap().to_string_lossy().into_owned();
-        write_metadata_yaml(&self.dir, &self.core.metadata_yaml(&file_name, true))?;
-        Ok(info)
-    }
-}
-
 impl Drop for BagWriter {
     fn drop(&mut self) {
         if !self.done {
             match self.finish_inner() {
-                Ok(_) => {
-                    tracing::warn!(path = %self.core.path().display(), "bag dropped without finish(); finished it")
-                }
+                Ok(_) => tracing::warn!(dir = %self.dir.display(), "bag dropped without finish(); finished it"),
                 Err(e) => tracing::error!("bag dropped without finish() and finishing failed: {e}"),
             }
         }

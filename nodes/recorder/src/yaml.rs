@@ -5,69 +5,62 @@
 
 use std::fmt::Write as _;
 
-/// How a topic is offered; becomes `offered_qos_profiles` in the channel metadata and metadata.yaml.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Qos {
-    pub reliability: Reliability,
-    pub durability: Durability,
-    pub history: History,
+use furuta_runtime::{Durability, Qos, Reliability};
+
+/// rosbag2's serialisation of a one-profile `offered_qos_profiles` list, in the integer enum form
+/// (metadata version ≤ 8): Humble reads only this, Jazzy detects it (`qos.cpp` decode). Enum values
+/// are rmw's: history KEEP_LAST 1, reliability RELIABLE 1 / BEST_EFFORT 2, durability
+/// TRANSIENT_LOCAL 1 / VOLATILE 2, liveliness AUTOMATIC 1; durations are RMW_DURATION_INFINITE.
+pub fn qos_to_yaml(qos: &Qos) -> String {
+    let reliability = match qos.reliability {
+        Reliability::Reliable => 1,
+        Reliability::BestEffort => 2,
+    };
+    let durability = match qos.durability {
+        Durability::TransientLocal => 1,
+        Durability::Volatile => 2,
+    };
+    const INF: &str = "\n    sec: 9223372036\n    nsec: 854775807";
+    format!(
+        "- history: 1\n  depth: {}\n  reliability: {reliability}\n  durability: {durability}\n  \
+         deadline:{INF}\n  lifespan:{INF}\n  liveliness: 1\n  liveliness_lease_duration:{INF}\n  \
+         avoid_ros_namespace_conventions: false",
+        qos.depth
+    )
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Reliability {
-    Reliable,
-    BestEffort,
+/// The first profile of an `offered_qos_profiles` text, integer form (ours, Humble) or string form
+/// (Jazzy's `reliable`, `best_effort`, `transient_local`, `keep_all` …). KEEP_ALL becomes depth 1000.
+/// None when the text names no reliability or durability.
+pub fn qos_from_yaml(text: &str) -> Option<Qos> {
+    let field = |key: &str| {
+        text.lines().find_map(|l| {
+            let l = l.trim_start_matches(['-', ' ']);
+            l.strip_prefix(key).and_then(|r| r.strip_prefix(':')).map(|v| v.trim().trim_matches('"').to_ascii_lowercase())
+        })
+    };
+    let reliability = match field("reliability")?.as_str() {
+        "1" | "reliable" => Reliability::Reliable,
+        "2" | "best_effort" => Reliability::BestEffort,
+        _ => return None,
+    };
+    let durability = match field("durability")?.as_str() {
+        "1" | "transient_local" => Durability::TransientLocal,
+        "2" | "volatile" => Durability::Volatile,
+        _ => return None,
+    };
+    let keep_all = matches!(field("history").as_deref(), Some("2" | "keep_all"));
+    let depth = if keep_all { 1000 } else { field("depth").and_then(|d| d.parse().ok()).filter(|&d: &usize| d > 0).unwrap_or(10) };
+    Some(Qos { reliability, durability, depth })
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Durability {
-    Volatile,
-    TransientLocal,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum History {
-    KeepLast(u32),
-    KeepAll,
-}
-
-impl Qos {
-    pub fn reliable(depth: u32) -> Self {
-        Self { reliability: Reliability::Reliable, durability: Durability::Volatile, history: History::KeepLast(depth) }
-    }
-
-    pub fn best_effort(depth: u32) -> Self {
-        Self { reliability: Reliability::BestEffort, ..Self::reliable(depth) }
-    }
-
-    pub fn transient_local(self) -> Self {
-        Self { durability: Durability::TransientLocal, ..self }
-    }
-
-    /// rosbag2's serialisation of a one-profile list, in the integer enum form (metadata version
-    /// ≤ 8): Humble reads only this, Jazzy detects it (`qos.cpp` decode). Enum values are rmw's:
-    /// history KEEP_LAST 1 / KEEP_ALL 2, reliability RELIABLE 1 / BEST_EFFORT 2, durability
-    /// TRANSIENT_LOCAL 1 / VOLATILE 2, liveliness AUTOMATIC 1; durations are RMW_DURATION_INFINITE.
-    pub fn to_rosbag2_yaml(&self) -> String {
-        let (history, depth) = match self.history {
-            History::KeepLast(d) => (1, d),
-            History::KeepAll => (2, 0),
-        };
-        let reliability = match self.reliability {
-            Reliability::Reliable => 1,
-            Reliability::BestEffort => 2,
-        };
-        let durability = match self.durability {
-            Durability::TransientLocal => 1,
-            Durability::Volatile => 2,
-        };
-        const INF: &str = "\n    sec: 9223372036\n    nsec: 854775807";
-        format!(
-            "- history: {history}\n  depth: {depth}\n  reliability: {reliability}\n  durability: {durability}\n  \
-             deadline:{INF}\n  lifespan:{INF}\n  liveliness: 1\n  liveliness_lease_duration:{INF}\n  \
-             avoid_ros_namespace_conventions: false"
-        )
-    }
+/// One file's line in metadata.yaml.
+#[derive(Debug, Clone)]
+pub(crate) struct FileEntry {
+    pub name: String,
+    pub starting_time_ns: u64,
+    pub duration_ns: u64,
+    pub message_count: u64,
 }
 
 /// One topic's line in metadata.yaml.
@@ -84,7 +77,7 @@ pub(crate) struct TopicEntry<'a> {
 /// The whole of a bag's metadata, in rosbag2's `BagMetadata` fields.
 #[derive(Debug, Clone)]
 pub(crate) struct BagMetadata<'a> {
-    pub file_name: &'a str,
+    pub files: &'a [FileEntry],
     pub starting_time_ns: u64,
     pub duration_ns: u64,
     pub message_count: u64,
@@ -119,14 +112,21 @@ impl BagMetadata<'_> {
             let _ = writeln!(s, "{i}      type_description_hash: {}", quote(t.type_description_hash));
             let _ = writeln!(s, "{i}    message_count: {}", t.message_count);
         }
+        // rosbag2's own compression (whole files or messages) is not used: MCAP compresses chunks
+        // inside the file, which every MCAP reader undoes itself.
         let _ = writeln!(s, "{i}compression_format: \"\"");
         let _ = writeln!(s, "{i}compression_mode: \"\"");
-        let _ = writeln!(s, "{i}relative_file_paths:\n{i}  - {}", quote(self.file_name));
+        let _ = writeln!(s, "{i}relative_file_paths:");
+        for f in self.files {
+            let _ = writeln!(s, "{i}  - {}", quote(&f.name));
+        }
         let _ = writeln!(s, "{i}files:");
-        let _ = writeln!(s, "{i}  - path: {}", quote(self.file_name));
-        let _ = writeln!(s, "{i}    starting_time:\n{i}      nanoseconds_since_epoch: {}", self.starting_time_ns);
-        let _ = writeln!(s, "{i}    duration:\n{i}      nanoseconds: {}", self.duration_ns);
-        let _ = writeln!(s, "{i}    message_count: {}", self.message_count);
+        for f in self.files {
+            let _ = writeln!(s, "{i}  - path: {}", quote(&f.name));
+            let _ = writeln!(s, "{i}    starting_time:\n{i}      nanoseconds_since_epoch: {}", f.starting_time_ns);
+            let _ = writeln!(s, "{i}    duration:\n{i}      nanoseconds: {}", f.duration_ns);
+            let _ = writeln!(s, "{i}    message_count: {}", f.message_count);
+        }
         // An empty map, not `~`: yaml-cpp's map conversion rejects a null node.
         let _ = writeln!(s, "{i}custom_data: {{}}");
         let _ = writeln!(s, "{i}ros_distro: \"\"");
@@ -170,11 +170,20 @@ mod tests {
     use super::*;
 
     #[test]
-    fn qos_matches_rosbag2_integer_form() {
-        let y = Qos::best_effort(10).to_rosbag2_yaml();
+    fn qos_matches_rosbag2_integer_form_and_reads_back() {
+        let best_effort = Qos { reliability: Reliability::BestEffort, durability: Durability::Volatile, depth: 10 };
+        let y = qos_to_yaml(&best_effort);
         assert!(y.starts_with("- history: 1\n  depth: 10\n  reliability: 2\n  durability: 2\n  deadline:\n    sec: 9223372036\n"), "{y}");
         assert!(y.ends_with("avoid_ros_namespace_conventions: false"));
-        assert!(Qos::reliable(1).transient_local().to_rosbag2_yaml().contains("durability: 1"));
+        assert_eq!(qos_from_yaml(&y), Some(best_effort));
+        let latched = Qos { reliability: Reliability::Reliable, durability: Durability::TransientLocal, depth: 1 };
+        assert!(qos_to_yaml(&latched).contains("durability: 1"));
+        assert_eq!(qos_from_yaml(&qos_to_yaml(&latched)), Some(latched));
+        // Jazzy's string form.
+        let jazzy = "- history: keep_all\n  depth: 0\n  reliability: best_effort\n  durability: transient_local\n";
+        assert_eq!(qos_from_yaml(jazzy), Some(Qos { reliability: Reliability::BestEffort, durability: Durability::TransientLocal, depth: 1000 }));
+        assert_eq!(qos_from_yaml(""), None);
+        assert_eq!(qos_from_yaml("- reliability: 7\n  durability: 1"), None);
     }
 
     #[test]

@@ -41,37 +41,51 @@ fn validate(bag: &Path, sent: &[Sent], extra: &[&str]) {
     assert!(text.contains("all checks passed"), "{text}");
 }
 
-fn write_bag(name: &str, opts: WriterOptions, rounds: u32) -> (PathBuf, Vec<Sent>) {
-    let dir = test_dir(name);
+fn write_bag(name: &str, opts: WriterOptions, rounds: u32) -> (tempfile::TempDir, PathBuf, Vec<Sent>) {
+    let tmp = test_dir(name);
+    let dir = tmp.path().join("bag");
     let mut w = BagWriter::create(&dir, "run", opts).unwrap();
     let ch = add_channels(&mut w);
     // A topic that never gets a message (as /diagnostics may be).
-    w.add_channel("/unused", "std_msgs/msg/Empty", "", &furuta_recorder::Qos::reliable(1)).unwrap();
+    w.add_channel("/unused", "std_msgs/msg/Empty", "", &reliable(1)).unwrap();
     w.write_metadata("config", &BTreeMap::from([("seed".into(), "42".into()), ("yaml".into(), "a: 1\n".into())])).unwrap();
     let sent = write_run(&mut w, &ch, rounds, 1_000_000_000);
     w.finish().unwrap();
-    (dir, sent)
+    (tmp, dir, sent)
 }
 
 #[test]
 fn independent_readers_accept_our_bags() {
-    // Default options: one or two 1 MiB chunks.
-    let (dir, sent) = write_bag("py_default", WriterOptions::default(), 3000);
+    // Default options (zstd): one or two 1 MiB chunks.
+    let (_t1, dir, sent) = write_bag("py_default", WriterOptions::default(), 3000);
     validate(&dir, &sent, &[]);
-    // Many small lz4 chunks, and uncompressed chunks.
-    let (dir, sent) = write_bag("py_lz4_small", small_chunks(Compression::Lz4), 2000);
-    validate(&dir, &sent, &[]);
-    let (dir, sent) = write_bag("py_none", small_chunks(Compression::None), 2000);
-    validate(&dir, &sent, &[]);
-    // The .mcap file alone (as `ros2 bag info FILE.mcap`): move it out of its directory.
-    let lone = test_dir("py_lone").join("run_0.mcap");
+    // Many small chunks of each compression.
+    for compression in [Compression::Zstd, Compression::Lz4, Compression::None] {
+        let (_t, dir, sent) = write_bag(&format!("py_{compression:?}"), small_chunks(compression), 2000);
+        validate(&dir, &sent, &[]);
+    }
+    // The .mcap file alone (as `ros2 bag info FILE.mcap`): moved out of its directory.
+    let lone_dir = test_dir("py_lone");
+    let lone = lone_dir.path().join("run_0.mcap");
     std::fs::copy(dir.join("run_0.mcap"), &lone).unwrap();
     validate(&lone, &sent, &[]);
 }
 
 #[test]
+fn independent_readers_accept_a_split_bag() {
+    let tmp = test_dir("py_split");
+    let dir = tmp.path().join("bag");
+    let opts = WriterOptions { max_file_duration_ns: 1_000_000_000, ..small_chunks(Compression::Zstd) };
+    let mut w = BagWriter::create(&dir, "run", opts).unwrap();
+    let ch = add_channels(&mut w);
+    let sent = write_run(&mut w, &ch, 1500, 1_000_000_000);
+    assert_eq!(w.finish().unwrap().files.len(), 3);
+    validate(&dir, &sent, &["--split"]);
+}
+
+#[test]
 fn independent_readers_accept_a_recovered_bag() {
-    let (dir, sent) = write_bag("py_recovered", small_chunks(Compression::Lz4), 2000);
+    let (tmp, dir, sent) = write_bag("py_recovered", small_chunks(Compression::Zstd), 2000);
     let f = dir.join("run_0.mcap");
     let len = std::fs::metadata(&f).unwrap().len();
     // Cut in the middle of the data, as a SIGKILL would leave it; drop metadata.yaml too.
@@ -79,16 +93,17 @@ fn independent_readers_accept_a_recovered_bag() {
     file.set_len(len * 3 / 5).unwrap();
     drop(file);
     std::fs::remove_file(dir.join("metadata.yaml")).unwrap();
-    let rep = recover(&dir).unwrap();
+    let out = tmp.path().join("recovered");
+    let rep = recover(&dir, &out).unwrap();
     assert!(rep.messages_kept > 0 && (rep.messages_kept as usize) < sent.len(), "{rep:?}");
-    validate(&dir, &sent[..rep.messages_kept as usize], &[]);
+    validate(&out, &sent[..rep.messages_kept as usize], &[]);
 }
 
 #[test]
 fn independent_readers_accept_an_empty_bag() {
-    let dir = test_dir("py_empty");
-    let mut w = BagWriter::create(&dir, "run", WriterOptions::default()).unwrap();
+    let tmp = test_dir("py_empty");
+    let mut w = BagWriter::create(tmp.path(), "run", WriterOptions::default()).unwrap();
     add_channels(&mut w);
     w.finish().unwrap();
-    validate(&dir, &[], &[]);
+    validate(tmp.path(), &[], &[]);
 }

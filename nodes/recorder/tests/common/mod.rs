@@ -3,9 +3,18 @@
 #![allow(dead_code)]
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use furuta_recorder::{BagWriter, ChannelId, Qos, WriterOptions};
+use furuta_recorder::{BagWriter, ChannelId, WriterOptions};
+use furuta_runtime::{Durability, Qos, Reliability};
+
+pub fn reliable(depth: usize) -> Qos {
+    Qos { reliability: Reliability::Reliable, durability: Durability::Volatile, depth }
+}
+
+pub fn best_effort(depth: usize) -> Qos {
+    Qos { reliability: Reliability::BestEffort, durability: Durability::Volatile, depth }
+}
 
 pub const SEP: &str = "================================================================================";
 
@@ -74,9 +83,9 @@ pub struct Channels {
 
 pub fn add_channels(w: &mut BagWriter) -> Channels {
     Channels {
-        chatter: w.add_channel("/chatter", STRING_TYPE, STRING_SCHEMA, &Qos::reliable(10)).unwrap(),
-        sample: w.add_channel("/qube/sample", SAMPLE_TYPE, &sample_schema(), &Qos::best_effort(10)).unwrap(),
-        clock: w.add_channel("/clock", CLOCK_TYPE, &clock_schema(), &Qos::best_effort(1)).unwrap(),
+        chatter: w.add_channel("/chatter", STRING_TYPE, STRING_SCHEMA, &reliable(10)).unwrap(),
+        sample: w.add_channel("/qube/sample", SAMPLE_TYPE, &sample_schema(), &best_effort(10)).unwrap(),
+        clock: w.add_channel("/clock", CLOCK_TYPE, &clock_schema(), &best_effort(1)).unwrap(),
     }
 }
 
@@ -161,13 +170,9 @@ pub fn expect_json(sent: &[Sent]) -> String {
     s
 }
 
-/// A fresh, empty directory under the target dir's tmp (kept on failure for a look).
-pub fn test_dir(name: &str) -> PathBuf {
-    let base = std::env::var_os("CARGO_TARGET_TMPDIR").map(PathBuf::from).unwrap_or_else(std::env::temp_dir);
-    let d = base.join("furuta-recorder-tests").join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh temporary directory, removed when the guard drops (also when the test fails).
+pub fn test_dir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new().prefix(&format!("furuta-recorder-{name}-")).tempdir().unwrap()
 }
 
 pub fn small_chunks(compression: furuta_recorder::Compression) -> WriterOptions {
