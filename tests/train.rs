@@ -35,6 +35,7 @@ fn run(out: &Path, iterations: usize, resume: bool, method: TrainMethod) -> Trai
             profile: "nominal".into(),
             scenario: "standard".into(),
             joint_state_every: 50,
+            record: furuta_graph::Record::All,
             progress: None,
             metadata: Default::default(),
         },
@@ -126,6 +127,7 @@ fn options(out: &Path, method: TrainMethod) -> TrainOptions {
         profile: "nominal".into(),
         scenario: "standard".into(),
         joint_state_every: 0,
+        record: furuta_graph::Record::All,
         progress: None,
         metadata: Default::default(),
     }

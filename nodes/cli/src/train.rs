@@ -35,6 +35,11 @@ pub struct TrainArgs {
     /// Publish /qube/joint_states for viewers every this many samples (0: never).
     #[arg(long, default_value_t = 10)]
     joint_states_every: u32,
+    /// What the bag keeps: all (every topic), events (all but the 500 Hz streams /qube/state,
+    /// /qube/command, /qube/joint_states and /clock, which a simulated run regenerates bit for bit
+    /// from its seed and config) or none (no bag).
+    #[arg(long, default_value = "all", value_parser = ["all", "events", "none"])]
+    record: String,
     #[command(flatten)]
     sim: SimArgs,
     /// No progress line.
@@ -115,6 +120,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         profile: args.sim.plant.as_str().to_string(),
         scenario: args.scenario.clone(),
         joint_state_every: args.joint_states_every,
+        record: args.record.parse().map_err(input_error)?,
         progress: Some(progress),
         metadata,
     };
@@ -174,7 +180,9 @@ fn train_distributed(
     let topics = topics::graph();
     let mut exec = DdsExecutor::new(dds.clone())?;
     exec.add(training.optimizer_node())?;
-    exec.add(training.recorder_node(&topics)?)?;
+    if let Some(recorder) = training.recorder_node(&topics)? {
+        exec.add(recorder)?;
+    }
 
     let plan = simulation_processes(&training, args, dds.domain_id);
     let exe = std::env::current_exe()?;

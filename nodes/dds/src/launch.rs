@@ -190,6 +190,7 @@ pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Resul
                     profile: options.profile.clone(),
                     scenario: options.scenario.clone(),
                     joint_state_every: 0,
+                    record: furuta_graph::Record::All,
                     progress: None,
                     metadata: Default::default(),
                 },

@@ -13,7 +13,7 @@ pub mod train;
 pub use configs::Configs;
 pub use direct::{DirectRunner, TraceRow};
 pub use graph::{CandidateSource, ComposedEvaluation, Shared, evaluate_composed};
-pub use train::{TrainMethod, TrainOptions, TrainResult, train};
+pub use train::{Record, TrainMethod, TrainOptions, TrainResult, train};
 
 /// What went wrong, naming the node or the file.
 #[derive(Debug, thiserror::Error)]

@@ -260,15 +260,18 @@ fn summary(result: &TrainResult, elbow: Option<&Observation>, files: &RunFiles) 
     let outliers = result.checkpoint.observations.iter().filter(|o| o.evaluation.outlier).count();
     let _ = writeln!(s, "\n{outliers} outlier(s) (kept in the data, left off the front).\n");
     let file = |p: &Path| p.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
+    let bag = match &result.bag {
+        Some(_) => format!("the bag in `{}`", file(&result.bag_dir)),
+        None => "no bag (recorded with `--record none`)".to_string(),
+    };
     let _ = writeln!(
         s,
-        "Files: `{}` (all evaluations), `{}`, `{}`, `{}`, `{}` (resume with `--resume`), and the bag in `{}`.",
+        "Files: `{}` (all evaluations), `{}`, `{}`, `{}`, `{}` (resume with `--resume`), and {bag}.",
         file(&files.observations_csv),
         file(&files.front_csv),
         file(&files.front_json),
         file(&files.plot_svg),
         crate::train::CHECKPOINT_FILE,
-        file(&result.bag_dir)
     );
     s
 }

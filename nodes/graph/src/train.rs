@@ -91,6 +91,50 @@ impl std::str::FromStr for TrainMethod {
     }
 }
 
+/// What a training records into its bag.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Record {
+    /// Every topic, the 500 Hz loop included (about 0.35 MB per 5 s episode).
+    #[default]
+    All,
+    /// Everything but the 500 Hz streams (`/qube/state`, `/qube/command`, `/qube/joint_states`,
+    /// `/clock`): a simulated run's streams can be regenerated bit for bit from its seed and config.
+    Events,
+    /// No bag at all.
+    None,
+}
+
+impl Record {
+    pub fn name(self) -> &'static str {
+        match self {
+            Record::All => "all",
+            Record::Events => "events",
+            Record::None => "none",
+        }
+    }
+
+    /// The topics this selection leaves out of the bag.
+    pub fn excluded_topics(self) -> &'static [&'static str] {
+        use furuta_runtime::topics::{CLOCK, COMMAND, JOINT_STATES, STATE};
+        match self {
+            Record::All | Record::None => &[],
+            Record::Events => &[STATE, COMMAND, JOINT_STATES, CLOCK],
+        }
+    }
+}
+
+impl std::str::FromStr for Record {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "all" => Ok(Self::All),
+            "events" => Ok(Self::Events),
+            "none" => Ok(Self::None),
+            other => Err(format!("unknown recording `{other}`; known: all, events, none")),
+        }
+    }
+}
+
 /// How to run the training.
 pub struct TrainOptions {
     pub method: TrainMethod,
@@ -106,6 +150,8 @@ pub struct TrainOptions {
     pub scenario: String,
     /// Publish joint states for viewers every this many samples (0: never).
     pub joint_state_every: u32,
+    /// What goes into the bag.
+    pub record: Record,
     /// Called after every evaluation.
     pub progress: Option<ProgressFn>,
     /// Extra MCAP metadata (e.g. the command line).
@@ -178,6 +224,7 @@ pub struct Training {
     profile: String,
     scenario: String,
     joint_state_every: u32,
+    record: Record,
     metadata: BTreeMap<String, String>,
     optimizer: Rc<RefCell<OptimizerNode>>,
     recorder: Option<(Rc<RefCell<RecorderNode>>, PathBuf)>,
@@ -255,6 +302,7 @@ impl Training {
             profile: opts.profile,
             scenario: opts.scenario,
             joint_state_every: opts.joint_state_every,
+            record: opts.record,
             metadata: opts.metadata,
             optimizer: Rc::new(RefCell::new(optimizer)),
             recorder: None,
@@ -291,9 +339,18 @@ impl Training {
         ])
     }
 
+    /// What this run records.
+    pub fn record(&self) -> Record {
+        self.record
+    }
+
     /// The recorder of this run, into a new bag directory of the run (`bag`, then `bag_resume_N`,
-    /// so a resume never touches what was recorded); `topics` gives their QoS.
-    pub fn recorder_node(&mut self, topics: &[TopicSpec]) -> Result<Box<dyn Node>, GraphError> {
+    /// so a resume never touches what was recorded); `topics` gives their QoS. None with
+    /// [`Record::None`].
+    pub fn recorder_node(&mut self, topics: &[TopicSpec]) -> Result<Option<Box<dyn Node>>, GraphError> {
+        if self.record == Record::None {
+            return Ok(None);
+        }
         let bag_dir = (0..)
             .map(|i| self.out.join(if i == 0 { "bag".to_string() } else { format!("bag_resume_{i}") }))
             .find(|p| !p.exists())
@@ -304,6 +361,7 @@ impl Training {
         metadata.insert("scenario".into(), self.scenario.clone());
         metadata.insert("plant_profile".into(), self.profile.clone());
         metadata.insert("version".into(), env!("CARGO_PKG_VERSION").into());
+        metadata.insert("record".into(), self.record.name().into());
         let c = &self.configs;
         let config_record = BTreeMap::from([
             ("plant".to_string(), serde_yaml_ng::to_string(&c.plant).unwrap_or_default()),
@@ -319,11 +377,12 @@ impl Training {
             topics,
             &[("furuta_run".into(), metadata), ("furuta_config".into(), config_record)],
         )
-        .map_err(|e| GraphError::Run(format!("recorder: {e}")))?;
+        .map_err(|e| GraphError::Run(format!("recorder: {e}")))?
+        .excluding(self.record.excluded_topics());
         let recorder = Rc::new(RefCell::new(recorder));
         let node = Shared::boxed(&recorder);
         self.recorder = Some((recorder, bag_dir));
-        Ok(node)
+        Ok(Some(node))
     }
 
     /// After the executor has stopped: close the bag, test the elbow controller, collect results.
@@ -375,8 +434,9 @@ pub fn train(configs: &Configs, opts: TrainOptions) -> Result<TrainResult, Graph
     for node in training.simulation_nodes()? {
         exec.add(node, &none)?;
     }
-    let recorder = training.recorder_node(&exec.topics())?;
-    exec.add(recorder, &none)?;
+    if let Some(recorder) = training.recorder_node(&exec.topics())? {
+        exec.add(recorder, &none)?;
+    }
     exec.run(None);
     let stats = exec.shutdown();
     training.finish(stats)

@@ -35,6 +35,8 @@ pub struct RecorderNode {
     qos: HashMap<String, Qos>,
     written: u64,
     info: Option<BagInfo>,
+    /// Topics not recorded (e.g. the 500 Hz streams of a simulated run).
+    excluded: Vec<String>,
 }
 
 impl std::fmt::Debug for RecorderNode {
@@ -59,7 +61,21 @@ impl RecorderNode {
             writer.write_metadata(record, map)?;
         }
         let qos = topics.iter().map(|t| (t.name.clone(), bag_qos(&t.qos))).collect();
-        Ok(Self { name: name.to_string(), writer: Some(writer), channels: HashMap::new(), qos, written: 0, info: None })
+        Ok(Self {
+            name: name.to_string(),
+            writer: Some(writer),
+            channels: HashMap::new(),
+            qos,
+            written: 0,
+            info: None,
+            excluded: Vec::new(),
+        })
+    }
+
+    /// Leave these topics out of the bag.
+    pub fn excluding(mut self, topics: &[&str]) -> Self {
+        self.excluded = topics.iter().map(|t| t.to_string()).collect();
+        self
     }
 
     /// Messages written so far.
@@ -77,6 +93,9 @@ impl RecorderNode {
 
     fn record(&mut self, topic: &str, message: &Message, time_ns: u64) -> Result<(), String> {
         let Some(writer) = self.writer.as_mut() else { return Err("bag already closed".into()) };
+        if self.excluded.iter().any(|t| t == topic) {
+            return Ok(());
+        }
         let channel = match self.channels.get(topic) {
             Some(&channel) => channel,
             None => {
