@@ -10,6 +10,7 @@ mod bench_sim;
 mod common;
 mod episode;
 mod evaluate;
+mod experiment;
 mod launch;
 mod lqr;
 mod margins;
@@ -46,6 +47,10 @@ enum Command {
     /// Train a controller: optimiser, evaluator, controller, simulated plant and recorder as a
     /// node graph; writes the bag, the Pareto set and front, a plot and a summary.
     Train(train::TrainArgs),
+    /// The paper's experiments: many trainings in parallel, their controllers tested on the
+    /// hardware twin, Table I / II and the fronts' figures.
+    #[command(subcommand)]
+    Experiment(experiment::ExperimentCommand),
     /// Run nodes of the graph over DDS (ROS 2): plant, controller, evaluator, optimizer, recorder.
     Node(node_cmd::NodeArgs),
     /// Start the nodes of a ROS 2 launch XML file (the subset in launch_scripts/) and supervise them.
@@ -90,6 +95,7 @@ fn main() -> ExitCode {
         Command::Episode(args) => episode::run(args),
         Command::Scenarios(args) => scenarios::run(args),
         Command::Train(args) => train::run(args),
+        Command::Experiment(command) => experiment::run(command),
         Command::Bag(command) => bag::run(command),
         Command::Report(args) => report::run(args),
         Command::Bench(BenchCommand::Sim(args)) => bench_sim::run(args),

@@ -64,6 +64,8 @@ fn eta(seconds: f64) -> String {
 }
 
 pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
+    // Started by `furuta experiment`: stop when it dies (the checkpoint keeps every evaluation).
+    furuta_dds::launch::stop_with_launcher();
     let method: TrainMethod = args.method.parse().map_err(input_error)?;
     let (out, resume) = match (&args.out, &args.resume) {
         (_, Some(dir)) => (dir.clone(), true),

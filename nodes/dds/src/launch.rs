@@ -213,12 +213,8 @@ pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Resul
         }
         "controller" => (Box::new(ControllerNode::new("controller", configs.controller.clone()).map_err(GraphError::from)?), vec![]),
         "evaluator" => {
-            if !configs.plant.scenarios.contains_key(&options.scenario) {
-                return Err(LaunchError::Usage(format!(
-                    "-p scenario:={}: unknown scenario (known: {})",
-                    options.scenario,
-                    configs.plant.scenario_names()
-                )));
+            if let Err(e) = configs.plant.scenario(&options.scenario) {
+                return Err(LaunchError::Usage(format!("-p scenario:={}: {e}", options.scenario)));
             }
             let node = EvaluatorNode::new("evaluator", configs.evaluator.clone(), configs.evaluator.robustness_kind, &options.scenario)
                 .map_err(GraphError::from)?;
@@ -364,7 +360,7 @@ pub const STOP_WITH_PARENT: &str = "FURUTA_STOP_WITH_PARENT";
 
 /// A node started by a launcher stops (SIGTERM: `on_shutdown`, 0 V) when the launcher dies, even by
 /// SIGKILL, instead of running on as an orphan holding the motor.
-fn stop_with_launcher() {
+pub fn stop_with_launcher() {
     if std::env::var_os(STOP_WITH_PARENT).is_none() {
         return;
     }

@@ -126,9 +126,7 @@ pub fn evaluate_composed(
     extra: Vec<Box<dyn Node>>,
 ) -> Result<ComposedEvaluation, GraphError> {
     // The plant would only find out at the first episode, inside the graph.
-    if !configs.plant.scenarios.contains_key(scenario) {
-        return Err(furuta_plant::PlantError::UnknownScenario { name: scenario.to_string(), known: configs.plant.scenario_names() }.into());
-    }
+    configs.plant.scenario(scenario)?;
     let source = Rc::new(RefCell::new(CandidateSource::new(gains, "manual")));
     let evaluator = Rc::new(RefCell::new(EvaluatorNode::new("evaluator", configs.evaluator.clone(), kind, scenario)?));
     let mut exec = ComposedExecutor::new();

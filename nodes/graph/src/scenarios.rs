@@ -3,14 +3,20 @@
 //! (|β| > the failure angle) and the mean failure time over the failed runs.
 
 use furuta_evaluator::{AngleUnit, EpisodeSpec, SplitMix64, mix};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::{DirectRunner, GraphError};
 
-/// The test scenarios in the paper's order: standard, the three perturbations, the hardware set.
-pub const TEST_SCENARIOS: &[&str] = &["standard", "motor_noise", "encoder_noise", "mass_2g", "mass_5g", "mass_9g", "mass_10g_long"];
+/// Table I's scenarios (the paper's simulated perturbations): standard, motor noise, sensor noise, +2 g.
+pub const TABLE_I_SCENARIOS: &[&str] = &["standard", "motor_noise", "encoder_noise", "mass_2g"];
+/// Table II's scenarios (the paper's hardware perturbations): +5 g, +9 g, +10 g with the pendulum
+/// 8 cm longer, and +5 g with motor and sensor noise together.
+pub const TABLE_II_SCENARIOS: &[&str] = &["mass_5g", "mass_9g", "mass_10g_long", "mass_5g+motor_noise+encoder_noise"];
+/// The test scenarios in the paper's order: Table I's, then Table II's.
+pub const TEST_SCENARIOS: &[&str] =
+    &["standard", "motor_noise", "encoder_noise", "mass_2g", "mass_5g", "mass_9g", "mass_10g_long", "mass_5g+motor_noise+encoder_noise"];
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ScenarioRow {
     pub scenario: String,
     pub runs: u32,

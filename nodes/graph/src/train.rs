@@ -253,11 +253,7 @@ impl Training {
         }
         configs.evaluator.seed = opt_cfg.seed;
         opt_cfg.validate().map_err(|e| GraphError::Inconsistent(format!("optimizer: {e}")))?;
-        if !configs.plant.scenarios.contains_key(&opts.scenario) {
-            return Err(
-                furuta_plant::PlantError::UnknownScenario { name: opts.scenario.clone(), known: configs.plant.scenario_names() }.into()
-            );
-        }
+        configs.plant.scenario(&opts.scenario)?;
         let io = |what: &str, path: &Path, e: std::io::Error| GraphError::Run(format!("{what} {}: {e}", path.display()));
         let checkpoint_path = opts.out.join(CHECKPOINT_FILE);
         let optimizer = if opts.resume {

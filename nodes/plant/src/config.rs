@@ -137,6 +137,34 @@ impl PlantConfig {
         1.0 / self.sample_rate_hz
     }
 
+    /// The scenario called `name`: a key of `scenarios`, or several joined by `+`
+    /// (`mass_5g+motor_noise+encoder_noise`), which applies all of them at once. Two parts may not
+    /// set the same perturbation (two noise levels or two masses have no single meaning).
+    pub fn scenario(&self, name: &str) -> Result<Scenario, PlantError> {
+        let mut composed = Scenario::default();
+        let mut set_by: [Option<&str>; 3] = [None; 3];
+        for part in name.split('+') {
+            let s = self
+                .scenarios
+                .get(part)
+                .ok_or_else(|| PlantError::UnknownScenario { name: name.to_string(), known: self.scenario_names() })?;
+            let fields = [s.motor_noise_std != 0.0, s.encoder_noise, s.added_mass != 0.0 || s.added_mass_beyond_tip != 0.0];
+            for (field, (&sets, owner)) in ["motor noise", "encoder noise", "added mass"].iter().zip(fields.iter().zip(set_by.iter_mut())) {
+                if sets {
+                    if let Some(first) = owner {
+                        return Err(PlantError::ConflictingScenarios { name: name.to_string(), first: first.to_string(), second: part.to_string(), field });
+                    }
+                    *owner = Some(part);
+                }
+            }
+            composed.motor_noise_std += s.motor_noise_std;
+            composed.encoder_noise |= s.encoder_noise;
+            composed.added_mass += s.added_mass;
+            composed.added_mass_beyond_tip += s.added_mass_beyond_tip;
+        }
+        Ok(composed)
+    }
+
     /// Names of the scenarios, comma separated (for error messages).
     pub fn scenario_names(&self) -> String {
         self.scenarios.keys().cloned().collect::<Vec<_>>().join(", ")
@@ -206,6 +234,18 @@ mod tests {
         let text = YAML.replace("rm: 8.4", "rm: 8.4\n      rn: 8.4");
         let err = PlantConfig::from_ros_yaml(&text, "plant").unwrap_err().to_string();
         assert!(err.contains("rn"), "{err}");
+    }
+
+    #[test]
+    fn scenarios_compose_with_plus_and_conflicts_are_named() {
+        let cfg = PlantConfig::default();
+        let s = cfg.scenario("mass_5g+motor_noise+encoder_noise").unwrap();
+        assert_eq!(s, Scenario { motor_noise_std: 0.5, encoder_noise: true, added_mass: 0.005, added_mass_beyond_tip: 0.0 });
+        assert_eq!(cfg.scenario("standard+mass_10g_long").unwrap(), cfg.scenarios["mass_10g_long"]);
+        let err = cfg.scenario("mass_2g+mass_5g").unwrap_err().to_string();
+        assert!(err.contains("mass_2g") && err.contains("mass_5g") && err.contains("added mass"), "{err}");
+        let err = cfg.scenario("mass_5g+motor_nois").unwrap_err().to_string();
+        assert!(err.contains("mass_5g+motor_nois") && err.contains("motor_noise"), "{err}");
     }
 
     #[test]

@@ -26,10 +26,12 @@ pub enum Fault {
 pub enum PlantError {
     #[error("unknown plant profile `{name}`; known profiles: nominal, twin")]
     UnknownProfile { name: String },
-    #[error("unknown scenario `{name}`; known scenarios: {known}")]
+    #[error("unknown scenario `{name}`; known scenarios: {known} (join names with + to combine them)")]
     UnknownScenario { name: String, known: String },
     #[error("invalid plant config: {field} = {value}: {reason}")]
     InvalidConfig { field: &'static str, value: String, reason: &'static str },
+    #[error("scenario `{name}`: `{first}` and `{second}` both set the {field}")]
+    ConflictingScenarios { name: String, first: String, second: String, field: &'static str },
     #[error("invalid scenario `{name}`: noise std and added mass must be finite and >= 0")]
     InvalidScenario { name: String },
     #[error("initial state {state:?} rejected: {fault}")]

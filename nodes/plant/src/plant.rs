@@ -43,13 +43,10 @@ pub struct Plant {
 }
 
 impl Plant {
-    /// profile: "nominal" | "twin"; scenario: a key of `cfg.scenarios`.
+    /// profile: "nominal" | "twin"; scenario: a key of `cfg.scenarios`, or keys joined by `+`.
     pub fn new(cfg: &PlantConfig, profile: &str, scenario: &str, seed: u64, initial_state: [f64; 4]) -> Result<Plant, PlantError> {
         cfg.validate()?;
-        let sc = cfg
-            .scenarios
-            .get(scenario)
-            .ok_or_else(|| PlantError::UnknownScenario { name: scenario.to_string(), known: cfg.scenario_names() })?;
+        let sc = &cfg.scenario(scenario)?;
         let mut coeffs = cfg.model.coefficients();
         let (latency, offsets) = match profile {
             "nominal" => (0, [0, 0]),

@@ -1,0 +1,167 @@
+//! Running an experiment: a pool of `jobs` workers, each taking the next unfinished run, training it
+//! as its own `furuta train` process (resumed from its checkpoint if one exists), then testing the
+//! run's controller and writing `test.json`. Finished runs (with `test.json`) are never repeated.
+
+use std::collections::VecDeque;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use furuta_graph::train::{CHECKPOINT_FILE, PARAMETERS_FILE};
+use furuta_graph::{Configs, DirectRunner, TrainMethod};
+use furuta_optimizer::node::{Checkpoint, OptimizerNode};
+
+use crate::{ExperimentError, Plan, RunTest, TEST_FILE};
+
+/// How one run ended in this invocation.
+#[derive(Debug, Clone)]
+pub struct RunOutcome {
+    pub method: String,
+    pub seed: u64,
+    /// Already finished before this invocation.
+    pub skipped: bool,
+    pub train_s: f64,
+    pub result: Result<RunTest, String>,
+}
+
+/// Train and test every unfinished run of `plan` in `out`, `jobs` at a time, with `exe` (the
+/// `furuta` binary) for the training processes. `on_done` is called as each run ends.
+pub fn run_experiment(
+    out: &Path,
+    plan: &Plan,
+    exe: &Path,
+    jobs: usize,
+    on_done: &(dyn Fn(&RunOutcome, usize, usize) + Sync),
+) -> Result<Vec<RunOutcome>, ExperimentError> {
+    let queue: Mutex<VecDeque<(String, u64)>> = Mutex::new(plan.runs().into());
+    let total = plan.runs().len();
+    let outcomes: Mutex<Vec<RunOutcome>> = Mutex::new(Vec::new());
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.max(1) {
+            scope.spawn(|| {
+                loop {
+                    let Some((method, seed)) = queue.lock().expect("queue").pop_front() else { break };
+                    let outcome = run_one(out, plan, exe, &method, seed);
+                    let mut done = outcomes.lock().expect("outcomes");
+                    done.push(outcome);
+                    on_done(done.last().expect("just pushed"), done.len(), total);
+                }
+            });
+        }
+    });
+    let outcomes = outcomes.into_inner().expect("outcomes");
+    let failed: Vec<String> = outcomes
+        .iter()
+        .filter_map(|o| o.result.as_ref().err().map(|e| format!("{}-seed{}: {e}", o.method, o.seed)))
+        .collect();
+    if !failed.is_empty() {
+        return Err(ExperimentError::RunsFailed { failed: failed.len(), total, details: failed.join("; ") });
+    }
+    Ok(outcomes)
+}
+
+fn run_one(out: &Path, plan: &Plan, exe: &Path, method: &str, seed: u64) -> RunOutcome {
+    let dir = Plan::run_dir(out, method, seed);
+    let started = Instant::now();
+    let mut outcome = RunOutcome { method: method.to_string(), seed, skipped: false, train_s: 0.0, result: Err(String::new()) };
+    if let Ok(text) = std::fs::read_to_string(dir.join(TEST_FILE))
+        && let Ok(test) = serde_json::from_str::<RunTest>(&text)
+    {
+        outcome.skipped = true;
+        outcome.result = Ok(test);
+        return outcome;
+    }
+    outcome.result = (|| {
+        if !training_finished(&dir, plan)? {
+            train_process(&dir, plan, exe, method, seed)?;
+        }
+        outcome.train_s = started.elapsed().as_secs_f64();
+        let test = test_run(&dir, plan).map_err(|e| e.to_string())?;
+        let path = dir.join(TEST_FILE);
+        std::fs::write(&path, serde_json::to_string_pretty(&test).expect("plain data"))
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        Ok(test)
+    })();
+    outcome
+}
+
+fn read_checkpoint(dir: &Path) -> Result<Option<Checkpoint>, String> {
+    let path = dir.join(CHECKPOINT_FILE);
+    match std::fs::read_to_string(&path) {
+        Ok(text) => serde_json::from_str(&text).map(Some).map_err(|e| format!("{}: {e}", path.display())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(format!("cannot read {}: {e}", path.display())),
+    }
+}
+
+fn training_finished(dir: &Path, plan: &Plan) -> Result<bool, String> {
+    Ok(read_checkpoint(dir)?.is_some_and(|c| c.observations.len() >= c.optimizer.config.n_init + plan.iterations))
+}
+
+/// One training as its own `furuta train` process, resumed from its checkpoint when it has one;
+/// its output goes to `train.log` in the run directory.
+fn train_process(dir: &Path, plan: &Plan, exe: &Path, method: &str, seed: u64) -> Result<(), String> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    let log_path = dir.join("train.log");
+    let log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&log_path)
+        .map_err(|e| format!("cannot open {}: {e}", log_path.display()))?;
+    let mut cmd = Command::new(exe);
+    cmd.arg("train");
+    if read_checkpoint(dir)?.is_some() {
+        cmd.arg("--resume").arg(dir);
+    } else {
+        cmd.args(["--method", method, "--seed", &seed.to_string(), "--plant", plan.kind.train_profile()]);
+        cmd.arg("--out").arg(dir);
+    }
+    cmd.args(["--iterations", &plan.iterations.to_string(), "--record", &plan.record, "--quiet"]);
+    for c in &plan.configs {
+        cmd.arg("--config").arg(c);
+    }
+    // The training stops (it checkpoints after every evaluation) if this process dies.
+    cmd.env("FURUTA_STOP_WITH_PARENT", "1");
+    cmd.stdin(Stdio::null()).stdout(log.try_clone().map_err(|e| e.to_string())?).stderr(log);
+    let status = cmd.status().map_err(|e| format!("cannot start {}: {e}", exe.display()))?;
+    if !status.success() {
+        return Err(format!("`furuta train` exited with {status}; see {}", log_path.display()));
+    }
+    Ok(())
+}
+
+/// The controller of a finished run, picked as the paper does (the elbow of the front; scalar BO's
+/// one-dimensional front is its best performance), tested `plan.test_runs` times in each of the
+/// plan's scenarios on the test plant, with the run's own parameters and seed.
+pub fn test_run(dir: &Path, plan: &Plan) -> Result<RunTest, ExperimentError> {
+    let checkpoint = read_checkpoint(dir)
+        .map_err(ExperimentError::Invalid)?
+        .ok_or_else(|| ExperimentError::Invalid(format!("{} holds no checkpoint", dir.display())))?;
+    let method: TrainMethod = checkpoint.method_name.parse().map_err(ExperimentError::Invalid)?;
+    let seed = checkpoint.optimizer.config.seed;
+    let node = OptimizerNode::resume("optimizer", checkpoint.clone(), method.objective_names())
+        .map_err(|e| ExperimentError::Invalid(format!("{}: {e}", dir.display())))?;
+    let front = node.front_message();
+    let chosen = checkpoint
+        .observations
+        .iter()
+        .find(|o| o.candidate_id == front.elbow_candidate_id)
+        .ok_or_else(|| ExperimentError::Invalid(format!("{}: the front is empty (no stable controller found)", dir.display())))?;
+    let mut configs = Configs::load(&[&dir.join(PARAMETERS_FILE)])?;
+    configs.evaluator.seed = seed;
+    let runner = DirectRunner::new(configs, plan.kind.test_profile())?;
+    let rows = furuta_graph::scenarios::scenario_table(&runner, chosen.gains, plan.kind.scenarios(), plan.test_runs, seed)?;
+    Ok(RunTest {
+        method: method.name().to_string(),
+        seed,
+        rule: if method == TrainMethod::ScalarBo { "best performance" } else { "elbow of the front" }.to_string(),
+        candidate_id: chosen.candidate_id,
+        gains: chosen.gains,
+        objectives: chosen.objectives.clone(),
+        evaluations: checkpoint.observations.len(),
+        hypervolume: front.hypervolume,
+        test_profile: plan.kind.test_profile().to_string(),
+        scenarios: rows,
+    })
+}
