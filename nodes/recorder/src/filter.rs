@@ -38,6 +38,11 @@ impl TopicFilter {
         })
     }
 
+    /// Excludes these names too.
+    pub fn exclude_also(&mut self, topics: &[&str]) {
+        self.exclude.extend(topics.iter().map(|t| t.to_string()));
+    }
+
     pub fn accepts(&self, topic: &str) -> bool {
         if self.exclude.iter().any(|t| t == topic) || self.exclude_regex.as_ref().is_some_and(|r| r.is_match(topic)) {
             return false;

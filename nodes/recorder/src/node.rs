@@ -62,6 +62,12 @@ impl RecorderNode {
         self
     }
 
+    /// Leave these topics out of the bag (on top of the filter).
+    pub fn excluding(mut self, topics: &[&str]) -> Self {
+        self.filter.exclude_also(topics);
+        self
+    }
+
     /// Messages written so far.
     pub fn written(&self) -> u64 {
         self.written
