@@ -89,7 +89,7 @@ fn direct_runner_reports_equal_the_composed_graph() {
         for (i, g) in gains.iter().enumerate() {
             let direct = runner.evaluate(i as u32, *g, kind, "encoder_noise").unwrap();
             let graph = &composed.reports[i];
-            assert_eq!(direct.summary(), graph.summary(), "candidate {i}, {kind:?}");
+            assert_eq!(direct.without_records(), graph.without_records(), "candidate {i}, {kind:?}");
             let outcomes = |r: &furuta_evaluator::EvaluationReport| r.records.iter().map(|e| e.outcome.clone()).collect::<Vec<_>>();
             assert_eq!(outcomes(&direct), outcomes(graph));
         }

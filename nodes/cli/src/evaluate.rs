@@ -48,9 +48,8 @@ pub fn run(args: &EvaluateArgs) -> anyhow::Result<()> {
         }
     };
     let elapsed = started.elapsed().as_secs_f64();
-    let summary = report.summary();
     if args.json {
-        let mut value = serde_json::to_value(&summary)?;
+        let mut value = serde_json::to_value(&report)?;
         value["scenario"] = args.scenario.clone().into();
         value["plant"] = profile.into();
         value["seed"] = configs.evaluator.seed.into();
@@ -69,25 +68,25 @@ pub fn run(args: &EvaluateArgs) -> anyhow::Result<()> {
     );
     println!(
         "performance  return {:.4} (mean of {} episodes), normalised {:.4}",
-        summary.performance_raw, configs.evaluator.performance_episodes, summary.performance
+        report.performance_raw, configs.evaluator.performance_episodes, report.performance
     );
-    let raw = match summary.robustness_kind.as_str() {
-        "gain" => format!("kappa_min = {:.2}", summary.robustness_raw),
-        "upper-gain" => format!("kappa_max = {:.2}", summary.robustness_raw),
+    let raw = match report.robustness_kind.as_str() {
+        "gain" => format!("kappa_min = {:.2}", report.robustness_raw),
+        "upper-gain" => format!("kappa_max = {:.2}", report.robustness_raw),
         "delay" => format!(
             "delay margin = {:.4} s ({} samples)",
-            summary.robustness_raw,
-            (summary.robustness_raw * configs.evaluator.sample_rate_hz).round()
+            report.robustness_raw,
+            (report.robustness_raw * configs.evaluator.sample_rate_hz).round()
         ),
         _ => "-".to_string(),
     };
-    println!("robustness   {} : {raw}, normalised {:.4}", summary.robustness_kind.as_str(), summary.robustness);
+    println!("robustness   {} : {raw}, normalised {:.4}", report.robustness_kind.as_str(), report.robustness);
     println!(
         "episodes     {} (faults re-run: {}), stable at kappa = 1, d = 0: {}, outlier: {}",
-        summary.episodes,
-        summary.faults,
-        if summary.stable_nominal { "yes" } else { "no" },
-        if summary.outlier { "yes" } else { "no" }
+        report.episodes,
+        report.faults,
+        if report.stable_nominal { "yes" } else { "no" },
+        if report.outlier { "yes" } else { "no" }
     );
     println!("time         {elapsed:.3} s ({:?} executor)", args.executor);
     Ok(())

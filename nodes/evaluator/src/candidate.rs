@@ -58,42 +58,15 @@ pub struct EvaluationReport {
     pub stable_nominal: bool,
     /// The long re-check contradicted the margin (which is kept as found).
     pub outlier: bool,
+    /// Every episode of the evaluation; left out of the JSON form (`furuta evaluate --json`).
+    #[serde(skip_serializing)]
     pub records: Vec<EpisodeRecord>,
 }
 
-/// The compact JSON form of a report (no episode records).
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct EvaluationSummary {
-    pub candidate_id: u32,
-    pub gains: [f64; 4],
-    pub performance_raw: f64,
-    pub performance: f64,
-    pub robustness_raw: f64,
-    pub robustness: f64,
-    pub robustness_kind: RobustnessKind,
-    pub margin_level: Option<f64>,
-    pub episodes: u32,
-    pub faults: u32,
-    pub stable_nominal: bool,
-    pub outlier: bool,
-}
-
 impl EvaluationReport {
-    pub fn summary(&self) -> EvaluationSummary {
-        EvaluationSummary {
-            candidate_id: self.candidate_id,
-            gains: self.gains,
-            performance_raw: self.performance_raw,
-            performance: self.performance,
-            robustness_raw: self.robustness_raw,
-            robustness: self.robustness,
-            robustness_kind: self.robustness_kind,
-            margin_level: self.margin_level,
-            episodes: self.episodes,
-            faults: self.faults,
-            stable_nominal: self.stable_nominal,
-            outlier: self.outlier,
-        }
+    /// The report without its episode records (what compares two runs' scores).
+    pub fn without_records(&self) -> Self {
+        Self { records: Vec::new(), ..self.clone() }
     }
 }
 

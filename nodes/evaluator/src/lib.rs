@@ -13,8 +13,10 @@ mod margin;
 pub mod node;
 mod reward;
 mod seed;
+mod tracker;
 
-pub use candidate::{CandidateEvaluator, EpisodeRecord, EpisodeSpec, EvaluationReport, EvaluationSummary, Next, Phase};
+pub use candidate::{CandidateEvaluator, EpisodeRecord, EpisodeSpec, EvaluationReport, Next, Phase};
+pub use tracker::EpisodeTracker;
 pub use config::{EvaluatorConfig, GridSpec, RecheckConfig};
 pub use judge::{EpisodeJudge, EpisodeOutcome};
 pub use margin::{MarginResult, MarginSearch, MarginStep, RobustnessKind};

@@ -2,15 +2,15 @@
 //! candidate (in arrival order), requests each episode, pairs every `/qube/state` sample with the
 //! `/qube/command` that answers it, judges the episode and publishes its result.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::VecDeque;
 
 use furuta_msgs::{
-    Candidate, DiagnosticArray, DiagnosticStatus, EpisodeRequest, EpisodeResult, Evaluation, Header, KeyValue, Message, QubeState, Time,
+    Candidate, DiagnosticArray, DiagnosticStatus, EpisodeRequest, Evaluation, Header, KeyValue, Message, Time,
 };
 use furuta_runtime::{Context, Interface, Node, NodeError, TopicSpec, topics};
 use tracing::error;
 
-use crate::{CandidateEvaluator, EpisodeJudge, EpisodeSpec, EvaluationReport, EvaluatorConfig, Next, RobustnessKind};
+use crate::{CandidateEvaluator, EpisodeSpec, EpisodeTracker, EvaluationReport, EvaluatorConfig, Next, RobustnessKind};
 
 /// The evaluation message of a report.
 pub fn evaluation_message(report: &EvaluationReport) -> Evaluation {
@@ -61,21 +61,9 @@ pub fn request_message(spec: &EpisodeSpec) -> EpisodeRequest {
     }
 }
 
-struct Episode {
-    spec: EpisodeSpec,
-    judge: EpisodeJudge,
-    /// States not yet answered, by step (DDS does not order across topics).
-    unanswered: BTreeMap<u32, QubeState>,
-    /// State → command latencies and state periods seen (s), for the realised delay and jitter.
-    latency_sum: f64,
-    latency_count: u32,
-    last_state_ns: Option<i64>,
-    periods: Vec<f64>,
-}
-
 struct Current {
     evaluator: CandidateEvaluator,
-    episode: Option<Episode>,
+    episode: Option<EpisodeTracker>,
 }
 
 pub struct EvaluatorNode {
@@ -136,8 +124,8 @@ impl EvaluatorNode {
             match current.evaluator.next() {
                 Next::Run(spec) => {
                     self.next_episode_id = self.next_episode_id.max(spec.episode_id.wrapping_add(1));
-                    let judge = match EpisodeJudge::for_spec(&self.cfg, &spec) {
-                        Ok(judge) => judge,
+                    let tracker = match EpisodeTracker::new(&self.cfg, &spec) {
+                        Ok(tracker) => tracker,
                         Err(e) => {
                             error!(node = %self.name, "cannot judge episode {}: {e}", spec.episode_id);
                             self.current = None;
@@ -145,15 +133,7 @@ impl EvaluatorNode {
                         }
                     };
                     ctx.publish(topics::EPISODE_REQUEST, request_message(&spec).into());
-                    current.episode = Some(Episode {
-                        spec,
-                        judge,
-                        unanswered: BTreeMap::new(),
-                        latency_sum: 0.0,
-                        latency_count: 0,
-                        last_state_ns: None,
-                        periods: Vec::new(),
-                    });
+                    current.episode = Some(tracker);
                     return;
                 }
                 Next::Done(report) => {
@@ -179,9 +159,8 @@ impl EvaluatorNode {
     fn finish(&mut self, ctx: &mut dyn Context) {
         let Some(current) = self.current.as_mut() else { return };
         let Some(episode) = current.episode.take() else { return };
-        let outcome = episode.judge.outcome();
-        let jitter = std_dev(&episode.periods);
-        let realised_delay = if episode.latency_count > 0 { episode.latency_sum / episode.latency_count as f64 } else { 0.0 };
+        let (outcome, result) = episode.result();
+        let (realised_delay, jitter) = (result.realised_delay, result.jitter);
         // The delay and jitter that really happened (the injected delay is on top), for viewers.
         let kv = |key: &str, value: String| KeyValue { key: key.into(), value };
         ctx.publish(
@@ -194,32 +173,17 @@ impl EvaluatorNode {
                     message: if outcome.fault { "episode faulted; re-run".into() } else { "episode judged".into() },
                     hardware_id: String::new(),
                     values: vec![
-                        kv("episode_id", episode.spec.episode_id.to_string()),
+                        kv("episode_id", episode.spec().episode_id.to_string()),
                         kv("state_to_command_latency_mean_s", format!("{realised_delay:e}")),
                         kv("sample_period_std_s", format!("{jitter:e}")),
-                        kv("injected_delay_steps", episode.spec.delay_steps.to_string()),
+                        kv("injected_delay_steps", episode.spec().delay_steps.to_string()),
                     ],
                 }],
             }
             .into(),
         );
-        ctx.publish(
-            topics::EPISODE_RESULT,
-            EpisodeResult {
-                episode_id: episode.spec.episode_id,
-                candidate_id: episode.spec.candidate_id,
-                mean_reward: outcome.mean_reward,
-                steps: outcome.steps,
-                stable: outcome.stable,
-                failed: outcome.failed,
-                fail_time: outcome.fail_time,
-                fault: outcome.fault,
-                realised_delay,
-                jitter,
-            }
-            .into(),
-        );
-        if let Err(e) = current.evaluator.report(episode.spec.episode_id, outcome) {
+        ctx.publish(topics::EPISODE_RESULT, result.into());
+        if let Err(e) = current.evaluator.report(episode.spec().episode_id, outcome) {
             error!(node = %self.name, "{e}");
         }
         self.advance(ctx);
@@ -228,14 +192,6 @@ impl EvaluatorNode {
 
 fn rejected(candidate: &Candidate) -> Evaluation {
     Evaluation { candidate_id: candidate.candidate_id, gains: candidate.gains, robustness_kind: "rejected".into(), ..Default::default() }
-}
-
-fn std_dev(values: &[f64]) -> f64 {
-    if values.len() < 2 {
-        return 0.0;
-    }
-    let mean = values.iter().sum::<f64>() / values.len() as f64;
-    (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (values.len() - 1) as f64).sqrt()
 }
 
 impl Node for EvaluatorNode {
@@ -267,47 +223,13 @@ impl Node for EvaluatorNode {
             }
             Message::QubeState(state) => {
                 let Some(episode) = self.current.as_mut().and_then(|c| c.episode.as_mut()) else { return Ok(()) };
-                if state.episode_id != episode.spec.episode_id {
-                    return Ok(()); // a late sample of an earlier episode
-                }
-                let ns = state.stamp.as_nanos();
-                if let Some(last) = episode.last_state_ns.replace(ns) {
-                    episode.periods.push((ns - last) as f64 * 1e-9);
-                }
-                let judge_error = |e: crate::EvaluatorError| NodeError::new(&self.name, e.to_string());
-                match state.status {
-                    QubeState::STATUS_RUNNING => {
-                        episode.unanswered.insert(state.step, *state);
-                    }
-                    QubeState::STATUS_FAILED => {
-                        // The plant switched the motor off at this sample: judged with u = 0.
-                        episode.judge.push(state.step, state.alpha, state.beta, 0.0).map_err(judge_error)?;
-                        self.finish(ctx);
-                    }
-                    QubeState::STATUS_DONE => self.finish(ctx),
-                    _ => {
-                        episode.judge.report_fault();
-                        self.finish(ctx);
-                    }
+                if episode.on_state(state).map_err(|e| NodeError::new(&self.name, e.to_string()))? {
+                    self.finish(ctx);
                 }
             }
             Message::QubeCommand(command) => {
                 let Some(episode) = self.current.as_mut().and_then(|c| c.episode.as_mut()) else { return Ok(()) };
-                if command.episode_id != episode.spec.episode_id {
-                    return Ok(());
-                }
-                let Some(state) = episode.unanswered.remove(&command.step) else {
-                    return Err(NodeError::new(
-                        &self.name,
-                        format!("command for step {} of episode {} without its state", command.step, command.episode_id),
-                    ));
-                };
-                episode.latency_sum += (command.stamp.as_nanos() - state.stamp.as_nanos()) as f64 * 1e-9;
-                episode.latency_count += 1;
-                episode
-                    .judge
-                    .push(state.step, state.alpha, state.beta, command.voltage)
-                    .map_err(|e| NodeError::new(&self.name, e.to_string()))?;
+                episode.on_command(command).map_err(|e| NodeError::new(&self.name, e))?;
             }
             other => return Err(NodeError::new(&self.name, format!("unexpected {}", other.type_name()))),
         }

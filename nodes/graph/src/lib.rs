@@ -5,6 +5,7 @@
 
 pub mod configs;
 pub mod direct;
+pub mod from_bag;
 pub mod graph;
 pub mod report;
 pub mod scenarios;
