@@ -36,6 +36,8 @@ fn run(out: &Path, iterations: usize, resume: bool, method: TrainMethod) -> Trai
             scenario: "standard".into(),
             joint_state_every: 50,
             record: furuta_graph::Record::All,
+            bag: Default::default(),
+            from_checkpoint: None,
             progress: None,
             metadata: Default::default(),
         },
@@ -128,6 +130,8 @@ fn options(out: &Path, method: TrainMethod) -> TrainOptions {
         scenario: "standard".into(),
         joint_state_every: 0,
         record: furuta_graph::Record::All,
+        bag: Default::default(),
+        from_checkpoint: None,
         progress: None,
         metadata: Default::default(),
     }

@@ -18,8 +18,9 @@ use crate::common::{SimArgs, input_error};
 pub struct TrainArgs {
     /// mobo-gm (performance + lower gain margin), mobo-dm (+ delay margin), mobo-ugm (+ upper gain
     /// margin) or scalar-bo (performance only).
-    #[arg(long, default_value = "mobo-gm")]
-    method: String,
+    /// [default: mobo-gm, or the bag's with --resume-from-bag]
+    #[arg(long)]
+    method: Option<String>,
     /// Model-based iterations after the Sobol design; default: config/optimizer.yaml's.
     #[arg(long)]
     iterations: Option<usize>,
@@ -40,6 +41,12 @@ pub struct TrainArgs {
     /// from its seed and config) or none (no bag).
     #[arg(long, default_value = "all", value_parser = ["all", "events", "none"])]
     record: String,
+    #[command(flatten)]
+    bag: BagArgs,
+    /// Start a new run (in --out) from the evaluations recorded in a training's bag: the optimiser's
+    /// data is rebuilt from them and the run goes on to --iterations.
+    #[arg(long, value_name = "BAG", conflicts_with = "resume")]
+    resume_from_bag: Option<PathBuf>,
     #[command(flatten)]
     sim: SimArgs,
     /// No progress line.
@@ -66,7 +73,15 @@ fn eta(seconds: f64) -> String {
 pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     // Started by `furuta experiment`: stop when it dies (the checkpoint keeps every evaluation).
     furuta_dds::launch::stop_with_launcher();
-    let method: TrainMethod = args.method.parse().map_err(input_error)?;
+    let recorded = match &args.resume_from_bag {
+        Some(bag) => Some(furuta_graph::from_bag::RecordedRun::load(bag).map_err(|e| input_error(e.to_string()))?),
+        None => None,
+    };
+    let method: TrainMethod = match (&args.method, &recorded) {
+        (Some(m), _) => m.parse().map_err(input_error)?,
+        (None, Some(run)) => run.method,
+        (None, None) => TrainMethod::MoboGm,
+    };
     let (out, resume) = match (&args.out, &args.resume) {
         (_, Some(dir)) => (dir.clone(), true),
         (Some(dir), None) => (dir.clone(), false),
@@ -79,8 +94,16 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
             return Err(input_error(format!("{} holds no run to resume (no {})", out.display(), parameters.display())));
         }
         args.sim.configs_after(&[parameters])?
+    } else if let Some(run) = &recorded {
+        // The bag's configs, then any --config given.
+        let tmp = tempfile_parameters(&run.configs, &run.optimizer)?;
+        args.sim.configs_after(&[tmp.path().to_path_buf()])?
     } else {
         args.sim.configs()?
+    };
+    let from_checkpoint = match &recorded {
+        Some(run) => Some(run.checkpoint().map_err(|e| input_error(e.to_string()))?),
+        None => None,
     };
     let started = Instant::now();
     let tty = std::io::stderr().is_terminal();
@@ -123,6 +146,8 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         scenario: args.scenario.clone(),
         joint_state_every: args.joint_states_every,
         record: args.record.parse().map_err(input_error)?,
+        bag: args.bag.options()?,
+        from_checkpoint,
         progress: Some(progress),
         metadata,
     };
@@ -225,4 +250,59 @@ fn train_distributed(
         dropped_undeclared: stats.dropped_undeclared,
     };
     Ok(training.finish(stats)?)
+}
+
+/// The recorder's options, as `ros2 bag record` has them.
+#[derive(Debug, Args)]
+pub struct BagArgs {
+    /// Record only these topics (comma-separated names; with --regex: these and the matches).
+    #[arg(long = "topics", value_delimiter = ',', value_name = "TOPIC,...")]
+    topics: Vec<String>,
+    /// Record the topics whose name matches this regular expression (anywhere in the name).
+    #[arg(long, short = 'e', value_name = "REGEX")]
+    regex: Option<String>,
+    /// Leave these topics out (comma-separated names).
+    #[arg(long, value_delimiter = ',', value_name = "TOPIC,...")]
+    exclude: Vec<String>,
+    /// Leave out the topics matching this regular expression.
+    #[arg(long, short = 'x', value_name = "REGEX")]
+    exclude_regex: Option<String>,
+    /// Chunk compression of the bag: zstd (default), lz4 or none.
+    #[arg(long, default_value = "zstd", value_parser = ["zstd", "lz4", "none"])]
+    compression: String,
+    /// Compression level (0: the compressor's default; zstd 1–19).
+    #[arg(long, default_value_t = 0)]
+    compression_level: u32,
+    /// Start a new bag file (bag_1.mcap, bag_2.mcap, …) once the current one has this many bytes.
+    #[arg(long, value_name = "BYTES", default_value_t = 0)]
+    max_bag_size: u64,
+    /// …or spans this many seconds of log time.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.0)]
+    max_bag_duration: f64,
+}
+
+impl BagArgs {
+    fn options(&self) -> anyhow::Result<furuta_graph::train::BagOptions> {
+        if !(self.max_bag_duration.is_finite() && self.max_bag_duration >= 0.0) {
+            return Err(input_error(format!("--max-bag-duration {}: must be a number of seconds ≥ 0", self.max_bag_duration)));
+        }
+        let filter = furuta_recorder::TopicFilter::new(&self.topics, self.regex.as_deref(), &self.exclude, self.exclude_regex.as_deref())
+            .map_err(|e| input_error(e.to_string()))?;
+        let writer = furuta_recorder::WriterOptions {
+            compression: self.compression.parse().map_err(input_error)?,
+            compression_level: self.compression_level,
+            max_file_size: self.max_bag_size,
+            max_file_duration_ns: (self.max_bag_duration * 1e9) as u64,
+            ..Default::default()
+        };
+        Ok(furuta_graph::train::BagOptions { writer, filter })
+    }
+}
+
+/// The bag's configs as a parameter file, so `--config` files apply on top of them as usual.
+fn tempfile_parameters(configs: &furuta_graph::Configs, optimizer: &furuta_optimizer::OptimizerConfig) -> anyhow::Result<tempfile::NamedTempFile> {
+    let mut file = tempfile::Builder::new().prefix("furuta-bag-parameters-").suffix(".yaml").tempfile()?;
+    file.write_all(furuta_graph::train::parameters_yaml(configs, optimizer).as_bytes())?;
+    file.flush()?;
+    Ok(file)
 }

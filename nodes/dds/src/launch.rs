@@ -191,6 +191,8 @@ pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Resul
                     scenario: options.scenario.clone(),
                     joint_state_every: 0,
                     record: furuta_graph::Record::All,
+                    bag: Default::default(),
+                    from_checkpoint: None,
                     progress: None,
                     metadata: Default::default(),
                 },

@@ -118,6 +118,13 @@ impl RecordedRun {
         Ok(Checkpoint { optimizer: optimizer.state().clone(), observations, method_name: self.method.name().to_string() })
     }
 
+    /// The recording's evaluator config with a parameter file on top (e.g. another stability box).
+    pub fn evaluator_with(&self, file: &Path) -> Result<EvaluatorConfig, GraphError> {
+        let mut params = self.configs.params.clone();
+        params.add_file(file)?;
+        Ok(Configs::from_params(params)?.evaluator)
+    }
+
     /// The run's report data (observations, front, elbow tests) from the bag alone.
     pub fn result(&self) -> Result<TrainResult, GraphError> {
         result_of(self, self.checkpoint()?, &self.configs)

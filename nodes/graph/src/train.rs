@@ -135,6 +135,13 @@ impl std::str::FromStr for Record {
     }
 }
 
+/// How a training writes its bag, as `ros2 bag record` offers it.
+#[derive(Debug, Clone, Default)]
+pub struct BagOptions {
+    pub writer: WriterOptions,
+    pub filter: furuta_recorder::TopicFilter,
+}
+
 /// How to run the training.
 pub struct TrainOptions {
     pub method: TrainMethod,
@@ -152,6 +159,10 @@ pub struct TrainOptions {
     pub joint_state_every: u32,
     /// What goes into the bag.
     pub record: Record,
+    /// How the bag is written (compression, splitting) and which topics (on top of `record`).
+    pub bag: BagOptions,
+    /// Start from this optimiser state (e.g. rebuilt from a bag) in a fresh `out`.
+    pub from_checkpoint: Option<Checkpoint>,
     /// Called after every evaluation.
     pub progress: Option<ProgressFn>,
     /// Extra MCAP metadata (e.g. the command line).
@@ -225,6 +236,7 @@ pub struct Training {
     scenario: String,
     joint_state_every: u32,
     record: Record,
+    bag: BagOptions,
     metadata: BTreeMap<String, String>,
     optimizer: Rc<RefCell<OptimizerNode>>,
     recorder: Option<(Rc<RefCell<RecorderNode>>, PathBuf)>,
@@ -273,6 +285,21 @@ impl Training {
             configs.evaluator.seed = checkpoint.optimizer.config.seed;
             OptimizerNode::resume("optimizer", checkpoint, opts.method.objective_names())
                 .map_err(|e| GraphError::Run(format!("resume: {e}")))?
+        } else if let Some(mut checkpoint) = opts.from_checkpoint.take() {
+            if checkpoint_path.exists() {
+                return Err(GraphError::Inconsistent(format!("{} already holds a run: choose another --out", opts.out.display())));
+            }
+            if checkpoint.method_name != opts.method.name() {
+                return Err(GraphError::Inconsistent(format!("the bag's run was trained with {}, not {}", checkpoint.method_name, opts.method.name())));
+            }
+            checkpoint.optimizer.config.iterations = opt_cfg.iterations.max(checkpoint.optimizer.config.iterations);
+            configs.evaluator.seed = checkpoint.optimizer.config.seed;
+            std::fs::create_dir_all(&opts.out).map_err(|e| io("cannot create", &opts.out, e))?;
+            let parameters = opts.out.join(PARAMETERS_FILE);
+            std::fs::write(&parameters, parameters_yaml(&configs, &checkpoint.optimizer.config))
+                .map_err(|e| io("cannot write", &parameters, e))?;
+            OptimizerNode::resume("optimizer", checkpoint, opts.method.objective_names())
+                .map_err(|e| GraphError::Run(format!("resume from bag: {e}")))?
         } else {
             if checkpoint_path.exists() {
                 return Err(GraphError::Inconsistent(format!(
@@ -299,6 +326,7 @@ impl Training {
             scenario: opts.scenario,
             joint_state_every: opts.joint_state_every,
             record: opts.record,
+            bag: opts.bag,
             metadata: opts.metadata,
             optimizer: Rc::new(RefCell::new(optimizer)),
             recorder: None,
@@ -369,11 +397,12 @@ impl Training {
             "recorder",
             &bag_dir,
             "bag",
-            WriterOptions::default(),
+            self.bag.writer,
             topics,
             &[("furuta_run".into(), metadata), ("furuta_config".into(), config_record)],
         )
         .map_err(|e| GraphError::Run(format!("recorder: {e}")))?
+        .with_filter(self.bag.filter.clone())
         .excluding(self.record.excluded_topics());
         let recorder = Rc::new(RefCell::new(recorder));
         let node = Shared::boxed(&recorder);
