@@ -97,7 +97,7 @@ fn rejudge(path: &Path, config: Option<&Path>, out: Option<&Path>) -> anyhow::Re
     if r.own_config {
         println!(
             "re-judged {} episodes of {} candidates with the recording's own config; {rebuilt} evaluations rebuilt",
-            r.episodes,
+            r.episodes.len(),
             r.candidates.len()
         );
         if !r.mismatches.is_empty() {
@@ -111,7 +111,7 @@ fn rejudge(path: &Path, config: Option<&Path>, out: Option<&Path>) -> anyhow::Re
     }
     println!(
         "re-judged {} episodes of {} candidates with {}: {} episode verdicts changed; {rebuilt} evaluations rebuilt",
-        r.episodes,
+        r.episodes.len(),
         r.candidates.len(),
         config.map(|c| c.display().to_string()).unwrap_or_default(),
         r.changed_episodes

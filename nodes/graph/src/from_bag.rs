@@ -165,11 +165,13 @@ fn result_of(run: &RecordedRun, checkpoint: Checkpoint, configs: &Configs) -> Re
 
 /// One recorded episode after the re-judge.
 #[derive(Debug, Clone)]
-struct Judged {
-    request: EpisodeRequest,
-    outcome: EpisodeOutcome,
-    result: EpisodeResult,
-    recorded: Option<EpisodeResult>,
+pub struct Judged {
+    pub request: EpisodeRequest,
+    pub outcome: EpisodeOutcome,
+    /// The result the judge gives now.
+    pub result: EpisodeResult,
+    /// The result recorded on /episode/result.
+    pub recorded: Option<EpisodeResult>,
 }
 
 /// A candidate as re-judged.
@@ -192,7 +194,8 @@ pub struct Rejudge {
     pub evaluator: EvaluatorConfig,
     /// Whether it is the recording's own config (then every result must be reproduced exactly).
     pub own_config: bool,
-    pub episodes: usize,
+    /// Every recorded episode that ran to its end, by id.
+    pub episodes: Vec<Judged>,
     pub candidates: Vec<Rejudged>,
     /// Every disagreement with the recording, each naming its episode or candidate (own config only).
     pub mismatches: Vec<String>,
@@ -307,7 +310,7 @@ pub fn rejudge(bag: &Path, evaluator: Option<EvaluatorConfig>) -> Result<Rejudge
         }
         out.push(Rejudged { candidate: c.clone(), recorded, evaluation, missing });
     }
-    Ok(Rejudge { run, evaluator: cfg, own_config, episodes: judged.len(), candidates: out, mismatches, changed_episodes })
+    Ok(Rejudge { run, evaluator: cfg, own_config, episodes: judged.into_values().collect(), candidates: out, mismatches, changed_episodes })
 }
 
 fn result_text(r: &EpisodeResult) -> String {
