@@ -10,6 +10,8 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r tests/python/requirements.txt
 export FURUTA_PYTHON="$PWD/.venv/bin/python"
+# The TypeScript MCAP reader (@mcap/core with @mcap/support's decoders), pinned by package-lock.json.
+npm ci --prefix tests/js --no-audit --no-fund --silent
 
 # Release profile: the numerics tests run thousands of simulated episodes.
 cargo test --release --workspace --locked "$@"

@@ -14,6 +14,10 @@ read as the bag directory too when it holds a metadata.yaml). Checks:
    AnyReader (which reads metadata.yaml); every message deserialized with a typestore registered
    from the bag's own schemas; metadata.yaml counts equal to the file's.
 3. pymcap-cli doctor: no errors (and no warnings unless --allow-warnings).
+4. @mcap/core (the TypeScript reader Foxglove uses, with @mcap/support's zstd/lz4 decoders, from
+   npm; tests/js/read_mcap.mjs): every message read through the indexed reader, topics and times.
+
+A split bag (--split) is checked file by file and as one directory.
 
 With --expect, the decoded messages must equal the JSON list
     {"messages": [{"topic": ..., "log_time": ns, "publish_time": ns, "fields": {"a.b": value}}]}
@@ -53,13 +57,26 @@ def check(name: str):
     return wrap
 
 
-def resolve(bag: Path) -> tuple[Path, Path | None]:
+def resolve(bag: Path, split: bool) -> tuple[list[Path], Path | None]:
     if bag.is_dir():
-        files = sorted(bag.glob("*.mcap"))
-        if len(files) != 1:
-            raise SystemExit(f"{bag}: expected one .mcap file, found {[f.name for f in files]}")
-        return files[0], bag
-    return bag, bag.parent if (bag.parent / "metadata.yaml").exists() else None
+        files = sorted(bag.glob("*.mcap"), key=lambda f: int(f.stem.rsplit("_", 1)[-1]))
+        if not files or (len(files) != 1 and not split):
+            raise SystemExit(f"{bag}: expected one .mcap file (or --split), found {[f.name for f in files]}")
+        return files, bag
+    return [bag], bag.parent if (bag.parent / "metadata.yaml").exists() else None
+
+
+def each_file(fn):
+    """Run a per-file reader over every file of a split bag and concatenate what it read."""
+
+    def run(paths: list[Path], expect: dict | None) -> str:
+        got = []
+        for p in paths:
+            got.extend(fn(p))
+        return compare(fn.__name__, got, expect)
+
+    run.__name__ = fn.__name__
+    return run
 
 
 def field(obj, path: str):
@@ -91,7 +108,8 @@ def compare(reader: str, got: list[tuple[str, int, int, object]], expect: dict |
 
 
 @check("mcap-ros2-support: indexed reader decodes every message")
-def check_mcap_indexed(mcap_path: Path, expect: dict | None) -> str:
+@each_file
+def check_mcap_indexed(mcap_path: Path) -> list:
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
@@ -119,11 +137,12 @@ def check_mcap_indexed(mcap_path: Path, expect: dict | None) -> str:
         if got:
             assert stats.message_start_time == min(g[1] for g in got)
             assert stats.message_end_time == max(g[1] for g in got)
-    return compare("mcap indexed", got, expect)
+    return got
 
 
 @check("mcap-ros2-support: linear (non-seeking) reader decodes every message")
-def check_mcap_linear(mcap_path: Path, expect: dict | None) -> str:
+@each_file
+def check_mcap_linear(mcap_path: Path) -> list:
     from mcap.reader import NonSeekingReader
     from mcap_ros2.decoder import DecoderFactory
 
@@ -133,7 +152,7 @@ def check_mcap_linear(mcap_path: Path, expect: dict | None) -> str:
             (c.topic, m.log_time, m.publish_time, d) for _, c, m, d in reader.iter_decoded_messages()
         ]
     got.sort(key=lambda g: g[1])  # file order; our writer keeps log-time order per chunk
-    return compare("mcap linear", got, expect)
+    return got
 
 
 def typestore_from(connections):
@@ -150,7 +169,8 @@ def typestore_from(connections):
 
 
 @check("rosbags: MCAP storage reader on the file alone")
-def check_rosbags_file(mcap_path: Path, expect: dict | None) -> str:
+@each_file
+def check_rosbags_file(mcap_path: Path) -> list:
     from rosbags.rosbag2.storage_mcap import McapReader
 
     reader = McapReader(mcap_path)
@@ -166,11 +186,11 @@ def check_rosbags_file(mcap_path: Path, expect: dict | None) -> str:
             assert qos, f"{conn.topic}: rosbags parsed no offered_qos_profiles"
     finally:
         reader.close()
-    return compare("rosbags file", got, expect)
+    return got
 
 
 @check("rosbags: AnyReader on the bag directory (metadata.yaml)")
-def check_rosbags_dir(bag_dir: Path, mcap_path: Path, expect: dict | None) -> str:
+def check_rosbags_dir(bag_dir: Path, expect: dict | None) -> str:
     from rosbags.highlevel import AnyReader
     from rosbags.rosbag2 import Reader
 
@@ -200,7 +220,29 @@ def check_rosbags_dir(bag_dir: Path, mcap_path: Path, expect: dict | None) -> st
 
 
 @check("pymcap-cli doctor")
-def check_doctor(mcap_path: Path, allow_warnings: bool) -> str:
+def check_doctor(paths: list[Path], allow_warnings: bool) -> str:
+    return "; ".join(doctor(p, allow_warnings) for p in paths)
+
+
+@check("@mcap/core (TypeScript, Foxglove's reader): indexed reader decodes every chunk and message")
+def check_typescript(paths: list[Path], expect: dict | None) -> str:
+    script = Path(__file__).resolve().parent.parent / "js" / "read_mcap.mjs"
+    node_modules = script.parent / "node_modules" / "@mcap" / "core"
+    assert node_modules.is_dir(), f"{node_modules} missing: run tests/run.sh (it installs the npm packages)"
+    got = []
+    for p in paths:
+        out = subprocess.run(["node", str(script), str(p)], capture_output=True, text=True)
+        assert out.returncode == 0, f"{p.name}: {out.stderr.strip()[-800:]}"
+        for line in out.stdout.splitlines():
+            rec = json.loads(line)
+            got.append((rec["topic"], int(rec["log_time"]), int(rec["publish_time"]), None))
+    if expect is not None:
+        want = [(m["topic"], m["log_time"], m["publish_time"]) for m in expect["messages"]]
+        assert [g[:3] for g in got] == want, f"{len(got)} messages read, {len(want)} expected, or a topic/time differs"
+    return f"{len(got)} messages"
+
+
+def doctor(mcap_path: Path, allow_warnings: bool) -> str:
     exe = shutil.which("pymcap-cli", path=str(Path(sys.executable).parent)) or shutil.which("pymcap-cli")
     assert exe, "pymcap-cli not found next to this Python nor on PATH"
     p = subprocess.run([exe, "doctor", str(mcap_path), "--format", "jsonl"], capture_output=True, text=True)
@@ -230,17 +272,19 @@ def main() -> int:
     ap.add_argument("bag", type=Path)
     ap.add_argument("--expect", type=Path)
     ap.add_argument("--allow-warnings", action="store_true")
+    ap.add_argument("--split", action="store_true", help="the bag directory holds several files (bag_0, bag_1, ...)")
     args = ap.parse_args()
-    mcap_path, bag_dir = resolve(args.bag)
+    paths, bag_dir = resolve(args.bag, args.split)
     expect = json.loads(args.expect.read_text()) if args.expect else None
-    check_mcap_indexed(mcap_path, expect)
-    check_mcap_linear(mcap_path, expect)
-    check_rosbags_file(mcap_path, expect)
+    check_mcap_indexed(paths, expect)
+    check_mcap_linear(paths, expect)
+    check_rosbags_file(paths, expect)
     if bag_dir is not None:
-        check_rosbags_dir(bag_dir, mcap_path, expect)
+        check_rosbags_dir(bag_dir, expect)
     else:
         print("SKIP rosbags AnyReader: no metadata.yaml next to the file")
-    check_doctor(mcap_path, args.allow_warnings)
+    check_doctor(paths, args.allow_warnings)
+    check_typescript(paths, expect)
     if FAILURES:
         print(f"{len(FAILURES)} check(s) failed: {', '.join(FAILURES)}")
         return 1

@@ -376,6 +376,11 @@ impl BagWriter {
 
     /// rosbag2's `serialized_metadata` of one file, then the summary and footer.
     fn finish_file(&mut self, mut file: FileWriter) -> Result<()> {
+        // Topics declared but silent in this file still get their schema and channel, so readers
+        // that go by metadata.yaml (rosbags) find every topic's type.
+        for (i, d) in self.decls.iter().enumerate() {
+            file.channel(i, d)?;
+        }
         let entry = file.entry();
         let topics: Vec<(TopicInfo, String)> = self
             .decls
