@@ -3,6 +3,7 @@
 //! one line naming the problem, a failure while running with code 1.
 
 mod bag;
+mod bench_bag;
 mod bench_dds;
 mod bench_mobo;
 mod bench_realtime;
@@ -69,6 +70,8 @@ enum Command {
 enum BenchCommand {
     /// Episode, candidate-evaluation and routing speed of the simulated experiment.
     Sim(bench_sim::BenchSimArgs),
+    /// A training's bag: size per compression, the recorder's rate, recorded vs unrecorded time.
+    Bag(bench_bag::BenchBagArgs),
     /// Raw ros2-client ping-pong and the lockstep loop over DDS between two processes.
     Dds(bench_dds::BenchDdsArgs),
     /// The realtime loop over DDS: state-to-command latency and the plant's tick jitter.
@@ -99,6 +102,7 @@ fn main() -> ExitCode {
         Command::Bag(command) => bag::run(command),
         Command::Report(args) => report::run(args),
         Command::Bench(BenchCommand::Sim(args)) => bench_sim::run(args),
+        Command::Bench(BenchCommand::Bag(args)) => bench_bag::run(args),
         Command::Bench(BenchCommand::Mobo(args)) => bench_mobo::run(args),
         Command::Bench(BenchCommand::Dds(args)) => bench_dds::run(args),
         Command::Bench(BenchCommand::Realtime(args)) => bench_realtime::run(args),

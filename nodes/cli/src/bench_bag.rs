@@ -1,0 +1,131 @@
+//! `furuta bench bag`: the bag of a training measured — size per compression, the recorder's
+//! rate on the training's own message stream, and a recorded training's time against an
+//! unrecorded one (`--record none`). Prints its figures; asserts nothing.
+
+use std::time::Instant;
+
+use clap::Args;
+use furuta_graph::train::BagOptions;
+use furuta_graph::{Record, TrainMethod, TrainOptions, train};
+use furuta_recorder::{BagReader, BagWriter, Compression, WriterOptions, qos_from_yaml};
+
+use crate::common::SimArgs;
+
+#[derive(Debug, Args)]
+pub struct BenchBagArgs {
+    #[command(flatten)]
+    sim: SimArgs,
+    /// MOBO-GM iterations after the Sobol design of the measured training.
+    #[arg(long, default_value_t = 20)]
+    iterations: usize,
+    /// Trainings per setting (the fastest is reported).
+    #[arg(long, default_value_t = 2)]
+    reps: u32,
+    /// Messages of the training's stream replayed into the writer per compression.
+    #[arg(long, default_value_t = 3_000_000)]
+    messages: usize,
+}
+
+pub fn run(args: &BenchBagArgs) -> anyhow::Result<()> {
+    let configs = args.sim.configs()?;
+    let tmp = tempfile::Builder::new().prefix("furuta-bench-bag-").tempdir()?;
+    let options = |name: &str, record: Record, compression: Compression| TrainOptions {
+        method: TrainMethod::MoboGm,
+        iterations: Some(args.iterations),
+        seed: args.sim.seed,
+        out: tmp.path().join(name),
+        resume: false,
+        profile: args.sim.plant.as_str().to_string(),
+        scenario: "standard".into(),
+        joint_state_every: 10,
+        record,
+        bag: BagOptions { writer: WriterOptions { compression, ..Default::default() }, ..Default::default() },
+        from_checkpoint: None,
+        progress: None,
+        metadata: Default::default(),
+    };
+    println!("training: 10 Sobol + {} MOBO-GM evaluations, fastest of {}", args.iterations, args.reps);
+    let mut base = f64::INFINITY;
+    let mut episodes = 0u32;
+    for (k, (record, compression)) in
+        [(Record::None, Compression::None), (Record::All, Compression::Zstd), (Record::All, Compression::Lz4), (Record::All, Compression::None)]
+            .into_iter()
+            .enumerate()
+    {
+        let mut best = f64::INFINITY;
+        let mut size = 0;
+        let mut messages = 0;
+        for rep in 0..args.reps {
+            let name = format!("run{k}-{rep}");
+            let started = Instant::now();
+            let result = train(&configs, options(&name, record, compression))?;
+            best = best.min(started.elapsed().as_secs_f64());
+            episodes = result.checkpoint.observations.iter().map(|o| o.evaluation.episodes).sum();
+            if let Some(bag) = &result.bag {
+                size = bag.size_bytes;
+                messages = bag.message_count;
+            }
+            if rep + 1 < args.reps || record == Record::None || compression != Compression::Zstd {
+                std::fs::remove_dir_all(tmp.path().join(&name))?;
+            }
+        }
+        if record == Record::None {
+            base = best;
+            println!("  --record none: {best:.2} s ({episodes} episodes)");
+        } else {
+            println!(
+                "  --record all, {:>4}: {best:.2} s ({:+.1} % vs none), bag {:.1} MB, {messages} messages, {:.1} B/message, {:.1} KB/episode",
+                name(compression),
+                (best / base - 1.0) * 100.0,
+                size as f64 / 1e6,
+                size as f64 / messages.max(1) as f64,
+                size as f64 / episodes.max(1) as f64 / 1e3,
+            );
+        }
+    }
+
+    // The recorder alone on the training's own stream (the zstd run's bag, kept above).
+    let bag = tmp.path().join(format!("run1-{}", args.reps - 1)).join("bag");
+    let reader = BagReader::open(&bag)?;
+    let stream: Vec<furuta_recorder::Message> = reader.messages()?.take(args.messages).collect::<Result<_, _>>()?;
+    let bytes: usize = stream.iter().map(|m| m.data.len()).sum();
+    println!("recorder on the training's stream: {} messages, {:.1} B CDR payload each", stream.len(), bytes as f64 / stream.len() as f64);
+    for compression in [Compression::Zstd, Compression::Lz4, Compression::None] {
+        let dir = tmp.path().join(format!("replay-{}", name(compression)));
+        let started = Instant::now();
+        let mut w = BagWriter::create(&dir, "bag", WriterOptions { compression, ..Default::default() })?;
+        let mut ids = std::collections::HashMap::new();
+        for m in &stream {
+            let c = &m.channel;
+            let id = match ids.get(&c.topic) {
+                Some(&id) => id,
+                None => {
+                    let qos = qos_from_yaml(&c.offered_qos_profiles).unwrap_or(furuta_runtime::topics::DEFAULT);
+                    let id = w.add_channel(&c.topic, &c.type_name, &c.schema_text, &qos)?;
+                    ids.insert(c.topic.clone(), id);
+                    id
+                }
+            };
+            w.write(id, m.log_time, m.publish_time, &m.data)?;
+        }
+        let info = w.finish()?;
+        let dt = started.elapsed().as_secs_f64();
+        println!(
+            "  {:>4}: {:.2} M messages/s ({:.0} ns each), {:.1} B/message",
+            name(compression),
+            stream.len() as f64 / dt / 1e6,
+            dt / stream.len() as f64 * 1e9,
+            info.size_bytes as f64 / stream.len() as f64
+        );
+        std::fs::remove_dir_all(&dir)?;
+    }
+    Ok(())
+}
+
+fn name(c: Compression) -> &'static str {
+    match c {
+        Compression::None => "none",
+        other => other.name(),
+    }
+}
+
