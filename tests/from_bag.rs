@@ -94,7 +94,8 @@ fn judge_by_hand(cfg: &EvaluatorConfig, req: &EpisodeRequest, states: &[QubeStat
         if failed {
             break;
         }
-        if s.step >= window && (s.alpha.abs() > cfg.stability_alpha_deg.to_radians() || s.beta.abs() > cfg.stability_beta_deg.to_radians()) {
+        if s.step >= window && (s.alpha.abs() > cfg.stability_alpha_deg.to_radians() || s.beta.abs() > cfg.stability_beta_deg.to_radians())
+        {
             in_box = false;
         }
     }
@@ -154,7 +155,8 @@ fn rejudge_with_another_config_agrees_with_a_judgement_from_the_samples() {
     let recorded = episodes(&result.bag_dir);
     let run = RecordedRun::load(&result.bag_dir).unwrap();
     // A tighter stability box and the reward in radians.
-    let cfg = EvaluatorConfig { stability_alpha_deg: 3.0, stability_beta_deg: 1.5, angle_unit: AngleUnit::Rad, ..run.configs.evaluator.clone() };
+    let cfg =
+        EvaluatorConfig { stability_alpha_deg: 3.0, stability_beta_deg: 1.5, angle_unit: AngleUnit::Rad, ..run.configs.evaluator.clone() };
     let r = rejudge(&result.bag_dir, Some(cfg.clone())).unwrap();
     assert!(!r.own_config && r.mismatches.is_empty());
     assert_eq!(r.episodes.len(), recorded.len());
@@ -162,7 +164,12 @@ fn rejudge_with_another_config_agrees_with_a_judgement_from_the_samples() {
     for j in &r.episodes {
         let (req, states, commands, rec) = &recorded[&j.request.episode_id];
         let (mean, stable) = judge_by_hand(&cfg, req, states, commands);
-        assert!((j.result.mean_reward - mean).abs() <= 1e-12 * mean.abs().max(1.0), "episode {}: {} vs {mean}", req.episode_id, j.result.mean_reward);
+        assert!(
+            (j.result.mean_reward - mean).abs() <= 1e-12 * mean.abs().max(1.0),
+            "episode {}: {} vs {mean}",
+            req.episode_id,
+            j.result.mean_reward
+        );
         assert_eq!(j.result.stable, stable, "episode {}", req.episode_id);
         changed += usize::from(rec.as_ref().unwrap().stable != stable);
         // The recorded verdict under the recording's config, by the same hand judgement.
@@ -217,7 +224,10 @@ fn report_resume_and_export_from_the_bag_alone() {
         let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
         assert_eq!(rows.len(), states.len());
         for (row, s) in rows.iter().zip(states) {
-            assert_eq!((row[1].parse::<u32>().unwrap(), row[2].parse::<f64>().unwrap(), row[3].parse::<f64>().unwrap()), (s.step, s.alpha, s.beta));
+            assert_eq!(
+                (row[1].parse::<u32>().unwrap(), row[2].parse::<f64>().unwrap(), row[3].parse::<f64>().unwrap()),
+                (s.step, s.alpha, s.beta)
+            );
             let u = commands.iter().find(|c| c.step == s.step).map(|c| c.voltage);
             assert_eq!(row[4].parse::<f64>().ok(), u);
             assert_eq!(row[9], if s.status == QubeState::STATUS_FAILED { "1" } else { "0" });

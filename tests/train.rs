@@ -17,8 +17,14 @@ fn small_configs() -> Configs {
     Configs::from_params(params).unwrap()
 }
 
+thread_local! {
+    /// This test's scratch root (libtest runs each test on its own thread): removed with the thread,
+    /// pass or fail, so the tests leave nothing in the temp directory.
+    static ROOT: tempfile::TempDir = tempfile::Builder::new().prefix("furuta-test-").tempdir().unwrap();
+}
+
 fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("furuta-train-{}-{name}", std::process::id()));
+    let dir = ROOT.with(|r| r.path().join(name));
     let _ = std::fs::remove_dir_all(&dir);
     dir
 }

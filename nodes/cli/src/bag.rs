@@ -120,7 +120,9 @@ fn rejudge(path: &Path, config: Option<&Path>, out: Option<&Path>) -> anyhow::Re
     for c in &r.candidates {
         let old = c.recorded.as_ref().map(|e| (e.performance, e.robustness));
         match (&c.evaluation, old) {
-            (Some(e), Some((p, q))) => println!("{:>9}  {p:.4} → {:.4}  {q:.4} → {:.4}", c.candidate.candidate_id, e.performance, e.robustness),
+            (Some(e), Some((p, q))) => {
+                println!("{:>9}  {p:.4} → {:.4}  {q:.4} → {:.4}", c.candidate.candidate_id, e.performance, e.robustness)
+            }
             (Some(e), None) => println!("{:>9}  (none) → {:.4}  (none) → {:.4}", c.candidate.candidate_id, e.performance, e.robustness),
             (None, _) => println!("{:>9}  not rebuilt: {}", c.candidate.candidate_id, c.missing.as_deref().unwrap_or("?")),
         }

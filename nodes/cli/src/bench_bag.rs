@@ -47,10 +47,14 @@ pub fn run(args: &BenchBagArgs) -> anyhow::Result<()> {
     println!("training: 10 Sobol + {} MOBO-GM evaluations, fastest of {}", args.iterations, args.reps);
     let mut base = f64::INFINITY;
     let mut episodes = 0u32;
-    for (k, (record, compression)) in
-        [(Record::None, Compression::None), (Record::All, Compression::Zstd), (Record::All, Compression::Lz4), (Record::All, Compression::None)]
-            .into_iter()
-            .enumerate()
+    for (k, (record, compression)) in [
+        (Record::None, Compression::None),
+        (Record::All, Compression::Zstd),
+        (Record::All, Compression::Lz4),
+        (Record::All, Compression::None),
+    ]
+    .into_iter()
+    .enumerate()
     {
         let mut best = f64::INFINITY;
         let mut size = 0;
@@ -128,4 +132,3 @@ fn name(c: Compression) -> &'static str {
         other => other.name(),
     }
 }
-

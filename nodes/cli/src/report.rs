@@ -43,7 +43,10 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
         std::fs::create_dir_all(&out)?;
         (out, run.result()?)
     } else {
-        return Err(input_error(format!("{} holds no run (no checkpoint.json) and is no bag (no metadata.yaml, not .mcap)", args.dir.display())));
+        return Err(input_error(format!(
+            "{} holds no run (no checkpoint.json) and is no bag (no metadata.yaml, not .mcap)",
+            args.dir.display()
+        )));
     };
     let files = write_run_dir(&out, &result)?;
     println!("{}", std::fs::read_to_string(&files.summary_md)?);

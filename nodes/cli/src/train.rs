@@ -300,7 +300,10 @@ impl BagArgs {
 }
 
 /// The bag's configs as a parameter file, so `--config` files apply on top of them as usual.
-fn tempfile_parameters(configs: &furuta_graph::Configs, optimizer: &furuta_optimizer::OptimizerConfig) -> anyhow::Result<tempfile::NamedTempFile> {
+fn tempfile_parameters(
+    configs: &furuta_graph::Configs,
+    optimizer: &furuta_optimizer::OptimizerConfig,
+) -> anyhow::Result<tempfile::NamedTempFile> {
     let mut file = tempfile::Builder::new().prefix("furuta-bag-parameters-").suffix(".yaml").tempfile()?;
     file.write_all(furuta_graph::train::parameters_yaml(configs, optimizer).as_bytes())?;
     file.flush()?;

@@ -15,10 +15,14 @@ fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+thread_local! {
+    /// This test's scratch root (libtest runs each test on its own thread): removed with the thread,
+    /// pass or fail, so the tests leave nothing in the temp directory.
+    static ROOT: tempfile::TempDir = tempfile::Builder::new().prefix("furuta-test-").tempdir().unwrap();
+}
+
 fn temp(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("furuta-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+    ROOT.with(|r| r.path().join(name))
 }
 
 #[test]
@@ -36,6 +40,9 @@ fn every_command_has_help() {
         vec!["launch"],
         vec!["bag", "info"],
         vec!["bag", "recover"],
+        vec!["bag", "rejudge"],
+        vec!["bag", "export"],
+        vec!["bench", "bag"],
         vec!["bench", "sim"],
         vec!["bench", "dds"],
         vec!["bench", "realtime"],
@@ -123,5 +130,60 @@ fn bad_input_gets_one_line_and_exit_code_2() {
         if !err.starts_with("error: invalid value") {
             assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: not one line: {err}");
         }
+    }
+}
+
+#[test]
+fn bag_commands_work_from_a_bag_and_name_bad_input() {
+    let small = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/fixtures/small.yaml");
+    let run = temp("bagrun");
+    let run_s = run.display().to_string();
+    let o = furuta(&[
+        "train",
+        "--method",
+        "scalar-bo",
+        "--iterations",
+        "1",
+        "--quiet",
+        "--config",
+        small,
+        "--out",
+        &run_s,
+        "--max-bag-duration",
+        "5",
+        "--exclude",
+        "/qube/joint_states",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let bag = run.join("bag").display().to_string();
+    let info = stdout(&furuta(&["bag", "info", &bag]));
+    assert!(info.contains("bag_1.mcap") && !info.contains("/qube/joint_states") && info.contains("zstd"), "{info}");
+    let o = furuta(&["bag", "rejudge", &bag]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("reproduced exactly"), "{}", stdout(&o));
+    let o = furuta(&["report", &bag]);
+    assert!(o.status.success() && run.join("bag-report").join("pareto_front.csv").is_file(), "{}", stderr(&o));
+    let csv = temp("bagcsv").display().to_string();
+    let o = furuta(&["bag", "export", &bag, "--csv", &csv]);
+    assert!(o.status.success() && stdout(&o).contains("episodes written"), "{}", stderr(&o));
+    // Bad input: one line, exit code 2.
+    let nothing = temp("no-such-bag").display().to_string();
+    let seed = temp("seed.yaml");
+    std::fs::write(&seed, "evaluator:\n  ros__parameters:\n    seed: 99\n").unwrap();
+    let seed = seed.display().to_string();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["bag", "rejudge", &nothing], "no-such-bag"),
+        (vec!["bag", "rejudge", &bag, "--config", &seed], "evaluator.seed"),
+        (vec!["bag", "export", &nothing, "--csv", &csv], "no-such-bag"),
+        (vec!["bag", "recover", &bag, "-o", &run_s], "already exists"),
+        (vec!["report", &nothing], "no-such-bag"),
+        (vec!["train", "--out", &nothing, "--regex", "(unclosed"], "(unclosed"),
+        (vec!["train", "--resume-from-bag", &nothing], "no-such-bag"),
+    ];
+    for (args, needle) in cases {
+        let o = furuta(&args);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle) && err.trim().lines().count() == 1, "{args:?}: {err}");
     }
 }

@@ -10,8 +10,14 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
+thread_local! {
+    /// This test's scratch root (libtest runs each test on its own thread): removed with the thread,
+    /// pass or fail, so the tests leave nothing in the temp directory.
+    static ROOT: tempfile::TempDir = tempfile::Builder::new().prefix("furuta-test-").tempdir().unwrap();
+}
+
 fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("furuta-launch-{}-{name}", std::process::id()));
+    let d = ROOT.with(|r| r.path().join(name));
     let _ = std::fs::remove_dir_all(&d);
     d
 }

@@ -8,8 +8,14 @@ use std::time::{Duration, Instant};
 
 const SMALL: &str = include_str!("../../../tests/fixtures/small.yaml");
 
+thread_local! {
+    /// This test's scratch root (libtest runs each test on its own thread): removed with the thread,
+    /// pass or fail, so the tests leave nothing in the temp directory.
+    static ROOT: tempfile::TempDir = tempfile::Builder::new().prefix("furuta-test-").tempdir().unwrap();
+}
+
 fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("furuta-kill-{}-{name}", std::process::id()));
+    let d = ROOT.with(|r| r.path().join(name));
     let _ = std::fs::remove_dir_all(&d);
     d
 }

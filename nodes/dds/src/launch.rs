@@ -431,9 +431,8 @@ mod tests {
         assert_eq!(p.options.namespace, "/lab");
         assert_eq!(p.options.resolve("/qube/state"), "/s");
         assert!(p.options.ready.is_empty());
-        let dir = std::env::temp_dir().join(format!("furuta-launch-alias-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let file = dir.join("eval2.yaml");
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("eval2.yaml");
         std::fs::write(&file, "eval2:\n  ros__parameters:\n    runs_per_level: 3\n").unwrap();
         let p = prep("evaluator", &["--ros-args", "--params-file", file.to_str().unwrap(), "-r", "__node:=eval2"]).unwrap();
         assert_eq!(p.options.node_names.get("evaluator").map(String::as_str), Some("eval2"));

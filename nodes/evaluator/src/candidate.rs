@@ -599,7 +599,7 @@ mod tests {
     #[test]
     fn summary_serialises_with_the_message_keys() {
         let (r, _) = drive(&mut evaluator(RobustnessKind::UpperGain), oracle);
-        let json = serde_json::to_value(r.summary()).unwrap();
+        let json = serde_json::to_value(r.without_records()).unwrap();
         for key in
             ["performance_raw", "performance", "robustness_raw", "robustness", "robustness_kind", "episodes", "stable_nominal", "outlier"]
         {

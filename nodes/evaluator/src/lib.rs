@@ -16,12 +16,12 @@ mod seed;
 mod tracker;
 
 pub use candidate::{CandidateEvaluator, EpisodeRecord, EpisodeSpec, EvaluationReport, Next, Phase};
-pub use tracker::EpisodeTracker;
 pub use config::{EvaluatorConfig, GridSpec, RecheckConfig};
 pub use judge::{EpisodeJudge, EpisodeOutcome};
 pub use margin::{MarginResult, MarginSearch, MarginStep, RobustnessKind};
 pub use reward::{AngleUnit, Reward, normalise_performance};
 pub use seed::{SplitMix64, mix, splitmix64};
+pub use tracker::EpisodeTracker;
 
 /// What is wrong, and where.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

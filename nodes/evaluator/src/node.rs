@@ -4,9 +4,7 @@
 
 use std::collections::VecDeque;
 
-use furuta_msgs::{
-    Candidate, DiagnosticArray, DiagnosticStatus, EpisodeRequest, Evaluation, Header, KeyValue, Message, Time,
-};
+use furuta_msgs::{Candidate, DiagnosticArray, DiagnosticStatus, EpisodeRequest, Evaluation, Header, KeyValue, Message, Time};
 use furuta_runtime::{Context, Interface, Node, NodeError, TopicSpec, topics};
 use tracing::error;
 

@@ -86,9 +86,8 @@ mod tests {
 
     #[test]
     fn a_user_file_overrides_and_inconsistency_is_named() {
-        let dir = std::env::temp_dir().join(format!("furuta-configs-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let file = dir.join("fast.yaml");
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("fast.yaml");
         std::fs::write(&file, "controller:\n  ros__parameters:\n    sample_rate_hz: 1000.0\n").unwrap();
         let err = Configs::load(&[&file]).unwrap_err().to_string();
         assert!(err.contains("sample_rate_hz differs"), "{err}");

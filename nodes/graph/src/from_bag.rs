@@ -81,7 +81,8 @@ impl RecordedRun {
         params.add_yaml(&parameters_of(&config), &format!("{} (furuta_config)", bag.display()))?;
         let configs = Configs::from_params(params)?;
         let optimizer: OptimizerConfig = configs.params.node("optimizer")?;
-        let field = |k: &str| run.get(k).cloned().ok_or_else(|| GraphError::Inconsistent(format!("bag {}: furuta_run lacks `{k}`", bag.display())));
+        let field =
+            |k: &str| run.get(k).cloned().ok_or_else(|| GraphError::Inconsistent(format!("bag {}: furuta_run lacks `{k}`", bag.display())));
         let method: TrainMethod = field("method")?.parse().map_err(GraphError::Inconsistent)?;
         let seed: u64 = field("seed")?.parse().map_err(|e| GraphError::Inconsistent(format!("bag {}: seed: {e}", bag.display())))?;
         let (scenario, profile) = (field("scenario")?, field("plant_profile")?);
@@ -222,7 +223,8 @@ pub fn rejudge(bag: &Path, evaluator: Option<EvaluatorConfig>) -> Result<Rejudge
     check_answerable(&recorded_cfg, &cfg)?;
     let err = bag_error(bag);
     let reader = BagReader::open(bag).map_err(&err)?;
-    let counts: HashMap<String, u64> = furuta_recorder::info(bag).map_err(&err)?.topics.into_iter().map(|t| (t.name, t.message_count)).collect();
+    let counts: HashMap<String, u64> =
+        furuta_recorder::info(bag).map_err(&err)?.topics.into_iter().map(|t| (t.name, t.message_count)).collect();
     if counts.get(topics::STATE).copied().unwrap_or(0) == 0 || counts.get(topics::EPISODE_REQUEST).copied().unwrap_or(0) == 0 {
         return Err(GraphError::Inconsistent(format!(
             "bag {}: no /qube/state or /episode/request messages to re-judge (recorded with `--record events`?)",
@@ -305,7 +307,10 @@ pub fn rejudge(bag: &Path, evaluator: Option<EvaluatorConfig>) -> Result<Rejudge
         let episodes = by_candidate.get(&c.candidate_id).cloned().unwrap_or_default();
         let recorded = recorded_evaluations.get(&c.candidate_id).cloned();
         let (evaluation, missing) = rebuild(&cfg, kind, &run.scenario, c, &episodes, own_config, &mut mismatches)?;
-        if own_config && let (Some(r), Some(e)) = (&recorded, &evaluation) && r != e {
+        if own_config
+            && let (Some(r), Some(e)) = (&recorded, &evaluation)
+            && r != e
+        {
             mismatches.push(format!("candidate {}: recorded evaluation {r:?}, rebuilt {e:?}", c.candidate_id));
         }
         out.push(Rejudged { candidate: c.clone(), recorded, evaluation, missing });
@@ -361,7 +366,9 @@ fn rebuild(
                     episodes.iter().position(|j| j.request.episode_id == spec.episode_id)
                 } else {
                     let same = |r: &EpisodeRequest| {
-                        r.kappa.to_bits() == spec.kappa.to_bits() && r.delay_steps == spec.delay_steps && r.duration.to_bits() == spec.duration.to_bits()
+                        r.kappa.to_bits() == spec.kappa.to_bits()
+                            && r.delay_steps == spec.delay_steps
+                            && r.duration.to_bits() == spec.duration.to_bits()
                     };
                     episodes.iter().enumerate().position(|(i, j)| !used[i] && same(&j.request))
                 };
@@ -407,8 +414,7 @@ impl Rejudge {
     /// are left out), as a report the run-directory writer takes.
     pub fn result(&self) -> Result<TrainResult, GraphError> {
         let mut run = self.run.clone();
-        run.evaluations =
-            self.candidates.iter().filter_map(|c| c.evaluation.clone().map(|e| (c.candidate.clone(), e))).collect();
+        run.evaluations = self.candidates.iter().filter_map(|c| c.evaluation.clone().map(|e| (c.candidate.clone(), e))).collect();
         let mut configs = run.configs.clone();
         configs.evaluator = self.evaluator.clone();
         let checkpoint = run.checkpoint()?;
@@ -503,7 +509,8 @@ pub fn export_csv(bag: &Path, dir: &Path) -> Result<usize, GraphError> {
             ),
             None => (",,,,,".to_string(), String::new()),
         };
-        let _ = writeln!(index, "{id},{},{},{},{},{},{},{res},{file}", r.candidate_id, r.kappa, r.delay_steps, r.duration, r.seed, r.scenario);
+        let _ =
+            writeln!(index, "{id},{},{},{},{},{},{},{res},{file}", r.candidate_id, r.kappa, r.delay_steps, r.duration, r.seed, r.scenario);
     }
     let path = dir.join("episodes.csv");
     std::fs::write(&path, index).map_err(|e| io(&path, e))?;

@@ -290,7 +290,11 @@ impl Training {
                 return Err(GraphError::Inconsistent(format!("{} already holds a run: choose another --out", opts.out.display())));
             }
             if checkpoint.method_name != opts.method.name() {
-                return Err(GraphError::Inconsistent(format!("the bag's run was trained with {}, not {}", checkpoint.method_name, opts.method.name())));
+                return Err(GraphError::Inconsistent(format!(
+                    "the bag's run was trained with {}, not {}",
+                    checkpoint.method_name,
+                    opts.method.name()
+                )));
             }
             checkpoint.optimizer.config.iterations = opt_cfg.iterations.max(checkpoint.optimizer.config.iterations);
             configs.evaluator.seed = checkpoint.optimizer.config.seed;

@@ -14,10 +14,15 @@ pub struct TopicFilter {
     exclude_regex: Option<Regex>,
 }
 
+/// The regex crate's multi-line diagnostic as one line.
+fn one_line(text: &str) -> String {
+    text.lines().map(str::trim).filter(|l| !l.is_empty() && !l.chars().all(|c| c == '^')).collect::<Vec<_>>().join(" ")
+}
+
 fn compile(pattern: Option<&str>) -> Result<Option<Regex>> {
     pattern
         .filter(|p| !p.is_empty())
-        .map(|p| Regex::new(p).map_err(|e| BagError::BadPattern { pattern: p.to_string(), reason: e.to_string() }))
+        .map(|p| Regex::new(p).map_err(|e| BagError::BadPattern { pattern: p.to_string(), reason: one_line(&e.to_string()) }))
         .transpose()
 }
 

@@ -146,7 +146,12 @@ pub(crate) fn read_summary(path: &Path) -> Result<(mcap::Summary, u64, String)> 
     let mut tail = [0u8; 8];
     f.seek(SeekFrom::Start(len.saturating_sub(8))).map_err(io(path, "seek"))?;
     if len < 8 + 37 || f.read_exact(&mut tail).is_err() || &tail != MAGIC {
-        return Err(BagError::Truncated { path: path.to_path_buf(), offset: len, len, what: "no footer and closing magic at the end".into() });
+        return Err(BagError::Truncated {
+            path: path.to_path_buf(),
+            offset: len,
+            len,
+            what: "no footer and closing magic at the end".into(),
+        });
     }
     let library = header_library(&mut f, path).unwrap_or_default();
     f.seek(SeekFrom::Start(0)).map_err(io(path, "seek"))?;
@@ -160,7 +165,8 @@ pub(crate) fn read_summary(path: &Path) -> Result<(mcap::Summary, u64, String)> 
             SummaryReadEvent::SeekRequest(to) => reader.notify_seeked(f.seek(to).map_err(io(path, "seek"))?),
         }
     }
-    let summary = reader.finish().ok_or_else(|| BagError::Corrupt { path: path.to_path_buf(), offset: 0, what: "no summary section".into() })?;
+    let summary =
+        reader.finish().ok_or_else(|| BagError::Corrupt { path: path.to_path_buf(), offset: 0, what: "no summary section".into() })?;
     Ok((summary, len, library))
 }
 
@@ -351,9 +357,11 @@ impl Messages<'_> {
                     cur.file.seek(SeekFrom::Start(offset)).map_err(io(&fi.path, "seek"))?;
                     cur.buffer.resize(length, 0);
                     cur.file.read_exact(&mut cur.buffer).map_err(io(&fi.path, "read"))?;
-                    cur.reader
-                        .insert_chunk_record_data(offset, &cur.buffer)
-                        .map_err(|e| BagError::Corrupt { path: fi.path.clone(), offset, what: format!("chunk: {e}") })?;
+                    cur.reader.insert_chunk_record_data(offset, &cur.buffer).map_err(|e| BagError::Corrupt {
+                        path: fi.path.clone(),
+                        offset,
+                        what: format!("chunk: {e}"),
+                    })?;
                 }
                 IndexedReadEvent::Message { header, data } => {
                     let channel = fi

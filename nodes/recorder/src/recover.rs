@@ -8,11 +8,11 @@ use std::path::{Path, PathBuf};
 
 use mcap::records::{MessageHeader, Record};
 
+use crate::TopicInfo;
 use crate::error::{BagError, Result, io, mcap_err};
 use crate::reader::{MAGIC, bag_files};
 use crate::writer::{Compression, WriterOptions, mcap_options, metadata_text, write_metadata_yaml};
 use crate::yaml::FileEntry;
-use crate::TopicInfo;
 
 /// What [`recover`] kept and dropped, per file.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -241,7 +241,9 @@ fn recover_file(input: &Path, output: &Path) -> Result<(FileRecovery, FileEntry,
 
 fn chunk_item(r: Record<'_>) -> std::result::Result<Item, String> {
     match r {
-        Record::Schema { header, data } => Ok(Item::Schema { id: header.id, name: header.name, encoding: header.encoding, data: data.into_owned() }),
+        Record::Schema { header, data } => {
+            Ok(Item::Schema { id: header.id, name: header.name, encoding: header.encoding, data: data.into_owned() })
+        }
         Record::Channel(c) => {
             Ok(Item::Channel { id: c.id, schema_id: c.schema_id, topic: c.topic, encoding: c.message_encoding, metadata: c.metadata })
         }
@@ -397,10 +399,8 @@ impl Out {
             .collect();
         let with_hash: Vec<(TopicInfo, String)> = topics.iter().cloned().map(|t| (t, String::new())).collect();
         let serialized = metadata_text(std::slice::from_ref(&entry), &with_hash, false);
-        let record = mcap::records::Metadata {
-            name: "rosbag2".into(),
-            metadata: BTreeMap::from([("serialized_metadata".to_string(), serialized)]),
-        };
+        let record =
+            mcap::records::Metadata { name: "rosbag2".into(), metadata: BTreeMap::from([("serialized_metadata".to_string(), serialized)]) };
         self.w.write_metadata(&record).map_err(mcap_err(&self.path))?;
         self.w.finish().map_err(mcap_err(&self.path))?;
         Ok((entry, topics))

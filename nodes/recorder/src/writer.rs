@@ -15,7 +15,6 @@ use crate::error::{BagError, Result, io, mcap_err};
 use crate::yaml::{BagMetadata, FileEntry, TopicEntry, qos_to_yaml};
 use crate::{BagInfo, TopicInfo};
 
-
 /// The MCAP Header's library field.
 pub const LIBRARY: &str = concat!("furuta-recorder ", env!("CARGO_PKG_VERSION"));
 
@@ -206,10 +205,8 @@ impl FileWriter {
                 id
             }
         };
-        let metadata = BTreeMap::from([
-            ("offered_qos_profiles".to_string(), decl.qos_yaml.clone()),
-            ("topic_type_hash".to_string(), String::new()),
-        ]);
+        let metadata =
+            BTreeMap::from([("offered_qos_profiles".to_string(), decl.qos_yaml.clone()), ("topic_type_hash".to_string(), String::new())]);
         let id = self.w.add_channel(schema_id, &decl.topic, "cdr", &metadata).map_err(mcap_err(&self.path))?;
         self.channel_ids[index] = Some(id);
         Ok(id)

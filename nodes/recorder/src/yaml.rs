@@ -181,7 +181,10 @@ mod tests {
         assert_eq!(qos_from_yaml(&qos_to_yaml(&latched)), Some(latched));
         // Jazzy's string form.
         let jazzy = "- history: keep_all\n  depth: 0\n  reliability: best_effort\n  durability: transient_local\n";
-        assert_eq!(qos_from_yaml(jazzy), Some(Qos { reliability: Reliability::BestEffort, durability: Durability::TransientLocal, depth: 1000 }));
+        assert_eq!(
+            qos_from_yaml(jazzy),
+            Some(Qos { reliability: Reliability::BestEffort, durability: Durability::TransientLocal, depth: 1000 })
+        );
         assert_eq!(qos_from_yaml(""), None);
         assert_eq!(qos_from_yaml("- reliability: 7\n  durability: 1"), None);
     }

@@ -267,12 +267,16 @@ fn split_by_size_and_duration_into_numbered_files_with_one_metadata_yaml() {
         assert_eq!(md[0], ("furuta_run".into(), BTreeMap::from([("seed".into(), "5".into())])), "every file keeps the run's metadata");
     }
     let yaml = std::fs::read_to_string(dir.join("metadata.yaml")).unwrap();
-    assert!(yaml.contains("  relative_file_paths:\n    - \"bag_0.mcap\"\n    - \"bag_1.mcap\"\n    - \"bag_2.mcap\"\n    - \"bag_3.mcap\"\n"), "{yaml}");
+    assert!(
+        yaml.contains("  relative_file_paths:\n    - \"bag_0.mcap\"\n    - \"bag_1.mcap\"\n    - \"bag_2.mcap\"\n    - \"bag_3.mcap\"\n"),
+        "{yaml}"
+    );
     assert!(yaml.contains(&format!("  message_count: {}\n", sent.len())), "{yaml}");
     // By time window across files: indexed reads by topic and time.
     let r = BagReader::open(&dir).unwrap();
     let filter = ReadFilter { topics: Some(vec!["/chatter".into()]), start_ns: Some(900_000_000), end_ns: Some(2_100_000_000) };
-    let got: Vec<_> = r.read(&filter).unwrap().map(|m| m.unwrap()).map(|m| (m.channel.topic.clone(), m.log_time, m.publish_time, m.data)).collect();
+    let got: Vec<_> =
+        r.read(&filter).unwrap().map(|m| m.unwrap()).map(|m| (m.channel.topic.clone(), m.log_time, m.publish_time, m.data)).collect();
     let want: Vec<_> = sent.iter().filter(|m| m.0 == "/chatter" && m.1 >= 900_000_000 && m.1 < 2_100_000_000).cloned().collect();
     assert!(!want.is_empty());
     assert_eq!(got, want);
@@ -308,7 +312,8 @@ fn topic_filter_selects_what_the_recorder_node_records() {
     }
     let tmp = test_dir("filter");
     let filter = TopicFilter::new(&[], Some("^/qube/"), &["/qube/joint_states".into()], None).unwrap();
-    let mut node = RecorderNode::create("recorder", tmp.path(), "bag", WriterOptions::default(), &topics::graph(), &[]).unwrap().with_filter(filter);
+    let mut node =
+        RecorderNode::create("recorder", tmp.path(), "bag", WriterOptions::default(), &topics::graph(), &[]).unwrap().with_filter(filter);
     let state = Message::QubeState(QubeState::default());
     let clock = Message::Clock(Default::default());
     for (k, topic) in ["/qube/state", "/clock", "/qube/state", "/qube/joint_states"].iter().enumerate() {

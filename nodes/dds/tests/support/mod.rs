@@ -29,9 +29,15 @@ pub fn init_logs() {
         .try_init();
 }
 
+thread_local! {
+    /// This test's scratch root (libtest runs each test on its own thread): removed with the thread,
+    /// pass or fail, so the tests leave nothing in the temp directory.
+    static ROOT: tempfile::TempDir = tempfile::Builder::new().prefix("furuta-test-").tempdir().unwrap();
+}
+
 /// A scratch directory for one test.
 pub fn scratch(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("furuta-dds-{test}-{}", std::process::id()));
+    let dir = ROOT.with(|r| r.path().join(test));
     std::fs::create_dir_all(&dir).unwrap();
     dir
 }
