@@ -49,7 +49,7 @@ pub fn run(args: &EvaluateArgs) -> anyhow::Result<()> {
     };
     let elapsed = started.elapsed().as_secs_f64();
     if args.json {
-        let mut value = serde_json::to_value(&report)?;
+        let mut value = serde_json::to_value(report.without_records())?;
         value["scenario"] = args.scenario.clone().into();
         value["plant"] = profile.into();
         value["seed"] = configs.evaluator.seed.into();

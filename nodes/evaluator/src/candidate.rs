@@ -58,13 +58,14 @@ pub struct EvaluationReport {
     pub stable_nominal: bool,
     /// The long re-check contradicted the margin (which is kept as found).
     pub outlier: bool,
-    /// Every episode of the evaluation; left out of the JSON form (`furuta evaluate --json`).
-    #[serde(skip_serializing)]
+    /// Every episode of the evaluation (left out of the JSON when empty, as in [`Self::without_records`]).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
     pub records: Vec<EpisodeRecord>,
 }
 
 impl EvaluationReport {
-    /// The report without its episode records (what compares two runs' scores).
+    /// The report without its episode records: what compares two runs' scores, and the compact JSON
+    /// form `furuta evaluate --json` prints.
     pub fn without_records(&self) -> Self {
         Self { records: Vec::new(), ..self.clone() }
     }
@@ -608,6 +609,7 @@ mod tests {
         assert_eq!(json["robustness_kind"], "upper-gain");
         assert_eq!(json["episodes"], 55);
         assert_eq!(json["robustness"], 1.0);
+        assert!(json.get("records").is_none());
         // The full report serialises too, records included.
         let full = serde_json::to_value(&r).unwrap();
         assert_eq!(full["records"].as_array().unwrap().len(), 55);
