@@ -79,12 +79,13 @@ fn killed_training_recovers_its_bag_and_resumes_to_the_same_result() {
     assert_eq!(std::fs::read(killed.join("bag").join("bag_0.mcap")).unwrap(), damaged, "recovery leaves the damaged bag as it was");
     let info = furuta().args(["bag", "info", &killed.join("bag-recovered").display().to_string()]).output().unwrap();
     assert!(info.status.success() && String::from_utf8_lossy(&info.stdout).contains("/evaluator/evaluation"));
-    // The recovered bag holds every evaluation the checkpoint holds (the recorder flushes after each).
+    // The recovered bag holds every evaluation the checkpoint holds, but for at most the last one: the
+    // optimiser checkpoints it before the recorder (routed after it) has flushed it.
     let report = furuta().args(["bag", "info", &killed.join("bag-recovered").display().to_string()]).output().unwrap();
     let text = String::from_utf8_lossy(&report.stdout).into_owned();
     let line = text.lines().find(|l| l.contains("/evaluator/evaluation")).unwrap();
     let count: usize = line.split("Count: ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
-    assert!(count >= kept, "{count} recorded evaluations, {kept} in the checkpoint: {line}");
+    assert!(count + 1 >= kept, "{count} recorded evaluations, {kept} in the checkpoint: {line}");
 
     // Resume without repeating the configuration: the run's parameters.yaml carries it.
     let resumed = furuta()
