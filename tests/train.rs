@@ -24,6 +24,10 @@ fn temp_dir(name: &str) -> PathBuf {
 }
 
 fn run(out: &Path, iterations: usize, resume: bool, method: TrainMethod) -> TrainResult {
+    run_recording(out, iterations, resume, method, furuta_graph::Record::All)
+}
+
+fn run_recording(out: &Path, iterations: usize, resume: bool, method: TrainMethod, record: furuta_graph::Record) -> TrainResult {
     train(
         &small_configs(),
         TrainOptions {
@@ -35,7 +39,7 @@ fn run(out: &Path, iterations: usize, resume: bool, method: TrainMethod) -> Trai
             profile: "nominal".into(),
             scenario: "standard".into(),
             joint_state_every: 50,
-            record: furuta_graph::Record::All,
+            record,
             progress: None,
             metadata: Default::default(),
         },
@@ -130,5 +134,48 @@ fn options(out: &Path, method: TrainMethod) -> TrainOptions {
         record: furuta_graph::Record::All,
         progress: None,
         metadata: Default::default(),
+    }
+}
+
+/// Every message of a bag as (topic, log time, CDR bytes), in file order.
+fn bag_messages(dir: &Path) -> Vec<(String, u64, Vec<u8>)> {
+    let bag = furuta_recorder::BagReader::open(dir).unwrap();
+    bag.messages().unwrap().map(|m| m.unwrap()).map(|m| (m.channel.topic.clone(), m.log_time, m.data)).collect()
+}
+
+#[test]
+fn a_run_recorded_without_its_streams_regenerates_them_bit_for_bit() {
+    use furuta_graph::Record;
+    const STREAMS: [&str; 4] = ["/qube/state", "/qube/command", "/qube/joint_states", "/clock"];
+    let full = run_recording(&temp_dir("record-all"), 2, false, TrainMethod::MoboDm, Record::All);
+    let events_dir = temp_dir("record-events");
+    let events = run_recording(&events_dir, 2, false, TrainMethod::MoboDm, Record::Events);
+    assert_eq!(events.checkpoint, full.checkpoint, "what is recorded must not change the run");
+    let all = bag_messages(&full.bag_dir);
+    let kept = bag_messages(&events.bag_dir);
+    assert!(all.iter().filter(|m| STREAMS.contains(&m.0.as_str())).count() > 10_000);
+    assert!(kept.iter().all(|m| !STREAMS.contains(&m.0.as_str())), "the events bag holds a 500 Hz stream");
+    let full_events: Vec<_> = all.iter().filter(|m| !STREAMS.contains(&m.0.as_str())).cloned().collect();
+    assert_eq!(kept, full_events, "the events bag is the full bag without its streams");
+    // Regenerate: a new run from nothing but the events run's own parameters.yaml and seed, recording
+    // everything, gives the full recording again, byte for byte.
+    let mut params = Configs::default_params();
+    params.add_file(&events_dir.join(furuta_graph::train::PARAMETERS_FILE)).unwrap();
+    let configs = Configs::from_params(params).unwrap();
+    let regenerated = train(
+        &configs,
+        TrainOptions {
+            record: Record::All,
+            joint_state_every: 50,
+            iterations: Some(2),
+            seed: None, // the parameters' own
+            out: temp_dir("record-regenerated"),
+            ..options(&events_dir, TrainMethod::MoboDm)
+        },
+    )
+    .unwrap();
+    assert_eq!(bag_messages(&regenerated.bag_dir), all);
+    for dir in ["record-all", "record-events", "record-regenerated"] {
+        let _ = std::fs::remove_dir_all(temp_dir(dir));
     }
 }

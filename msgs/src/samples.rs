@@ -52,10 +52,12 @@ pub fn all() -> Vec<Message> {
             performance: 0.625,
             robustness_raw: 0.31,
             robustness: 0.69,
-            robustness_kind: "gain".into(),
+            robustness_kind: "gain+delay".into(),
             episodes: 45,
             stable_nominal: true,
             outlier: false,
+            margins_raw: vec![0.31, 0.024],
+            margins: vec![0.69, 0.2],
         }
         .into(),
         ParetoFront {

@@ -164,6 +164,8 @@ pub struct Evaluation {
     pub episodes: u32,
     pub stable_nominal: bool,
     pub outlier: bool,
+    pub margins_raw: Vec<f64>,
+    pub margins: Vec<f64>,
 }
 
 /// `furuta_msgs/msg/ParetoPoint`.

@@ -56,6 +56,8 @@ class Evaluation(IdlStruct, typename="furuta_msgs::msg::dds_::Evaluation_"):
     episodes: t.uint32
     stable_nominal: bool
     outlier: bool
+    margins_raw: t.sequence[t.float64]
+    margins: t.sequence[t.float64]
 
 
 def qos(depth=None):

@@ -72,6 +72,9 @@ pub enum Robustness {
     UpperGain,
     /// Delay margin d* (s).
     Delay,
+    /// Lower gain margin, then delay margin.
+    #[value(name = "gain+delay", alias = "gain-delay")]
+    GainDelay,
     /// Performance only.
     None,
 }
@@ -82,6 +85,7 @@ impl From<Robustness> for RobustnessKind {
             Robustness::Gain => RobustnessKind::Gain,
             Robustness::UpperGain => RobustnessKind::UpperGain,
             Robustness::Delay => RobustnessKind::Delay,
+            Robustness::GainDelay => RobustnessKind::GainDelay,
             Robustness::None => RobustnessKind::None,
         }
     }

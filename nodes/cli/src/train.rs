@@ -17,9 +17,10 @@ use crate::common::{SimArgs, input_error};
 #[derive(Debug, Args)]
 pub struct TrainArgs {
     /// mobo-gm (performance + lower gain margin), mobo-dm (+ delay margin), mobo-ugm (+ upper gain
-    /// margin) or scalar-bo (performance only).
-    #[arg(long, default_value = "mobo-gm")]
-    method: String,
+    /// margin), mobo-gm-dm (+ lower gain and delay margin: three objectives) or scalar-bo
+    /// (performance only). Default mobo-gm; with --resume, the run's own.
+    #[arg(long)]
+    method: Option<String>,
     /// Model-based iterations after the Sobol design; default: config/optimizer.yaml's.
     #[arg(long)]
     iterations: Option<usize>,
@@ -66,7 +67,11 @@ fn eta(seconds: f64) -> String {
 pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     // Started by `furuta experiment`: stop when it dies (the checkpoint keeps every evaluation).
     furuta_dds::launch::stop_with_launcher();
-    let method: TrainMethod = args.method.parse().map_err(input_error)?;
+    let method: TrainMethod = match (&args.method, &args.resume) {
+        (Some(m), _) => m.parse().map_err(input_error)?,
+        (None, Some(dir)) => furuta_graph::train::run_method(dir).map_err(|e| input_error(e.to_string()))?,
+        (None, None) => TrainMethod::MoboGm,
+    };
     let (out, resume) = match (&args.out, &args.resume) {
         (_, Some(dir)) => (dir.clone(), true),
         (Some(dir), None) => (dir.clone(), false),

@@ -44,10 +44,16 @@ pub struct EvaluationReport {
     /// Mean return of the performance episodes.
     pub performance_raw: f64,
     pub performance: f64,
-    /// κ_min, κ_max, or the delay margin (s); 0 when not nominally stable or kind `none`.
+    /// κ_min, κ_max, or the delay margin (s); 0 when not nominally stable or kind `none`. With
+    /// two margins (`gain+delay`), the first.
     pub robustness_raw: f64,
     pub robustness: f64,
     pub robustness_kind: RobustnessKind,
+    /// Every margin of the kind, in its search order (raw, as `robustness_raw`); 0 for a margin not
+    /// searched because the loop was not nominally stable.
+    pub margins_raw: Vec<f64>,
+    /// The same, normalised.
+    pub margins: Vec<f64>,
     /// The margin level found (κ, or d* in samples), if any.
     pub margin_level: Option<f64>,
     /// Every episode run, faulted re-runs included.
@@ -71,6 +77,8 @@ pub struct EvaluationSummary {
     pub robustness_raw: f64,
     pub robustness: f64,
     pub robustness_kind: RobustnessKind,
+    pub margins_raw: Vec<f64>,
+    pub margins: Vec<f64>,
     pub margin_level: Option<f64>,
     pub episodes: u32,
     pub faults: u32,
@@ -88,6 +96,8 @@ impl EvaluationReport {
             robustness_raw: self.robustness_raw,
             robustness: self.robustness,
             robustness_kind: self.robustness_kind,
+            margins_raw: self.margins_raw.clone(),
+            margins: self.margins.clone(),
             margin_level: self.margin_level,
             episodes: self.episodes,
             faults: self.faults,
@@ -109,8 +119,15 @@ pub enum Next {
 #[derive(Debug, Clone)]
 enum Stage {
     Performance,
-    Search(MarginSearch),
-    Recheck { level: f64 },
+    /// The `index`-th search of the kind.
+    Search {
+        index: usize,
+        search: MarginSearch,
+    },
+    Recheck {
+        index: usize,
+        level: f64,
+    },
     Done,
 }
 
@@ -124,7 +141,9 @@ struct Pending {
 /// The whole evaluation of one candidate, ask/tell: `next` gives the episode to run, `report` takes
 /// its outcome. Sequence: `performance_episodes` at κ = 1, d = 0; the margin search of `kind`; if
 /// the normalised margin reaches `recheck.threshold`, `recheck.runs` long episodes at the margin level
-/// (stopping at the first unstable one, which flags an outlier).
+/// (stopping at the first unstable one, which flags an outlier). Kind `gain+delay` runs the gain
+/// search and its re-check, then the delay search and its re-check (skipped when the nominal loop
+/// was not stable: both margins are then 0).
 ///
 /// Randomness, all derived from (cfg.seed, candidate id) so a candidate's specs never depend on what
 /// ran before it: key = mix(seed, candidate_id); initial states come from SplitMix64(mix(key, 2⁶⁴−1)),
@@ -146,7 +165,7 @@ pub struct CandidateEvaluator {
     pending: Option<Pending>,
     returns: Vec<f64>,
     performance_all_stable: bool,
-    margin: Option<MarginResult>,
+    margins: Vec<MarginResult>,
     rechecks: u32,
     outlier: bool,
     records: Vec<EpisodeRecord>,
@@ -181,7 +200,7 @@ impl CandidateEvaluator {
             pending: None,
             returns: Vec::new(),
             performance_all_stable: true,
-            margin: None,
+            margins: Vec::new(),
             rechecks: 0,
             outlier: false,
             records: Vec::new(),
@@ -225,37 +244,35 @@ impl CandidateEvaluator {
                     (Phase::Performance, 1.0, 0, self.cfg.episode_duration)
                 }
                 Stage::Performance => {
-                    self.stage = match self.cfg.grid(self.kind).expect("validated in new") {
-                        None => Stage::Done,
-                        Some(grid) => Stage::Search(
-                            MarginSearch::new(self.kind, &grid, self.cfg.runs_per_level, self.cfg.sample_period())
-                                .expect("grid validated in new"),
-                        ),
-                    };
+                    self.stage = self.search_stage(0);
                     continue;
                 }
-                Stage::Search(search) => match search.next() {
+                Stage::Search { index, search } => match search.next() {
                     MarginStep::Run { level } => {
-                        let (kappa, delay) = self.level_to_kappa_delay(level);
+                        let (kappa, delay) = level_to_kappa_delay(self.kind.searches()[*index], level);
                         (Phase::Search, kappa, delay, self.cfg.episode_duration)
                     }
                     MarginStep::Done(result) => {
+                        let index = *index;
                         let recheck = self.cfg.recheck.enabled && result.normalised >= self.cfg.recheck.threshold && result.level.is_some();
+                        let stable_nominal = result.stable_nominal;
                         self.stage = match result.level {
-                            Some(level) if recheck => Stage::Recheck { level },
+                            Some(level) if recheck => Stage::Recheck { index, level },
+                            _ if stable_nominal => self.search_stage(index + 1),
                             _ => Stage::Done,
                         };
-                        self.margin = Some(result);
+                        self.margins.push(result);
+                        self.rechecks = 0;
                         continue;
                     }
                 },
-                Stage::Recheck { level } => {
-                    let level = *level;
+                Stage::Recheck { index, level } => {
+                    let (index, level) = (*index, *level);
                     if self.outlier || self.rechecks >= self.cfg.recheck.runs {
-                        self.stage = Stage::Done;
+                        self.stage = self.search_stage(index + 1);
                         continue;
                     }
-                    let (kappa, delay) = self.level_to_kappa_delay(level);
+                    let (kappa, delay) = level_to_kappa_delay(self.kind.searches()[index], level);
                     (Phase::Recheck, kappa, delay, self.cfg.recheck.duration)
                 }
                 Stage::Done => return Next::Done(self.build_report()),
@@ -306,7 +323,7 @@ impl CandidateEvaluator {
                 self.returns.push(outcome.mean_reward);
                 self.performance_all_stable &= stable;
             }
-            (Phase::Search, Stage::Search(search)) => search.tell(stable),
+            (Phase::Search, Stage::Search { search, .. }) => search.tell(stable),
             (Phase::Recheck, _) => {
                 self.rechecks += 1;
                 self.outlier |= !stable;
@@ -317,10 +334,18 @@ impl CandidateEvaluator {
         Ok(())
     }
 
-    fn level_to_kappa_delay(&self, level: f64) -> (f64, u32) {
-        match self.kind {
-            RobustnessKind::Delay => (1.0, level as u32),
-            _ => (level, 0),
+    /// The `index`-th search of the kind, or Done past the last.
+    fn search_stage(&self, index: usize) -> Stage {
+        match self.kind.searches().get(index) {
+            None => Stage::Done,
+            Some(&kind) => {
+                let grid = self.cfg.grid(kind).expect("validated in new").expect("a single margin has a grid");
+                Stage::Search {
+                    index,
+                    search: MarginSearch::new(kind, &grid, self.cfg.runs_per_level, self.cfg.sample_period())
+                        .expect("grid validated in new"),
+                }
+            }
         }
     }
 
@@ -346,10 +371,12 @@ impl CandidateEvaluator {
 
     fn build_report(&self) -> EvaluationReport {
         let performance_raw = self.returns.iter().sum::<f64>() / self.returns.len() as f64;
-        let (robustness_raw, robustness, margin_level, stable_nominal) = match &self.margin {
+        let (robustness_raw, robustness, margin_level, stable_nominal) = match self.margins.first() {
             Some(m) => (m.raw, m.normalised, m.level, m.stable_nominal),
             None => (0.0, 0.0, None, self.performance_all_stable),
         };
+        let searched = self.kind.searches().len();
+        let margin = |i: usize, f: fn(&MarginResult) -> f64| self.margins.get(i).map_or(0.0, f);
         EvaluationReport {
             candidate_id: self.candidate_id,
             gains: self.gains,
@@ -358,6 +385,8 @@ impl CandidateEvaluator {
             robustness_raw,
             robustness,
             robustness_kind: self.kind,
+            margins_raw: (0..searched).map(|i| margin(i, |m| m.raw)).collect(),
+            margins: (0..searched).map(|i| margin(i, |m| m.normalised)).collect(),
             margin_level,
             episodes: self.records.len() as u32,
             faults: self.faults,
@@ -365,6 +394,14 @@ impl CandidateEvaluator {
             outlier: self.outlier,
             records: self.records.clone(),
         }
+    }
+}
+
+/// The (κ, delay) of a search level of `kind`.
+fn level_to_kappa_delay(kind: RobustnessKind, level: f64) -> (f64, u32) {
+    match kind {
+        RobustnessKind::Delay => (1.0, level as u32),
+        _ => (level, 0),
     }
 }
 
@@ -409,6 +446,29 @@ mod tests {
 
     fn count(specs: &[EpisodeSpec], f: impl Fn(&EpisodeSpec) -> bool) -> usize {
         specs.iter().filter(|s| f(s)).count()
+    }
+
+    #[test]
+    fn gain_and_delay_margins_are_both_searched_in_order() {
+        let (both, specs) = drive(&mut evaluator(RobustnessKind::GainDelay), oracle);
+        let (gain, _) = drive(&mut evaluator(RobustnessKind::Gain), oracle);
+        let (delay, _) = drive(&mut evaluator(RobustnessKind::Delay), oracle);
+        // The oracle's boundaries: κ_min = 0.37, d* = 12 samples = 24 ms of a 60-sample grid.
+        assert_eq!(both.margins_raw, vec![0.37, 12.0 * 0.002]);
+        assert!((both.margins[0] - 0.63).abs() < 1e-12 && (both.margins[1] - 0.2).abs() < 1e-12, "{:?}", both.margins);
+        assert_eq!((both.robustness_raw, both.robustness), (gain.robustness_raw, gain.robustness));
+        assert_eq!(gain.margins, vec![gain.robustness]);
+        // One set of performance episodes, then each search (and re-check) as it runs alone.
+        let perf = EvaluatorConfig::default().performance_episodes;
+        assert_eq!(both.episodes, gain.episodes + delay.episodes - perf);
+        // Gain levels (d = 0) all come before the first delayed episode.
+        let first_delay = specs.iter().position(|s| s.delay_steps > 0).unwrap();
+        assert!(specs[first_delay..].iter().all(|s| s.kappa == 1.0));
+        assert!(specs[..first_delay].iter().any(|s| s.kappa < 1.0));
+        // Not nominally stable: neither search goes past the nominal level; both margins are 0.
+        let (none, _) = drive(&mut evaluator(RobustnessKind::GainDelay), |s| outcome(false, scripted_return(s)));
+        assert_eq!((none.margins.clone(), none.stable_nominal), (vec![0.0, 0.0], false));
+        assert_eq!(none.episodes, perf + 1);
     }
 
     #[test]

@@ -126,11 +126,12 @@ impl EvaluatorConfig {
     }
 
     /// The search grid of a kind (delay levels in samples); checks that it contains the nominal level
-    /// at the right end. `None` for kind `none`.
+    /// at the right end. `None` for kinds without a single search (`none`; `gain+delay` has one
+    /// grid per search).
     pub fn grid(&self, kind: RobustnessKind) -> Result<Option<Vec<f64>>, EvaluatorError> {
         let bad = |field, reason: &str| Err(EvaluatorError::InvalidConfig { field, reason: reason.into() });
         Ok(Some(match kind {
-            RobustnessKind::None => return Ok(None),
+            RobustnessKind::None | RobustnessKind::GainDelay => return Ok(None),
             RobustnessKind::Gain => {
                 let g = self.lower_gain_grid.levels("lower_gain_grid")?;
                 if g[0] < 0.0 || *g.last().unwrap() != 1.0 {

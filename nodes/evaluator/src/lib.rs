@@ -41,6 +41,6 @@ pub enum EvaluatorError {
          (max_fault_retries = {max_retries}); evaluation abandoned"
     )]
     TooManyFaults { candidate_id: u32, episode_id: u32, attempts: u32, max_retries: u32 },
-    #[error("margin search: robustness kind `none` has no search")]
+    #[error("margin search: only a single margin (gain, upper-gain, delay) has one search")]
     NoSearch,
 }

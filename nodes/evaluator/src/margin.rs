@@ -12,6 +12,10 @@ pub enum RobustnessKind {
     UpperGain,
     /// Delay margin d* (samples) over a grid starting at 0.
     Delay,
+    /// Both the lower gain margin and the delay margin, searched in that order (MOBO over three
+    /// objectives).
+    #[serde(rename = "gain+delay")]
+    GainDelay,
     /// No robustness search.
     None,
 }
@@ -23,7 +27,19 @@ impl RobustnessKind {
             RobustnessKind::Gain => "gain",
             RobustnessKind::UpperGain => "upper-gain",
             RobustnessKind::Delay => "delay",
+            RobustnessKind::GainDelay => "gain+delay",
             RobustnessKind::None => "none",
+        }
+    }
+
+    /// The single-margin searches this kind runs, in order.
+    pub fn searches(self) -> &'static [RobustnessKind] {
+        match self {
+            RobustnessKind::Gain => &[RobustnessKind::Gain],
+            RobustnessKind::UpperGain => &[RobustnessKind::UpperGain],
+            RobustnessKind::Delay => &[RobustnessKind::Delay],
+            RobustnessKind::GainDelay => &[RobustnessKind::Gain, RobustnessKind::Delay],
+            RobustnessKind::None => &[],
         }
     }
 }
@@ -84,7 +100,7 @@ impl MarginSearch {
     /// samples; `ts` the sample period to turn d* into seconds.
     pub fn new(kind: RobustnessKind, grid: &[f64], runs_per_level: u32, ts: f64) -> Result<Self, EvaluatorError> {
         let bad = |reason: &str| Err(EvaluatorError::InvalidConfig { field: "margin grid", reason: reason.into() });
-        if kind == RobustnessKind::None {
+        if kind.searches() != [kind] {
             return Err(EvaluatorError::NoSearch);
         }
         if grid.len() < 2 || grid.iter().any(|g| !g.is_finite()) || grid.windows(2).any(|w| w[0] >= w[1]) {

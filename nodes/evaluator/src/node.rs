@@ -25,6 +25,8 @@ pub fn evaluation_message(report: &EvaluationReport) -> Evaluation {
         episodes: report.episodes,
         stable_nominal: report.stable_nominal,
         outlier: report.outlier,
+        margins_raw: report.margins_raw.clone(),
+        margins: report.margins.clone(),
     }
 }
 

@@ -212,11 +212,12 @@ fn summary(result: &TrainResult, elbow: Option<&Observation>, files: &RunFiles) 
             let _ = writeln!(s, "## Elbow controller (candidate {})\n", e.candidate_id);
             let _ = writeln!(s, "θ = [{:.4}, {:.4}, {:.4}, {:.4}] (u = θ·[α, β, α̇, β̇])\n", e.gains[0], e.gains[1], e.gains[2], e.gains[3]);
             let _ = writeln!(s, "- performance: return {:.3}, normalised {:.3}", e.evaluation.performance_raw, e.evaluation.performance);
-            let _ = writeln!(
-                s,
-                "- robustness ({}): raw {:.4}, normalised {:.3}",
-                e.evaluation.robustness_kind, e.evaluation.robustness_raw, e.evaluation.robustness
-            );
+            let ev = &e.evaluation;
+            if ev.margins.len() > 1 {
+                let _ = writeln!(s, "- robustness ({}): raw {:.4?}, normalised {:.3?}", ev.robustness_kind, ev.margins_raw, ev.margins);
+            } else {
+                let _ = writeln!(s, "- robustness ({}): raw {:.4}, normalised {:.3}", ev.robustness_kind, ev.robustness_raw, ev.robustness);
+            }
             let _ = writeln!(
                 s,
                 "\nReproduce its evaluation: `furuta evaluate --gains={},{},{},{} --robustness {} --seed {}`\n",

@@ -29,6 +29,9 @@ pub enum TrainMethod {
     MoboDm,
     /// MOBO over performance and the upper gain margin.
     MoboUgm,
+    /// MOBO over performance, the lower gain margin and the delay margin (three objectives: the
+    /// paper's future work).
+    MoboGmDm,
     /// GP + EI on performance alone (the paper's baseline).
     ScalarBo,
 }
@@ -39,6 +42,7 @@ impl TrainMethod {
             TrainMethod::MoboGm => "mobo-gm",
             TrainMethod::MoboDm => "mobo-dm",
             TrainMethod::MoboUgm => "mobo-ugm",
+            TrainMethod::MoboGmDm => "mobo-gm-dm",
             TrainMethod::ScalarBo => "scalar-bo",
         }
     }
@@ -48,14 +52,16 @@ impl TrainMethod {
             TrainMethod::MoboGm => RobustnessKind::Gain,
             TrainMethod::MoboDm => RobustnessKind::Delay,
             TrainMethod::MoboUgm => RobustnessKind::UpperGain,
+            TrainMethod::MoboGmDm => RobustnessKind::GainDelay,
             TrainMethod::ScalarBo => RobustnessKind::None,
         }
     }
 
     pub fn objective_names(self) -> Vec<String> {
         match self {
-            TrainMethod::ScalarBo => vec!["performance".into()],
-            m => vec!["performance".into(), format!("{}_margin", m.robustness().as_str().replace('-', "_"))],
+            m => std::iter::once("performance".to_string())
+                .chain(m.robustness().searches().iter().map(|k| format!("{}_margin", k.as_str().replace('-', "_"))))
+                .collect(),
         }
     }
 
@@ -68,10 +74,12 @@ impl TrainMethod {
                 cfg.reference_point.truncate(1);
                 cfg.scalar_objective = 0;
             }
-            _ => {
+            m => {
+                let objectives = self.objective_names().len();
+                debug_assert!(objectives >= 2, "{m:?}");
                 cfg.method = Method::Mobo;
-                cfg.objectives = 2;
-                cfg.reference_point.resize(2, 0.0);
+                cfg.objectives = objectives;
+                cfg.reference_point.resize(objectives, 0.0);
             }
         }
         cfg
@@ -85,8 +93,9 @@ impl std::str::FromStr for TrainMethod {
             "mobo-gm" => Ok(Self::MoboGm),
             "mobo-dm" => Ok(Self::MoboDm),
             "mobo-ugm" => Ok(Self::MoboUgm),
+            "mobo-gm-dm" => Ok(Self::MoboGmDm),
             "scalar-bo" => Ok(Self::ScalarBo),
-            other => Err(format!("unknown method `{other}`; known: mobo-gm, mobo-dm, mobo-ugm, scalar-bo")),
+            other => Err(format!("unknown method `{other}`; known: mobo-gm, mobo-dm, mobo-ugm, mobo-gm-dm, scalar-bo")),
         }
     }
 }
@@ -190,6 +199,20 @@ pub const CHECKPOINT_FILE: &str = "checkpoint.json";
 /// The run's parameters (every node's typed config, as a ROS 2 parameter file): `--resume` loads
 /// them, so a resumed run is configured as it began.
 pub const PARAMETERS_FILE: &str = "parameters.yaml";
+
+/// The method a run directory was trained with (from its checkpoint).
+pub fn run_method(dir: &Path) -> Result<TrainMethod, GraphError> {
+    let path = dir.join(CHECKPOINT_FILE);
+    let text =
+        std::fs::read_to_string(&path).map_err(|e| GraphError::Run(format!("cannot read the checkpoint {}: {e}", path.display())))?;
+    #[derive(serde::Deserialize)]
+    struct MethodOnly {
+        method_name: String,
+    }
+    let m: MethodOnly =
+        serde_json::from_str(&text).map_err(|e| GraphError::Run(format!("checkpoint {} is not valid: {e}", path.display())))?;
+    m.method_name.parse().map_err(GraphError::Inconsistent)
+}
 
 /// Every node's config as one ROS 2 parameter file.
 pub fn parameters_yaml(configs: &Configs, optimizer: &OptimizerConfig) -> String {

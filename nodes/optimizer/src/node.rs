@@ -31,11 +31,18 @@ pub struct Checkpoint {
     pub method_name: String,
 }
 
-/// The objective vector of an evaluation for the optimiser: normalised performance and (MOBO)
-/// normalised robustness. A rejected or failed evaluation scores 0 everywhere.
+/// The objective vector of an evaluation for the optimiser: normalised performance, then (MOBO)
+/// each normalised margin (`margins`; an evaluation without them has `robustness` as its one
+/// margin). A rejected or failed evaluation, or a missing margin, scores 0.
 pub fn objectives(evaluation: &Evaluation, count: usize) -> Vec<f64> {
-    let all = [evaluation.performance, evaluation.robustness];
-    all[..count.min(2)].iter().map(|v| if v.is_finite() { *v } else { 0.0 }).collect()
+    let single = [evaluation.robustness];
+    let margins = if evaluation.margins.is_empty() { &single[..] } else { &evaluation.margins[..] };
+    std::iter::once(evaluation.performance)
+        .chain(margins.iter().copied())
+        .chain(std::iter::repeat(0.0))
+        .take(count)
+        .map(|v| if v.is_finite() { v } else { 0.0 })
+        .collect()
 }
 
 pub struct OptimizerNode {
