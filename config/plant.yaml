@@ -11,7 +11,7 @@ plant:
     max_arm_angle: 60.0                # rad, about 9.5 turns
     max_arm_speed: 200.0               # rad/s
     max_pendulum_speed: 200.0          # rad/s
-    # Nominal model, Quanser workbook (DESIGN §4).
+    # Nominal model, Quanser workbook (the equations: docs/protocol.md).
     model:
       rm: 8.4          # armature resistance (ohm)
       kt: 0.042        # torque constant (N m / A)

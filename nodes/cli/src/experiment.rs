@@ -17,6 +17,41 @@ pub enum ExperimentCommand {
     /// Table II: scalar BO and MOBO-GM trained for 70 iterations on the hardware twin (standing in
     /// for the Qube), tested there with +5 g, +9 g, +10 g & 8 cm, and +5 g with both noises.
     Hardware(ExperimentArgs),
+    /// Test a finished experiment's runs again without training: with parameter files merged at
+    /// test time (e.g. a variant of the twin, config/ablations/) or another selection rule.
+    Retest(RetestArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct RetestArgs {
+    /// The experiment directory whose trained runs are tested.
+    #[arg(value_name = "DIR")]
+    experiment: PathBuf,
+    /// Parameter file(s) merged over each run's own for the test only (repeatable).
+    #[arg(long = "config", value_name = "FILE")]
+    configs: Vec<PathBuf>,
+    /// How each run's controller is picked: elbow (the paper's), most-robust, best-performance.
+    #[arg(long, default_value = "elbow")]
+    rule: String,
+    /// Where the tests and the table go (created).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+}
+
+fn retest(args: &RetestArgs) -> anyhow::Result<()> {
+    let plan = Plan::load(&args.experiment).map_err(|e| input_error(format!("cannot retest {}: {e}", args.experiment.display())))?;
+    let rule = args.rule.parse().map_err(input_error)?;
+    for c in &args.configs {
+        if !c.is_file() {
+            return Err(input_error(format!("parameter file {} does not exist", c.display())));
+        }
+    }
+    let options = furuta_experiment::TestOptions { rule, configs: args.configs.clone() };
+    let table = furuta_experiment::retest(&args.experiment, &plan, &options, &args.out)?;
+    print!("{}", table.markdown(plan.kind));
+    println!("
+retest of {} written to {}", args.experiment.display(), args.out.display());
+    Ok(())
 }
 
 #[derive(Debug, Args)]
@@ -57,6 +92,7 @@ pub fn run(command: &ExperimentCommand) -> anyhow::Result<()> {
     let (kind, args) = match command {
         ExperimentCommand::Sim2real(a) => (Kind::Sim2real, a),
         ExperimentCommand::Hardware(a) => (Kind::Hardware, a),
+        ExperimentCommand::Retest(a) => return retest(a),
     };
     let (out, plan) = match &args.resume {
         Some(dir) => {

@@ -75,7 +75,7 @@ fn run_one(out: &Path, plan: &Plan, exe: &Path, method: &str, seed: u64) -> RunO
             train_process(&dir, plan, exe, method, seed)?;
         }
         outcome.train_s = started.elapsed().as_secs_f64();
-        let test = test_run(&dir, plan).map_err(|e| e.to_string())?;
+        let test = test_run(&dir, plan, &TestOptions::default()).map_err(|e| e.to_string())?;
         let path = dir.join(TEST_FILE);
         std::fs::write(&path, serde_json::to_string_pretty(&test).expect("plain data"))
             .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
@@ -129,10 +129,54 @@ fn train_process(dir: &Path, plan: &Plan, exe: &Path, method: &str, seed: u64) -
     Ok(())
 }
 
-/// The controller of a finished run, picked as the paper does (the elbow of the front; scalar BO's
-/// one-dimensional front is its best performance), tested `plan.test_runs` times in each of the
-/// plan's scenarios on the test plant, with the run's own parameters and seed.
-pub fn test_run(dir: &Path, plan: &Plan) -> Result<RunTest, ExperimentError> {
+/// How a run's controller is picked from its front.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Rule {
+    /// The paper's: the elbow (knee) of the front; scalar BO's one-dimensional front is its best
+    /// performance.
+    #[default]
+    Elbow,
+    /// The front point with the largest margin (the first robustness objective; ties: performance).
+    MostRobust,
+    /// The front point with the best performance.
+    BestPerformance,
+}
+
+impl Rule {
+    pub fn name(self) -> &'static str {
+        match self {
+            Rule::Elbow => "elbow",
+            Rule::MostRobust => "most-robust",
+            Rule::BestPerformance => "best-performance",
+        }
+    }
+}
+
+impl std::str::FromStr for Rule {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "elbow" => Ok(Rule::Elbow),
+            "most-robust" => Ok(Rule::MostRobust),
+            "best-performance" => Ok(Rule::BestPerformance),
+            other => Err(format!("unknown rule `{other}`; known: elbow, most-robust, best-performance")),
+        }
+    }
+}
+
+/// How a finished run's controller is tested.
+#[derive(Debug, Clone, Default)]
+pub struct TestOptions {
+    pub rule: Rule,
+    /// Parameter files merged over the run's own for the test only (e.g. a twin variant).
+    pub configs: Vec<std::path::PathBuf>,
+}
+
+/// The controller of a finished run, picked by `options.rule` from its front (the paper: the elbow),
+/// tested `plan.test_runs` times in each of the plan's scenarios on the test plant, with the run's
+/// own parameters (then `options.configs`) and seed.
+pub fn test_run(dir: &Path, plan: &Plan, options: &TestOptions) -> Result<RunTest, ExperimentError> {
     let checkpoint = read_checkpoint(dir)
         .map_err(ExperimentError::Invalid)?
         .ok_or_else(|| ExperimentError::Invalid(format!("{} holds no checkpoint", dir.display())))?;
@@ -141,19 +185,33 @@ pub fn test_run(dir: &Path, plan: &Plan) -> Result<RunTest, ExperimentError> {
     let node = OptimizerNode::resume("optimizer", checkpoint.clone(), method.objective_names())
         .map_err(|e| ExperimentError::Invalid(format!("{}: {e}", dir.display())))?;
     let front = node.front_message();
-    let chosen = checkpoint
-        .observations
-        .iter()
-        .find(|o| o.candidate_id == front.elbow_candidate_id)
-        .ok_or_else(|| ExperimentError::Invalid(format!("{}: the front is empty (no stable controller found)", dir.display())))?;
-    let mut configs = Configs::load(&[&dir.join(PARAMETERS_FILE)])?;
+    let on_front = checkpoint.observations.iter().zip(&front.points).filter(|(_, p)| p.on_front).map(|(o, _)| o);
+    let by = |j: usize| move |a: &&furuta_optimizer::node::Observation, b: &&furuta_optimizer::node::Observation| {
+        let key = |o: &furuta_optimizer::node::Observation| (o.objectives.get(j).copied().unwrap_or(0.0), o.objectives[0]);
+        key(a).partial_cmp(&key(b)).unwrap_or(std::cmp::Ordering::Equal)
+    };
+    let chosen = match options.rule {
+        Rule::Elbow => checkpoint.observations.iter().find(|o| o.candidate_id == front.elbow_candidate_id),
+        Rule::MostRobust => on_front.max_by(by(1)),
+        Rule::BestPerformance => on_front.max_by(by(0)),
+    }
+    .ok_or_else(|| ExperimentError::Invalid(format!("{}: the front is empty (no stable controller found)", dir.display())))?;
+    let mut files = vec![dir.join(PARAMETERS_FILE)];
+    files.extend(options.configs.iter().cloned());
+    let files: Vec<&Path> = files.iter().map(|p| p.as_path()).collect();
+    let mut configs = Configs::load(&files)?;
     configs.evaluator.seed = seed;
     let runner = DirectRunner::new(configs, plan.kind.test_profile())?;
     let rows = furuta_graph::scenarios::scenario_table(&runner, chosen.gains, plan.kind.scenarios(), plan.test_runs, seed)?;
+    let rule = match (options.rule, method) {
+        (Rule::Elbow, TrainMethod::ScalarBo) => "best performance".to_string(),
+        (Rule::Elbow, _) => "elbow of the front".to_string(),
+        (r, _) => r.name().to_string(),
+    };
     Ok(RunTest {
         method: method.name().to_string(),
         seed,
-        rule: if method == TrainMethod::ScalarBo { "best performance" } else { "elbow of the front" }.to_string(),
+        rule,
         candidate_id: chosen.candidate_id,
         gains: chosen.gains,
         objectives: chosen.objectives.clone(),
@@ -162,4 +220,29 @@ pub fn test_run(dir: &Path, plan: &Plan) -> Result<RunTest, ExperimentError> {
         test_profile: plan.kind.test_profile().to_string(),
         scenarios: rows,
     })
+}
+
+/// Test every finished run of the experiment in `dir` again with other test options (a twin
+/// variant, another rule), writing the runs' tests and the table into `out` (no training).
+pub fn retest(dir: &Path, plan: &Plan, options: &TestOptions, out: &Path) -> Result<crate::Table, ExperimentError> {
+    for (method, seed) in plan.runs() {
+        let run = Plan::run_dir(dir, &method, seed);
+        if !training_finished(&run, plan).map_err(ExperimentError::Invalid)? {
+            continue;
+        }
+        let test = test_run(&run, plan, options)?;
+        let target = Plan::run_dir(out, &method, seed);
+        std::fs::create_dir_all(&target).map_err(|e| ExperimentError::io("cannot create", &target, e))?;
+        let path = target.join(TEST_FILE);
+        std::fs::write(&path, serde_json::to_string_pretty(&test).expect("plain data")).map_err(|e| ExperimentError::io("cannot write", &path, e))?;
+    }
+    let table = crate::Table::load(out, plan)?;
+    let write = |name: &str, text: String| {
+        let path = out.join(name);
+        std::fs::write(&path, text).map_err(|e| ExperimentError::io("cannot write", &path, e))
+    };
+    write("table.md", table.markdown(plan.kind))?;
+    write("table.csv", table.csv())?;
+    write("table.json", serde_json::to_string_pretty(&table).expect("plain data"))?;
+    Ok(table)
 }
