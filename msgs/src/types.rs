@@ -164,7 +164,10 @@ pub struct Evaluation {
     pub episodes: u32,
     pub stable_nominal: bool,
     pub outlier: bool,
+    /// Defaults to empty when reading JSON written before these fields existed (checkpoints).
+    #[serde(default)]
     pub margins_raw: Vec<f64>,
+    #[serde(default)]
     pub margins: Vec<f64>,
 }
 

@@ -49,8 +49,12 @@ fn retest(args: &RetestArgs) -> anyhow::Result<()> {
     let options = furuta_experiment::TestOptions { rule, configs: args.configs.clone() };
     let table = furuta_experiment::retest(&args.experiment, &plan, &options, &args.out)?;
     print!("{}", table.markdown(plan.kind));
-    println!("
-retest of {} written to {}", args.experiment.display(), args.out.display());
+    println!(
+        "
+retest of {} written to {}",
+        args.experiment.display(),
+        args.out.display()
+    );
     Ok(())
 }
 

@@ -111,6 +111,48 @@ fn a_killed_experiment_resumes_to_the_uninterrupted_table_without_repeating_a_ru
 
     table_is_the_mean_of_the_per_run_files(&straight);
     each_test_is_what_furuta_scenarios_gives(&straight);
+    a_retest_picks_by_its_rule_and_tests_on_the_variant(&straight, &tmp.0.join("retest"));
+}
+
+/// `experiment retest --rule best-performance --config <twin variant>`: the front point of best
+/// performance (found here from pareto_front.json), tested as `furuta scenarios` does with the variant.
+fn a_retest_picks_by_its_rule_and_tests_on_the_variant(dir: &Path, out: &Path) {
+    let variant = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/ablations/twin_no_latency.yaml");
+    let status = furuta()
+        .args(["experiment", "retest", "--rule", "best-performance", "--config"])
+        .arg(&variant)
+        .arg(dir)
+        .arg("--out")
+        .arg(out)
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let run = dir.join("runs/mobo-gm-dm-seed0");
+    let front = json(&run.join("pareto_front.json"));
+    let best = front["front"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .max_by(|a, b| a["objectives"][0].as_f64().unwrap().total_cmp(&b["objectives"][0].as_f64().unwrap()))
+        .unwrap();
+    let test = json(&out.join("runs/mobo-gm-dm-seed0/test.json"));
+    assert_eq!(test["candidate_id"], best["candidate_id"]);
+    assert_eq!(test["rule"], "best-performance");
+    let gains: Vec<String> = test["gains"].as_array().unwrap().iter().map(|g| g.as_f64().unwrap().to_string()).collect();
+    let output = furuta()
+        .args(["scenarios", "--json", "--plant", "twin", "--seed", "0", "--config"])
+        .arg(run.join("parameters.yaml"))
+        .arg("--config")
+        .arg(&variant)
+        .arg(format!("--gains={}", gains.join(",")))
+        .output()
+        .unwrap();
+    let all: Value = serde_json::from_slice(&output.stdout).unwrap();
+    for x in test["scenarios"].as_array().unwrap() {
+        assert_eq!(Some(x), all["scenarios"].as_array().unwrap().iter().find(|y| y["scenario"] == x["scenario"]));
+    }
+    assert!(out.join("table.md").is_file());
 }
 
 /// Per method and scenario: the failure rate and E[R] averaged over seeds, the failure time pooled

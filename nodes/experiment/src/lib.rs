@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 pub use figures::{fronts_svg, svg_to_png};
-pub use run::{RunOutcome, Rule, TestOptions, retest, run_experiment, test_run};
+pub use run::{Rule, RunOutcome, TestOptions, retest, run_experiment, test_run};
 pub use table::{MethodRow, RunTest, Table, method_rows};
 
 /// Which of the paper's experiments.

@@ -186,9 +186,11 @@ pub fn test_run(dir: &Path, plan: &Plan, options: &TestOptions) -> Result<RunTes
         .map_err(|e| ExperimentError::Invalid(format!("{}: {e}", dir.display())))?;
     let front = node.front_message();
     let on_front = checkpoint.observations.iter().zip(&front.points).filter(|(_, p)| p.on_front).map(|(o, _)| o);
-    let by = |j: usize| move |a: &&furuta_optimizer::node::Observation, b: &&furuta_optimizer::node::Observation| {
-        let key = |o: &furuta_optimizer::node::Observation| (o.objectives.get(j).copied().unwrap_or(0.0), o.objectives[0]);
-        key(a).partial_cmp(&key(b)).unwrap_or(std::cmp::Ordering::Equal)
+    let by = |j: usize| {
+        move |a: &&furuta_optimizer::node::Observation, b: &&furuta_optimizer::node::Observation| {
+            let key = |o: &furuta_optimizer::node::Observation| (o.objectives.get(j).copied().unwrap_or(0.0), o.objectives[0]);
+            key(a).partial_cmp(&key(b)).unwrap_or(std::cmp::Ordering::Equal)
+        }
     };
     let chosen = match options.rule {
         Rule::Elbow => checkpoint.observations.iter().find(|o| o.candidate_id == front.elbow_candidate_id),
@@ -234,7 +236,8 @@ pub fn retest(dir: &Path, plan: &Plan, options: &TestOptions, out: &Path) -> Res
         let target = Plan::run_dir(out, &method, seed);
         std::fs::create_dir_all(&target).map_err(|e| ExperimentError::io("cannot create", &target, e))?;
         let path = target.join(TEST_FILE);
-        std::fs::write(&path, serde_json::to_string_pretty(&test).expect("plain data")).map_err(|e| ExperimentError::io("cannot write", &path, e))?;
+        std::fs::write(&path, serde_json::to_string_pretty(&test).expect("plain data"))
+            .map_err(|e| ExperimentError::io("cannot write", &path, e))?;
     }
     let table = crate::Table::load(out, plan)?;
     let write = |name: &str, text: String| {

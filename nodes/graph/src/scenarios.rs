@@ -132,4 +132,30 @@ mod tests {
         // From ≤ 2° the upright pendulum (unstable pole 10.55 rad/s) falls past 20° in well under 1 s.
         assert!(t > 0.05 && t < 1.0, "failure time {t}");
     }
+
+    #[test]
+    fn a_composed_scenario_runs_as_one_written_out_by_hand() {
+        // Table II's last scenario by composition, and the same perturbations as one scenario of a
+        // parameter file: every trajectory sample must agree bit for bit (noise draws included).
+        let mut params = Configs::default_params();
+        params
+            .add_yaml(
+                "plant:\n  ros__parameters:\n    scenarios:\n      by_hand: {motor_noise_std: 0.5, encoder_noise: true, added_mass: 0.005}\n",
+                "by hand",
+            )
+            .unwrap();
+        let runner = DirectRunner::new(Configs::from_params(params).unwrap(), "twin").unwrap();
+        let lqr = [0.3458, -19.6811, 0.7866, -1.2414];
+        let trace = |scenario: &str| {
+            let mut spec = test_spec(&runner, lqr, scenario, 7, 0, 3);
+            spec.scenario = scenario.to_string();
+            let mut rows = Vec::new();
+            runner.run_episode(&spec, Some(&mut rows)).unwrap();
+            rows.iter().map(|r| [r.alpha_measured.to_bits(), r.beta_measured.to_bits(), r.u.to_bits()]).collect::<Vec<_>>()
+        };
+        let composed = trace("mass_5g+motor_noise+encoder_noise");
+        assert!(composed.len() > 100);
+        assert_eq!(composed, trace("by_hand"));
+        assert_ne!(composed, trace("mass_5g+motor_noise"), "the encoder noise changed nothing");
+    }
 }
