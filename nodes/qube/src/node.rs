@@ -1,0 +1,204 @@
+//! The bridge as the graph's plant node: the same name, topics and messages as the simulated plant.
+//!
+//! The rig's clock (the HIL card's hardware clock, or the simulated twin's deadline clock) paces an
+//! I/O thread that owns the rig: each sample it reads, reloads the watchdog, runs the [`Bridge`]
+//! core with the newest command, writes the outputs, and queues the messages; then it wakes the
+//! executor, whose `on_tick` publishes them. So the loop's timing and safety never wait for the
+//! executor or the network; commands and requests reach the thread through a mutex.
+//!
+//! Every way out goes through the rig's `shut_down` (0 V, amplifier off, LED red, task stopped and
+//! deleted, card closed): the node's `on_shutdown` (end of run, SIGINT/SIGTERM), its drop (errors,
+//! a panic unwinding the executor), the thread's own exit on a safety stop or HIL error, and a
+//! panic in the thread itself (the rig is dropped while unwinding). SIGKILL leaves it to the card's
+//! watchdog.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, OnceLock};
+use std::thread::JoinHandle;
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use furuta_msgs::{EpisodeRequest, Message, QubeCommand};
+use furuta_runtime::{Context, Interface, Node, NodeError, TickWaker, TopicSpec, topics};
+use tracing::{error, info};
+
+use crate::bridge::{Bridge, Outputs};
+use crate::rig::Rig;
+
+/// Why the bridge stopped the run, if it did (the process's exit reports it).
+static FATAL: OnceLock<String> = OnceLock::new();
+
+/// The reason the bridge stopped the run (a safety trip, a HIL error, failed resets), if any.
+pub fn fatal_error() -> Option<&'static str> {
+    FATAL.get().map(String::as_str)
+}
+
+#[derive(Default)]
+struct Shared {
+    requests: Vec<EpisodeRequest>,
+    commands: Vec<QubeCommand>,
+    outbox: Vec<(&'static str, Message)>,
+    /// The thread has ended (stop or error); the node asks the executor to shut down.
+    ended: bool,
+}
+
+struct Running {
+    quit: Arc<AtomicBool>,
+    thread: JoinHandle<()>,
+}
+
+/// The plant node over a rig.
+pub struct QubePlantNode {
+    name: String,
+    /// Until the clock starts: the rig and the core, moved into the I/O thread then.
+    pending: Option<(Box<dyn Rig>, Bridge)>,
+    shared: Arc<Mutex<Shared>>,
+    running: Option<Running>,
+}
+
+impl std::fmt::Debug for QubePlantNode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("QubePlantNode").field("name", &self.name).field("running", &self.running.is_some()).finish()
+    }
+}
+
+fn now_ns() -> u64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
+}
+
+fn lock(shared: &Mutex<Shared>) -> std::sync::MutexGuard<'_, Shared> {
+    shared.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+impl QubePlantNode {
+    pub fn new(name: &str, rig: Box<dyn Rig>, bridge: Bridge) -> Self {
+        Self { name: name.to_string(), pending: Some((rig, bridge)), shared: Arc::default(), running: None }
+    }
+
+    fn stop_thread(&mut self) {
+        if let Some(running) = self.running.take() {
+            running.quit.store(true, Ordering::SeqCst);
+            if running.thread.join().is_err() {
+                error!(node = %self.name, "the bridge's I/O thread panicked; the rig was shut down while unwinding");
+            }
+        }
+        // Never started: the rig is shut down by its drop.
+        self.pending = None;
+    }
+}
+
+/// The I/O loop: runs until `quit`, a safety stop or a rig error; the rig is shut down on every way out.
+fn io_loop(mut rig: Box<dyn Rig>, mut bridge: Bridge, shared: Arc<Mutex<Shared>>, quit: Arc<AtomicBool>, wake: TickWaker) {
+    furuta_runtime::ticker::raise_priority();
+    let mut out = Vec::new();
+    let failure: Option<String> = loop {
+        if quit.load(Ordering::SeqCst) {
+            break None;
+        }
+        let inputs = match rig.read() {
+            Ok(i) => i,
+            Err(e) => break Some(format!("reading the card: {e}")),
+        };
+        if let Err(e) = rig.reload() {
+            break Some(e.to_string());
+        }
+        {
+            let mut s = lock(&shared);
+            for r in s.requests.drain(..) {
+                bridge.request(r);
+            }
+            for c in s.commands.drain(..) {
+                bridge.command(&c);
+            }
+        }
+        let outputs = bridge.sample(&inputs, now_ns(), &mut out);
+        if let Err(e) = rig.write(&outputs) {
+            break Some(format!("writing the card: {e}"));
+        }
+        if !out.is_empty() {
+            lock(&shared).outbox.append(&mut out);
+            wake();
+        }
+        if let Some(reason) = bridge.stop_reason() {
+            break Some(reason.to_string());
+        }
+    };
+    let _ = rig.write(&Outputs::SAFE);
+    rig.shut_down();
+    if let Some(reason) = failure {
+        error!("qube bridge stopped: {reason}");
+        let mut tail = Vec::new();
+        bridge.stop(reason.clone(), now_ns(), &mut tail);
+        let _ = FATAL.set(reason);
+        let mut s = lock(&shared);
+        s.outbox.append(&mut tail);
+        s.ended = true;
+        drop(s);
+        wake();
+    } else {
+        info!("qube bridge: stopped on request; 0 V, amplifier off, card closed");
+    }
+}
+
+impl Node for QubePlantNode {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn interface(&self) -> Interface {
+        Interface {
+            publishes: vec![
+                TopicSpec::new(topics::STATE, "furuta_msgs/msg/QubeState", topics::LOOP),
+                TopicSpec::new(topics::DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", topics::DEFAULT),
+            ],
+            subscribes: vec![
+                TopicSpec::new(topics::EPISODE_REQUEST, "furuta_msgs/msg/EpisodeRequest", topics::EPISODE),
+                TopicSpec::new(topics::COMMAND, "furuta_msgs/msg/QubeCommand", topics::LOOP),
+            ],
+        }
+    }
+
+    fn on_message(&mut self, _topic: &str, message: &Message, _ctx: &mut dyn Context) -> Result<(), NodeError> {
+        match message {
+            Message::EpisodeRequest(r) => lock(&self.shared).requests.push(r.clone()),
+            Message::QubeCommand(c) => lock(&self.shared).commands.push(*c),
+            other => return Err(NodeError::new(&self.name, format!("unexpected {}", other.type_name()))),
+        }
+        Ok(())
+    }
+
+    fn start_own_clock(&mut self, wake: TickWaker) -> bool {
+        let Some((rig, bridge)) = self.pending.take() else { return false };
+        let quit = Arc::new(AtomicBool::new(false));
+        let (shared, q) = (self.shared.clone(), quit.clone());
+        let thread = std::thread::Builder::new()
+            .name("qube-io".into())
+            .spawn(move || io_loop(rig, bridge, shared, q, wake))
+            .expect("cannot start the bridge's I/O thread");
+        self.running = Some(Running { quit, thread });
+        true
+    }
+
+    fn on_tick(&mut self, _tick: furuta_runtime::Tick, ctx: &mut dyn Context) {
+        let (messages, ended) = {
+            let mut s = lock(&self.shared);
+            (std::mem::take(&mut s.outbox), s.ended)
+        };
+        for (topic, m) in messages {
+            ctx.publish(topic, m);
+        }
+        if ended {
+            ctx.request_shutdown();
+        }
+    }
+
+    fn on_shutdown(&mut self, ctx: &mut dyn Context) {
+        self.stop_thread();
+        self.on_tick(furuta_runtime::Tick::default(), ctx);
+    }
+}
+
+impl Drop for QubePlantNode {
+    fn drop(&mut self) {
+        self.stop_thread();
+    }
+}
