@@ -14,6 +14,7 @@ mod launch;
 mod lqr;
 mod margins;
 mod node_cmd;
+mod qube_cmd;
 mod report;
 mod scenarios;
 mod train;
@@ -55,6 +56,9 @@ enum Command {
     /// Describe or recover recorded MCAP bags.
     #[command(subcommand)]
     Bag(bag::BagCommand),
+    /// The Qube Servo 2 on the lab PC: `furuta qube check [--motion]`.
+    #[command(subcommand)]
+    Qube(qube_cmd::QubeCommand),
     /// Benchmarks that print their figures.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -92,6 +96,7 @@ fn main() -> ExitCode {
         Command::Train(args) => train::run(args),
         Command::Bag(command) => bag::run(command),
         Command::Report(args) => report::run(args),
+        Command::Qube(command) => qube_cmd::run(command),
         Command::Bench(BenchCommand::Sim(args)) => bench_sim::run(args),
         Command::Bench(BenchCommand::Mobo(args)) => bench_mobo::run(args),
         Command::Bench(BenchCommand::Dds(args)) => bench_dds::run(args),
