@@ -9,7 +9,8 @@
 //!   killed process gives the same: the device keeps its lock file, `FAKE_HIL_LOCK`, until closed);
 //! - `amplifier_fault_after=S` — digital input 0 (amplifier fault) rises S s after the amplifier is
 //!   enabled;
-//! - `missed_samples_after=S` — the task's buffer loses 3 samples S s after the task starts;
+//! - `missed_samples_after=S` — the task's buffer loses 3 samples once, at the first sample S s after
+//!   the task started that falls in an episode (the bridge's LED green);
 //! - `stop_reloading_after=S` — `hil_watchdog_reload` stops reaching the card S s after the
 //!   watchdog started (a process that stops reloading), so the watchdog expires.
 //!
@@ -149,7 +150,11 @@ pub unsafe extern "C" fn hil_open(card_type: *const c_char, card_identifier: *co
     if guard.is_some() {
         return -QERR_BOARD_ALREADY_OPEN;
     }
-    let Ok(mut child) = Command::new(device_path()).stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::inherit()).spawn() else {
+    // Its own process group: signals meant for the bridge's group (a launcher's SIGTERM, Ctrl-C)
+    // must not reach the "hardware".
+    let mut command = Command::new(device_path());
+    std::os::unix::process::CommandExt::process_group(&mut command, 0);
+    let Ok(mut child) = command.stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::inherit()).spawn() else {
         return -QERR_BOARD_NOT_FOUND;
     };
     let (Some(stdin), Some(stdout)) = (child.stdin.take(), child.stdout.take()) else { return -QERR_OUT_OF_MEMORY };

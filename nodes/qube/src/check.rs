@@ -32,7 +32,7 @@ pub fn run(options: &CardOptions, cfg: &BridgeConfig, read_seconds: f64, motion:
     card.set_encoder_counts(&[0, 1], &[0, 0]).map_err(open)?;
     let conv = Conversion::new(cfg, 2048);
     let channels: Channels = task_channels();
-    say(&format!("3. encoders zeroed; move the arm and the pendulum by hand for {read_seconds:.0} s (angles below: alpha arm, beta pendulum, beta = 180 hanging)"));
+    say(&format!("3. encoders zeroed; move the arm and the pendulum by hand for {read_seconds:.1} s (angles below: alpha arm, beta pendulum, beta = 180 hanging)"));
     let start = Instant::now();
     let (mut amin, mut amax, mut bmin, mut bmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
     let mut last_print = Instant::now() - Duration::from_secs(1);
@@ -90,7 +90,9 @@ pub fn run(options: &CardOptions, cfg: &BridgeConfig, read_seconds: f64, motion:
         say(&format!(
             "   +1 V moved the arm by {:+.1} deg: {}",
             moved / DEG,
-            if moved > 0.0 {
+            if moved.abs() < 0.5 * DEG {
+                "the arm did not move: is the amplifier powered, the arm free?"
+            } else if moved > 0.0 {
                 "alpha rises with V, the model's convention"
             } else {
                 "alpha FELL with V: set qube.arm_encoder_sign to -1 (or check the wiring)"

@@ -19,7 +19,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 use furuta_msgs::{EpisodeRequest, Message, QubeCommand};
 use furuta_runtime::{Context, Interface, Node, NodeError, TickWaker, TopicSpec, topics};
-use tracing::{error, info};
+use tracing::{error, info, warn};
 
 use crate::bridge::{Bridge, Outputs};
 use crate::rig::Rig;
@@ -34,6 +34,9 @@ pub fn fatal_error() -> Option<&'static str> {
 
 #[derive(Default)]
 struct Shared {
+    /// Set once the executor runs (`start_own_clock`); until then the thread samples, reloads the
+    /// watchdog and keeps the motor off without waking anyone.
+    wake: Option<TickWaker>,
     requests: Vec<EpisodeRequest>,
     commands: Vec<QubeCommand>,
     outbox: Vec<(&'static str, Message)>,
@@ -49,8 +52,6 @@ struct Running {
 /// The plant node over a rig.
 pub struct QubePlantNode {
     name: String,
-    /// Until the clock starts: the rig and the core, moved into the I/O thread then.
-    pending: Option<(Box<dyn Rig>, Bridge)>,
     shared: Arc<Mutex<Shared>>,
     running: Option<Running>,
 }
@@ -70,8 +71,17 @@ fn lock(shared: &Mutex<Shared>) -> std::sync::MutexGuard<'_, Shared> {
 }
 
 impl QubePlantNode {
+    /// Starts the I/O thread at once: an armed watchdog must be reloaded from the first sample on,
+    /// long before the executor has discovered its peers.
     pub fn new(name: &str, rig: Box<dyn Rig>, bridge: Bridge) -> Self {
-        Self { name: name.to_string(), pending: Some((rig, bridge)), shared: Arc::default(), running: None }
+        let shared: Arc<Mutex<Shared>> = Arc::default();
+        let quit = Arc::new(AtomicBool::new(false));
+        let (s, q) = (shared.clone(), quit.clone());
+        let thread = std::thread::Builder::new()
+            .name("qube-io".into())
+            .spawn(move || io_loop(rig, bridge, s, q))
+            .expect("cannot start the bridge's I/O thread");
+        Self { name: name.to_string(), shared, running: Some(Running { quit, thread }) }
     }
 
     fn stop_thread(&mut self) {
@@ -81,13 +91,17 @@ impl QubePlantNode {
                 error!(node = %self.name, "the bridge's I/O thread panicked; the rig was shut down while unwinding");
             }
         }
-        // Never started: the rig is shut down by its drop.
-        self.pending = None;
     }
 }
 
-/// The I/O loop: runs until `quit`, a safety stop or a rig error; the rig is shut down on every way out.
-fn io_loop(mut rig: Box<dyn Rig>, mut bridge: Bridge, shared: Arc<Mutex<Shared>>, quit: Arc<AtomicBool>, wake: TickWaker) {
+/// The I/O loop: runs until `quit`, a safety stop or a rig error; the rig is shut down on every way
+/// out. Requests that arrive before the executor runs cannot exist (they come through it).
+fn io_loop(mut rig: Box<dyn Rig>, mut bridge: Bridge, shared: Arc<Mutex<Shared>>, quit: Arc<AtomicBool>) {
+    let wake = |s: &Shared| {
+        if let Some(w) = &s.wake {
+            w();
+        }
+    };
     furuta_runtime::ticker::raise_priority();
     let mut out = Vec::new();
     let failure: Option<String> = loop {
@@ -114,9 +128,17 @@ fn io_loop(mut rig: Box<dyn Rig>, mut bridge: Bridge, shared: Arc<Mutex<Shared>>
         if let Err(e) = rig.write(&outputs) {
             break Some(format!("writing the card: {e}"));
         }
+        for (_, m) in &out {
+            if let Message::DiagnosticArray(d) = m {
+                for status in d.status.iter().filter(|s| s.level >= furuta_msgs::DiagnosticStatus::WARN) {
+                    warn!("{}: {}", status.name, status.message);
+                }
+            }
+        }
         if !out.is_empty() {
-            lock(&shared).outbox.append(&mut out);
-            wake();
+            let mut s = lock(&shared);
+            s.outbox.append(&mut out);
+            wake(&s);
         }
         if let Some(reason) = bridge.stop_reason() {
             break Some(reason.to_string());
@@ -132,8 +154,7 @@ fn io_loop(mut rig: Box<dyn Rig>, mut bridge: Bridge, shared: Arc<Mutex<Shared>>
         let mut s = lock(&shared);
         s.outbox.append(&mut tail);
         s.ended = true;
-        drop(s);
-        wake();
+        wake(&s);
     } else {
         info!("qube bridge: stopped on request; 0 V, amplifier off, card closed");
     }
@@ -167,14 +188,9 @@ impl Node for QubePlantNode {
     }
 
     fn start_own_clock(&mut self, wake: TickWaker) -> bool {
-        let Some((rig, bridge)) = self.pending.take() else { return false };
-        let quit = Arc::new(AtomicBool::new(false));
-        let (shared, q) = (self.shared.clone(), quit.clone());
-        let thread = std::thread::Builder::new()
-            .name("qube-io".into())
-            .spawn(move || io_loop(rig, bridge, shared, q, wake))
-            .expect("cannot start the bridge's I/O thread");
-        self.running = Some(Running { quit, thread });
+        let mut s = lock(&self.shared);
+        wake();
+        s.wake = Some(wake);
         true
     }
 

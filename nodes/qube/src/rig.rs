@@ -162,11 +162,18 @@ impl Rig for HilRig {
         if let Err(e) = card.stop_task() {
             warn!("stopping the task: {e}");
         }
-        // Stop the watchdog only once the outputs are known safe; else let it expire and act.
-        if safe.is_ok()
-            && let Err(e) = card.watchdog_stop()
-        {
-            warn!("stopping the watchdog: {e}");
+        // An expired watchdog blocks writes until cleared: stop and clear it, then write the safe
+        // state again (the LED red). If that fails the card keeps the watchdog's 0 V / LOW.
+        let expired = card.watchdog_is_expired().unwrap_or(true);
+        if safe.is_ok() || expired {
+            match card.watchdog_stop() {
+                Ok(()) => {
+                    if let Err(e) = card.write(&[(MOTOR_CHANNEL, 0.0)], &[(ENABLE_LINE, false)], &[(11000, red[0]), (11001, red[1]), (11002, red[2])]) {
+                        warn!("writing the safe state after the watchdog: {e}");
+                    }
+                }
+                Err(e) => warn!("stopping the watchdog: {e}"),
+            }
         }
         match card.close() {
             Ok(()) => info!(id = %self.id, "card closed: 0 V, amplifier off, LED red"),

@@ -193,12 +193,10 @@ fn main() {
                 ["start", hz] => {
                     dev.task_hz = hz.parse().ok();
                     dev.task_started = Some(Instant::now());
-                    next_sample = Some(Instant::now());
                     log.event(&format!("task_started hz={hz} clock=HARDWARE_CLOCK_0"));
                 }
                 ["stop"] => {
                     dev.task_hz = None;
-                    next_sample = None;
                     log.event("task_stopped");
                 }
                 ["delete"] => log.event("task_deleted"),
@@ -246,15 +244,28 @@ fn main() {
             return; // the lock file stays, as the SDK's stale lock does
         }
 
-        // The task's clock: one sample per period, the twin stepped under the applied voltage.
-        match (next_sample, dev.task_hz) {
-            (Some(t), Some(hz)) if Instant::now() >= t => {
-                let period = Duration::from_secs_f64(1.0 / hz);
+        // The physics runs in real time whether or not a task samples it (500 Hz steps, the
+        // twin under the applied voltage); a running task gets one sample per step.
+        let t = *next_sample.get_or_insert_with(Instant::now);
+        if Instant::now() < t {
+            std::thread::sleep(t.saturating_duration_since(Instant::now()).min(Duration::from_millis(1)));
+            continue;
+        }
+        let period = Duration::from_secs_f64(1.0 / dev.task_hz.unwrap_or(500.0));
+        next_sample = Some(t + period);
+        let applied = if dev.amp { dev.volts } else { 0.0 };
+        if dev.task_hz.is_none() {
+            let _ = dev.plant.step(applied);
+            continue;
+        }
+        {
+            {
                 k += 1;
-                let applied = if dev.amp { dev.volts } else { 0.0 };
                 let _ = dev.plant.step(applied);
+                // During an episode (the bridge's LED green), so that the loss hits a judged run.
                 if let (Some(after), Some(t0), false) = (dev.missed_after, dev.task_started, dev.missed_done)
                     && t0.elapsed().as_secs_f64() >= after
+                    && dev.led == [0.0, 1.0, 0.0]
                 {
                     dev.missed_done = true;
                     dev.overflows += 3; // three samples lost, as an overflowing buffer loses them
@@ -263,13 +274,7 @@ fn main() {
                 let inputs = dev.inputs();
                 let _ = writeln!(out, "s {k} {inputs} {} {}", dev.overflows, u8::from(dev.expired));
                 let _ = out.flush();
-                next_sample = Some(t + period);
             }
-            (Some(t), Some(_)) => {
-                let wait = t.saturating_duration_since(Instant::now()).min(Duration::from_millis(1));
-                std::thread::sleep(wait);
-            }
-            _ => std::thread::sleep(Duration::from_millis(1)),
         }
     }
 }
