@@ -48,6 +48,10 @@ pub struct TrainArgs {
     /// watchdog) instead of waiting for each command.
     #[arg(long, requires = "distributed")]
     realtime: bool,
+    /// With --realtime: the simulated twin starts hanging and the bridge's automatic reset (drop,
+    /// swing-up, balance, settle) brings it upright before every episode, as on the Qube.
+    #[arg(long, requires = "realtime")]
+    swing_up_reset: bool,
     /// With --distributed (or --plant qube): the DDS domain (default: ROS_DOMAIN_ID, else 0).
     #[arg(long)]
     domain_id: Option<u16>,
@@ -148,6 +152,9 @@ fn simulation_processes(training: &Training, args: &TrainArgs, domain: u16) -> L
     // The Qube is realtime by nature (its card's clock); the simulation when asked.
     if args.realtime || args.sim.plant == crate::common::Profile::Qube {
         plant.push("timing:=realtime".into());
+    }
+    if args.swing_up_reset {
+        plant.push("reset:=swing_up".into());
     }
     let mut env = vec![("ROS_DOMAIN_ID".into(), domain.to_string())];
     if let Some(lib) = &args.hil_library {

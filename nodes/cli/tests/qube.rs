@@ -250,6 +250,31 @@ fn a_training_over_the_bridge_resets_the_pendulum_before_every_episode() {
     println!("training over the fake Qube: 3 evaluations in {seconds:.1} s; first reset {first_reset_ms} ms");
 }
 
+#[test]
+fn the_same_reset_runs_on_the_simulated_twin_in_realtime() {
+    let _serial = one_at_a_time();
+    let rig = Rig::new("twin");
+    let o = rig
+        .furuta("")
+        .env("RUST_LOG", "warn,furuta_qube=info")
+        .args(["train", "--distributed", "--realtime", "--swing-up-reset", "--plant", "twin", "--method", "scalar-bo", "--quiet"])
+        .args(["--iterations", "0", "--domain-id", "196", "--joint-states-every", "0", "--config"])
+        .arg(rig.dir.join("fast.yaml"))
+        .arg("--out")
+        .arg(rig.dir.join("run"))
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    let resets: Vec<&str> = err.lines().filter(|l| l.contains("plant: reset: reset done: handing over at step 0")).collect();
+    assert_eq!(resets.len() as u32, episodes_run(&rig), "a reset before every episode:
+{err}");
+    // The first from hanging: a swing-up of a second or more; the pendulum never came from a card.
+    let swing: f64 = resets[0].split("swing_up_s=").nth(1).unwrap().split(|c| c == ',' || c == ')').next().unwrap().parse().unwrap();
+    assert!(swing > 0.5, "{}", resets[0]);
+    assert!(rig.state().is_empty(), "no HIL library involved");
+}
+
 /// Start a training, wait for the first episode, signal the bridge; the state file afterwards.
 fn signal_the_bridge(name: &str, domain: u16, sig: &str) -> (Rig, Option<std::process::ExitStatus>) {
     let _serial = one_at_a_time();

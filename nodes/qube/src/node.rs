@@ -130,8 +130,13 @@ fn io_loop(mut rig: Box<dyn Rig>, mut bridge: Bridge, shared: Arc<Mutex<Shared>>
         }
         for (_, m) in &out {
             if let Message::DiagnosticArray(d) = m {
-                for status in d.status.iter().filter(|s| s.level >= furuta_msgs::DiagnosticStatus::WARN) {
-                    warn!("{}: {}", status.name, status.message);
+                for status in &d.status {
+                    if status.level >= furuta_msgs::DiagnosticStatus::WARN {
+                        warn!("{}: {}", status.name, status.message);
+                    } else {
+                        let values: Vec<String> = status.values.iter().map(|kv| format!("{}={}", kv.key, kv.value)).collect();
+                        info!("{}: {} ({})", status.name, status.message, values.join(", "));
+                    }
                 }
             }
         }
