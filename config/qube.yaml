@@ -22,7 +22,7 @@ qube:
       catch_angle_deg: 20.0        # the balance controller takes over within this of upright
       lose_angle_deg: 35.0         # ... and gives up beyond this (motor off, start again)
       balance_gains: [6.8271, -46.9111, 2.5836, -3.3159]   # u = theta x: discrete LQR of Q = diag(50,50,0,0), R = 1 (`furuta lqr --q 50,50,0,0 --r 1 --discrete`); stiffer on the arm than the training LQR, which Coulomb friction leaves off centre
-      balance_arm_integral: 0.0    # V/(rad s) on the integral of alpha (0: off; it made the arm hunt on the twin)
+      balance_arm_integral: 3.0    # V/(rad s) on the integral of alpha (clamped at 1 rad s): recentres the arm against Coulomb friction
       balance_voltage: 10.0        # cap of the balance voltage (V)
       settle_time: 0.5             # s inside the evaluator's initial-state box before the hand-over
       velocity_window: 25          # samples: velocities for the box checks are differences over this window (50 ms)

@@ -181,6 +181,28 @@ fn the_binary_links_no_quanser_library_and_bad_installs_are_one_line_exit_2() {
 }
 
 #[test]
+fn the_qube_launch_file_checks_without_opening_the_card() {
+    let rig = Rig::new("launch");
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch_scripts/qube.launch.xml");
+    let out = rig.dir.join("run");
+    let o = rig.furuta("").arg("launch").arg(&file).arg(format!("out:={}", out.display())).arg("--check").output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(rig.state().is_empty() && !out.exists(), "--check opened the card or made the run directory");
+    let o = rig
+        .furuta("")
+        .env("QUANSER_HIL_LIBRARY", "/nonexistent/libhil.so")
+        .arg("launch")
+        .arg(&file)
+        .arg(format!("out:={}", out.display()))
+        .arg("--check")
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("/nonexistent/libhil.so") && err.trim().lines().count() == 1, "{err}");
+}
+
+#[test]
 fn open_failures_show_the_sdk_text_and_a_stale_card_says_how_to_clear_it() {
     let rig = Rig::new("open");
     let o = rig.furuta("open_failure").args(["node", "plant", "--ros-args", "-p", "profile:=qube"]).output().unwrap();

@@ -205,7 +205,7 @@ pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Resul
                 }
                 furuta_qube::simulated_node(&configs.plant, &options.profile, cfg, ready_box, options.hold_limit, configs.evaluator.seed)
             };
-            (Box::new(node.map_err(qube_error)?), vec![])
+            (Box::new(node.map_err(qube_error)?.with_joint_states(options.joint_state_every)), vec![])
         }
         "plant" => {
             let plant =

@@ -68,7 +68,7 @@ impl Default for BridgeConfig {
                 catch_angle_deg: 20.0,
                 lose_angle_deg: 35.0,
                 balance_gains: [6.8271, -46.9111, 2.5836, -3.3159],
-                balance_arm_integral: 0.0,
+                balance_arm_integral: 3.0,
                 balance_voltage: 10.0,
                 settle_time: 0.5,
                 velocity_window: 25,

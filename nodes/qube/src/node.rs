@@ -17,7 +17,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use std::thread::JoinHandle;
 use std::time::{SystemTime, UNIX_EPOCH};
 
-use furuta_msgs::{EpisodeRequest, Message, QubeCommand};
+use furuta_msgs::{EpisodeRequest, Header, JointState, Message, QubeCommand};
 use furuta_runtime::{Context, Interface, Node, NodeError, TickWaker, TopicSpec, topics};
 use tracing::{error, info, warn};
 
@@ -52,6 +52,8 @@ struct Running {
 /// The plant node over a rig.
 pub struct QubePlantNode {
     name: String,
+    /// Publish `/qube/joint_states` (from the episode's states) every this many samples (0: never).
+    joint_state_every: u32,
     shared: Arc<Mutex<Shared>>,
     running: Option<Running>,
 }
@@ -81,7 +83,13 @@ impl QubePlantNode {
             .name("qube-io".into())
             .spawn(move || io_loop(rig, bridge, s, q))
             .expect("cannot start the bridge's I/O thread");
-        Self { name: name.to_string(), shared, running: Some(Running { quit, thread }) }
+        Self { name: name.to_string(), joint_state_every: 0, shared, running: Some(Running { quit, thread }) }
+    }
+
+    /// Also publish `/qube/joint_states` every `n` samples of an episode, for viewers.
+    pub fn with_joint_states(mut self, n: u32) -> Self {
+        self.joint_state_every = n;
+        self
     }
 
     fn stop_thread(&mut self) {
@@ -174,6 +182,7 @@ impl Node for QubePlantNode {
         Interface {
             publishes: vec![
                 TopicSpec::new(topics::STATE, "furuta_msgs/msg/QubeState", topics::LOOP),
+                TopicSpec::new(topics::JOINT_STATES, "sensor_msgs/msg/JointState", topics::SENSOR),
                 TopicSpec::new(topics::DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", topics::DEFAULT),
             ],
             subscribes: vec![
@@ -205,7 +214,20 @@ impl Node for QubePlantNode {
             (std::mem::take(&mut s.outbox), s.ended)
         };
         for (topic, m) in messages {
+            let joints = match &m {
+                Message::QubeState(s) if self.joint_state_every > 0 && s.step % self.joint_state_every == 0 => Some(JointState {
+                    header: Header { stamp: s.stamp, frame_id: String::new() },
+                    name: vec!["arm".into(), "pendulum".into()],
+                    position: vec![s.alpha, s.beta],
+                    velocity: vec![],
+                    effort: vec![s.voltage],
+                }),
+                _ => None,
+            };
             ctx.publish(topic, m);
+            if let Some(j) = joints {
+                ctx.publish(topics::JOINT_STATES, j.into());
+            }
         }
         if ended {
             ctx.request_shutdown();
