@@ -69,9 +69,13 @@ pub fn run(command: &ExperimentCommand) -> anyhow::Result<()> {
         None => {
             let out = args.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("experiment-{}", kind.name())));
             if out.join(furuta_experiment::PLAN_FILE).exists() {
-                return Err(input_error(format!("{} already holds an experiment: pass --resume {0}, or choose another --out", out.display())));
+                return Err(input_error(format!(
+                    "{} already holds an experiment: pass --resume {0}, or choose another --out",
+                    out.display()
+                )));
             }
-            let methods = if args.methods.is_empty() { kind.default_methods().iter().map(|m| m.to_string()).collect() } else { args.methods.clone() };
+            let methods =
+                if args.methods.is_empty() { kind.default_methods().iter().map(|m| m.to_string()).collect() } else { args.methods.clone() };
             let configs = args
                 .configs
                 .iter()
@@ -109,7 +113,13 @@ pub fn run(command: &ExperimentCommand) -> anyhow::Result<()> {
             Ok(t) if o.skipped => format!("finished earlier (controller #{})", t.candidate_id),
             Ok(t) => {
                 let rates: Vec<String> = t.scenarios.iter().map(|r| format!("{:.0}", 100.0 * r.failure_rate)).collect();
-                format!("trained in {:.0} s; controller #{} fails {} % on the {}", o.train_s, t.candidate_id, rates.join(" / "), t.test_profile)
+                format!(
+                    "trained in {:.0} s; controller #{} fails {} % on the {}",
+                    o.train_s,
+                    t.candidate_id,
+                    rates.join(" / "),
+                    t.test_profile
+                )
             }
             Err(e) => format!("FAILED: {e}"),
         };

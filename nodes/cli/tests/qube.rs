@@ -166,7 +166,10 @@ fn the_binary_links_no_quanser_library_and_bad_installs_are_one_line_exit_2() {
     let rig = Rig::new("install");
     for (args, words) in [
         (vec!["node", "plant", "--ros-args", "-p", "profile:=qube", "-p", "hil_library:=/nonexistent/libhil.so"], "/nonexistent/libhil.so"),
-        (vec!["node", "plant", "--ros-args", "-p", "profile:=qube", "-p", "hil_library:=/lib/x86_64-linux-gnu/libm.so.6"], "no symbol `hil_open`"),
+        (
+            vec!["node", "plant", "--ros-args", "-p", "profile:=qube", "-p", "hil_library:=/lib/x86_64-linux-gnu/libm.so.6"],
+            "no symbol `hil_open`",
+        ),
         (vec!["qube", "check", "--hil-library", "/nonexistent/libhil.so"], "cannot load the Quanser HIL library"),
         (vec!["evaluate", "--gains", "lqr", "--plant", "qube"], "--plant qube"),
         (vec!["node", "plant", "--ros-args", "-p", "profile:=twin", "-p", "reset:=swing_up"], "timing:=realtime"),
@@ -221,7 +224,14 @@ fn qube_check_reads_the_encoders_cycles_the_led_and_closes_at_zero_volts() {
     let o = rig.furuta("").args(["qube", "check", "--seconds", "0.3", "--motion"]).output().unwrap();
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}{out}", stderr(&o));
-    for step in ["1. loaded the HIL SDK", "2. opened qube_servo2_usb #0", "3. encoders zeroed", "4. cycling the LED", "5. gentle motion test", "6. motor 0 V"] {
+    for step in [
+        "1. loaded the HIL SDK",
+        "2. opened qube_servo2_usb #0",
+        "3. encoders zeroed",
+        "4. cycling the LED",
+        "5. gentle motion test",
+        "6. motor 0 V",
+    ] {
         assert!(out.contains(step), "missing {step:?} in\n{out}");
     }
     // The twin behind the fake: +1 V drives the arm positive, the model's convention.
@@ -289,10 +299,14 @@ fn the_same_reset_runs_on_the_simulated_twin_in_realtime() {
     let err = stderr(&o);
     assert!(o.status.success(), "{err}");
     let resets: Vec<&str> = err.lines().filter(|l| l.contains("plant: reset: reset done: handing over at step 0")).collect();
-    assert_eq!(resets.len() as u32, episodes_run(&rig), "a reset before every episode:
-{err}");
+    assert_eq!(
+        resets.len() as u32,
+        episodes_run(&rig),
+        "a reset before every episode:
+{err}"
+    );
     // The first from hanging: a swing-up of a second or more; the pendulum never came from a card.
-    let swing: f64 = resets[0].split("swing_up_s=").nth(1).unwrap().split(|c| c == ',' || c == ')').next().unwrap().parse().unwrap();
+    let swing: f64 = resets[0].split("swing_up_s=").nth(1).unwrap().split([',', ')']).next().unwrap().parse().unwrap();
     assert!(swing > 0.5, "{}", resets[0]);
     assert!(rig.state().is_empty(), "no HIL library involved");
 }

@@ -158,6 +158,9 @@ struct Bus {
     shutdown: bool,
 }
 
+/// Ticks due, queued by the clock threads: (node index, deadline, clock lateness in ns).
+type TickQueue = Arc<Mutex<Vec<(usize, Instant, u64)>>>;
+
 /// Runs any set of nodes in one process over DDS.
 pub struct DdsExecutor {
     opts: DdsOptions,
@@ -542,7 +545,7 @@ impl DdsExecutor {
         result.map(|()| bus.stats)
     }
 
-    fn start_tickers(&mut self, ticks: &Arc<Mutex<Vec<(usize, Instant, u64)>>>) -> Vec<Ticker> {
+    fn start_tickers(&mut self, ticks: &TickQueue) -> Vec<Ticker> {
         let mut tickers = Vec::new();
         // The ticks run on this thread: it gets the clock thread's realtime priority too.
         if self.slots.iter().any(|s| s.node.tick_period().is_some()) {

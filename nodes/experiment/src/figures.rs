@@ -87,7 +87,8 @@ pub fn fronts_svg(out: &Path, method: &str, runs: &[&RunTest]) -> Result<String,
                 }
             }
             let (x, y) = to_xy(&run.objectives);
-            let _ = writeln!(s, r#"<rect x="{:.1}" y="{:.1}" width="9" height="9" fill="limegreen" stroke="darkgreen"/>"#, x - 4.5, y - 4.5);
+            let _ =
+                writeln!(s, r#"<rect x="{:.1}" y="{:.1}" width="9" height="9" fill="limegreen" stroke="darkgreen"/>"#, x - 4.5, y - 4.5);
         }
     }
     s.push_str("</svg>\n");

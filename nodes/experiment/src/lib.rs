@@ -145,7 +145,8 @@ impl Plan {
     pub fn save(&self, out: &Path) -> Result<(), ExperimentError> {
         std::fs::create_dir_all(out).map_err(|e| ExperimentError::io("cannot create", out, e))?;
         let path = out.join(PLAN_FILE);
-        std::fs::write(&path, serde_json::to_string_pretty(self).expect("plain data")).map_err(|e| ExperimentError::io("cannot write", &path, e))
+        std::fs::write(&path, serde_json::to_string_pretty(self).expect("plain data"))
+            .map_err(|e| ExperimentError::io("cannot write", &path, e))
     }
 
     pub fn validate(&self) -> Result<(), ExperimentError> {

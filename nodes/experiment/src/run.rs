@@ -51,10 +51,8 @@ pub fn run_experiment(
         }
     });
     let outcomes = outcomes.into_inner().expect("outcomes");
-    let failed: Vec<String> = outcomes
-        .iter()
-        .filter_map(|o| o.result.as_ref().err().map(|e| format!("{}-seed{}: {e}", o.method, o.seed)))
-        .collect();
+    let failed: Vec<String> =
+        outcomes.iter().filter_map(|o| o.result.as_ref().err().map(|e| format!("{}-seed{}: {e}", o.method, o.seed))).collect();
     if !failed.is_empty() {
         return Err(ExperimentError::RunsFailed { failed: failed.len(), total, details: failed.join("; ") });
     }

@@ -163,7 +163,9 @@ impl Table {
                 .scenarios
                 .iter()
                 .map(|sc| match self.row(m, sc) {
-                    Some(r) => format!("{} ({}/{})", r.mean_failure_time.map_or("-".to_string(), |t| format!("{t:.2} s")), r.failures, r.runs),
+                    Some(r) => {
+                        format!("{} ({}/{})", r.mean_failure_time.map_or("-".to_string(), |t| format!("{t:.2} s")), r.failures, r.runs)
+                    }
                     None => "-".into(),
                 })
                 .collect();
@@ -202,7 +204,8 @@ impl Table {
 
     /// One line per method and scenario (means over seeds), then one per run and scenario.
     pub fn csv(&self) -> String {
-        let mut s = String::from("level,method,seed,scenario,expected_return_rad,failure_rate,mean_failure_time_s,failures,runs,candidate_id\n");
+        let mut s =
+            String::from("level,method,seed,scenario,expected_return_rad,failure_rate,mean_failure_time_s,failures,runs,candidate_id\n");
         let t = |t: Option<f64>| t.map_or(String::new(), |t| t.to_string());
         for r in &self.methods {
             let _ = writeln!(
@@ -250,7 +253,12 @@ impl Table {
         let _ = writeln!(s, "| methods | {} |", plan.methods.join(", "));
         let _ = writeln!(s, "| seeds | {:?} |", plan.seeds);
         let _ = writeln!(s, "| training | {} plant, 10 Sobol + {} model-based evaluations each |", kind.train_profile(), plan.iterations);
-        let _ = writeln!(s, "| test | {} plant, {} runs per scenario, controller: elbow of the front (scalar BO: best performance) |", kind.test_profile(), plan.test_runs);
+        let _ = writeln!(
+            s,
+            "| test | {} plant, {} runs per scenario, controller: elbow of the front (scalar BO: best performance) |",
+            kind.test_profile(),
+            plan.test_runs
+        );
         if !plan.configs.is_empty() {
             let names: Vec<String> = plan.configs.iter().map(|c| c.display().to_string()).collect();
             let _ = writeln!(s, "| parameter files | {} |", names.join(", "));

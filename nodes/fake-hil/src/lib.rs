@@ -121,7 +121,12 @@ mod libc_dl {
     }
     impl Default for DlInfo {
         fn default() -> Self {
-            Self { dli_fname: std::ptr::null(), dli_fbase: std::ptr::null_mut(), dli_sname: std::ptr::null(), dli_saddr: std::ptr::null_mut() }
+            Self {
+                dli_fname: std::ptr::null(),
+                dli_fbase: std::ptr::null_mut(),
+                dli_sname: std::ptr::null(),
+                dli_saddr: std::ptr::null_mut(),
+            }
         }
     }
     unsafe extern "C" {
@@ -259,12 +264,18 @@ pub extern "C" fn hil_close(card: Handle) -> c_int {
 /// # Safety
 /// As hil.h: arrays of `num_channels` elements.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn hil_set_encoder_counts(card: Handle, channels: *const c_uint, num_channels: c_uint, buffer: *const c_int) -> c_int {
+pub unsafe extern "C" fn hil_set_encoder_counts(
+    card: Handle,
+    channels: *const c_uint,
+    num_channels: c_uint,
+    buffer: *const c_int,
+) -> c_int {
     if card != CARD || channels.is_null() || buffer.is_null() {
         return -QERR_INVALID_ARGUMENT;
     }
     // SAFETY: the caller passes arrays of num_channels elements.
-    let (ch, v) = unsafe { (std::slice::from_raw_parts(channels, num_channels as usize), std::slice::from_raw_parts(buffer, num_channels as usize)) };
+    let (ch, v) =
+        unsafe { (std::slice::from_raw_parts(channels, num_channels as usize), std::slice::from_raw_parts(buffer, num_channels as usize)) };
     let mut counts = [0i32; 2];
     for (c, value) in ch.iter().zip(v) {
         if let Some(slot) = counts.get_mut(*c as usize) {
@@ -334,8 +345,12 @@ pub unsafe extern "C" fn hil_write(
         vec![]
     } else {
         // SAFETY: as above.
-        let (c, v) =
-            unsafe { (std::slice::from_raw_parts(digital_lines, num_digital_lines as usize), std::slice::from_raw_parts(digital_buffer, num_digital_lines as usize)) };
+        let (c, v) = unsafe {
+            (
+                std::slice::from_raw_parts(digital_lines, num_digital_lines as usize),
+                std::slice::from_raw_parts(digital_buffer, num_digital_lines as usize),
+            )
+        };
         c.iter().copied().zip(v.iter().map(|b| *b != 0)).collect()
     };
     with_fake(|f| outputs(&analog, &digital, &other, f))
@@ -379,7 +394,8 @@ pub unsafe extern "C" fn hil_read(
     if f.len() < 7 {
         return -QERR_DEVICE_GONE;
     }
-    let sample = Sample { encoders: [f[0] as i32, f[1] as i32], tach: f[2], current: f[3], digital: [f[4] != 0.0, f[5] != 0.0, f[6] != 0.0] };
+    let sample =
+        Sample { encoders: [f[0] as i32, f[1] as i32], tach: f[2], current: f[3], digital: [f[4] != 0.0, f[5] != 0.0, f[6] != 0.0] };
     // SAFETY: the caller's buffers hold one value per channel it asked for.
     unsafe {
         fill(
@@ -494,7 +510,7 @@ pub extern "C" fn hil_task_get_buffer_overflows(task: Handle) -> c_int {
 /// `t_error hil_task_start(t_task task, t_clock clock, t_double frequency, t_uint32 num_samples)`
 #[unsafe(no_mangle)]
 pub extern "C" fn hil_task_start(task: Handle, clock: c_int, frequency: c_double, _num_samples: c_uint) -> c_int {
-    if task != TASK || clock != 0 || !(frequency > 0.0) {
+    if task != TASK || clock != 0 || frequency.is_nan() || frequency <= 0.0 {
         return -QERR_INVALID_ARGUMENT;
     }
     with_fake(|f| send(f, &format!("start {frequency}")))
@@ -551,7 +567,11 @@ pub unsafe extern "C" fn hil_task_read(
                     ch.digital.len() as c_uint,
                     if digital_buffer.is_null() { digital_buffer } else { digital_buffer.add(n * ch.digital.len()) },
                 ),
-                (ch.other.as_ptr(), ch.other.len() as c_uint, if other_buffer.is_null() { other_buffer } else { other_buffer.add(n * ch.other.len()) }),
+                (
+                    ch.other.as_ptr(),
+                    ch.other.len() as c_uint,
+                    if other_buffer.is_null() { other_buffer } else { other_buffer.add(n * ch.other.len()) },
+                ),
             )
         };
     }
@@ -582,7 +602,12 @@ pub extern "C" fn hil_task_delete(task: Handle) -> c_int {
 /// # Safety
 /// As hil.h: arrays of num_channels elements.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn hil_watchdog_set_analog_expiration_state(card: Handle, channels: *const c_uint, num_channels: c_uint, voltages: *const c_double) -> c_int {
+pub unsafe extern "C" fn hil_watchdog_set_analog_expiration_state(
+    card: Handle,
+    channels: *const c_uint,
+    num_channels: c_uint,
+    voltages: *const c_double,
+) -> c_int {
     if card != CARD || num_channels == 0 || channels.is_null() || voltages.is_null() {
         return -QERR_INVALID_ARGUMENT;
     }
@@ -599,7 +624,12 @@ pub unsafe extern "C" fn hil_watchdog_set_analog_expiration_state(card: Handle, 
 /// # Safety
 /// As hil.h: arrays of num_channels elements.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn hil_watchdog_set_digital_expiration_state(card: Handle, channels: *const c_uint, num_channels: c_uint, states: *const c_int) -> c_int {
+pub unsafe extern "C" fn hil_watchdog_set_digital_expiration_state(
+    card: Handle,
+    channels: *const c_uint,
+    num_channels: c_uint,
+    states: *const c_int,
+) -> c_int {
     if card != CARD || num_channels == 0 || channels.is_null() || states.is_null() {
         return -QERR_INVALID_ARGUMENT;
     }
@@ -614,7 +644,7 @@ pub unsafe extern "C" fn hil_watchdog_set_digital_expiration_state(card: Handle,
 /// `t_error hil_watchdog_start(t_card card, t_double timeout)`
 #[unsafe(no_mangle)]
 pub extern "C" fn hil_watchdog_start(card: Handle, timeout: c_double) -> c_int {
-    if card != CARD || !(timeout > 0.0) {
+    if card != CARD || timeout.is_nan() || timeout <= 0.0 {
         return -QERR_INVALID_ARGUMENT;
     }
     with_fake(|f| {

@@ -152,7 +152,12 @@ impl PlantConfig {
             for (field, (&sets, owner)) in ["motor noise", "encoder noise", "added mass"].iter().zip(fields.iter().zip(set_by.iter_mut())) {
                 if sets {
                     if let Some(first) = owner {
-                        return Err(PlantError::ConflictingScenarios { name: name.to_string(), first: first.to_string(), second: part.to_string(), field });
+                        return Err(PlantError::ConflictingScenarios {
+                            name: name.to_string(),
+                            first: first.to_string(),
+                            second: part.to_string(),
+                            field,
+                        });
                     }
                     *owner = Some(part);
                 }

@@ -257,7 +257,8 @@ impl Bridge {
         let alpha = alpha_raw - 2.0 * std::f64::consts::PI * f64::from(self.arm_turns);
         let beta = wrap(beta_cont);
         let arm_over = alpha.abs() > self.cfg.arm_limit_deg * DEG;
-        let arm_reason = || format!("arm angle limit: |alpha| = {:.1} deg > arm_limit_deg {:.1}: motor off", alpha.abs() / DEG, self.cfg.arm_limit_deg);
+        let arm_reason =
+            || format!("arm angle limit: |alpha| = {:.1} deg > arm_limit_deg {:.1}: motor off", alpha.abs() / DEG, self.cfg.arm_limit_deg);
         let v = self.filter.update([alpha, beta_cont]);
         let w = self.window.update([alpha, beta_cont]);
         let x = ResetInput { alpha, beta, alpha_dot: v[0], beta_dot: v[1], alpha_dot_window: w[0], beta_dot_window: w[1] };
@@ -317,7 +318,11 @@ impl Bridge {
                             DiagnosticStatus::WARN,
                             "reset",
                             &format!("reset attempt failed: {reason}"),
-                            vec![("outcome", "failed".into()), ("seconds", format!("{:.2}", reset.elapsed())), ("failed_in_a_row", attempt.to_string())],
+                            vec![
+                                ("outcome", "failed".into()),
+                                ("seconds", format!("{:.2}", reset.elapsed())),
+                                ("failed_in_a_row", attempt.to_string()),
+                            ],
                             now_ns,
                         )
                         .into(),
@@ -373,13 +378,8 @@ impl Bridge {
                     Some((answered, _)) => (ep.step - 1).saturating_sub(answered),
                     None => ep.step,
                 };
-                let forced = if ep.missed > 0 {
-                    Some(QubeState::STATUS_COMM_FAULT)
-                } else if age >= self.hold_limit {
-                    Some(QubeState::STATUS_COMM_FAULT)
-                } else {
-                    None
-                };
+                // Lost samples (a realtime fault) or a stale command: both abort like a comm fault.
+                let forced = (ep.missed > 0 || age >= self.hold_limit).then_some(QubeState::STATUS_COMM_FAULT);
                 let mut status = forced.unwrap_or_else(|| sample_status(ep.step, ep.samples, beta, ep.request.failure_angle, false));
                 if status == QubeState::STATUS_RUNNING && arm_over {
                     // The motor goes off as at |β| > the failure angle: the candidate failed.
@@ -442,7 +442,13 @@ impl Bridge {
         Outputs { volts, enable, led }
     }
 
-    fn start_episode(&mut self, request: EpisodeRequest, now_ns: u64, (alpha, beta): (f64, f64), out: &mut Vec<(&'static str, Message)>) -> Outputs {
+    fn start_episode(
+        &mut self,
+        request: EpisodeRequest,
+        now_ns: u64,
+        (alpha, beta): (f64, f64),
+        out: &mut Vec<(&'static str, Message)>,
+    ) -> Outputs {
         let samples = episode_samples(request.duration, 1.0 / self.ts);
         let state = QubeState {
             stamp: Time::from_nanos(now_ns),

@@ -22,17 +22,26 @@ pub struct CheckReport {
     pub motion_deg: Option<f64>,
 }
 
-pub fn run(options: &CardOptions, cfg: &BridgeConfig, read_seconds: f64, motion: bool, say: &mut dyn FnMut(&str)) -> Result<CheckReport, QubeError> {
+pub fn run(
+    options: &CardOptions,
+    cfg: &BridgeConfig,
+    read_seconds: f64,
+    motion: bool,
+    say: &mut dyn FnMut(&str),
+) -> Result<CheckReport, QubeError> {
     let hil = crate::check_library(options)?;
     say(&format!("1. loaded the HIL SDK from {}", hil.path().display()));
-    let mut card = hil.open(&options.card, &options.card_id).map_err(|e| QubeError::Open(open_error_line(&options.card, &options.card_id, &e)))?;
+    let mut card =
+        hil.open(&options.card, &options.card_id).map_err(|e| QubeError::Open(open_error_line(&options.card, &options.card_id, &e)))?;
     let open = |e: crate::ffi::HilError| QubeError::Open(e.to_string());
     say(&format!("2. opened {} #{}; motor 0 V, amplifier off", options.card, options.card_id));
     card.write(&[(MOTOR_CHANNEL, 0.0)], &[(ENABLE_LINE, false)], &[]).map_err(open)?;
     card.set_encoder_counts(&[0, 1], &[0, 0]).map_err(open)?;
     let conv = Conversion::new(cfg, 2048);
     let channels: Channels = task_channels();
-    say(&format!("3. encoders zeroed; move the arm and the pendulum by hand for {read_seconds:.1} s (angles below: alpha arm, beta pendulum, beta = 180 hanging)"));
+    say(&format!(
+        "3. encoders zeroed; move the arm and the pendulum by hand for {read_seconds:.1} s (angles below: alpha arm, beta pendulum, beta = 180 hanging)"
+    ));
     let start = Instant::now();
     let (mut amin, mut amax, mut bmin, mut bmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
     let mut last_print = Instant::now() - Duration::from_secs(1);

@@ -93,7 +93,7 @@ impl BridgeConfig {
         if self.arm_encoder_sign.abs() != 1 || self.pendulum_encoder_sign.abs() != 1 {
             return bad("arm_encoder_sign / pendulum_encoder_sign", "must be 1 or -1");
         }
-        if !(self.arm_limit_deg > 0.0) {
+        if self.arm_limit_deg.is_nan() || self.arm_limit_deg <= 0.0 {
             return bad("arm_limit_deg", "must be > 0");
         }
         let positive = [
@@ -141,8 +141,7 @@ mod tests {
         let mut cfg = BridgeConfig::default();
         cfg.reset.lose_angle_deg = 10.0;
         assert!(cfg.validate().unwrap_err().to_string().contains("lose_angle_deg"));
-        let mut cfg = BridgeConfig::default();
-        cfg.pendulum_encoder_sign = 2;
+        let cfg = BridgeConfig { pendulum_encoder_sign: 2, ..BridgeConfig::default() };
         assert!(cfg.validate().unwrap_err().to_string().contains("pendulum_encoder_sign"));
     }
 }

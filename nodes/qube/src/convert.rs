@@ -45,7 +45,10 @@ impl Conversion {
 
     /// The counts a card reports at (α, β): the inverse, for simulated rigs.
     pub fn counts_of(&self, alpha: f64, beta: f64) -> [i32; 2] {
-        [(alpha / self.rad_per_count * self.arm_sign).round() as i32, ((beta - PI) / self.rad_per_count * self.pendulum_sign).round() as i32]
+        [
+            (alpha / self.rad_per_count * self.arm_sign).round() as i32,
+            ((beta - PI) / self.rad_per_count * self.pendulum_sign).round() as i32,
+        ]
     }
 }
 

@@ -37,7 +37,8 @@ pub const DIGITAL_STATE_LOW: c_int = 0;
 // hil.h
 type HilOpen = unsafe extern "C" fn(card_type: *const c_char, card_identifier: *const c_char, card: *mut Handle) -> TError;
 type HilClose = unsafe extern "C" fn(card: Handle) -> TError;
-type HilSetEncoderCounts = unsafe extern "C" fn(card: Handle, channels: *const c_uint, num_channels: c_uint, buffer: *const c_int) -> TError;
+type HilSetEncoderCounts =
+    unsafe extern "C" fn(card: Handle, channels: *const c_uint, num_channels: c_uint, buffer: *const c_int) -> TError;
 type HilRead = unsafe extern "C" fn(
     card: Handle,
     analog_channels: *const c_uint,
@@ -93,8 +94,10 @@ type HilTaskRead = unsafe extern "C" fn(
     other_buffer: *mut c_double,
 ) -> TError;
 type HilTaskOp = unsafe extern "C" fn(task: Handle) -> TError;
-type HilWatchdogSetAnalog = unsafe extern "C" fn(card: Handle, channels: *const c_uint, num_channels: c_uint, voltages: *const c_double) -> TError;
-type HilWatchdogSetDigital = unsafe extern "C" fn(card: Handle, channels: *const c_uint, num_channels: c_uint, states: *const c_int) -> TError;
+type HilWatchdogSetAnalog =
+    unsafe extern "C" fn(card: Handle, channels: *const c_uint, num_channels: c_uint, voltages: *const c_double) -> TError;
+type HilWatchdogSetDigital =
+    unsafe extern "C" fn(card: Handle, channels: *const c_uint, num_channels: c_uint, states: *const c_int) -> TError;
 type HilWatchdogStart = unsafe extern "C" fn(card: Handle, timeout: c_double) -> TError;
 type HilCardOp = unsafe extern "C" fn(card: Handle) -> TError;
 // quanser_messages.h
@@ -407,11 +410,17 @@ impl Card {
         let (a_ch, a_v): (Vec<u32>, Vec<f64>) = analog.iter().copied().unzip();
         let states = vec![DIGITAL_STATE_LOW; digital_low.len()];
         // SAFETY: channel and state arrays have the given lengths and outlive the calls.
-        let r = unsafe { (self.hil.fns.watchdog_set_analog_expiration_state)(self.handle, a_ch.as_ptr(), a_ch.len() as c_uint, a_v.as_ptr()) };
+        let r =
+            unsafe { (self.hil.fns.watchdog_set_analog_expiration_state)(self.handle, a_ch.as_ptr(), a_ch.len() as c_uint, a_v.as_ptr()) };
         self.check("hil_watchdog_set_analog_expiration_state", r)?;
         // SAFETY: as above.
         let r = unsafe {
-            (self.hil.fns.watchdog_set_digital_expiration_state)(self.handle, digital_low.as_ptr(), digital_low.len() as c_uint, states.as_ptr())
+            (self.hil.fns.watchdog_set_digital_expiration_state)(
+                self.handle,
+                digital_low.as_ptr(),
+                digital_low.len() as c_uint,
+                states.as_ptr(),
+            )
         };
         self.check("hil_watchdog_set_digital_expiration_state", r).map(drop)
     }

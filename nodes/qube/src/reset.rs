@@ -153,7 +153,8 @@ impl Reset {
             return 0.0;
         }
         if self.phase != Phase::Ready && self.elapsed() > self.cfg.attempt_timeout {
-            self.failed = Some(format!("not in the initial-state box after {:.0} s (phase {})", self.cfg.attempt_timeout, self.phase.name()));
+            self.failed =
+                Some(format!("not in the initial-state box after {:.0} s (phase {})", self.cfg.attempt_timeout, self.phase.name()));
             return 0.0;
         }
         let c = &self.cfg;
@@ -208,7 +209,8 @@ impl Reset {
         let direction = (x.beta_dot * x.beta.cos()).signum();
         // From rest at the bottom β̇ = 0: a nudge starts the swing.
         let direction = if x.beta_dot.abs() < 1e-3 { 1.0 } else { direction };
-        let pump = (c.swing_up_gain * (c.swing_up_energy * self.gs - e) * direction).clamp(-c.swing_up_acceleration, c.swing_up_acceleration);
+        let pump =
+            (c.swing_up_gain * (c.swing_up_energy * self.gs - e) * direction).clamp(-c.swing_up_acceleration, c.swing_up_acceleration);
         let a = pump - c.swing_up_arm_gains[0] * x.alpha - c.swing_up_arm_gains[1] * x.alpha_dot;
         let volts = (self.j0 * a + self.back_emf_damping * x.alpha_dot) / self.torque_per_volt;
         volts.clamp(-c.swing_up_voltage, c.swing_up_voltage)
@@ -254,7 +256,8 @@ mod tests {
             let (alpha, beta_cont) = conv.angles(counts);
             let v = filter.update([alpha, beta_cont]);
             let w = window.update([alpha, beta_cont]);
-            let x = ResetInput { alpha, beta: wrap(beta_cont), alpha_dot: v[0], beta_dot: v[1], alpha_dot_window: w[0], beta_dot_window: w[1] };
+            let x =
+                ResetInput { alpha, beta: wrap(beta_cont), alpha_dot: v[0], beta_dot: v[1], alpha_dot_window: w[0], beta_dot_window: w[1] };
             max_arm = max_arm.max(alpha.abs());
             let u = reset.step(&x);
             if reset.phase() == Phase::Ready || reset.failed().is_some() {

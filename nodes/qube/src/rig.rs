@@ -168,7 +168,9 @@ impl Rig for HilRig {
         if safe.is_ok() || expired {
             match card.watchdog_stop() {
                 Ok(()) => {
-                    if let Err(e) = card.write(&[(MOTOR_CHANNEL, 0.0)], &[(ENABLE_LINE, false)], &[(11000, red[0]), (11001, red[1]), (11002, red[2])]) {
+                    if let Err(e) =
+                        card.write(&[(MOTOR_CHANNEL, 0.0)], &[(ENABLE_LINE, false)], &[(11000, red[0]), (11001, red[1]), (11002, red[2])])
+                    {
                         warn!("writing the safe state after the watchdog: {e}");
                     }
                 }

@@ -56,7 +56,10 @@ fn fault_value(name: &str) -> Option<f64> {
 impl Device {
     fn counts(&mut self) -> [i64; 2] {
         let m = self.plant.measure();
-        [(m.alpha / self.rad_per_count).round() as i64 - self.offsets[0], ((m.beta - PI) / self.rad_per_count).round() as i64 - self.offsets[1]]
+        [
+            (m.alpha / self.rad_per_count).round() as i64 - self.offsets[0],
+            ((m.beta - PI) / self.rad_per_count).round() as i64 - self.offsets[1],
+        ]
     }
 
     fn inputs(&mut self) -> String {
@@ -162,7 +165,11 @@ fn main() {
                     dev.volts = v.parse().unwrap_or(0.0);
                     let led = [r.parse().unwrap_or(0.0), g.parse().unwrap_or(0.0), b.parse().unwrap_or(0.0)];
                     if amp != dev.amp {
-                        log.event(&format!("amplifier {} watchdog_running={}", if amp { "enabled" } else { "disabled" }, dev.wd_timeout.is_some()));
+                        log.event(&format!(
+                            "amplifier {} watchdog_running={}",
+                            if amp { "enabled" } else { "disabled" },
+                            dev.wd_timeout.is_some()
+                        ));
                         dev.amp_since = if amp { Some(Instant::now()) } else { None };
                     }
                     if led != dev.led {
