@@ -308,6 +308,9 @@ fn the_same_reset_runs_on_the_simulated_twin_in_realtime() {
     // The first from hanging: a swing-up of a second or more; the pendulum never came from a card.
     let swing: f64 = resets[0].split("swing_up_s=").nth(1).unwrap().split([',', ')']).next().unwrap().parse().unwrap();
     assert!(swing > 0.5, "{}", resets[0]);
+    for r in &resets {
+        println!("twin reset: {}", r.split("(outcome").nth(1).unwrap_or(r));
+    }
     assert!(rig.state().is_empty(), "no HIL library involved");
 }
 
@@ -352,6 +355,7 @@ fn sigkill_of_the_bridge_is_caught_by_the_watchdog_within_its_timeout() {
     let since: f64 = expired.split("since_reload_ms=").nth(1).unwrap().split_whitespace().next().unwrap().parse().unwrap();
     // Timeout 100 ms; the device checks at least every millisecond.
     assert!((100.0..=110.0).contains(&since), "0 V {since} ms after the last reload");
+    println!("SIGKILL: the watchdog set 0 V {since} ms after the last reload");
     assert!(position(&lines, "client_gone").unwrap() < position(&lines, "device_exit").unwrap());
     assert!(!rig.state().contains(" closed "), "a killed process cannot close the card");
     // The card was left open: the next bridge says how to clear it.

@@ -81,7 +81,19 @@ impl QubePlantNode {
         let (s, q) = (shared.clone(), quit.clone());
         let thread = std::thread::Builder::new()
             .name("qube-io".into())
-            .spawn(move || io_loop(rig, bridge, s, q))
+            .spawn(move || {
+                let shared = s.clone();
+                // A panic in the loop drops the rig while unwinding (its shut_down: 0 V, amplifier
+                // off, card closed); then the run stops, naming it, instead of waiting for samples.
+                if std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| io_loop(rig, bridge, s, q))).is_err() {
+                    let _ = FATAL.set("the bridge's I/O thread panicked; the card was made safe and closed".into());
+                    let mut st = lock(&shared);
+                    st.ended = true;
+                    if let Some(w) = &st.wake {
+                        w();
+                    }
+                }
+            })
             .expect("cannot start the bridge's I/O thread");
         Self { name: name.to_string(), joint_state_every: 0, shared, running: Some(Running { quit, thread }) }
     }
@@ -243,5 +255,61 @@ impl Node for QubePlantNode {
 impl Drop for QubePlantNode {
     fn drop(&mut self) {
         self.stop_thread();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bridge::{Inputs, RigSpec};
+    use crate::config::BridgeConfig;
+    use crate::rig::RigError;
+    use std::sync::atomic::AtomicU32;
+
+    /// A rig whose third read panics; counts its shut-downs.
+    struct Panicky {
+        reads: u32,
+        shut: Arc<AtomicU32>,
+    }
+    impl Rig for Panicky {
+        fn read(&mut self) -> Result<Inputs, RigError> {
+            self.reads += 1;
+            std::thread::sleep(std::time::Duration::from_millis(2));
+            assert!(self.reads < 3, "injected panic in the I/O loop");
+            Ok(Inputs { counts: [0, 0], ..Inputs::default() })
+        }
+        fn reload(&mut self) -> Result<(), RigError> {
+            Ok(())
+        }
+        fn write(&mut self, _: &Outputs) -> Result<(), RigError> {
+            Ok(())
+        }
+        fn shut_down(&mut self) {
+            self.shut.fetch_add(1, Ordering::SeqCst);
+        }
+        fn hardware_id(&self) -> String {
+            "panicky".into()
+        }
+    }
+    impl Drop for Panicky {
+        fn drop(&mut self) {
+            self.shut_down();
+        }
+    }
+
+    #[test]
+    fn a_panic_in_the_io_loop_makes_the_rig_safe_and_stops_the_run_by_name() {
+        let shut = Arc::new(AtomicU32::new(0));
+        let spec = RigSpec::of(&furuta_plant::PlantConfig::default());
+        let bridge = Bridge::new("plant", BridgeConfig::default(), spec, [2.0, 2.0, 5.0, 5.0], 5, true, "panicky");
+        let mut node = QubePlantNode::new("plant", Box::new(Panicky { reads: 0, shut: shut.clone() }), bridge);
+        let t = std::time::Instant::now();
+        while fatal_error().is_none() && t.elapsed() < std::time::Duration::from_secs(5) {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        assert!(fatal_error().unwrap().contains("panicked"), "{:?}", fatal_error());
+        assert!(shut.load(Ordering::SeqCst) >= 1, "the rig was shut down while unwinding");
+        assert!(lock(&node.shared).ended, "the node asks the executor to stop");
+        node.stop_thread();
     }
 }
