@@ -73,7 +73,13 @@ fn evaluation_from_json(v: &Value) -> Evaluation {
         episodes: u(v, "episodes") as u32,
         stable_nominal: v["stable_nominal"].as_bool().unwrap(),
         outlier: v["outlier"].as_bool().unwrap(),
+        margins_raw: floats(v, "margins_raw"),
+        margins: floats(v, "margins"),
     }
+}
+
+fn floats(v: &Value, k: &str) -> Vec<f64> {
+    v[k].as_array().unwrap_or_else(|| panic!("{k} in {v}")).iter().map(|x| x.as_f64().unwrap()).collect()
 }
 
 fn state_from_json(v: &Value) -> QubeState {
