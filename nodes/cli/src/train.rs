@@ -69,7 +69,9 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     furuta_dds::launch::stop_with_launcher();
     let method: TrainMethod = match (&args.method, &args.resume) {
         (Some(m), _) => m.parse().map_err(input_error)?,
-        (None, Some(dir)) => furuta_graph::train::run_method(dir).map_err(|e| input_error(e.to_string()))?,
+        (None, Some(dir)) => {
+            furuta_graph::train::run_method(dir).map_err(|e| input_error(format!("{} holds no run to resume: {e}", dir.display())))?
+        }
         (None, None) => TrainMethod::MoboGm,
     };
     let (out, resume) = match (&args.out, &args.resume) {
