@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::{Args, Subcommand};
-use furuta_experiment::{ExperimentError, Kind, Plan, RunOutcome, run_experiment, write_outputs};
+use furuta_experiment::{Kind, Plan, RunOutcome, run_experiment, write_outputs};
 
 use crate::common::input_error;
 
@@ -169,13 +169,8 @@ pub fn run(command: &ExperimentCommand) -> anyhow::Result<()> {
     let result = run_experiment(&out, &plan, &exe, jobs, &report);
     // The outputs cover whatever finished, also when some runs failed.
     let table = write_outputs(&out, &plan, Some(started.elapsed().as_secs_f64()))?;
-    match result {
-        Ok(_) => {
-            print!("{}", table.markdown(kind));
-            println!("\nexperiment directory: {} (summary.md, table.md/.csv/.json, fronts-*.svg/.png)", out.display());
-            Ok(())
-        }
-        Err(e @ ExperimentError::RunsFailed { .. }) => Err(anyhow::anyhow!("{e}")),
-        Err(e) => Err(e.into()),
-    }
+    result?;
+    print!("{}", table.markdown(kind));
+    println!("\nexperiment directory: {} (summary.md, table.md/.csv/.json, fronts-*.svg/.png)", out.display());
+    Ok(())
 }

@@ -193,16 +193,27 @@ impl ExperimentError {
     }
 }
 
+/// The table from the per-run files in `out`, written as table.md, table.csv and table.json.
+pub fn write_tables(out: &Path, plan: &Plan) -> Result<Table, ExperimentError> {
+    let table = Table::load(out, plan)?;
+    for (name, text) in [
+        ("table.md", table.markdown(plan.kind)),
+        ("table.csv", table.csv()),
+        ("table.json", serde_json::to_string_pretty(&table).expect("plain data")),
+    ] {
+        let path = out.join(name);
+        std::fs::write(&path, text).map_err(|e| ExperimentError::io("cannot write", &path, e))?;
+    }
+    Ok(table)
+}
+
 /// Write the experiment's outputs (table, figures, summary) from the per-run files in `out`.
 pub fn write_outputs(out: &Path, plan: &Plan, elapsed_s: Option<f64>) -> Result<Table, ExperimentError> {
-    let table = Table::load(out, plan)?;
+    let table = write_tables(out, plan)?;
     let write = |name: &str, text: &str| {
         let path = out.join(name);
         std::fs::write(&path, text).map_err(|e| ExperimentError::io("cannot write", &path, e))
     };
-    write("table.md", &table.markdown(plan.kind))?;
-    write("table.csv", &table.csv())?;
-    write("table.json", &serde_json::to_string_pretty(&table).expect("plain data"))?;
     let mut figures = Vec::new();
     for method in &plan.methods {
         if method == "scalar-bo" {

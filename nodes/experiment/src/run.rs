@@ -239,13 +239,6 @@ pub fn retest(dir: &Path, plan: &Plan, options: &TestOptions, out: &Path) -> Res
         std::fs::write(&path, serde_json::to_string_pretty(&test).expect("plain data"))
             .map_err(|e| ExperimentError::io("cannot write", &path, e))?;
     }
-    let table = crate::Table::load(out, plan)?;
-    let write = |name: &str, text: String| {
-        let path = out.join(name);
-        std::fs::write(&path, text).map_err(|e| ExperimentError::io("cannot write", &path, e))
-    };
-    write("table.md", table.markdown(plan.kind))?;
-    write("table.csv", table.csv())?;
-    write("table.json", serde_json::to_string_pretty(&table).expect("plain data"))?;
+    let table = crate::write_tables(out, plan)?;
     Ok(table)
 }

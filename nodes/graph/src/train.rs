@@ -358,11 +358,6 @@ impl Training {
         ])
     }
 
-    /// What this run records.
-    pub fn record(&self) -> Record {
-        self.record
-    }
-
     /// The recorder of this run, into a new bag directory of the run (`bag`, then `bag_resume_N`,
     /// so a resume never touches what was recorded); `topics` gives their QoS. None with
     /// [`Record::None`].
