@@ -69,8 +69,16 @@ impl Node for ControllerNode {
             }
             Message::QubeState(state) => {
                 if state.status != QubeState::STATUS_RUNNING {
-                    self.law.stop();
+                    // Only the running episode's own final sample stops the law: over DDS the final
+                    // sample of episode e (from the plant) may arrive after the request of e + 1
+                    // (from the evaluator), and must not stop the law just configured for e + 1.
+                    if self.episode_id == Some(state.episode_id) {
+                        self.law.stop();
+                    }
                     return Ok(());
+                }
+                if self.episode_id.is_some_and(|current| state.episode_id < current) {
+                    return Ok(()); // a late sample of an earlier episode: its plant has moved on
                 }
                 if self.episode_id != Some(state.episode_id) {
                     // Its request is still on its way: the plant waits (lockstep) or holds 0 V
@@ -146,5 +154,24 @@ mod tests {
         )
         .unwrap();
         assert_eq!(commands(&probe).len(), 1, "no answer to a final sample");
+    }
+
+    #[test]
+    fn the_final_sample_of_an_episode_arriving_after_the_next_request_does_not_stop_its_law() {
+        // Over DDS the request of episode 4 (evaluator) can beat the final sample of episode 3
+        // (plant) to the controller. Episode 4 must still be driven by its own gains.
+        let mut node = ControllerNode::new("controller", ControllerConfig::default()).unwrap();
+        let mut probe = Probe::default();
+        node.on_message("", &request(3, [0.0, -10.0, 0.0, 0.0]), &mut probe).unwrap();
+        node.on_message("", &state(3, 0, 0.1), &mut probe).unwrap();
+        node.on_message("", &request(4, [0.0, -20.0, 0.0, 0.0]), &mut probe).unwrap();
+        let done = QubeState { episode_id: 3, step: 1, status: QubeState::STATUS_DONE, ..Default::default() };
+        node.on_message("", &done.into(), &mut probe).unwrap();
+        node.on_message("", &state(3, 1, 0.1), &mut probe).unwrap();
+        node.on_message("", &state(4, 0, 0.1), &mut probe).unwrap();
+        let c = commands(&probe);
+        assert_eq!(c.len(), 2, "episode 3's late samples get no answer: {c:?}");
+        assert_eq!((c[1].episode_id, c[1].step), (4, 0));
+        assert!((c[1].voltage - -2.0).abs() < 1e-12, "u = θ·x = −20 · 0.1, got {}", c[1].voltage);
     }
 }
