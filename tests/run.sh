@@ -11,5 +11,9 @@ fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r tests/python/requirements.txt
 export FURUTA_PYTHON="$PWD/.venv/bin/python"
 
+# The fake Quanser HIL library (libhil.so + its device process) that the Qube bridge's tests load at
+# run time: cargo test does not build a cdylib or another package's binary for them.
+cargo build --release --locked -p furuta-fake-hil
+
 # Release profile: the numerics tests run thousands of simulated episodes.
 cargo test --release --workspace --locked "$@"

@@ -88,7 +88,8 @@ fn routing_ns_per_message(messages: u32) -> f64 {
 pub fn run(args: &BenchSimArgs) -> anyhow::Result<()> {
     let configs = args.sim.configs()?;
     let gains = default_lqr(&configs)?;
-    let runner = DirectRunner::new(configs.clone(), args.sim.plant.as_str())?;
+    let profile = args.sim.simulated()?;
+    let runner = DirectRunner::new(configs.clone(), profile)?;
     let spec = EpisodeSpec {
         episode_id: 0,
         candidate_id: 0,
@@ -105,8 +106,7 @@ pub fn run(args: &BenchSimArgs) -> anyhow::Result<()> {
     let episode_s = best(args.reps * 20, || runner.run_episode(&spec, None));
     let report = runner.evaluate(0, gains, RobustnessKind::Gain, "standard")?;
     let direct_eval_s = best(args.reps, || runner.evaluate(0, gains, RobustnessKind::Gain, "standard"));
-    let composed_eval_s =
-        best(args.reps, || evaluate_composed(&configs, args.sim.plant.as_str(), &[gains], RobustnessKind::Gain, "standard", Vec::new()));
+    let composed_eval_s = best(args.reps, || evaluate_composed(&configs, profile, &[gains], RobustnessKind::Gain, "standard", Vec::new()));
     let routing_ns = (0..args.reps).map(|_| routing_ns_per_message(2_000_000)).fold(f64::INFINITY, f64::min);
     let steps = outcome.steps;
     if args.json {

@@ -52,6 +52,8 @@ pub enum Profile {
     Nominal,
     /// The hardware twin: identified damping, friction, latency, encoder offset (sim-to-real tests).
     Twin,
+    /// The Qube Servo 2 through the Quanser HIL SDK (`furuta train` only: realtime over DDS).
+    Qube,
 }
 
 impl Profile {
@@ -59,6 +61,20 @@ impl Profile {
         match self {
             Profile::Nominal => "nominal",
             Profile::Twin => "twin",
+            Profile::Qube => "qube",
+        }
+    }
+}
+
+impl SimArgs {
+    /// The simulated profile of a command that runs the simulation itself; `--plant qube` is an
+    /// input error there (the hardware runs only in realtime over DDS).
+    pub fn simulated(&self) -> anyhow::Result<&'static str> {
+        match self.plant {
+            Profile::Qube => Err(input_error(
+                "--plant qube: this command runs the simulation; on the Qube use `furuta train --plant qube` or `furuta launch launch_scripts/qube.launch.xml`",
+            )),
+            p => Ok(p.as_str()),
         }
     }
 }

@@ -58,7 +58,7 @@ pub fn run(args: &EpisodeArgs) -> anyhow::Result<()> {
         scenario: args.scenario.clone(),
         initial_state: initial.map(f64::to_radians),
     };
-    let runner = DirectRunner::new(configs, args.sim.plant.as_str())?;
+    let runner = DirectRunner::new(configs, args.sim.simulated()?)?;
     let mut rows = Vec::new();
     let outcome = runner.run_episode(&spec, Some(&mut rows))?;
     let file = std::fs::File::create(&args.csv).map_err(|e| input_error(format!("cannot create {}: {e}", args.csv.display())))?;

@@ -38,7 +38,7 @@ pub fn run(args: &EvaluateArgs) -> anyhow::Result<()> {
     let configs = args.sim.configs()?;
     let gains = args.gains.resolve(&configs)?;
     let kind = args.robustness.into();
-    let profile = args.sim.plant.as_str();
+    let profile = args.sim.simulated()?;
     let started = std::time::Instant::now();
     let report = match args.executor {
         Executor::Direct => DirectRunner::new(configs.clone(), profile)?.evaluate(0, gains, kind, &args.scenario)?,

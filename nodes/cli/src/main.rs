@@ -15,6 +15,7 @@ mod launch;
 mod lqr;
 mod margins;
 mod node_cmd;
+mod qube_cmd;
 mod report;
 mod scenarios;
 mod train;
@@ -60,6 +61,9 @@ enum Command {
     /// Describe or recover recorded MCAP bags.
     #[command(subcommand)]
     Bag(bag::BagCommand),
+    /// The Qube Servo 2 on the lab PC: `furuta qube check [--motion]`.
+    #[command(subcommand)]
+    Qube(qube_cmd::QubeCommand),
     /// Benchmarks that print their figures.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -98,6 +102,7 @@ fn main() -> ExitCode {
         Command::Experiment(command) => experiment::run(command),
         Command::Bag(command) => bag::run(command),
         Command::Report(args) => report::run(args),
+        Command::Qube(command) => qube_cmd::run(command),
         Command::Bench(BenchCommand::Sim(args)) => bench_sim::run(args),
         Command::Bench(BenchCommand::Mobo(args)) => bench_mobo::run(args),
         Command::Bench(BenchCommand::Dds(args)) => bench_dds::run(args),

@@ -35,7 +35,7 @@ pub fn run(args: &MarginsArgs) -> anyhow::Result<()> {
     let analytic_delay = furuta_analysis::delay_margin(model, gains, 1.0, ts, a, d_max)?;
     let radius = furuta_analysis::spectral_radius(model, gains, 1.0, 0, ts, a)?;
 
-    let runner = DirectRunner::new(configs.clone(), args.sim.plant.as_str())?;
+    let runner = DirectRunner::new(configs.clone(), args.sim.simulated()?)?;
     let lower = runner.evaluate(0, gains, RobustnessKind::Gain, &args.scenario)?;
     let upper = runner.evaluate(0, gains, RobustnessKind::UpperGain, &args.scenario)?;
     let delay = runner.evaluate(0, gains, RobustnessKind::Delay, &args.scenario)?;
@@ -58,7 +58,7 @@ pub fn run(args: &MarginsArgs) -> anyhow::Result<()> {
                 "performance": lower.performance,
                 "outliers": {"gain": lower.outlier, "upper_gain": upper.outlier, "delay": delay.outlier},
                 "episodes": lower.episodes + upper.episodes + delay.episodes,
-                "plant": args.sim.plant.as_str(),
+                "plant": args.sim.simulated()?,
                 "scenario": args.scenario,
             })
         );
@@ -100,7 +100,7 @@ pub fn run(args: &MarginsArgs) -> anyhow::Result<()> {
          empirical: {} runs per level of {} s episodes on the nonlinear {} plant, scenario {}; {} episodes in all.",
         ev.runs_per_level,
         ev.episode_duration,
-        args.sim.plant.as_str(),
+        args.sim.simulated()?,
         args.scenario,
         lower.episodes + upper.episodes + delay.episodes
     );

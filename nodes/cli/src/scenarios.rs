@@ -24,12 +24,12 @@ pub fn run(args: &ScenariosArgs) -> anyhow::Result<()> {
     let configs = args.sim.configs()?;
     let gains = args.gains.resolve(&configs)?;
     let seed = configs.evaluator.seed;
-    let runner = DirectRunner::new(configs, args.sim.plant.as_str())?;
+    let runner = DirectRunner::new(configs, args.sim.simulated()?)?;
     let rows = scenario_table(&runner, gains, TEST_SCENARIOS, args.runs, seed)?;
     if args.json {
-        println!("{}", serde_json::json!({"gains": gains, "plant": args.sim.plant.as_str(), "seed": seed, "scenarios": rows}));
+        println!("{}", serde_json::json!({"gains": gains, "plant": args.sim.simulated()?, "seed": seed, "scenarios": rows}));
     } else {
-        println!("controller theta = {} on the {} plant, seed {seed}\n", fmt_gains(&gains), args.sim.plant.as_str());
+        println!("controller theta = {} on the {} plant, seed {seed}\n", fmt_gains(&gains), args.sim.simulated()?);
         print!("{}", scenario_markdown(&rows));
     }
     Ok(())

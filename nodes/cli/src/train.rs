@@ -54,9 +54,17 @@ pub struct TrainArgs {
     /// watchdog) instead of waiting for each command.
     #[arg(long, requires = "distributed")]
     realtime: bool,
-    /// With --distributed: the DDS domain (default: ROS_DOMAIN_ID, else 0).
-    #[arg(long, requires = "distributed")]
+    /// With --realtime: the simulated twin starts hanging and the bridge's automatic reset (drop,
+    /// swing-up, balance, settle) brings it upright before every episode, as on the Qube.
+    #[arg(long, requires = "realtime")]
+    swing_up_reset: bool,
+    /// With --distributed (or --plant qube): the DDS domain (default: ROS_DOMAIN_ID, else 0).
+    #[arg(long)]
     domain_id: Option<u16>,
+    /// With --plant qube: the HIL SDK's libhil.so (default: QUANSER_HIL_LIBRARY, else the SDK's
+    /// install locations).
+    #[arg(long, value_name = "PATH")]
+    hil_library: Option<PathBuf>,
 }
 
 fn eta(seconds: f64) -> String {
@@ -119,21 +127,27 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         }
         let _ = std::io::stderr().flush();
     });
-    let metadata = [("command_line".to_string(), std::env::args().collect::<Vec<_>>().join(" "))].into_iter().collect();
+    let qube = args.sim.plant == crate::common::Profile::Qube;
+    let mut metadata: std::collections::BTreeMap<String, String> =
+        [("command_line".to_string(), std::env::args().collect::<Vec<_>>().join(" "))].into_iter().collect();
+    if qube {
+        // Trained on the hardware; the summary's scenario table runs on the simulated twin.
+        metadata.insert("plant_hardware".into(), "qube_servo2_usb (Quanser HIL SDK)".into());
+    }
     let options = TrainOptions {
         method,
         iterations: args.iterations,
         seed: args.sim.seed,
         out: out.clone(),
         resume,
-        profile: args.sim.plant.as_str().to_string(),
+        profile: if qube { "twin".to_string() } else { args.sim.plant.as_str().to_string() },
         scenario: args.scenario.clone(),
         joint_state_every: args.joint_states_every,
         record: args.record.parse().map_err(input_error)?,
         progress: Some(progress),
         metadata,
     };
-    let result = if args.distributed { train_distributed(&configs, options, args)? } else { train(&configs, options)? };
+    let result = if args.distributed || qube { train_distributed(&configs, options, args)? } else { train(&configs, options)? };
     let files = write_run_dir(&out, &result)?;
     println!("{}", std::fs::read_to_string(&files.summary_md)?);
     println!("run directory: {}", out.display());
@@ -150,16 +164,29 @@ fn simulation_processes(training: &Training, args: &TrainArgs, domain: u16) -> L
         NodeProcess::furuta_node(kind, ros_args)
     };
     let mut plant = vec![format!("profile:={}", args.sim.plant.as_str()), format!("joint_state_every:={}", args.joint_states_every)];
-    if args.realtime {
+    // The Qube is realtime by nature (its card's clock); the simulation when asked.
+    if args.realtime || args.sim.plant == crate::common::Profile::Qube {
         plant.push("timing:=realtime".into());
+    }
+    if args.swing_up_reset {
+        plant.push("reset:=swing_up".into());
+    }
+    let mut env = vec![("ROS_DOMAIN_ID".into(), domain.to_string())];
+    if let Some(lib) = &args.hil_library {
+        env.push((furuta_qube_env().into(), lib.display().to_string()));
     }
     let evaluator = vec![format!("scenario:={}", args.scenario), format!("robustness_kind:={}", training.method().robustness().as_str())];
     LaunchPlan {
         file: "furuta train --distributed".into(),
         args: Default::default(),
         nodes: vec![node("plant", plant), node("controller", vec![]), node("evaluator", evaluator)],
-        env: vec![("ROS_DOMAIN_ID".into(), domain.to_string())],
+        env,
     }
+}
+
+/// The environment variable the bridge reads the library's path from.
+fn furuta_qube_env() -> &'static str {
+    "QUANSER_HIL_LIBRARY"
 }
 
 /// Training with the simulation in three DDS processes and the optimiser and recorder here.

@@ -158,6 +158,9 @@ struct Bus {
     shutdown: bool,
 }
 
+/// Ticks due, queued by the clock threads: (node index, deadline, clock lateness in ns).
+type TickQueue = Arc<Mutex<Vec<(usize, Instant, u64)>>>;
+
 /// Runs any set of nodes in one process over DDS.
 pub struct DdsExecutor {
     opts: DdsOptions,
@@ -542,7 +545,7 @@ impl DdsExecutor {
         result.map(|()| bus.stats)
     }
 
-    fn start_tickers(&self, ticks: &Arc<Mutex<Vec<(usize, Instant, u64)>>>) -> Vec<Ticker> {
+    fn start_tickers(&mut self, ticks: &TickQueue) -> Vec<Ticker> {
         let mut tickers = Vec::new();
         // The ticks run on this thread: it gets the clock thread's realtime priority too.
         if self.slots.iter().any(|s| s.node.tick_period().is_some()) {
@@ -556,6 +559,16 @@ impl DdsExecutor {
                     ticks.lock().unwrap_or_else(|p| p.into_inner()).push((index, deadline, lateness.as_nanos() as u64));
                     let _ = waker.wake();
                     true
+                }));
+            }
+        }
+        // Nodes with a clock of their own (the Qube bridge's hardware clock) wake the poll themselves.
+        for (index, slot) in self.slots.iter_mut().enumerate() {
+            if slot.node.tick_period().is_none() {
+                let (ticks, waker) = (ticks.clone(), self.stop.waker.clone());
+                slot.node.start_own_clock(Box::new(move || {
+                    ticks.lock().unwrap_or_else(|p| p.into_inner()).push((index, Instant::now(), 0));
+                    let _ = waker.wake();
                 }));
             }
         }

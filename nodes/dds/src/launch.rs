@@ -11,7 +11,12 @@
 //! # Node options
 //! The typed configs reject unknown keys, so options of a node *process* that are not part of a
 //! config are separate `-p` parameters, taken from the command line only (never from files):
-//! - `profile:=nominal|twin` — the plant's model (default nominal);
+//! - `profile:=nominal|twin|qube` — the plant's model (default nominal), or `qube`: the Qube Servo 2
+//!   through the Quanser HIL SDK (realtime, paced by the card's clock, reset before every episode;
+//!   settings in the `qube` section of the parameter files), with `card:=qube_servo2_usb`,
+//!   `card_id:=0` and `hil_library:=PATH` (else QUANSER_HIL_LIBRARY, else the SDK's locations);
+//! - `reset:=none|swing_up` — with `timing:=realtime` on the simulation: the simulated twin starts
+//!   hanging and the bridge's reset brings it upright before every episode, as on the Qube;
 //! - `joint_state_every:=N` — the plant publishes `/qube/joint_states` every N samples (default 0, off);
 //! - `scenario:=NAME` — the perturbation scenario of the evaluator's episodes (default standard);
 //! - `use_sim_time:=true|false` — `now_ns` from `/clock` (default false);
@@ -57,6 +62,13 @@ pub enum LaunchError {
     /// A failure while running (exit 1).
     #[error(transparent)]
     Run(DdsError),
+    /// The Qube bridge could not start or stopped the run (exit 1).
+    #[error("{0}")]
+    Hardware(String),
+}
+
+fn qube_error(e: furuta_qube::QubeError) -> LaunchError {
+    if e.is_input() { LaunchError::Usage(e.to_string()) } else { LaunchError::Hardware(e.to_string()) }
 }
 
 impl From<DdsError> for LaunchError {
@@ -74,7 +86,7 @@ impl LaunchError {
         match self {
             LaunchError::Usage(_) => true,
             LaunchError::Config(e) => !matches!(e, GraphError::Run(_)),
-            LaunchError::Run(_) => false,
+            LaunchError::Run(_) | LaunchError::Hardware(_) => false,
         }
     }
 
@@ -103,6 +115,8 @@ pub struct NodeOptions {
     pub iterations: Option<usize>,
     pub bag: Option<PathBuf>,
     pub listeners: usize,
+    pub card: furuta_qube::CardOptions,
+    pub reset_swing_up: bool,
 }
 
 impl Default for NodeOptions {
@@ -120,6 +134,8 @@ impl Default for NodeOptions {
             iterations: None,
             bag: None,
             listeners: 1,
+            card: furuta_qube::CardOptions::default(),
+            reset_swing_up: false,
         }
     }
 }
@@ -131,8 +147,16 @@ impl NodeOptions {
         let value = value.trim().trim_matches(|c| c == '"' || c == '\'');
         match name {
             "profile" => match value {
-                "nominal" | "twin" => self.profile = value.into(),
-                _ => return Err(bad("profile is nominal or twin")),
+                "nominal" | "twin" | "qube" => self.profile = value.into(),
+                _ => return Err(bad("profile is nominal, twin or qube")),
+            },
+            "card" => self.card.card = value.into(),
+            "card_id" => self.card.card_id = value.into(),
+            "hil_library" => self.card.hil_library = Some(PathBuf::from(value)),
+            "reset" => match value {
+                "none" => self.reset_swing_up = false,
+                "swing_up" => self.reset_swing_up = true,
+                _ => return Err(bad("reset is none or swing_up")),
             },
             "joint_state_every" => self.joint_state_every = value.parse().map_err(|_| bad("expected a sample count"))?,
             "scenario" => self.scenario = value.into(),
@@ -170,6 +194,19 @@ fn parse_bool(value: &str) -> Option<bool> {
 /// name in [`NODE_KINDS`]).
 pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Result<(Box<dyn Node>, Vec<Ready>), LaunchError> {
     Ok(match kind {
+        "plant" if options.profile == "qube" || options.reset_swing_up => {
+            let cfg = bridge_config(configs)?;
+            let ready_box = configs.evaluator.initial_state_range_deg;
+            let node = if options.profile == "qube" {
+                furuta_qube::qube_node(&configs.plant, cfg, ready_box, options.hold_limit, &options.card)
+            } else {
+                if !options.realtime {
+                    return Err(LaunchError::Usage("-p reset:=swing_up: needs -p timing:=realtime (the reset runs in real time)".into()));
+                }
+                furuta_qube::simulated_node(&configs.plant, &options.profile, cfg, ready_box, options.hold_limit, configs.evaluator.seed)
+            };
+            (Box::new(node.map_err(qube_error)?.with_joint_states(options.joint_state_every)), vec![])
+        }
         "plant" => {
             let plant =
                 PlantNode::new("plant", configs.plant.clone(), &options.profile, options.joint_state_every).map_err(GraphError::from)?;
@@ -222,6 +259,13 @@ pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Resul
         }
         other => return Err(LaunchError::Usage(format!("unknown node `{other}` (nodes: {})", NODE_KINDS.join(", ")))),
     })
+}
+
+/// The bridge's settings: the `qube` section of the parameter files.
+fn bridge_config(configs: &Configs) -> Result<furuta_qube::BridgeConfig, LaunchError> {
+    let cfg: furuta_qube::BridgeConfig = configs.params.node("qube").map_err(GraphError::from)?;
+    cfg.validate().map_err(qube_error)?;
+    Ok(cfg)
 }
 
 /// Nodes and options ready to run, nothing started yet.
@@ -289,6 +333,11 @@ pub fn check<S: AsRef<str>>(spec: &str, args: &[S]) -> Result<(), LaunchError> {
                 if bag.exists() {
                     return Err(LaunchError::Usage(format!("-p bag:={}: already exists; a bag is never overwritten", bag.display())));
                 }
+            }
+            // The Qube: the settings and the SDK's symbols, without opening the card.
+            "plant" if node_options.profile == "qube" => {
+                bridge_config(&configs)?;
+                furuta_qube::check_library(&node_options.card).map_err(qube_error)?;
             }
             other => {
                 build_node(other, &configs, &node_options)?;
@@ -384,6 +433,9 @@ pub fn run<S: AsRef<str>>(spec: &str, args: &[S]) -> Result<DdsStats, LaunchErro
     prepared.options.handle_signals = true;
     stop_with_launcher();
     let stats = run_nodes(prepared.nodes, &prepared.options)?;
+    if let Some(reason) = furuta_qube::fatal_error() {
+        return Err(LaunchError::Hardware(format!("the Qube bridge stopped the run: {reason}")));
+    }
     eprintln!(
         "furuta node {}: stopped{} after on_shutdown; published {}, received {}, decode errors {}, node errors {}",
         prepared.kinds.join("+"),

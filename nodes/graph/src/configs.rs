@@ -16,6 +16,7 @@ pub const DEFAULT_FILES: &[(&str, &str)] = &[
     ("config/controller.yaml", include_str!("../../../config/controller.yaml")),
     ("config/evaluator.yaml", include_str!("../../../config/evaluator.yaml")),
     ("config/optimizer.yaml", include_str!("../../../config/optimizer.yaml")),
+    ("config/qube.yaml", include_str!("../../../config/qube.yaml")),
 ];
 
 /// The configs of the simulated experiment's nodes.

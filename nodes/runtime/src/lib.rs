@@ -79,6 +79,9 @@ pub struct Tick {
     pub lateness_ns: u64,
 }
 
+/// Asks the executor to call the node's `on_tick` soon; callable from any thread (a node's own clock).
+pub type TickWaker = Box<dyn Fn() + Send + Sync>;
+
 /// What a node can do while it handles a message: publish, read the clock, ask to stop.
 pub trait Context {
     /// Publish on one of the node's declared topics (by the node's own name for it).
@@ -110,4 +113,10 @@ pub trait Node {
     }
     /// One tick of the node's clock.
     fn on_tick(&mut self, _tick: Tick, _ctx: &mut dyn Context) {}
+    /// A node that brings its own clock (the Qube bridge: the HIL card's hardware clock paces it)
+    /// starts it here, once the executor runs, and calls `wake` whenever `on_tick` should run.
+    /// Returns false if it has none (the default).
+    fn start_own_clock(&mut self, _wake: TickWaker) -> bool {
+        false
+    }
 }

@@ -1,0 +1,31 @@
+# The Qube Servo 2 bridge (crate furuta-qube): `furuta node plant -p profile:=qube`, and the reset of
+# `-p reset:=swing_up` on the simulated twin. ROS 2 parameter-file form, section `qube`; every key is
+# required; unknown keys are rejected. Angles in degrees where the key says _deg.
+# Card, card id and library are node options: -p card:=qube_servo2_usb -p card_id:=0 -p hil_library:=PATH.
+qube:
+  ros__parameters:
+    task_buffer_samples: 10        # the reader task's buffer (20 ms at 500 Hz); older samples are overwritten and counted as missed
+    watchdog_timeout: 0.1          # s without a reload: the card sets 0 V and the amplifier LOW by itself
+    arm_encoder_sign: 1            # +1: counts rise as alpha rises (V > 0 drives alpha positive); -1 flips
+    pendulum_encoder_sign: 1       # +1: counts rise as beta rises; beta = sign * counts * 2 pi / 2048 + pi (hanging at open)
+    arm_limit_deg: 120.0           # |alpha| beyond this while the motor is driven: 0 V, the episode (or reset attempt) fails, named on /diagnostics
+    reset:
+      still_angle_deg: 3.0         # "hangs still": |beta - pi| below this ...
+      still_speed_deg_s: 15.0      # ... and |alpha_dot|, |beta_dot| (windowed) below this ...
+      still_time: 0.5              # ... for this long (s), motor off
+      still_timeout: 30.0          # s: swing up anyway if the pendulum has not come to rest by then
+      swing_up_gain: 3000.0        # mu in a = sat(mu (E_r - E) sign(beta_dot cos beta)) (rad/s^2 per J), E_r = 0 upright
+      swing_up_energy: 2.0         # E_r as a multiple of gS above upright (0 = the workbook's E_r): the arm takes energy back as the pendulum rises
+      swing_up_acceleration: 50.0  # sat: the arm acceleration asked for (rad/s^2); the motor model gives the voltage
+      swing_up_voltage: 6.0        # cap of the swing-up voltage (V)
+      swing_up_arm_gains: [15.0, 3.0] # PD keeping the arm near 0 during swing-up, on the acceleration [1/s^2, 1/s]
+      catch_angle_deg: 20.0        # the balance controller takes over within this of upright
+      lose_angle_deg: 35.0         # ... and gives up beyond this (motor off, start again)
+      balance_gains: [6.8271, -46.9111, 2.5836, -3.3159]   # u = theta x: discrete LQR of Q = diag(50,50,0,0), R = 1 (`furuta lqr --q 50,50,0,0 --r 1 --discrete`); stiffer on the arm than the training LQR, which Coulomb friction leaves off centre
+      balance_arm_integral: 3.0    # V/(rad s) on the integral of alpha (clamped at 1 rad s): recentres the arm against Coulomb friction
+      balance_voltage: 10.0        # cap of the balance voltage (V)
+      settle_time: 0.5             # s inside the evaluator's initial-state box before the hand-over
+      velocity_window: 25          # samples: velocities for the box checks are differences over this window (50 ms)
+      attempt_timeout: 40.0        # s: a reset attempt that has not reached the box by then failed
+      max_failed_attempts: 3       # failed attempts in a row stop the run
+      idle_timeout: 30.0           # s held upright with no episode requested: motor off until the next request

@@ -1,0 +1,416 @@
+//! The Qube bridge through the real `furuta` binary against the fake HIL library (furuta-fake-hil:
+//! `libhil.so` + the `fake-qube-device` process simulating the hardware twin), over DDS on loopback
+//! (domains 190–196). The device writes what the "hardware" does to a state file, one event a line
+//! (`<ms> <event> key=value …`), which these tests read.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+/// The fake library and its device, built once (tests/run.sh builds them first; a bare
+/// `cargo test` builds them here).
+fn fake_library() -> &'static Path {
+    static LIB: OnceLock<PathBuf> = OnceLock::new();
+    LIB.get_or_init(|| {
+        let dir = Path::new(env!("CARGO_BIN_EXE_furuta")).parent().unwrap().to_path_buf();
+        let (lib, device) = (dir.join("libhil.so"), dir.join("fake-qube-device"));
+        if !lib.exists() || !device.exists() {
+            let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+            let status = Command::new(cargo)
+                .args(["build", "--release", "--locked", "-p", "furuta-fake-hil"])
+                .current_dir(env!("CARGO_MANIFEST_DIR"))
+                .status()
+                .expect("run cargo build for the fake HIL library");
+            assert!(status.success(), "building furuta-fake-hil failed");
+        }
+        assert!(lib.exists() && device.exists(), "{} and {} after the build", lib.display(), device.display());
+        lib
+    })
+}
+
+/// The trainings run one at a time: each is four processes with 500 Hz loops, and two cores shared
+/// by four of them would turn scheduling delays into comm faults.
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// A scratch directory with the state and lock files of one fake card.
+struct Rig {
+    dir: PathBuf,
+}
+
+impl Rig {
+    fn new(name: &str) -> Self {
+        let dir = std::env::temp_dir().join(format!("furuta-qube-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("fast.yaml"), FAST).unwrap();
+        Self { dir }
+    }
+    fn state(&self) -> String {
+        std::fs::read_to_string(self.dir.join("state.log")).unwrap_or_default()
+    }
+    fn lines(&self) -> Vec<String> {
+        self.state().lines().map(str::to_string).collect()
+    }
+    fn furuta(&self, faults: &str) -> Command {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_furuta"));
+        c.env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+            .env("QUANSER_HIL_LIBRARY", fake_library())
+            .env("FAKE_HIL_STATE", self.dir.join("state.log"))
+            .env("FAKE_HIL_LOCK", self.dir.join("qube.lock"))
+            .env("FAKE_HIL_FAULT", faults)
+            .env("RUST_LOG", "warn")
+            .stdin(Stdio::null());
+        c
+    }
+    /// `furuta train --plant qube` on `domain`, few short episodes, a gain box around the LQR.
+    fn train(&self, faults: &str, domain: u16, iterations: u32) -> Command {
+        let mut c = self.furuta(faults);
+        c.args(["train", "--plant", "qube", "--method", "scalar-bo", "--quiet", "--joint-states-every", "0"])
+            .args(["--iterations", &iterations.to_string(), "--domain-id", &domain.to_string()])
+            .arg("--config")
+            .arg(self.dir.join("fast.yaml"))
+            .arg("--out")
+            .arg(self.dir.join("run"));
+        c
+    }
+    /// Wait until the state file has a line containing `what`.
+    fn wait_for(&self, what: &str, timeout: Duration) -> bool {
+        let t = Instant::now();
+        while t.elapsed() < timeout {
+            if self.state().contains(what) {
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        false
+    }
+    /// The bridge process: the fake device's parent (the device's pid is in the lock file).
+    fn bridge_pid(&self) -> Option<u32> {
+        let device: u32 = std::fs::read_to_string(self.dir.join("qube.lock")).ok()?.trim().parse().ok()?;
+        let stat = std::fs::read_to_string(format!("/proc/{device}/stat")).ok()?;
+        stat.rsplit(')').next()?.split_whitespace().nth(1)?.parse().ok()
+    }
+}
+
+impl Drop for Rig {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// Short episodes, one per candidate, gains near the LQR (stable, so the reset catches the
+/// pendulum upright), a pendulum that falls is swung up after 1 s.
+const FAST: &str = "evaluator:
+  ros__parameters:
+    episode_duration: 0.5
+    performance_episodes: 1
+    stability_window: 0.2
+    recheck: {enabled: false}
+optimizer:
+  ros__parameters:
+    n_init: 2
+    bounds: [[0.3, 0.4], [-20.0, -19.0], [0.7, 0.8], [-1.3, -1.2]]
+qube:
+  ros__parameters:
+    reset:
+      still_timeout: 1.0
+";
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Kill a child still running (a test that failed half-way) and reap it.
+struct Reaper(Option<Child>);
+impl Drop for Reaper {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.0.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn wait(child: &mut Child, timeout: Duration) -> Option<std::process::ExitStatus> {
+    let t = Instant::now();
+    while t.elapsed() < timeout {
+        if let Some(s) = child.try_wait().unwrap() {
+            return Some(s);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    None
+}
+
+fn signal(pid: u32, sig: &str) {
+    assert!(Command::new("kill").args([sig, &pid.to_string()]).status().unwrap().success());
+}
+
+/// Index of the first line containing `what`.
+fn position(lines: &[String], what: &str) -> Option<usize> {
+    lines.iter().position(|l| l.contains(what))
+}
+
+#[test]
+fn the_binary_links_no_quanser_library_and_bad_installs_are_one_line_exit_2() {
+    let ldd = Command::new("ldd").arg(env!("CARGO_BIN_EXE_furuta")).output().expect("ldd");
+    assert!(ldd.status.success());
+    let libs = String::from_utf8_lossy(&ldd.stdout).to_lowercase();
+    assert!(libs.contains("libc.so"), "ldd lists the binary's libraries: {libs}");
+    assert!(!libs.contains("hil") && !libs.contains("quanser"), "the binary links a Quanser library:\n{libs}");
+
+    let rig = Rig::new("install");
+    for (args, words) in [
+        (vec!["node", "plant", "--ros-args", "-p", "profile:=qube", "-p", "hil_library:=/nonexistent/libhil.so"], "/nonexistent/libhil.so"),
+        (
+            vec!["node", "plant", "--ros-args", "-p", "profile:=qube", "-p", "hil_library:=/lib/x86_64-linux-gnu/libm.so.6"],
+            "no symbol `hil_open`",
+        ),
+        (vec!["qube", "check", "--hil-library", "/nonexistent/libhil.so"], "cannot load the Quanser HIL library"),
+        (vec!["evaluate", "--gains", "lqr", "--plant", "qube"], "--plant qube"),
+        (vec!["node", "plant", "--ros-args", "-p", "profile:=twin", "-p", "reset:=swing_up"], "timing:=realtime"),
+    ] {
+        let o = rig.furuta("").args(&args).output().unwrap();
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: one line: {err}");
+        assert!(err.contains(words), "{args:?}: {err}");
+    }
+    assert!(rig.state().is_empty(), "nothing opened the card");
+}
+
+#[test]
+fn the_qube_launch_file_checks_without_opening_the_card() {
+    let rig = Rig::new("launch");
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch_scripts/qube.launch.xml");
+    let out = rig.dir.join("run");
+    let o = rig.furuta("").arg("launch").arg(&file).arg(format!("out:={}", out.display())).arg("--check").output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(rig.state().is_empty() && !out.exists(), "--check opened the card or made the run directory");
+    let o = rig
+        .furuta("")
+        .env("QUANSER_HIL_LIBRARY", "/nonexistent/libhil.so")
+        .arg("launch")
+        .arg(&file)
+        .arg(format!("out:={}", out.display()))
+        .arg("--check")
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("/nonexistent/libhil.so") && err.trim().lines().count() == 1, "{err}");
+}
+
+#[test]
+fn open_failures_show_the_sdk_text_and_a_stale_card_says_how_to_clear_it() {
+    let rig = Rig::new("open");
+    let o = rig.furuta("open_failure").args(["node", "plant", "--ros-args", "-p", "profile:=qube"]).output().unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("hil_open: The board could not be found") && err.contains("-108"), "{err}");
+    let o = rig.furuta("board_already_open").args(["node", "plant", "--ros-args", "-p", "profile:=qube"]).output().unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("-1073") && err.contains("unplug and replug"), "{err}");
+}
+
+#[test]
+fn qube_check_reads_the_encoders_cycles_the_led_and_closes_at_zero_volts() {
+    let rig = Rig::new("check");
+    let o = rig.furuta("").args(["qube", "check", "--seconds", "0.3", "--motion"]).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}{out}", stderr(&o));
+    for step in [
+        "1. loaded the HIL SDK",
+        "2. opened qube_servo2_usb #0",
+        "3. encoders zeroed",
+        "4. cycling the LED",
+        "5. gentle motion test",
+        "6. motor 0 V",
+    ] {
+        assert!(out.contains(step), "missing {step:?} in\n{out}");
+    }
+    // The twin behind the fake: +1 V drives the arm positive, the model's convention.
+    assert!(out.contains("alpha rises with V"), "{out}");
+    let lines = rig.lines();
+    let armed = position(&lines, "watchdog_started").expect("watchdog armed");
+    let enabled = position(&lines, "amplifier enabled").expect("amplifier enabled");
+    assert!(armed < enabled, "the watchdog is armed before the amplifier is enabled:\n{}", rig.state());
+    for colour in ["led 1,0,0", "led 0,1,0", "led 0,0,1"] {
+        assert!(position(&lines, colour).is_some(), "LED {colour} in\n{}", rig.state());
+    }
+    assert!(lines.last().unwrap().contains("closed volts=0.000 amp=0 led=1,0,0"), "{}", rig.state());
+}
+
+#[test]
+fn a_training_over_the_bridge_resets_the_pendulum_before_every_episode() {
+    let _serial = one_at_a_time();
+    let rig = Rig::new("train");
+    let started = Instant::now();
+    let o = rig.train("", 190, 1).output().unwrap();
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    let seconds = started.elapsed().as_secs_f64();
+    let csv = std::fs::read_to_string(rig.dir.join("run/observations.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 3, "2 Sobol + 1 model-based evaluations:\n{csv}");
+    let lines = rig.lines();
+    // Safety order: armed watchdog, then the amplifier.
+    let armed = position(&lines, "watchdog_started").expect("armed");
+    let enabled = position(&lines, "amplifier enabled watchdog_running=true").expect("enabled");
+    assert!(armed < enabled);
+    // Every episode (LED green) follows a reset (LED blue); the first one swung the hanging
+    // pendulum up, which takes seconds.
+    let colours: Vec<&str> = lines.iter().filter_map(|l| l.split_whitespace().nth(2).filter(|_| l.contains(" led "))).collect();
+    let episodes = colours.iter().filter(|c| **c == "0,1,0").count();
+    // One per candidate, plus any re-run of a faulted one (the evaluator counts those too).
+    assert_eq!(episodes as u32, episodes_run(&rig), "{colours:?}");
+    assert!(episodes >= 3, "{colours:?}");
+    for (i, c) in colours.iter().enumerate() {
+        if *c == "0,1,0" {
+            assert_eq!(colours[i - 1], "0,0,1", "a reset before episode at {i}: {colours:?}");
+        }
+    }
+    let ms = |what: &str| -> u64 { lines[position(&lines, what).unwrap()].split_whitespace().next().unwrap().parse().unwrap() };
+    let first_reset_ms = ms("led 0,1,0") - ms("led 0,0,1");
+    assert!(first_reset_ms > 1000, "the swing-up from hanging took {first_reset_ms} ms");
+    assert!(lines.last().unwrap().contains("closed volts=0.000 amp=0 led=1,0,0 task_running=false"), "{}", rig.state());
+    assert!(!rig.state().contains("watchdog_expired"), "{}", rig.state());
+    println!("training over the fake Qube: 3 evaluations in {seconds:.1} s; first reset {first_reset_ms} ms");
+}
+
+#[test]
+fn the_same_reset_runs_on_the_simulated_twin_in_realtime() {
+    let _serial = one_at_a_time();
+    let rig = Rig::new("twin");
+    let o = rig
+        .furuta("")
+        .env("RUST_LOG", "warn,furuta_qube=info")
+        .args(["train", "--distributed", "--realtime", "--swing-up-reset", "--plant", "twin", "--method", "scalar-bo", "--quiet"])
+        .args(["--iterations", "0", "--domain-id", "196", "--joint-states-every", "0", "--config"])
+        .arg(rig.dir.join("fast.yaml"))
+        .arg("--out")
+        .arg(rig.dir.join("run"))
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    let resets: Vec<&str> = err.lines().filter(|l| l.contains("plant: reset: reset done: handing over at step 0")).collect();
+    assert_eq!(
+        resets.len() as u32,
+        episodes_run(&rig),
+        "a reset before every episode:
+{err}"
+    );
+    // The first from hanging: a swing-up of a second or more; the pendulum never came from a card.
+    let swing: f64 = resets[0].split("swing_up_s=").nth(1).unwrap().split([',', ')']).next().unwrap().parse().unwrap();
+    assert!(swing > 0.5, "{}", resets[0]);
+    for r in &resets {
+        println!("twin reset: {}", r.split("(outcome").nth(1).unwrap_or(r));
+    }
+    assert!(rig.state().is_empty(), "no HIL library involved");
+}
+
+/// Start a training, wait for the first episode, signal the bridge; the state file afterwards.
+fn signal_the_bridge(name: &str, domain: u16, sig: &str) -> (Rig, Option<std::process::ExitStatus>) {
+    let _serial = one_at_a_time();
+    let rig = Rig::new(name);
+    let child = rig.train("", domain, 5).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let mut reaper = Reaper(Some(child));
+    assert!(rig.wait_for("led 0,1,0", Duration::from_secs(40)), "no episode began:\n{}", rig.state());
+    std::thread::sleep(Duration::from_millis(200));
+    let bridge = rig.bridge_pid().expect("the bridge process");
+    signal(bridge, sig);
+    // The bridge's own exit status is not ours to wait for (it is the training's child); wait for
+    // the card's last word instead.
+    let done = if sig == "-INT" { "closed" } else { "device_exit" };
+    assert!(rig.wait_for(done, Duration::from_secs(10)), "{sig}: no {done:?}:\n{}", rig.state());
+    let train = reaper.0.as_mut().unwrap();
+    let status = wait(train, Duration::from_secs(15));
+    (rig, status)
+}
+
+#[test]
+fn sigint_of_the_bridge_leaves_zero_volts_the_amplifier_off_and_the_card_closed() {
+    let (rig, train) = signal_the_bridge("sigint", 191, "-INT");
+    let lines = rig.lines();
+    let closed = lines.iter().find(|l| l.contains(" closed ")).unwrap();
+    assert!(closed.contains("volts=0.000 amp=0 led=1,0,0 task_running=false"), "{closed}");
+    let (stopped, deleted) = (position(&lines, "task_stopped").unwrap(), position(&lines, "task_deleted").unwrap());
+    assert!(stopped < deleted && deleted < position(&lines, " closed ").unwrap());
+    assert!(!rig.state().contains("watchdog_expired"), "a clean stop needs no watchdog:\n{}", rig.state());
+    assert!(!rig.dir.join("qube.lock").exists(), "the card was released");
+    let _ = train;
+}
+
+#[test]
+fn sigkill_of_the_bridge_is_caught_by_the_watchdog_within_its_timeout() {
+    let (rig, _) = signal_the_bridge("sigkill", 192, "-KILL");
+    let lines = rig.lines();
+    let expired = lines.iter().find(|l| l.contains("watchdog_expired")).unwrap_or_else(|| panic!("no expiry:\n{}", rig.state()));
+    assert!(expired.contains("volts=0.000 amp=0"), "{expired}");
+    let since: f64 = expired.split("since_reload_ms=").nth(1).unwrap().split_whitespace().next().unwrap().parse().unwrap();
+    // Timeout 100 ms; the device checks at least every millisecond.
+    assert!((100.0..=110.0).contains(&since), "0 V {since} ms after the last reload");
+    println!("SIGKILL: the watchdog set 0 V {since} ms after the last reload");
+    assert!(position(&lines, "client_gone").unwrap() < position(&lines, "device_exit").unwrap());
+    assert!(!rig.state().contains(" closed "), "a killed process cannot close the card");
+    // The card was left open: the next bridge says how to clear it.
+    let o = rig.furuta("").args(["node", "plant", "--ros-args", "-p", "profile:=qube"]).output().unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("-1073") && err.contains("left it open"), "{err}");
+}
+
+#[test]
+fn an_amplifier_fault_and_a_process_that_stops_reloading_stop_the_bridge_by_name() {
+    for (faults, domain, words) in [
+        ("amplifier_fault_after=1.0", 193, "amplifier fault input (digital input 0) is set"),
+        ("stop_reloading_after=2.0", 194, "the card's watchdog expired"),
+    ] {
+        let _serial = one_at_a_time();
+        let rig = Rig::new(&format!("fault{domain}"));
+        let mut child = rig.train(faults, domain, 0).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+        let status = wait(&mut child, Duration::from_secs(40));
+        let _ = child.kill();
+        let o = child.wait_with_output().unwrap();
+        let err = stderr(&o);
+        assert!(status.is_some_and(|s| s.code() == Some(1)), "{faults}: {status:?}\n{err}");
+        assert!(err.contains(&format!("the Qube bridge stopped the run: {words}")), "{faults}:\n{err}");
+        assert!(err.contains("a node process failed: plant"), "{faults}:\n{err}");
+        let lines = rig.lines();
+        let closed = lines.iter().find(|l| l.contains(" closed ")).unwrap_or_else(|| panic!("{faults}: not closed:\n{}", rig.state()));
+        assert!(closed.contains("volts=0.000 amp=0 led=1,0,0 task_running=false"), "{faults}: {closed}");
+        if faults.starts_with("stop_reloading") {
+            assert!(rig.state().contains("watchdog_expired"), "{}", rig.state());
+        }
+    }
+}
+
+#[test]
+fn missed_samples_make_a_realtime_fault_that_is_re_run() {
+    let _serial = one_at_a_time();
+    let rig = Rig::new("missed");
+    let o = rig.train("missed_samples_after=0", 195, 0).output().unwrap();
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("3 samples missed by the card's task: realtime fault, episode aborted at 0 V"), "{err}");
+    assert!(rig.state().contains("fault missed_samples=3"));
+    // 2 candidates, 1 episode each, plus at least the re-run of the faulted one; every episode the
+    // evaluator counts ran on the rig.
+    let episodes = episodes_run(&rig);
+    assert!(episodes >= 3, "{episodes}");
+    let green = rig.lines().iter().filter(|l| l.contains("led 0,1,0")).count();
+    assert_eq!(green as u32, episodes, "{}", rig.state());
+}
+
+/// Episodes the evaluator ran (re-runs included), summed over the run's observations.
+fn episodes_run(rig: &Rig) -> u32 {
+    let csv = std::fs::read_to_string(rig.dir.join("run/observations.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "episodes").unwrap();
+    csv.lines().skip(1).map(|l| l.split(',').nth(col).unwrap().parse::<u32>().unwrap()).sum()
+}

@@ -1,0 +1,147 @@
+//! The bridge's settings: the `qube` section of the parameter files (`config/qube.yaml`).
+
+use serde::{Deserialize, Serialize};
+
+use crate::QubeError;
+
+/// The shipped defaults, compiled in.
+pub const DEFAULT_YAML: &str = include_str!("../../../config/qube.yaml");
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BridgeConfig {
+    /// The reader task's buffer (samples); older samples are overwritten and counted as missed.
+    pub task_buffer_samples: u32,
+    /// Seconds without a watchdog reload before the card sets its expiration states.
+    pub watchdog_timeout: f64,
+    /// ±1: how encoder counts map to α and β.
+    pub arm_encoder_sign: i32,
+    pub pendulum_encoder_sign: i32,
+    /// |α| beyond this (deg) stops the motor and the bridge.
+    pub arm_limit_deg: f64,
+    pub reset: ResetConfig,
+}
+
+/// The automatic reset between episodes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResetConfig {
+    pub still_angle_deg: f64,
+    pub still_speed_deg_s: f64,
+    pub still_time: f64,
+    pub still_timeout: f64,
+    pub swing_up_gain: f64,
+    pub swing_up_energy: f64,
+    pub swing_up_acceleration: f64,
+    pub swing_up_voltage: f64,
+    pub swing_up_arm_gains: [f64; 2],
+    pub catch_angle_deg: f64,
+    pub lose_angle_deg: f64,
+    pub balance_gains: [f64; 4],
+    pub balance_arm_integral: f64,
+    pub balance_voltage: f64,
+    pub settle_time: f64,
+    pub velocity_window: u32,
+    pub attempt_timeout: f64,
+    pub max_failed_attempts: u32,
+    pub idle_timeout: f64,
+}
+
+impl Default for BridgeConfig {
+    fn default() -> Self {
+        BridgeConfig {
+            task_buffer_samples: 10,
+            watchdog_timeout: 0.1,
+            arm_encoder_sign: 1,
+            pendulum_encoder_sign: 1,
+            arm_limit_deg: 120.0,
+            reset: ResetConfig {
+                still_angle_deg: 3.0,
+                still_speed_deg_s: 15.0,
+                still_time: 0.5,
+                still_timeout: 30.0,
+                swing_up_gain: 3000.0,
+                swing_up_energy: 2.0,
+                swing_up_acceleration: 50.0,
+                swing_up_voltage: 6.0,
+                swing_up_arm_gains: [15.0, 3.0],
+                catch_angle_deg: 20.0,
+                lose_angle_deg: 35.0,
+                balance_gains: [6.8271, -46.9111, 2.5836, -3.3159],
+                balance_arm_integral: 3.0,
+                balance_voltage: 10.0,
+                settle_time: 0.5,
+                velocity_window: 25,
+                attempt_timeout: 40.0,
+                max_failed_attempts: 3,
+                idle_timeout: 30.0,
+            },
+        }
+    }
+}
+
+impl BridgeConfig {
+    pub fn validate(&self) -> Result<(), QubeError> {
+        let bad = |key: &str, why: &str| Err(QubeError::Config(format!("qube.{key}: {why}")));
+        let r = &self.reset;
+        if self.task_buffer_samples == 0 {
+            return bad("task_buffer_samples", "must be > 0");
+        }
+        if !(self.watchdog_timeout > 0.0 && self.watchdog_timeout <= 1.0) {
+            return bad("watchdog_timeout", "must be in (0, 1] s");
+        }
+        if self.arm_encoder_sign.abs() != 1 || self.pendulum_encoder_sign.abs() != 1 {
+            return bad("arm_encoder_sign / pendulum_encoder_sign", "must be 1 or -1");
+        }
+        if self.arm_limit_deg.is_nan() || self.arm_limit_deg <= 0.0 {
+            return bad("arm_limit_deg", "must be > 0");
+        }
+        let positive = [
+            ("reset.still_angle_deg", r.still_angle_deg),
+            ("reset.still_speed_deg_s", r.still_speed_deg_s),
+            ("reset.still_timeout", r.still_timeout),
+            ("reset.swing_up_voltage", r.swing_up_voltage),
+            ("reset.catch_angle_deg", r.catch_angle_deg),
+            ("reset.balance_voltage", r.balance_voltage),
+            ("reset.attempt_timeout", r.attempt_timeout),
+            ("reset.idle_timeout", r.idle_timeout),
+        ];
+        for (key, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(key, "must be a finite number > 0");
+            }
+        }
+        if r.lose_angle_deg <= r.catch_angle_deg {
+            return bad("reset.lose_angle_deg", "must exceed catch_angle_deg");
+        }
+        if r.balance_gains.iter().chain(&r.swing_up_arm_gains).any(|g| !g.is_finite()) || !r.swing_up_gain.is_finite() {
+            return bad("reset gains", "must be finite");
+        }
+        if r.velocity_window == 0 || r.max_failed_attempts == 0 || r.still_time < 0.0 || r.settle_time < 0.0 {
+            return bad("reset", "velocity_window and max_failed_attempts must be > 0, times >= 0");
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_file_equals_the_defaults() {
+        let v: serde_yaml_ng::Value = serde_yaml_ng::from_str(DEFAULT_YAML).unwrap();
+        let cfg: BridgeConfig = serde_yaml_ng::from_value(v["qube"]["ros__parameters"].clone()).unwrap();
+        assert_eq!(cfg, BridgeConfig::default());
+        cfg.validate().unwrap();
+    }
+
+    #[test]
+    fn bad_values_are_named() {
+        let mut cfg = BridgeConfig::default();
+        cfg.reset.lose_angle_deg = 10.0;
+        assert!(cfg.validate().unwrap_err().to_string().contains("lose_angle_deg"));
+        let cfg = BridgeConfig { pendulum_encoder_sign: 2, ..BridgeConfig::default() };
+        assert!(cfg.validate().unwrap_err().to_string().contains("pendulum_encoder_sign"));
+    }
+}

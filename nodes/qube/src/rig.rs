@@ -1,0 +1,282 @@
+//! What the bridge drives: the Qube through the HIL card ([`HilRig`]), or the simulated twin in real
+//! time ([`SimRig`], for `-p reset:=swing_up` on the simulation). Both are paced by their clock:
+//! `read` blocks until the next sample.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use furuta_plant::{Plant, PlantConfig};
+use tracing::{info, warn};
+
+use crate::bridge::{Inputs, Led, Outputs};
+use crate::config::BridgeConfig;
+use crate::convert::Conversion;
+use crate::ffi::{Card, Channels, Hil, HilError, QERR_BOARD_ALREADY_OPEN, TaskSample};
+
+/// Analog output 0: motor voltage. Digital output 0: amplifier enable.
+pub const MOTOR_CHANNEL: u32 = 0;
+pub const ENABLE_LINE: u32 = 0;
+/// Other outputs 11000–11002: the LED's red, green, blue.
+pub const LED_CHANNELS: [u32; 3] = [11000, 11001, 11002];
+/// Other input 14000: the arm's tachometer (counts/s).
+pub const TACHOMETER: u32 = 14000;
+
+/// The task's channels: motor current (analog 0), encoders 0 (arm) and 1 (pendulum), amplifier
+/// fault / stall detected / stall error (digital 0–2), tachometer.
+pub fn task_channels() -> Channels {
+    Channels { analog: vec![0], encoders: vec![0, 1], digital: vec![0, 1, 2], other: vec![TACHOMETER] }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RigError {
+    #[error(transparent)]
+    Hil(#[from] HilError),
+    #[error("the card's watchdog expired (no reload within {0} s): the card set 0 V and the amplifier LOW")]
+    WatchdogExpired(f64),
+}
+
+/// A rig the bridge can drive.
+pub trait Rig: Send {
+    /// Block until the next sample of the rig's clock; its inputs.
+    fn read(&mut self) -> Result<Inputs, RigError>;
+    /// Reload the watchdog (every sample, before writing).
+    fn reload(&mut self) -> Result<(), RigError>;
+    fn write(&mut self, out: &Outputs) -> Result<(), RigError>;
+    /// 0 V, amplifier off, LED red, task stopped and deleted, card closed. Idempotent; also on drop.
+    fn shut_down(&mut self);
+    /// For /diagnostics.
+    fn hardware_id(&self) -> String;
+}
+
+/// How to explain a failed open, in one line.
+pub fn open_error_line(card: &str, id: &str, e: &HilError) -> String {
+    if e.code() == Some(QERR_BOARD_ALREADY_OPEN) {
+        format!(
+            "cannot open {card} #{id}: {e}. Another process holds the card, or one that was killed left it open: stop the other \
+             process (`pgrep -a furuta`); if none runs, the SDK's stale lock remains: unplug and replug the Qube's USB cable (or \
+             reboot) and try again"
+        )
+    } else {
+        format!("cannot open {card} #{id}: {e}")
+    }
+}
+
+/// The Qube Servo 2 through the HIL SDK.
+pub struct HilRig {
+    card: Option<Card>,
+    channels: Channels,
+    sample: TaskSample,
+    watchdog_timeout: f64,
+    overflows: u32,
+    enabled: bool,
+    id: String,
+}
+
+impl std::fmt::Debug for HilRig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HilRig").field("id", &self.id).finish()
+    }
+}
+
+impl HilRig {
+    /// Open the card and make it safe: 0 V, amplifier LOW, encoders zeroed, the watchdog's expiration
+    /// states set (0 V, amplifier LOW) and the watchdog started; then the reader task at `rate_hz` on
+    /// HARDWARE_CLOCK_0. The amplifier is enabled only by the first `write` that asks for it, after all
+    /// of this.
+    pub fn open(hil: &Arc<Hil>, card_type: &str, card_id: &str, cfg: &BridgeConfig, rate_hz: f64) -> Result<Self, String> {
+        let mut card = hil.open(card_type, card_id).map_err(|e| open_error_line(card_type, card_id, &e))?;
+        let step = |r: Result<(), HilError>| r.map_err(|e| format!("{card_type} #{card_id}: {e}"));
+        let yellow = Led::Stopped.rgb();
+        step(card.write(&[(MOTOR_CHANNEL, 0.0)], &[(ENABLE_LINE, false)], &[(11000, yellow[0]), (11001, yellow[1]), (11002, yellow[2])]))?;
+        step(card.set_encoder_counts(&[0, 1], &[0, 0]))?;
+        step(card.watchdog_set_expiration(&[(MOTOR_CHANNEL, 0.0)], &[ENABLE_LINE]))?;
+        step(card.watchdog_start(cfg.watchdog_timeout))?;
+        let channels = task_channels();
+        step(card.start_reader(cfg.task_buffer_samples, &channels, rate_hz))?;
+        info!(card = card_type, id = card_id, library = %hil.path().display(), "card open: 0 V, amplifier off, watchdog armed, task started");
+        Ok(Self {
+            card: Some(card),
+            channels,
+            sample: TaskSample::default(),
+            watchdog_timeout: cfg.watchdog_timeout,
+            overflows: 0,
+            enabled: false,
+            id: format!("{card_type} #{card_id}"),
+        })
+    }
+
+    fn card(&mut self) -> &mut Card {
+        self.card.as_mut().expect("card open until shut_down")
+    }
+}
+
+impl Rig for HilRig {
+    fn read(&mut self) -> Result<Inputs, RigError> {
+        let channels = self.channels.clone();
+        let mut sample = std::mem::take(&mut self.sample);
+        let card = self.card();
+        let r = card.task_read(&channels, &mut sample);
+        let overflows = card.task_overflows();
+        self.sample = sample;
+        r?;
+        let total = overflows?;
+        let missed = total.saturating_sub(self.overflows);
+        self.overflows = total;
+        let s = &self.sample;
+        Ok(Inputs {
+            counts: [s.encoders[0], s.encoders[1]],
+            amplifier_fault: s.digital[0],
+            stall_detected: s.digital[1],
+            stall_error: s.digital[2],
+            missed,
+        })
+    }
+
+    fn reload(&mut self) -> Result<(), RigError> {
+        let timeout = self.watchdog_timeout;
+        if !self.card().watchdog_reload()? {
+            return Err(RigError::WatchdogExpired(timeout));
+        }
+        Ok(())
+    }
+
+    fn write(&mut self, out: &Outputs) -> Result<(), RigError> {
+        let rgb = out.led.rgb();
+        let volts = if out.volts.is_finite() { out.volts.clamp(-10.0, 10.0) } else { 0.0 };
+        // The amplifier is enabled with 0 V first, then the voltage follows.
+        let volts = if out.enable && !self.enabled { 0.0 } else { volts };
+        self.enabled = out.enable;
+        let led = [(LED_CHANNELS[0], rgb[0]), (LED_CHANNELS[1], rgb[1]), (LED_CHANNELS[2], rgb[2])];
+        self.card().write(&[(MOTOR_CHANNEL, volts)], &[(ENABLE_LINE, out.enable)], &led)?;
+        Ok(())
+    }
+
+    fn shut_down(&mut self) {
+        let Some(mut card) = self.card.take() else { return };
+        let red = Led::Faulted.rgb();
+        let safe = card.write(&[(MOTOR_CHANNEL, 0.0)], &[(ENABLE_LINE, false)], &[(11000, red[0]), (11001, red[1]), (11002, red[2])]);
+        if let Err(e) = &safe {
+            warn!("writing the safe state failed ({e}); the watchdog will set it when it expires");
+        }
+        if let Err(e) = card.stop_task() {
+            warn!("stopping the task: {e}");
+        }
+        // An expired watchdog blocks writes until cleared: stop and clear it, then write the safe
+        // state again (the LED red). If that fails the card keeps the watchdog's 0 V / LOW.
+        let expired = card.watchdog_is_expired().unwrap_or(true);
+        if safe.is_ok() || expired {
+            match card.watchdog_stop() {
+                Ok(()) => {
+                    if let Err(e) =
+                        card.write(&[(MOTOR_CHANNEL, 0.0)], &[(ENABLE_LINE, false)], &[(11000, red[0]), (11001, red[1]), (11002, red[2])])
+                    {
+                        warn!("writing the safe state after the watchdog: {e}");
+                    }
+                }
+                Err(e) => warn!("stopping the watchdog: {e}"),
+            }
+        }
+        match card.close() {
+            Ok(()) => info!(id = %self.id, "card closed: 0 V, amplifier off, LED red"),
+            Err(e) => warn!("closing the card: {e}"),
+        }
+    }
+
+    fn hardware_id(&self) -> String {
+        self.id.clone()
+    }
+}
+
+impl Drop for HilRig {
+    fn drop(&mut self) {
+        self.shut_down();
+    }
+}
+
+/// The simulated hardware twin in real time: starts hanging at rest, steps one sample per tick of
+/// an absolute-deadline clock, reports counts as a card would.
+pub struct SimRig {
+    plant: Plant,
+    conv: Conversion,
+    volts: f64,
+    start: Instant,
+    period: Duration,
+    k: u64,
+    /// Samples late before a card's buffer would lose them.
+    buffer: u32,
+}
+
+impl std::fmt::Debug for SimRig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SimRig").field("k", &self.k).finish()
+    }
+}
+
+impl SimRig {
+    pub fn new(plant_cfg: &PlantConfig, profile: &str, cfg: &BridgeConfig, seed: u64) -> Result<Self, furuta_plant::PlantError> {
+        let plant = Plant::new(plant_cfg, profile, "standard", seed, [0.0, std::f64::consts::PI, 0.0, 0.0])?;
+        Ok(Self {
+            plant,
+            conv: Conversion::new(cfg, plant_cfg.encoder_counts_per_rev),
+            volts: 0.0,
+            start: Instant::now(),
+            period: Duration::from_secs_f64(plant_cfg.sample_time()),
+            k: 0,
+            buffer: cfg.task_buffer_samples,
+        })
+    }
+}
+
+impl Rig for SimRig {
+    fn read(&mut self) -> Result<Inputs, RigError> {
+        if self.k == 0 {
+            self.start = Instant::now();
+            furuta_runtime::ticker::raise_priority();
+        } else {
+            if let Err(e) = self.plant.step(self.volts) {
+                warn!("simulated twin: {e}");
+            }
+        }
+        self.k += 1;
+        let deadline = self.start + self.period * self.k as u32;
+        let mut missed = 0;
+        let now = Instant::now();
+        if now > deadline {
+            // Later than the card's buffer holds: a card would have lost the oldest samples.
+            let late = ((now - deadline).as_secs_f64() / self.period.as_secs_f64()) as u32;
+            missed = late.saturating_sub(self.buffer);
+        }
+        if deadline > now + Duration::from_micros(50) {
+            std::thread::sleep(deadline - now - Duration::from_micros(50));
+        }
+        while Instant::now() < deadline {
+            std::hint::spin_loop();
+        }
+        let m = self.plant.measure();
+        Ok(Inputs { counts: self.conv.counts_of(m.alpha, m.beta), missed, ..Inputs::default() })
+    }
+
+    fn reload(&mut self) -> Result<(), RigError> {
+        Ok(())
+    }
+
+    fn write(&mut self, out: &Outputs) -> Result<(), RigError> {
+        self.volts = if out.enable { out.volts } else { 0.0 };
+        Ok(())
+    }
+
+    fn shut_down(&mut self) {
+        self.volts = 0.0;
+    }
+
+    fn hardware_id(&self) -> String {
+        "simulated twin".into()
+    }
+}
+
+/// Load the SDK as the node options say: `hil_library`, else QUANSER_HIL_LIBRARY, else the SDK's
+/// install locations.
+pub fn load_hil(explicit: Option<&Path>) -> Result<Arc<Hil>, HilError> {
+    Hil::load(explicit)
+}
