@@ -22,6 +22,7 @@ optimizer:
       refine: 2               # L-BFGS runs: previous optimum + best draw
       max_iters: 60
       min_noise_var: 1.0e-6   # noise floor, standardised units
+      refit_every: 5          # MAP refit every 5th model-based iteration, conditioned in between (choice: 3x faster)
     acquisition:
       correlated: false       # true: QMC EHVI on the joint ICM posterior
       qmc_samples: 128

@@ -39,12 +39,16 @@ pub struct FitConfig {
     pub max_iters: usize,
     /// Floor of the noise variance (standardised units).
     pub min_noise_var: f64,
+    /// Refit the hyperparameters every this many model-based iterations; in between the GP is
+    /// conditioned on the new data with the last fit's hyperparameters (one new point moves the
+    /// MAP little, and the fit is most of a training's time).
+    pub refit_every: usize,
 }
 
 impl Default for FitConfig {
     fn default() -> Self {
         let f = FitOptions::default();
-        Self { restarts: f.restarts, refine: f.refine, max_iters: f.max_iters, min_noise_var: 1e-6 }
+        Self { restarts: f.restarts, refine: f.refine, max_iters: f.max_iters, min_noise_var: 1e-6, refit_every: 5 }
     }
 }
 
@@ -153,8 +157,8 @@ impl OptimizerConfig {
         if self.method == Method::Mobo && self.objectives < 2 {
             return bad("method mobo needs at least two objectives".into());
         }
-        if self.fit.refine == 0 || self.acquisition.raw_samples == 0 {
-            return bad("fit.refine and acquisition.raw_samples must be at least 1".into());
+        if self.fit.refine == 0 || self.fit.refit_every == 0 || self.acquisition.raw_samples == 0 {
+            return bad("fit.refine, fit.refit_every and acquisition.raw_samples must be at least 1".into());
         }
         Ok(())
     }

@@ -1,6 +1,6 @@
 //! furuta-optimizer: multi-objective Bayesian optimisation as in Turchetta, Krause and
-//! Trimpe (ICRA 2020): an ICM multi-output GP with hyperpriors, MAP-refitted after every
-//! point, and expected hypervolume improvement; scalar GP + EI as the baseline; Sobol
+//! Trimpe (ICRA 2020): an ICM multi-output GP with hyperpriors, MAP-refitted every
+//! `fit.refit_every` points (conditioned on each new one), and expected hypervolume improvement; scalar GP + EI as the baseline; Sobol
 //! search. The core is ask/tell (`Optimizer::suggest` / `Optimizer::observe`), with
 //! problem, model, acquisition and inner optimiser in separate modules.
 //!

@@ -150,8 +150,9 @@ impl Optimizer {
         let t0 = Instant::now();
         let model = match self.model.take() {
             Some((k, m)) if k == n && c.scalarization != Scalarization::Chebyshev => m,
-            _ if self.state.fitted_on == n && self.state.hyperparameters.is_some() => {
-                // Resumed after a fit at this n: condition on the stored optimum, no refit.
+            _ if self.state.hyperparameters.is_some() && (self.state.fitted_on == n || (n - c.n_init) % c.fit.refit_every != 0) => {
+                // Resumed after a fit at this n, or between refits: condition on the stored
+                // optimum. Decided by n alone, so a resumed run takes the same path.
                 condition(&spec, &self.state.x, &targets, self.state.hyperparameters.as_deref().unwrap())?
             }
             _ => {
@@ -283,6 +284,27 @@ mod tests {
             assert_eq!(a.state(), b.state());
             assert!(a.finished());
         }
+    }
+
+    #[test]
+    fn hyperparameters_are_refitted_every_refit_every_iterations_and_kept_in_between() {
+        let mut c = small_config(Method::Mobo);
+        c.iterations = 7;
+        c.fit.refit_every = 3;
+        let mut o = Optimizer::new(c).unwrap();
+        let mut fits = vec![];
+        for k in 0..12 {
+            let before = o.state().hyperparameters.clone();
+            let t = o.suggest().unwrap();
+            o.observe(&t, &objective(&t)).unwrap();
+            if k >= 5 {
+                fits.push((k - 5, o.state().hyperparameters != before, o.state().fitted_on));
+            }
+        }
+        // Model-based iterations 0, 3 and 6 refit (new MAP, fitted_on = n); the others condition
+        // on the last fit's hyperparameters.
+        let want: Vec<(usize, bool, usize)> = (0..7).map(|i| (i, i % 3 == 0, 5 + 3 * (i / 3))).collect();
+        assert_eq!(fits, want);
     }
 
     #[test]
