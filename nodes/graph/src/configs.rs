@@ -86,6 +86,25 @@ mod tests {
     }
 
     #[test]
+    fn every_shipped_ablation_file_loads_over_the_defaults_and_changes_them() {
+        // docs/experiments.md runs each of these with `--config`: a typo'd key would be refused only
+        // then, after minutes of training; here it is refused at once.
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/ablations");
+        let defaults = Configs::load(&[]).unwrap();
+        let typed = |c: &Configs| {
+            let optimizer = crate::train::optimizer_config(c).unwrap();
+            (c.plant.clone(), c.controller.clone(), c.evaluator.clone(), optimizer)
+        };
+        let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
+        files.sort();
+        assert!(files.len() >= 10, "{files:?}");
+        for file in files {
+            let cfg = Configs::load(&[&file]).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+            assert!(typed(&cfg) != typed(&defaults), "{} changes nothing", file.display());
+        }
+    }
+
+    #[test]
     fn a_user_file_overrides_and_inconsistency_is_named() {
         let dir = std::env::temp_dir().join(format!("furuta-configs-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
