@@ -229,6 +229,12 @@ impl CandidateEvaluator {
         self.next_id
     }
 
+    /// Episodes run so far, faulted re-runs included, and how many of them faulted (also known
+    /// when the evaluation fails: the episodes were run all the same).
+    pub fn episodes_run(&self) -> (u32, u32) {
+        (self.records.len() as u32, self.faults)
+    }
+
     /// The next episode to run (the same one again until its outcome is reported), or the report.
     #[allow(clippy::should_implement_trait)] // the brief's name; this is no iterator (it never ends by None)
     pub fn next(&mut self) -> Next {
@@ -639,6 +645,7 @@ mod tests {
                 assert!(matches!(ev.next(), Next::Failed(e) if e == err));
             }
         }
+        assert_eq!(ev.episodes_run(), (4, 4), "every attempt ran and faulted");
     }
 
     #[test]

@@ -169,7 +169,12 @@ impl EvaluatorNode {
                     error!(node = %self.name, "evaluation abandoned: {e}");
                     let gains = current.evaluator.gains();
                     let candidate = Candidate { candidate_id: current.evaluator.candidate_id(), gains, method: String::new() };
-                    ctx.publish(topics::EVALUATION, Evaluation { robustness_kind: "failed".into(), ..rejected(&candidate) }.into());
+                    // With the episodes it did run, so the bag and observations count every episode.
+                    let (episodes, _) = current.evaluator.episodes_run();
+                    ctx.publish(
+                        topics::EVALUATION,
+                        Evaluation { robustness_kind: "failed".into(), episodes, ..rejected(&candidate) }.into(),
+                    );
                     self.next_episode_id = self.next_episode_id.max(current.evaluator.next_episode_id());
                     self.current = None;
                 }
@@ -314,5 +319,46 @@ impl Node for EvaluatorNode {
             other => return Err(NodeError::new(&self.name, format!("unexpected {}", other.type_name()))),
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Default)]
+    struct Probe(Vec<Message>);
+    impl Context for Probe {
+        fn publish(&mut self, _: &str, message: Message) {
+            self.0.push(message);
+        }
+        fn now_ns(&self) -> u64 {
+            0
+        }
+        fn request_shutdown(&mut self) {}
+    }
+
+    #[test]
+    fn an_evaluation_abandoned_after_too_many_faults_still_counts_its_episodes() {
+        let cfg = EvaluatorConfig::default();
+        let attempts = cfg.max_fault_retries + 1;
+        let mut node = EvaluatorNode::new("evaluator", cfg, RobustnessKind::Gain, "standard").unwrap();
+        let mut probe = Probe::default();
+        let candidate = Candidate { candidate_id: 7, gains: [0.35, -19.7, 0.79, -1.24], method: "mobo".into() };
+        node.on_message("", &candidate.into(), &mut probe).unwrap();
+        // Every episode the evaluator asks for ends in a communication fault at its first sample.
+        for _ in 0..attempts {
+            let Some(Message::EpisodeRequest(request)) = probe.0.iter().rev().find(|m| matches!(m, Message::EpisodeRequest(_))).cloned()
+            else {
+                panic!("no request")
+            };
+            let fault = QubeState { episode_id: request.episode_id, step: 0, status: QubeState::STATUS_COMM_FAULT, ..Default::default() };
+            node.on_message("", &fault.into(), &mut probe).unwrap();
+        }
+        let requests = probe.0.iter().filter(|m| matches!(m, Message::EpisodeRequest(_))).count() as u32;
+        let evaluation = probe.0.iter().find_map(|m| if let Message::Evaluation(e) = m { Some(e.clone()) } else { None });
+        let evaluation = evaluation.expect("the optimiser is answered");
+        assert_eq!((evaluation.robustness_kind.as_str(), evaluation.candidate_id), ("failed", 7));
+        assert_eq!((evaluation.episodes, requests), (attempts, attempts), "every requested episode is counted");
     }
 }

@@ -58,11 +58,9 @@ impl TrainMethod {
     }
 
     pub fn objective_names(self) -> Vec<String> {
-        match self {
-            m => std::iter::once("performance".to_string())
-                .chain(m.robustness().searches().iter().map(|k| format!("{}_margin", k.as_str().replace('-', "_"))))
-                .collect(),
-        }
+        std::iter::once("performance".to_string())
+            .chain(self.robustness().searches().iter().map(|k| format!("{}_margin", k.as_str().replace('-', "_"))))
+            .collect()
     }
 
     /// The optimiser config for this method: MOBO over two objectives or scalar BO over one.

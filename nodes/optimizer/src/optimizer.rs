@@ -150,7 +150,9 @@ impl Optimizer {
         let t0 = Instant::now();
         let model = match self.model.take() {
             Some((k, m)) if k == n && c.scalarization != Scalarization::Chebyshev => m,
-            _ if self.state.hyperparameters.is_some() && (self.state.fitted_on == n || (n - c.n_init) % c.fit.refit_every != 0) => {
+            _ if self.state.hyperparameters.is_some()
+                && (self.state.fitted_on == n || !(n - c.n_init).is_multiple_of(c.fit.refit_every)) =>
+            {
                 // Resumed after a fit at this n, or between refits: condition on the stored
                 // optimum. Decided by n alone, so a resumed run takes the same path.
                 condition(&spec, &self.state.x, &targets, self.state.hyperparameters.as_deref().unwrap())?
