@@ -6,8 +6,8 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use furuta_graph::TrainMethod;
-use furuta_graph::train::CHECKPOINT_FILE;
-use furuta_optimizer::node::{Checkpoint, OptimizerNode};
+use furuta_graph::train::load_checkpoint;
+use furuta_optimizer::node::OptimizerNode;
 
 use crate::{ExperimentError, Plan, RunTest};
 
@@ -18,13 +18,11 @@ const MARGIN: f64 = 46.0;
 pub fn fronts_svg(out: &Path, method: &str, runs: &[&RunTest]) -> Result<String, ExperimentError> {
     let mut panels = Vec::new();
     for run in runs {
-        let path = Plan::run_dir(out, method, run.seed).join(CHECKPOINT_FILE);
-        let text = std::fs::read_to_string(&path).map_err(|e| ExperimentError::io("cannot read", &path, e))?;
-        let checkpoint: Checkpoint =
-            serde_json::from_str(&text).map_err(|e| ExperimentError::Invalid(format!("{}: {e}", path.display())))?;
+        let dir = Plan::run_dir(out, method, run.seed);
+        let checkpoint = load_checkpoint(&dir)?;
         let m: TrainMethod = checkpoint.method_name.parse().map_err(ExperimentError::Invalid)?;
         let node = OptimizerNode::resume("optimizer", checkpoint.clone(), m.objective_names())
-            .map_err(|e| ExperimentError::Invalid(format!("{}: {e}", path.display())))?;
+            .map_err(|e| ExperimentError::Invalid(format!("{}: {e}", dir.display())))?;
         panels.push((run, checkpoint, node.front_message()));
     }
     let margins = panels.first().map_or(1, |(_, _, f)| f.objective_names.len().saturating_sub(1).max(1));

@@ -8,9 +8,9 @@ use std::process::{Command, Stdio};
 use std::sync::Mutex;
 use std::time::Instant;
 
-use furuta_graph::train::{CHECKPOINT_FILE, PARAMETERS_FILE};
+use furuta_graph::train::{PARAMETERS_FILE, load_checkpoint, read_checkpoint};
 use furuta_graph::{Configs, DirectRunner, TrainMethod};
-use furuta_optimizer::node::{Checkpoint, OptimizerNode};
+use furuta_optimizer::node::OptimizerNode;
 
 use crate::{ExperimentError, Plan, RunTest, TEST_FILE};
 
@@ -84,17 +84,10 @@ fn run_one(out: &Path, plan: &Plan, exe: &Path, method: &str, seed: u64) -> RunO
     outcome
 }
 
-fn read_checkpoint(dir: &Path) -> Result<Option<Checkpoint>, String> {
-    let path = dir.join(CHECKPOINT_FILE);
-    match std::fs::read_to_string(&path) {
-        Ok(text) => serde_json::from_str(&text).map(Some).map_err(|e| format!("{}: {e}", path.display())),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(e) => Err(format!("cannot read {}: {e}", path.display())),
-    }
-}
-
 fn training_finished(dir: &Path, plan: &Plan) -> Result<bool, String> {
-    Ok(read_checkpoint(dir)?.is_some_and(|c| c.observations.len() >= c.optimizer.config.n_init + plan.iterations))
+    Ok(read_checkpoint(dir)
+        .map_err(|e| e.to_string())?
+        .is_some_and(|c| c.observations.len() >= c.optimizer.config.n_init + plan.iterations))
 }
 
 /// One training as its own `furuta train` process, resumed from its checkpoint when it has one;
@@ -109,7 +102,7 @@ fn train_process(dir: &Path, plan: &Plan, exe: &Path, method: &str, seed: u64) -
         .map_err(|e| format!("cannot open {}: {e}", log_path.display()))?;
     let mut cmd = Command::new(exe);
     cmd.arg("train");
-    if read_checkpoint(dir)?.is_some() {
+    if read_checkpoint(dir).map_err(|e| e.to_string())?.is_some() {
         cmd.arg("--resume").arg(dir);
     } else {
         cmd.args(["--method", method, "--seed", &seed.to_string(), "--plant", plan.kind.train_profile()]);
@@ -177,9 +170,7 @@ pub struct TestOptions {
 /// tested `plan.test_runs` times in each of the plan's scenarios on the test plant, with the run's
 /// own parameters (then `options.configs`) and seed.
 pub fn test_run(dir: &Path, plan: &Plan, options: &TestOptions) -> Result<RunTest, ExperimentError> {
-    let checkpoint = read_checkpoint(dir)
-        .map_err(ExperimentError::Invalid)?
-        .ok_or_else(|| ExperimentError::Invalid(format!("{} holds no checkpoint", dir.display())))?;
+    let checkpoint = load_checkpoint(dir)?;
     let method: TrainMethod = checkpoint.method_name.parse().map_err(ExperimentError::Invalid)?;
     let seed = checkpoint.optimizer.config.seed;
     let node = OptimizerNode::resume("optimizer", checkpoint.clone(), method.objective_names())

@@ -200,16 +200,26 @@ pub const PARAMETERS_FILE: &str = "parameters.yaml";
 
 /// The method a run directory was trained with (from its checkpoint).
 pub fn run_method(dir: &Path) -> Result<TrainMethod, GraphError> {
+    load_checkpoint(dir)?.method_name.parse().map_err(GraphError::Inconsistent)
+}
+
+/// The checkpoint of the run in `dir`, or `None` if it has none yet; an unreadable or invalid file
+/// is an error naming it.
+pub fn read_checkpoint(dir: &Path) -> Result<Option<Checkpoint>, GraphError> {
     let path = dir.join(CHECKPOINT_FILE);
-    let text =
-        std::fs::read_to_string(&path).map_err(|e| GraphError::Run(format!("cannot read the checkpoint {}: {e}", path.display())))?;
-    #[derive(serde::Deserialize)]
-    struct MethodOnly {
-        method_name: String,
+    match std::fs::read_to_string(&path) {
+        Ok(text) => {
+            serde_json::from_str(&text).map(Some).map_err(|e| GraphError::Run(format!("checkpoint {} is not valid: {e}", path.display())))
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(GraphError::Run(format!("cannot read the checkpoint {}: {e}", path.display()))),
     }
-    let m: MethodOnly =
-        serde_json::from_str(&text).map_err(|e| GraphError::Run(format!("checkpoint {} is not valid: {e}", path.display())))?;
-    m.method_name.parse().map_err(GraphError::Inconsistent)
+}
+
+/// The checkpoint of a run that must have one.
+pub fn load_checkpoint(dir: &Path) -> Result<Checkpoint, GraphError> {
+    read_checkpoint(dir)?
+        .ok_or_else(|| GraphError::Run(format!("cannot read the checkpoint {}: there is none", dir.join(CHECKPOINT_FILE).display())))
 }
 
 /// Every node's config as one ROS 2 parameter file.
@@ -278,9 +288,7 @@ impl Training {
         let io = |what: &str, path: &Path, e: std::io::Error| GraphError::Run(format!("{what} {}: {e}", path.display()));
         let checkpoint_path = opts.out.join(CHECKPOINT_FILE);
         let optimizer = if opts.resume {
-            let text = std::fs::read_to_string(&checkpoint_path).map_err(|e| io("cannot read the checkpoint", &checkpoint_path, e))?;
-            let mut checkpoint: Checkpoint = serde_json::from_str(&text)
-                .map_err(|e| GraphError::Run(format!("checkpoint {} is not valid: {e}", checkpoint_path.display())))?;
+            let mut checkpoint = load_checkpoint(&opts.out)?;
             if checkpoint.method_name != opts.method.name() {
                 return Err(GraphError::Inconsistent(format!(
                     "run {} was trained with {}, not {}",
@@ -457,11 +465,7 @@ pub fn train(configs: &Configs, opts: TrainOptions) -> Result<TrainResult, Graph
 /// The result of a run from its directory alone (checkpoint, parameters, bag), e.g. for a run
 /// driven by a launch file: `furuta report DIR`.
 pub fn load_result(dir: &Path, profile: &str, scenario: &str) -> Result<TrainResult, GraphError> {
-    let checkpoint_path = dir.join(CHECKPOINT_FILE);
-    let text = std::fs::read_to_string(&checkpoint_path)
-        .map_err(|e| GraphError::Run(format!("cannot read {}: {e}", checkpoint_path.display())))?;
-    let checkpoint: Checkpoint =
-        serde_json::from_str(&text).map_err(|e| GraphError::Run(format!("checkpoint {} is not valid: {e}", checkpoint_path.display())))?;
+    let checkpoint = load_checkpoint(dir)?;
     let method: TrainMethod = checkpoint.method_name.parse().map_err(GraphError::Inconsistent)?;
     let mut configs = Configs::load(&[&dir.join(PARAMETERS_FILE)])?;
     let seed = checkpoint.optimizer.config.seed;
