@@ -102,21 +102,10 @@ impl Node for ControllerNode {
 mod tests {
     use super::*;
     use furuta_msgs::EpisodeRequest;
-
-    #[derive(Default)]
-    struct Probe(Vec<Message>);
-    impl Context for Probe {
-        fn publish(&mut self, _: &str, message: Message) {
-            self.0.push(message);
-        }
-        fn now_ns(&self) -> u64 {
-            0
-        }
-        fn request_shutdown(&mut self) {}
-    }
+    use furuta_runtime::Probe;
 
     fn commands(p: &Probe) -> Vec<QubeCommand> {
-        p.0.iter().filter_map(|m| if let Message::QubeCommand(c) = m { Some(*c) } else { None }).collect()
+        p.messages().filter_map(|m| if let Message::QubeCommand(c) = m { Some(*c) } else { None }).collect()
     }
 
     fn request(id: u32, gains: [f64; 4]) -> Message {

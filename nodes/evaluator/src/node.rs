@@ -325,18 +325,7 @@ impl Node for EvaluatorNode {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[derive(Default)]
-    struct Probe(Vec<Message>);
-    impl Context for Probe {
-        fn publish(&mut self, _: &str, message: Message) {
-            self.0.push(message);
-        }
-        fn now_ns(&self) -> u64 {
-            0
-        }
-        fn request_shutdown(&mut self) {}
-    }
+    use furuta_runtime::Probe;
 
     #[test]
     fn an_evaluation_abandoned_after_too_many_faults_still_counts_its_episodes() {
@@ -348,15 +337,15 @@ mod tests {
         node.on_message("", &candidate.into(), &mut probe).unwrap();
         // Every episode the evaluator asks for ends in a communication fault at its first sample.
         for _ in 0..attempts {
-            let Some(Message::EpisodeRequest(request)) = probe.0.iter().rev().find(|m| matches!(m, Message::EpisodeRequest(_))).cloned()
+            let Some(Message::EpisodeRequest(request)) = probe.messages().rev().find(|m| matches!(m, Message::EpisodeRequest(_))).cloned()
             else {
                 panic!("no request")
             };
             let fault = QubeState { episode_id: request.episode_id, step: 0, status: QubeState::STATUS_COMM_FAULT, ..Default::default() };
             node.on_message("", &fault.into(), &mut probe).unwrap();
         }
-        let requests = probe.0.iter().filter(|m| matches!(m, Message::EpisodeRequest(_))).count() as u32;
-        let evaluation = probe.0.iter().find_map(|m| if let Message::Evaluation(e) = m { Some(e.clone()) } else { None });
+        let requests = probe.messages().filter(|m| matches!(m, Message::EpisodeRequest(_))).count() as u32;
+        let evaluation = probe.messages().find_map(|m| if let Message::Evaluation(e) = m { Some(e.clone()) } else { None });
         let evaluation = evaluation.expect("the optimiser is answered");
         assert_eq!((evaluation.robustness_kind.as_str(), evaluation.candidate_id), ("failed", 7));
         assert_eq!((evaluation.episodes, requests), (attempts, attempts), "every requested episode is counted");

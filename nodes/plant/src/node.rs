@@ -311,22 +311,7 @@ impl Node for PlantNode {
 mod tests {
     use super::*;
     use furuta_msgs::QubeCommand;
-
-    /// Collects what the node publishes; time is whatever the test sets.
-    #[derive(Default)]
-    struct Probe {
-        out: Vec<(String, Message)>,
-        now: u64,
-    }
-    impl Context for Probe {
-        fn publish(&mut self, topic: &str, message: Message) {
-            self.out.push((topic.to_string(), message));
-        }
-        fn now_ns(&self) -> u64 {
-            self.now
-        }
-        fn request_shutdown(&mut self) {}
-    }
+    use furuta_runtime::Probe;
 
     fn request() -> Message {
         EpisodeRequest {

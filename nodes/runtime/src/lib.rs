@@ -92,6 +92,32 @@ pub trait Context {
     fn request_shutdown(&mut self);
 }
 
+/// A `Context` that only keeps what a node publishes, for feeding a node canned messages in a test
+/// and comparing its outputs; its clock is whatever the test sets.
+#[derive(Debug, Default)]
+pub struct Probe {
+    /// (topic, message) in publication order.
+    pub out: Vec<(String, Message)>,
+    pub now: u64,
+}
+
+impl Probe {
+    /// The messages published, in order, without their topics.
+    pub fn messages(&self) -> impl DoubleEndedIterator<Item = &Message> {
+        self.out.iter().map(|(_, m)| m)
+    }
+}
+
+impl Context for Probe {
+    fn publish(&mut self, topic: &str, message: Message) {
+        self.out.push((topic.to_string(), message));
+    }
+    fn now_ns(&self) -> u64 {
+        self.now
+    }
+    fn request_shutdown(&mut self) {}
+}
+
 /// A node of the graph: a plain struct with no transport in it.
 pub trait Node {
     /// The node's name (`__node`), e.g. `plant`.
