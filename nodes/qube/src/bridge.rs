@@ -518,11 +518,16 @@ mod tests {
         let mut out = Vec::new();
         b.request(EpisodeRequest { duration: 1.0, ..request(1) });
         b.sample(&UP, 0, &mut out);
+        let mut outputs = Outputs::SAFE;
         for _ in 0..5 {
-            b.sample(&UP, 0, &mut out);
+            outputs = b.sample(&UP, 0, &mut out);
         }
         let last = *states(&out).last().unwrap();
         assert_eq!((last.step, last.status), (5, QubeState::STATUS_COMM_FAULT));
+        // A lost controller: 0 V at the faulted sample, then (no reset configured, no request) the
+        // amplifier off.
+        assert_eq!(outputs.volts, 0.0);
+        assert_eq!(b.sample(&UP, 0, &mut out), Outputs { volts: 0.0, enable: false, led: Led::Stopped });
         // Missed samples: the next episode ends at its first lossy sample.
         out.clear();
         b.request(EpisodeRequest { duration: 1.0, ..request(2) });
