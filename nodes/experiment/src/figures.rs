@@ -5,9 +5,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use furuta_graph::TrainMethod;
-use furuta_graph::train::load_checkpoint;
-use furuta_optimizer::node::OptimizerNode;
+use furuta_graph::train::load_front;
 
 use crate::{ExperimentError, Plan, RunTest};
 
@@ -18,12 +16,8 @@ const MARGIN: f64 = 46.0;
 pub fn fronts_svg(out: &Path, method: &str, runs: &[&RunTest]) -> Result<String, ExperimentError> {
     let mut panels = Vec::new();
     for run in runs {
-        let dir = Plan::run_dir(out, method, run.seed);
-        let checkpoint = load_checkpoint(&dir)?;
-        let m: TrainMethod = checkpoint.method_name.parse().map_err(ExperimentError::Invalid)?;
-        let node = OptimizerNode::resume("optimizer", checkpoint.clone(), m.objective_names())
-            .map_err(|e| ExperimentError::Invalid(format!("{}: {e}", dir.display())))?;
-        panels.push((run, checkpoint, node.front_message()));
+        let (checkpoint, _, front) = load_front(&Plan::run_dir(out, method, run.seed))?;
+        panels.push((run, checkpoint, front));
     }
     let margins = panels.first().map_or(1, |(_, _, f)| f.objective_names.len().saturating_sub(1).max(1));
     let (cols, rows) = (panels.len().max(1), margins);

@@ -8,9 +8,8 @@ use std::process::{Command, Stdio};
 use std::sync::Mutex;
 use std::time::Instant;
 
-use furuta_graph::train::{PARAMETERS_FILE, load_checkpoint, read_checkpoint};
+use furuta_graph::train::{PARAMETERS_FILE, load_front, read_checkpoint};
 use furuta_graph::{Configs, DirectRunner, TrainMethod};
-use furuta_optimizer::node::OptimizerNode;
 
 use crate::{ExperimentError, Plan, RunTest, TEST_FILE};
 
@@ -76,9 +75,7 @@ fn run_one(out: &Path, plan: &Plan, exe: &Path, method: &str, seed: u64) -> RunO
         }
         outcome.train_s = started.elapsed().as_secs_f64();
         let test = test_run(&dir, plan, &TestOptions::default()).map_err(|e| e.to_string())?;
-        let path = dir.join(TEST_FILE);
-        std::fs::write(&path, serde_json::to_string_pretty(&test).expect("plain data"))
-            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        write_test(&dir, &test).map_err(|e| e.to_string())?;
         Ok(test)
     })();
     outcome
@@ -170,12 +167,8 @@ pub struct TestOptions {
 /// tested `plan.test_runs` times in each of the plan's scenarios on the test plant, with the run's
 /// own parameters (then `options.configs`) and seed.
 pub fn test_run(dir: &Path, plan: &Plan, options: &TestOptions) -> Result<RunTest, ExperimentError> {
-    let checkpoint = load_checkpoint(dir)?;
-    let method: TrainMethod = checkpoint.method_name.parse().map_err(ExperimentError::Invalid)?;
+    let (checkpoint, method, front) = load_front(dir)?;
     let seed = checkpoint.optimizer.config.seed;
-    let node = OptimizerNode::resume("optimizer", checkpoint.clone(), method.objective_names())
-        .map_err(|e| ExperimentError::Invalid(format!("{}: {e}", dir.display())))?;
-    let front = node.front_message();
     let on_front = checkpoint.observations.iter().zip(&front.points).filter(|(_, p)| p.on_front).map(|(o, _)| o);
     let by = |j: usize| {
         move |a: &&furuta_optimizer::node::Observation, b: &&furuta_optimizer::node::Observation| {
@@ -223,13 +216,16 @@ pub fn retest(dir: &Path, plan: &Plan, options: &TestOptions, out: &Path) -> Res
         if !training_finished(&run, plan).map_err(ExperimentError::Invalid)? {
             continue;
         }
-        let test = test_run(&run, plan, options)?;
         let target = Plan::run_dir(out, &method, seed);
         std::fs::create_dir_all(&target).map_err(|e| ExperimentError::io("cannot create", &target, e))?;
-        let path = target.join(TEST_FILE);
-        std::fs::write(&path, serde_json::to_string_pretty(&test).expect("plain data"))
-            .map_err(|e| ExperimentError::io("cannot write", &path, e))?;
+        write_test(&target, &test_run(&run, plan, options)?)?;
     }
-    let table = crate::write_tables(out, plan)?;
-    Ok(table)
+    crate::write_tables(out, plan)
+}
+
+/// A run's test, as `TEST_FILE` in its directory (what marks the run finished and the table reads).
+fn write_test(dir: &Path, test: &RunTest) -> Result<(), ExperimentError> {
+    let path = dir.join(TEST_FILE);
+    std::fs::write(&path, serde_json::to_string_pretty(test).expect("plain data"))
+        .map_err(|e| ExperimentError::io("cannot write", &path, e))
 }

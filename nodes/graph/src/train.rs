@@ -222,6 +222,16 @@ pub fn load_checkpoint(dir: &Path) -> Result<Checkpoint, GraphError> {
         .ok_or_else(|| GraphError::Run(format!("cannot read the checkpoint {}: there is none", dir.join(CHECKPOINT_FILE).display())))
 }
 
+/// A run's checkpoint with its method and its Pareto front (the elbow included), as the report,
+/// the experiment's tests and its figures read a run.
+pub fn load_front(dir: &Path) -> Result<(Checkpoint, TrainMethod, furuta_msgs::ParetoFront), GraphError> {
+    let checkpoint = load_checkpoint(dir)?;
+    let method: TrainMethod = checkpoint.method_name.parse().map_err(GraphError::Inconsistent)?;
+    let node = OptimizerNode::resume("optimizer", checkpoint.clone(), method.objective_names())
+        .map_err(|e| GraphError::Run(format!("checkpoint {}: {e}", dir.join(CHECKPOINT_FILE).display())))?;
+    Ok((checkpoint, method, node.front_message()))
+}
+
 /// Every node's config as one ROS 2 parameter file.
 pub fn parameters_yaml(configs: &Configs, optimizer: &OptimizerConfig) -> String {
     fn section<T: serde::Serialize>(node: &str, value: &T) -> String {
@@ -465,15 +475,11 @@ pub fn train(configs: &Configs, opts: TrainOptions) -> Result<TrainResult, Graph
 /// The result of a run from its directory alone (checkpoint, parameters, bag), e.g. for a run
 /// driven by a launch file: `furuta report DIR`.
 pub fn load_result(dir: &Path, profile: &str, scenario: &str) -> Result<TrainResult, GraphError> {
-    let checkpoint = load_checkpoint(dir)?;
-    let method: TrainMethod = checkpoint.method_name.parse().map_err(GraphError::Inconsistent)?;
+    let (checkpoint, method, front) = load_front(dir)?;
     let mut configs = Configs::load(&[&dir.join(PARAMETERS_FILE)])?;
     let seed = checkpoint.optimizer.config.seed;
     configs.evaluator.seed = seed;
-    let node = OptimizerNode::resume("optimizer", checkpoint.clone(), method.objective_names())
-        .map_err(|e| GraphError::Run(format!("checkpoint: {e}")))?;
-    let front = node.front_message();
-    let elbow_tests = match node.observations().iter().find(|o| o.candidate_id == front.elbow_candidate_id) {
+    let elbow_tests = match checkpoint.observations.iter().find(|o| o.candidate_id == front.elbow_candidate_id) {
         Some(e) => crate::scenarios::scenario_table(
             &crate::DirectRunner::new(configs.clone(), profile)?,
             e.gains,
