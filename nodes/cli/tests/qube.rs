@@ -1,6 +1,6 @@
 //! The Qube bridge through the real `furuta` binary against the fake HIL library (furuta-fake-hil:
 //! `libhil.so` + the `fake-qube-device` process simulating the hardware twin), over DDS on loopback
-//! (domains 190–196). The device writes what the "hardware" does to a state file, one event a line
+//! (domains 190–197). The device writes what the "hardware" does to a state file, one event a line
 //! (`<ms> <event> key=value …`), which these tests read.
 
 use std::path::{Path, PathBuf};
@@ -326,7 +326,7 @@ fn signal_the_bridge(name: &str, domain: u16, sig: &str) -> (Rig, Option<std::pr
     signal(bridge, sig);
     // The bridge's own exit status is not ours to wait for (it is the training's child); wait for
     // the card's last word instead.
-    let done = if sig == "-INT" { "closed" } else { "device_exit" };
+    let done = if sig == "-KILL" { "device_exit" } else { "closed" };
     assert!(rig.wait_for(done, Duration::from_secs(10)), "{sig}: no {done:?}:\n{}", rig.state());
     let train = reaper.0.as_mut().unwrap();
     let status = wait(train, Duration::from_secs(15));
@@ -334,16 +334,18 @@ fn signal_the_bridge(name: &str, domain: u16, sig: &str) -> (Rig, Option<std::pr
 }
 
 #[test]
-fn sigint_of_the_bridge_leaves_zero_volts_the_amplifier_off_and_the_card_closed() {
-    let (rig, train) = signal_the_bridge("sigint", 191, "-INT");
-    let lines = rig.lines();
-    let closed = lines.iter().find(|l| l.contains(" closed ")).unwrap();
-    assert!(closed.contains("volts=0.000 amp=0 led=1,0,0 task_running=false"), "{closed}");
-    let (stopped, deleted) = (position(&lines, "task_stopped").unwrap(), position(&lines, "task_deleted").unwrap());
-    assert!(stopped < deleted && deleted < position(&lines, " closed ").unwrap());
-    assert!(!rig.state().contains("watchdog_expired"), "a clean stop needs no watchdog:\n{}", rig.state());
-    assert!(!rig.dir.join("qube.lock").exists(), "the card was released");
-    let _ = train;
+fn sigint_and_sigterm_of_the_bridge_leave_zero_volts_the_amplifier_off_and_the_card_closed() {
+    for (name, domain, signal) in [("sigint", 191, "-INT"), ("sigterm", 197, "-TERM")] {
+        let (rig, train) = signal_the_bridge(name, domain, signal);
+        let lines = rig.lines();
+        let closed = lines.iter().find(|l| l.contains(" closed ")).unwrap_or_else(|| panic!("{name}: not closed:\n{}", rig.state()));
+        assert!(closed.contains("volts=0.000 amp=0 led=1,0,0 task_running=false"), "{name}: {closed}");
+        let (stopped, deleted) = (position(&lines, "task_stopped").unwrap(), position(&lines, "task_deleted").unwrap());
+        assert!(stopped < deleted && deleted < position(&lines, " closed ").unwrap(), "{name}");
+        assert!(!rig.state().contains("watchdog_expired"), "{name}: a clean stop needs no watchdog:\n{}", rig.state());
+        assert!(!rig.dir.join("qube.lock").exists(), "{name}: the card was released");
+        let _ = train;
+    }
 }
 
 #[test]
