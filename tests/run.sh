@@ -13,5 +13,9 @@ export FURUTA_PYTHON="$PWD/.venv/bin/python"
 # The TypeScript MCAP reader (@mcap/core with @mcap/support's decoders), pinned by package-lock.json.
 npm ci --prefix tests/js --no-audit --no-fund --silent
 
+# The fake Quanser HIL library (libhil.so + its device process) that the Qube bridge's tests load at
+# run time: cargo test does not build a cdylib or another package's binary for them.
+cargo build --release --locked -p furuta-fake-hil
+
 # Release profile: the numerics tests run thousands of simulated episodes.
 cargo test --release --workspace --locked "$@"

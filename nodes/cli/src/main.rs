@@ -16,6 +16,7 @@ mod launch;
 mod lqr;
 mod margins;
 mod node_cmd;
+mod qube_cmd;
 mod report;
 mod scenarios;
 mod train;
@@ -61,6 +62,9 @@ enum Command {
     /// Describe or recover recorded MCAP bags.
     #[command(subcommand)]
     Bag(bag::BagCommand),
+    /// The Qube Servo 2 on the lab PC: `furuta qube check [--motion]`.
+    #[command(subcommand)]
+    Qube(qube_cmd::QubeCommand),
     /// Benchmarks that print their figures.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -101,6 +105,7 @@ fn main() -> ExitCode {
         Command::Experiment(command) => experiment::run(command),
         Command::Bag(command) => bag::run(command),
         Command::Report(args) => report::run(args),
+        Command::Qube(command) => qube_cmd::run(command),
         Command::Bench(BenchCommand::Sim(args)) => bench_sim::run(args),
         Command::Bench(BenchCommand::Bag(args)) => bench_bag::run(args),
         Command::Bench(BenchCommand::Mobo(args)) => bench_mobo::run(args),

@@ -16,6 +16,7 @@ pub const DEFAULT_FILES: &[(&str, &str)] = &[
     ("config/controller.yaml", include_str!("../../../config/controller.yaml")),
     ("config/evaluator.yaml", include_str!("../../../config/evaluator.yaml")),
     ("config/optimizer.yaml", include_str!("../../../config/optimizer.yaml")),
+    ("config/qube.yaml", include_str!("../../../config/qube.yaml")),
 ];
 
 /// The configs of the simulated experiment's nodes.
@@ -82,6 +83,25 @@ mod tests {
         assert_eq!(cfg.controller, ControllerConfig::default());
         assert_eq!(cfg.plant.sample_rate_hz, 500.0);
         assert_eq!(cfg.evaluator.performance_episodes, 10);
+    }
+
+    #[test]
+    fn every_shipped_ablation_file_loads_over_the_defaults_and_changes_them() {
+        // docs/experiments.md runs each of these with `--config`: a typo'd key would be refused only
+        // then, after minutes of training; here it is refused at once.
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/ablations");
+        let defaults = Configs::load(&[]).unwrap();
+        let typed = |c: &Configs| {
+            let optimizer = crate::train::optimizer_config(c).unwrap();
+            (c.plant.clone(), c.controller.clone(), c.evaluator.clone(), optimizer)
+        };
+        let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
+        files.sort();
+        assert!(files.len() >= 10, "{files:?}");
+        for file in files {
+            let cfg = Configs::load(&[&file]).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+            assert!(typed(&cfg) != typed(&defaults), "{} changes nothing", file.display());
+        }
     }
 
     #[test]

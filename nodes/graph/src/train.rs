@@ -29,6 +29,9 @@ pub enum TrainMethod {
     MoboDm,
     /// MOBO over performance and the upper gain margin.
     MoboUgm,
+    /// MOBO over performance, the lower gain margin and the delay margin (three objectives: the
+    /// paper's future work).
+    MoboGmDm,
     /// GP + EI on performance alone (the paper's baseline).
     ScalarBo,
 }
@@ -39,6 +42,7 @@ impl TrainMethod {
             TrainMethod::MoboGm => "mobo-gm",
             TrainMethod::MoboDm => "mobo-dm",
             TrainMethod::MoboUgm => "mobo-ugm",
+            TrainMethod::MoboGmDm => "mobo-gm-dm",
             TrainMethod::ScalarBo => "scalar-bo",
         }
     }
@@ -48,15 +52,15 @@ impl TrainMethod {
             TrainMethod::MoboGm => RobustnessKind::Gain,
             TrainMethod::MoboDm => RobustnessKind::Delay,
             TrainMethod::MoboUgm => RobustnessKind::UpperGain,
+            TrainMethod::MoboGmDm => RobustnessKind::GainDelay,
             TrainMethod::ScalarBo => RobustnessKind::None,
         }
     }
 
     pub fn objective_names(self) -> Vec<String> {
-        match self {
-            TrainMethod::ScalarBo => vec!["performance".into()],
-            m => vec!["performance".into(), format!("{}_margin", m.robustness().as_str().replace('-', "_"))],
-        }
+        std::iter::once("performance".to_string())
+            .chain(self.robustness().searches().iter().map(|k| format!("{}_margin", k.as_str().replace('-', "_"))))
+            .collect()
     }
 
     /// The optimiser config for this method: MOBO over two objectives or scalar BO over one.
@@ -68,10 +72,12 @@ impl TrainMethod {
                 cfg.reference_point.truncate(1);
                 cfg.scalar_objective = 0;
             }
-            _ => {
+            m => {
+                let objectives = self.objective_names().len();
+                debug_assert!(objectives >= 2, "{m:?}");
                 cfg.method = Method::Mobo;
-                cfg.objectives = 2;
-                cfg.reference_point.resize(2, 0.0);
+                cfg.objectives = objectives;
+                cfg.reference_point.resize(objectives, 0.0);
             }
         }
         cfg
@@ -85,8 +91,9 @@ impl std::str::FromStr for TrainMethod {
             "mobo-gm" => Ok(Self::MoboGm),
             "mobo-dm" => Ok(Self::MoboDm),
             "mobo-ugm" => Ok(Self::MoboUgm),
+            "mobo-gm-dm" => Ok(Self::MoboGmDm),
             "scalar-bo" => Ok(Self::ScalarBo),
-            other => Err(format!("unknown method `{other}`; known: mobo-gm, mobo-dm, mobo-ugm, scalar-bo")),
+            other => Err(format!("unknown method `{other}`; known: mobo-gm, mobo-dm, mobo-ugm, mobo-gm-dm, scalar-bo")),
         }
     }
 }
@@ -202,6 +209,40 @@ pub const CHECKPOINT_FILE: &str = "checkpoint.json";
 /// them, so a resumed run is configured as it began.
 pub const PARAMETERS_FILE: &str = "parameters.yaml";
 
+/// The method a run directory was trained with (from its checkpoint).
+pub fn run_method(dir: &Path) -> Result<TrainMethod, GraphError> {
+    load_checkpoint(dir)?.method_name.parse().map_err(GraphError::Inconsistent)
+}
+
+/// The checkpoint of the run in `dir`, or `None` if it has none yet; an unreadable or invalid file
+/// is an error naming it.
+pub fn read_checkpoint(dir: &Path) -> Result<Option<Checkpoint>, GraphError> {
+    let path = dir.join(CHECKPOINT_FILE);
+    match std::fs::read_to_string(&path) {
+        Ok(text) => {
+            serde_json::from_str(&text).map(Some).map_err(|e| GraphError::Run(format!("checkpoint {} is not valid: {e}", path.display())))
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(GraphError::Run(format!("cannot read the checkpoint {}: {e}", path.display()))),
+    }
+}
+
+/// The checkpoint of a run that must have one.
+pub fn load_checkpoint(dir: &Path) -> Result<Checkpoint, GraphError> {
+    read_checkpoint(dir)?
+        .ok_or_else(|| GraphError::Run(format!("cannot read the checkpoint {}: there is none", dir.join(CHECKPOINT_FILE).display())))
+}
+
+/// A run's checkpoint with its method and its Pareto front (the elbow included), as the report,
+/// the experiment's tests and its figures read a run.
+pub fn load_front(dir: &Path) -> Result<(Checkpoint, TrainMethod, furuta_msgs::ParetoFront), GraphError> {
+    let checkpoint = load_checkpoint(dir)?;
+    let method: TrainMethod = checkpoint.method_name.parse().map_err(GraphError::Inconsistent)?;
+    let node = OptimizerNode::resume("optimizer", checkpoint.clone(), method.objective_names())
+        .map_err(|e| GraphError::Run(format!("checkpoint {}: {e}", dir.join(CHECKPOINT_FILE).display())))?;
+    Ok((checkpoint, method, node.front_message()))
+}
+
 /// Every node's config as one ROS 2 parameter file.
 pub fn parameters_yaml(configs: &Configs, optimizer: &OptimizerConfig) -> String {
     fn section<T: serde::Serialize>(node: &str, value: &T) -> String {
@@ -269,9 +310,7 @@ impl Training {
         let io = |what: &str, path: &Path, e: std::io::Error| GraphError::Run(format!("{what} {}: {e}", path.display()));
         let checkpoint_path = opts.out.join(CHECKPOINT_FILE);
         let optimizer = if opts.resume {
-            let text = std::fs::read_to_string(&checkpoint_path).map_err(|e| io("cannot read the checkpoint", &checkpoint_path, e))?;
-            let mut checkpoint: Checkpoint = serde_json::from_str(&text)
-                .map_err(|e| GraphError::Run(format!("checkpoint {} is not valid: {e}", checkpoint_path.display())))?;
+            let mut checkpoint = load_checkpoint(&opts.out)?;
             if checkpoint.method_name != opts.method.name() {
                 return Err(GraphError::Inconsistent(format!(
                     "run {} was trained with {}, not {}",
@@ -365,11 +404,6 @@ impl Training {
             Box::new(ControllerNode::new("controller", c.controller.clone())?),
             Box::new(PlantNode::new("plant", c.plant.clone(), &self.profile, self.joint_state_every)?),
         ])
-    }
-
-    /// What this run records.
-    pub fn record(&self) -> Record {
-        self.record
     }
 
     /// The recorder of this run, into a new bag directory of the run (`bag`, then `bag_resume_N`,
@@ -474,19 +508,11 @@ pub fn train(configs: &Configs, opts: TrainOptions) -> Result<TrainResult, Graph
 /// The result of a run from its directory alone (checkpoint, parameters, bag), e.g. for a run
 /// driven by a launch file: `furuta report DIR`.
 pub fn load_result(dir: &Path, profile: &str, scenario: &str) -> Result<TrainResult, GraphError> {
-    let checkpoint_path = dir.join(CHECKPOINT_FILE);
-    let text = std::fs::read_to_string(&checkpoint_path)
-        .map_err(|e| GraphError::Run(format!("cannot read {}: {e}", checkpoint_path.display())))?;
-    let checkpoint: Checkpoint =
-        serde_json::from_str(&text).map_err(|e| GraphError::Run(format!("checkpoint {} is not valid: {e}", checkpoint_path.display())))?;
-    let method: TrainMethod = checkpoint.method_name.parse().map_err(GraphError::Inconsistent)?;
+    let (checkpoint, method, front) = load_front(dir)?;
     let mut configs = Configs::load(&[&dir.join(PARAMETERS_FILE)])?;
     let seed = checkpoint.optimizer.config.seed;
     configs.evaluator.seed = seed;
-    let node = OptimizerNode::resume("optimizer", checkpoint.clone(), method.objective_names())
-        .map_err(|e| GraphError::Run(format!("checkpoint: {e}")))?;
-    let front = node.front_message();
-    let elbow_tests = match node.observations().iter().find(|o| o.candidate_id == front.elbow_candidate_id) {
+    let elbow_tests = match checkpoint.observations.iter().find(|o| o.candidate_id == front.elbow_candidate_id) {
         Some(e) => crate::scenarios::scenario_table(
             &crate::DirectRunner::new(configs.clone(), profile)?,
             e.gains,

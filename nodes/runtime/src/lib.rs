@@ -79,6 +79,9 @@ pub struct Tick {
     pub lateness_ns: u64,
 }
 
+/// Asks the executor to call the node's `on_tick` soon; callable from any thread (a node's own clock).
+pub type TickWaker = Box<dyn Fn() + Send + Sync>;
+
 /// What a node can do while it handles a message: publish, read the clock, ask to stop.
 pub trait Context {
     /// Publish on one of the node's declared topics (by the node's own name for it).
@@ -87,6 +90,32 @@ pub trait Context {
     fn now_ns(&self) -> u64;
     /// Ask the executor to stop once the messages already published are delivered.
     fn request_shutdown(&mut self);
+}
+
+/// A `Context` that only keeps what a node publishes, for feeding a node canned messages in a test
+/// and comparing its outputs; its clock is whatever the test sets.
+#[derive(Debug, Default)]
+pub struct Probe {
+    /// (topic, message) in publication order.
+    pub out: Vec<(String, Message)>,
+    pub now: u64,
+}
+
+impl Probe {
+    /// The messages published, in order, without their topics.
+    pub fn messages(&self) -> impl DoubleEndedIterator<Item = &Message> {
+        self.out.iter().map(|(_, m)| m)
+    }
+}
+
+impl Context for Probe {
+    fn publish(&mut self, topic: &str, message: Message) {
+        self.out.push((topic.to_string(), message));
+    }
+    fn now_ns(&self) -> u64 {
+        self.now
+    }
+    fn request_shutdown(&mut self) {}
 }
 
 /// A node of the graph: a plain struct with no transport in it.
@@ -110,4 +139,10 @@ pub trait Node {
     }
     /// One tick of the node's clock.
     fn on_tick(&mut self, _tick: Tick, _ctx: &mut dyn Context) {}
+    /// A node that brings its own clock (the Qube bridge: the HIL card's hardware clock paces it)
+    /// starts it here, once the executor runs, and calls `wake` whenever `on_tick` should run.
+    /// Returns false if it has none (the default).
+    fn start_own_clock(&mut self, _wake: TickWaker) -> bool {
+        false
+    }
 }
