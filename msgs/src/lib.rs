@@ -47,10 +47,16 @@ pub trait RosMessage: Serialize + DeserializeOwned + Clone + Send + 'static {
     /// CDR payload with the encapsulation header.
     fn to_cdr(&self) -> Result<Vec<u8>, MsgError> {
         let mut bytes = Vec::with_capacity(64);
-        bytes.extend_from_slice(&CDR_LE_HEADER);
-        cdr_encoding::to_writer::<_, LittleEndian, _>(&mut bytes, self)
-            .map_err(|source| MsgError::Encode { type_name: Self::TYPE_NAME, source })?;
+        self.append_cdr(&mut bytes)?;
         Ok(bytes)
+    }
+
+    /// The same payload appended to `out` (the encoder aligns from its own start, so the bytes are
+    /// those of [`Self::to_cdr`] wherever they land).
+    fn append_cdr(&self, out: &mut Vec<u8>) -> Result<(), MsgError> {
+        out.extend_from_slice(&CDR_LE_HEADER);
+        cdr_encoding::to_writer::<_, LittleEndian, _>(&mut *out, self)
+            .map_err(|source| MsgError::Encode { type_name: Self::TYPE_NAME, source })
     }
 
     /// Decode a CDR payload with the encapsulation header.
@@ -83,6 +89,11 @@ macro_rules! messages {
 
             pub fn to_cdr(&self) -> Result<Vec<u8>, MsgError> {
                 match self { $(Message::$variant(m) => m.to_cdr()),* }
+            }
+
+            /// The CDR payload appended to `out`.
+            pub fn append_cdr(&self, out: &mut Vec<u8>) -> Result<(), MsgError> {
+                match self { $(Message::$variant(m) => m.append_cdr(out)),* }
             }
 
             /// Decode a payload of the named type.
@@ -155,6 +166,20 @@ mod tests {
             let bytes = msg.to_cdr().unwrap();
             assert_eq!(bytes[..4], CDR_LE_HEADER);
             assert_eq!(Message::from_cdr(msg.type_name(), &bytes).unwrap(), msg);
+        }
+    }
+
+    /// Appended after bytes of any length, a payload is the same bytes (alignment counts from the
+    /// payload's start, not the buffer's); a batch of several payloads relies on it.
+    #[test]
+    fn appended_payloads_do_not_depend_on_what_is_before_them() {
+        for msg in samples::all() {
+            let alone = msg.to_cdr().unwrap();
+            for prefix in 1..8 {
+                let mut out = vec![0xAAu8; prefix];
+                msg.append_cdr(&mut out).unwrap();
+                assert_eq!(out[prefix..], alone[..], "{} after {prefix} bytes", msg.type_name());
+            }
         }
     }
 

@@ -7,7 +7,7 @@ use std::time::Instant;
 use clap::Args;
 use furuta_graph::train::BagOptions;
 use furuta_graph::{Record, TrainMethod, TrainOptions, train};
-use furuta_recorder::{BagReader, BagWriter, Compression, WriterOptions, qos_from_yaml};
+use furuta_recorder::{BackgroundWriter, BagReader, BagWriter, Compression, WriterOptions, qos_from_yaml};
 
 use crate::common::SimArgs;
 
@@ -94,36 +94,70 @@ pub fn run(args: &BenchBagArgs) -> anyhow::Result<()> {
     let stream: Vec<furuta_recorder::Message> = reader.messages()?.take(args.messages).collect::<Result<_, _>>()?;
     let bytes: usize = stream.iter().map(|m| m.data.len()).sum();
     println!("recorder on the training's stream: {} messages, {:.1} B CDR payload each", stream.len(), bytes as f64 / stream.len() as f64);
-    for compression in [Compression::Zstd, Compression::Lz4, Compression::None] {
-        let dir = tmp.path().join(format!("replay-{}", name(compression)));
-        let started = Instant::now();
-        let mut w = BagWriter::create(&dir, "bag", WriterOptions { compression, ..Default::default() })?;
-        let mut ids = std::collections::HashMap::new();
-        for m in &stream {
-            let c = &m.channel;
-            let id = match ids.get(&c.topic) {
-                Some(&id) => id,
-                None => {
-                    let qos = qos_from_yaml(&c.offered_qos_profiles).unwrap_or(furuta_runtime::topics::DEFAULT);
-                    let id = w.add_channel(&c.topic, &c.type_name, &c.schema_text, &qos)?;
-                    ids.insert(c.topic.clone(), id);
-                    id
-                }
-            };
-            w.write(id, m.log_time, m.publish_time, &m.data)?;
+    // (compression, level, message indexes): the default first, then what it was chosen against.
+    let settings = [
+        (Compression::Zstd, 1, true),
+        (Compression::Zstd, 3, true),
+        (Compression::Zstd, 1, false),
+        (Compression::Lz4, 1, true),
+        (Compression::None, 0, true),
+    ];
+    for (k, (compression, level, message_indexes)) in settings.into_iter().enumerate() {
+        let opts = WriterOptions { compression, compression_level: level, message_indexes, ..Default::default() };
+        // The default also through the recorder's own writer thread (what a recorded training uses).
+        let threads: &[bool] = if k == 0 { &[false, true] } else { &[false] };
+        for &background in threads {
+            let dir = tmp.path().join("replay");
+            let started = Instant::now();
+            let size = replay(&stream, &dir, opts, background)?;
+            let dt = started.elapsed().as_secs_f64();
+            println!(
+                "  {:>4} level {level}, message indexes {}{}: {:.2} M messages/s ({:.0} ns each), {:.1} B/message",
+                name(compression),
+                if message_indexes { "on " } else { "off" },
+                if background { ", on the writer thread" } else { "" },
+                stream.len() as f64 / dt / 1e6,
+                dt / stream.len() as f64 * 1e9,
+                size as f64 / stream.len() as f64
+            );
+            std::fs::remove_dir_all(&dir)?;
         }
-        let info = w.finish()?;
-        let dt = started.elapsed().as_secs_f64();
-        println!(
-            "  {:>4}: {:.2} M messages/s ({:.0} ns each), {:.1} B/message",
-            name(compression),
-            stream.len() as f64 / dt / 1e6,
-            dt / stream.len() as f64 * 1e9,
-            info.size_bytes as f64 / stream.len() as f64
-        );
-        std::fs::remove_dir_all(&dir)?;
     }
     Ok(())
+}
+
+/// Writes the stream into a new bag, by the calling thread or a writer thread; the bag's size.
+fn replay(stream: &[furuta_recorder::Message], dir: &std::path::Path, opts: WriterOptions, background: bool) -> anyhow::Result<u64> {
+    enum Writer {
+        Direct(BagWriter),
+        Background(BackgroundWriter),
+    }
+    let mut w = if background { Writer::Background(BackgroundWriter::create(dir, "bag", opts)?) } else { Writer::Direct(BagWriter::create(dir, "bag", opts)?) };
+    let mut ids = std::collections::HashMap::new();
+    for m in stream {
+        let c = &m.channel;
+        let id = match ids.get(&c.topic) {
+            Some(&id) => id,
+            None => {
+                let qos = qos_from_yaml(&c.offered_qos_profiles).unwrap_or(furuta_runtime::topics::DEFAULT);
+                let id = match &mut w {
+                    Writer::Direct(w) => w.add_channel(&c.topic, &c.type_name, &c.schema_text, &qos)?,
+                    Writer::Background(w) => w.add_channel(&c.topic, &c.type_name, &c.schema_text, &qos)?,
+                };
+                ids.insert(c.topic.clone(), id);
+                id
+            }
+        };
+        match &mut w {
+            Writer::Direct(w) => w.write(id, m.log_time, m.publish_time, &m.data)?,
+            Writer::Background(w) => w.write(id, m.log_time, m.publish_time, &m.data)?,
+        }
+    }
+    let info = match w {
+        Writer::Direct(w) => w.finish()?,
+        Writer::Background(w) => w.finish()?,
+    };
+    Ok(info.size_bytes)
 }
 
 fn name(c: Compression) -> &'static str {

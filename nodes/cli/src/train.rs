@@ -300,9 +300,14 @@ pub struct BagArgs {
     /// Chunk compression of the bag: zstd (default), lz4 or none.
     #[arg(long, default_value = "zstd", value_parser = ["zstd", "lz4", "none"])]
     compression: String,
-    /// Compression level (0: the compressor's default; zstd 1–19).
-    #[arg(long, default_value_t = 0)]
+    /// Compression level (zstd 1–19, lz4 0–12; 0: the compressor's own default). Level 1 is the
+    /// default: on a training's stream zstd 1 was both faster and smaller than zstd 3.
+    #[arg(long, default_value_t = 1)]
     compression_level: u32,
+    /// Leave out the MCAP message indexes (16 bytes a message, about half of a zstd bag): smaller,
+    /// but rosbags and Foxglove's @mcap/core indexed reader then find no message (measured).
+    #[arg(long)]
+    no_message_indexes: bool,
     /// Start a new bag file (bag_1.mcap, bag_2.mcap, …) once the current one has this many bytes.
     #[arg(long, value_name = "BYTES", default_value_t = 0)]
     max_bag_size: u64,
@@ -321,6 +326,7 @@ impl BagArgs {
         let writer = furuta_recorder::WriterOptions {
             compression: self.compression.parse().map_err(input_error)?,
             compression_level: self.compression_level,
+            message_indexes: !self.no_message_indexes,
             max_file_size: self.max_bag_size,
             max_file_duration_ns: (self.max_bag_duration * 1e9) as u64,
             ..Default::default()

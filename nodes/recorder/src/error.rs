@@ -43,6 +43,9 @@ pub enum BagError {
     #[error("{}: already exists; recovery writes a new bag and keeps the damaged one, so name a new output", path.display())]
     OutputExists { path: PathBuf },
 
+    #[error("{}: the bag writer thread stopped: {reason}", dir.display())]
+    WriterStopped { dir: PathBuf, reason: String },
+
     #[error("topic pattern {pattern:?}: {reason}")]
     BadPattern { pattern: String, reason: String },
 }

@@ -7,6 +7,8 @@
 //! - [`BagWriter`]: `<dir>/<bag>_0.mcap` (split into `_1`, `_2` … by size or duration) +
 //!   `<dir>/metadata.yaml`; chunked (zstd, lz4 or none), each closed chunk handed to the OS at
 //!   once, so a SIGKILL loses at most the open chunk.
+//! - [`BackgroundWriter`]: the same on a thread of its own, which the recorder node uses, so the
+//!   graph's thread only copies each message into a batch.
 //! - [`recover`]: a new bag from a killed recorder's or a damaged bag, keeping every complete
 //!   chunk and the complete messages of a cut-off zstd chunk; the input is only read.
 //! - [`info`] / [`BagInfo`]: what `ros2 bag info` shows.
@@ -15,6 +17,7 @@
 //!
 //! Payloads must already start with the CDR encapsulation header `00 01 00 00`.
 
+mod background;
 mod error;
 mod filter;
 pub mod node;
@@ -23,6 +26,7 @@ mod recover;
 mod writer;
 mod yaml;
 
+pub use background::BackgroundWriter;
 pub use error::{BagError, Result};
 pub use filter::TopicFilter;
 pub use reader::{BagInfo, BagReader, ChannelInfo, Message, Messages, ReadFilter, TopicInfo, bag_files, info};

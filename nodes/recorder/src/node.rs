@@ -11,12 +11,14 @@ use furuta_msgs::{Message, definition};
 use furuta_runtime::{ALL_TOPICS, Context, Interface, Node, NodeError, Qos, TopicSpec, topics};
 use tracing::error;
 
-use crate::{BagInfo, BagWriter, ChannelId, TopicFilter, WriterOptions};
+use crate::{BackgroundWriter, BagInfo, ChannelId, TopicFilter, WriterOptions};
 
 pub struct RecorderNode {
     name: String,
-    writer: Option<BagWriter>,
-    channels: HashMap<String, Option<ChannelId>>,
+    writer: Option<BackgroundWriter>,
+    /// Each topic seen, with its channel (None: not selected). A short list searched in order
+    /// beats hashing the topic name for every message of a 500 Hz stream.
+    channels: Vec<(String, Option<ChannelId>)>,
     qos: HashMap<String, Qos>,
     filter: TopicFilter,
     written: u64,
@@ -40,7 +42,7 @@ impl RecorderNode {
         topics: &[TopicSpec],
         metadata: &[(String, BTreeMap<String, String>)],
     ) -> crate::Result<Self> {
-        let mut writer = BagWriter::create(dir, bag_name, options)?;
+        let mut writer = BackgroundWriter::create(dir, bag_name, options)?;
         for (record, map) in metadata {
             writer.write_metadata(record, map)?;
         }
@@ -48,7 +50,7 @@ impl RecorderNode {
         Ok(Self {
             name: name.to_string(),
             writer: Some(writer),
-            channels: HashMap::new(),
+            channels: Vec::new(),
             qos,
             filter: TopicFilter::all(),
             written: 0,
@@ -83,11 +85,11 @@ impl RecorderNode {
 
     fn record(&mut self, topic: &str, message: &Message, time_ns: u64) -> Result<(), String> {
         let Some(writer) = self.writer.as_mut() else { return Err("bag already closed".into()) };
-        let channel = match self.channels.get(topic) {
-            Some(&Some(channel)) => channel,
-            Some(None) => return Ok(()), // not selected
+        let channel = match self.channels.iter().find(|(t, _)| t == topic) {
+            Some(&(_, Some(channel))) => channel,
+            Some((_, None)) => return Ok(()), // not selected
             None if !self.filter.accepts(topic) => {
-                self.channels.insert(topic.to_string(), None);
+                self.channels.push((topic.to_string(), None));
                 return Ok(());
             }
             None => {
@@ -95,12 +97,14 @@ impl RecorderNode {
                 let schema = definition::schema_text(type_name)?;
                 let qos = self.qos.get(topic).copied().unwrap_or(topics::DEFAULT);
                 let channel = writer.add_channel(topic, type_name, &schema, &qos).map_err(|e| e.to_string())?;
-                self.channels.insert(topic.to_string(), Some(channel));
+                self.channels.push((topic.to_string(), Some(channel)));
                 channel
             }
         };
-        let bytes = message.to_cdr().map_err(|e| e.to_string())?;
-        writer.write(channel, time_ns, time_ns, &bytes).map_err(|e| e.to_string())?;
+        writer
+            .write_with(channel, time_ns, time_ns, |out| message.append_cdr(out))
+            .map_err(|e| e.to_string())?
+            .map_err(|e| e.to_string())?;
         self.written += 1;
         if matches!(message, Message::EpisodeResult(_) | Message::Evaluation(_)) {
             writer.flush().map_err(|e| e.to_string())?;

@@ -1,12 +1,12 @@
 //! Writing a bag: [`BagWriter`] (a rosbag2 bag directory, split into `<bag>_0.mcap`, `<bag>_1.mcap`,
 //! … when asked) over the `mcap` crate's [`mcap::Writer`], one per file.
 
-use std::cell::Cell;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
-use std::rc::Rc;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use furuta_runtime::Qos;
 use mcap::records::{MessageHeader, Metadata};
@@ -67,6 +67,10 @@ pub struct WriterOptions {
     pub chunk_size: u64,
     /// …or once it spans this much log time, so a crash loses at most this much of the run.
     pub max_chunk_duration_ns: u64,
+    /// Write a Message Index record per channel after each chunk: 16 bytes a message, more than a
+    /// zstd chunk's own bytes a message here, and optional in MCAP, but rosbags and @mcap/core's
+    /// indexed reader (Foxglove's) read no message from a bag without them (measured), so on by default.
+    pub message_indexes: bool,
     /// Start a new file (`<bag>_N+1.mcap`) once the current one has this many bytes (0: never).
     pub max_file_size: u64,
     /// …or spans this much log time (0: never).
@@ -77,9 +81,11 @@ impl Default for WriterOptions {
     fn default() -> Self {
         Self {
             compression: Compression::Zstd,
-            compression_level: 0,
+            // Measured on a training's stream: zstd 1 faster and no larger than zstd 3.
+            compression_level: 1,
             chunk_size: 1 << 20,
             max_chunk_duration_ns: 1_000_000_000,
+            message_indexes: true,
             max_file_size: 0,
             max_file_duration_ns: 0,
         }
@@ -94,13 +100,13 @@ pub struct ChannelId(pub u16);
 #[derive(Debug)]
 struct Sink {
     w: BufWriter<File>,
-    pos: Rc<Cell<u64>>,
+    pos: Arc<AtomicU64>,
 }
 
 impl Write for Sink {
     fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
         let n = self.w.write(b)?;
-        self.pos.set(self.pos.get() + n as u64);
+        self.pos.fetch_add(n as u64, Ordering::Relaxed);
         Ok(n)
     }
     fn flush(&mut self) -> std::io::Result<()> {
@@ -111,7 +117,7 @@ impl Write for Sink {
 impl Seek for Sink {
     fn seek(&mut self, to: SeekFrom) -> std::io::Result<u64> {
         let p = self.w.seek(to)?;
-        self.pos.set(p);
+        self.pos.store(p, Ordering::Relaxed);
         Ok(p)
     }
 }
@@ -131,7 +137,7 @@ struct Decl {
 struct FileWriter {
     path: PathBuf,
     w: mcap::Writer<Sink>,
-    pos: Rc<Cell<u64>>,
+    pos: Arc<AtomicU64>,
     /// Declared channel index → this file's channel id (added on its first message in the file).
     channel_ids: Vec<Option<u16>>,
     schema_ids: HashMap<String, u16>,
@@ -159,6 +165,7 @@ pub(crate) fn mcap_options(opts: &WriterOptions) -> mcap::WriteOptions {
         .compression_level(opts.compression_level)
         .compression_threads(0)
         .chunk_size(Some(opts.chunk_size))
+        .emit_message_indexes(opts.message_indexes)
 }
 
 impl FileWriter {
@@ -170,7 +177,7 @@ impl FileWriter {
                 BagError::Io { path: path.to_path_buf(), what: "create", source: e }
             }
         })?;
-        let pos = Rc::new(Cell::new(0));
+        let pos = Arc::new(AtomicU64::new(0));
         let sink = Sink { w: BufWriter::with_capacity(256 << 10, file), pos: pos.clone() };
         let mut w = mcap_options(opts).create(sink).map_err(mcap_err(path))?;
         // The header reaches the OS at once, so even a recorder killed at once leaves an MCAP file.
@@ -335,7 +342,7 @@ impl BagWriter {
         if file.messages == 0 {
             return Ok(());
         }
-        let by_size = self.opts.max_file_size > 0 && file.pos.get() >= self.opts.max_file_size;
+        let by_size = self.opts.max_file_size > 0 && file.pos.load(Ordering::Relaxed) >= self.opts.max_file_size;
         let by_time = self.opts.max_file_duration_ns > 0 && log_time_ns.saturating_sub(file.start) >= self.opts.max_file_duration_ns;
         if !(by_size || by_time) {
             return Ok(());

@@ -175,6 +175,8 @@ pub fn test_dir(name: &str) -> tempfile::TempDir {
     tempfile::Builder::new().prefix(&format!("furuta-recorder-{name}-")).tempdir().unwrap()
 }
 
+/// Small chunks (with message indexes, as by default: the truncation tests count each chunk's
+/// messages by them).
 pub fn small_chunks(compression: furuta_recorder::Compression) -> WriterOptions {
     WriterOptions { compression, chunk_size: 8 << 10, ..Default::default() }
 }
