@@ -36,6 +36,23 @@ class QubeState(IdlStruct, typename="furuta_msgs::msg::dds_::QubeState_"):
 @dataclass
 @annotate.final
 @annotate.cdrv0
+class QubeCommand(IdlStruct, typename="furuta_msgs::msg::dds_::QubeCommand_"):
+    stamp: Time
+    episode_id: t.uint32
+    step: t.uint32
+    voltage: t.float64
+
+
+@dataclass
+@annotate.final
+@annotate.cdrv0
+class Clock(IdlStruct, typename="rosgraph_msgs::msg::dds_::Clock_"):
+    clock: Time
+
+
+@dataclass
+@annotate.final
+@annotate.cdrv0
 class Candidate(IdlStruct, typename="furuta_msgs::msg::dds_::Candidate_"):
     candidate_id: t.uint32
     gains: t.array[t.float64, 4]

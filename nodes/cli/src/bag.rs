@@ -37,6 +37,10 @@ pub enum BagCommand {
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
     },
+    /// Publish a bag's messages onto the live DDS graph at their recorded timing, as `ros2 bag play`:
+    /// each topic with its recorded QoS. Keys: space pauses/resumes, s (or →) publishes the next
+    /// message while paused.
+    Play(PlayArgs),
     /// Per-episode CSVs (t, step, α, β, commanded and applied V, status flags) and an episode index.
     Export {
         /// A training's bag (directory or .mcap file), recorded with `--record all`.
@@ -45,6 +49,97 @@ pub enum BagCommand {
         #[arg(long, value_name = "DIR")]
         csv: PathBuf,
     },
+}
+
+#[derive(Debug, clap::Args)]
+pub struct PlayArgs {
+    /// The .mcap file or its bag directory.
+    path: PathBuf,
+    /// Bag time per wall time (2: twice as fast).
+    #[arg(short, long, default_value_t = 1.0)]
+    rate: f64,
+    /// Play again from the start when the bag ends (until Ctrl-C).
+    #[arg(short, long = "loop")]
+    repeat: bool,
+    /// Only these topics (comma-separated or repeated).
+    #[arg(long, value_delimiter = ',')]
+    topics: Vec<String>,
+    /// Only the topics matching this regular expression (found anywhere in the name).
+    #[arg(short = 'e', long = "regex", value_name = "REGEX")]
+    regex: Option<String>,
+    /// Not these topics.
+    #[arg(long, value_delimiter = ',')]
+    exclude: Vec<String>,
+    /// Not the topics matching this regular expression.
+    #[arg(short = 'x', long = "exclude-regex", value_name = "REGEX")]
+    exclude_regex: Option<String>,
+    /// Start this many seconds of bag time after the first message.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.0)]
+    start_offset: f64,
+    /// Publish /clock with the bag's time (at HZ, default 40 as ros2 bag play), so nodes run with
+    /// use_sim_time:=true follow the playback.
+    #[arg(long, value_name = "HZ", num_args = 0..=1, default_missing_value = "40")]
+    clock: Option<f64>,
+    /// Start paused (space plays, s steps).
+    #[arg(long)]
+    start_paused: bool,
+    /// Seconds to wait after creating the publishers (for subscribers to discover them).
+    #[arg(short, long, value_name = "SECONDS", default_value_t = 0.5)]
+    delay: f64,
+    /// Publish a topic under another name: `--remap /qube/state:=/replay/state` (repeatable).
+    #[arg(short = 'm', long, value_name = "FROM:=TO")]
+    remap: Vec<String>,
+    /// DDS domain (default: ROS_DOMAIN_ID, else 0). Discovery stays on loopback unless
+    /// ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET.
+    #[arg(long)]
+    domain_id: Option<u16>,
+}
+
+fn play(args: &PlayArgs) -> anyhow::Result<()> {
+    let seconds = |what: &str, v: f64| {
+        if v.is_finite() && v >= 0.0 { Ok(std::time::Duration::from_secs_f64(v)) } else { Err(input_error(format!("{what} {v}: must be a number of seconds ≥ 0"))) }
+    };
+    let mut dds = furuta_dds::DdsOptions::from_env().map_err(|e| input_error(e.to_string()))?;
+    if let Some(d) = args.domain_id {
+        if d > 232 {
+            return Err(input_error(format!("--domain-id {d}: expected 0..=232")));
+        }
+        dds.domain_id = d;
+    }
+    for rule in &args.remap {
+        let Some((from, to)) = rule.split_once(":=").filter(|(f, t)| f.starts_with('/') && t.starts_with('/')) else {
+            return Err(input_error(format!("--remap {rule}: expected /from:=/to")));
+        };
+        dds.remap.insert(from.to_string(), to.to_string());
+    }
+    let filter = furuta_recorder::TopicFilter::new(&args.topics, args.regex.as_deref(), &args.exclude, args.exclude_regex.as_deref())
+        .map_err(|e| input_error(e.to_string()))?;
+    let opts = furuta_dds::player::PlayOptions {
+        dds,
+        rate: args.rate,
+        repeat: args.repeat,
+        filter,
+        start_offset: seconds("--start-offset", args.start_offset)?,
+        clock_hz: args.clock,
+        start_paused: args.start_paused,
+        delay: seconds("--delay", args.delay)?,
+        keys: true,
+    };
+    let report = furuta_dds::player::play(&args.path, &opts).map_err(|e| match e {
+        furuta_dds::DdsError::Usage(what) => input_error(what),
+        other => anyhow::anyhow!(other),
+    })?;
+    for (topic, n) in &report.published {
+        println!("{topic}: {n} messages");
+    }
+    for (topic, why) in &report.skipped {
+        println!("{topic}: not played ({why})");
+    }
+    if report.clock_messages > 0 {
+        println!("/clock: {} messages", report.clock_messages);
+    }
+    println!("played {} messages, {} pass(es) through {}", report.total(), report.passes, args.path.display());
+    Ok(())
 }
 
 pub fn run(command: &BagCommand) -> anyhow::Result<()> {
@@ -75,6 +170,7 @@ pub fn run(command: &BagCommand) -> anyhow::Result<()> {
             println!("recovered bag: {} ({} messages); {} is unchanged", report.output.display(), report.messages_kept, path.display());
         }
         BagCommand::Rejudge { path, config, out } => return rejudge(path, config.as_deref(), out.as_deref()),
+        BagCommand::Play(args) => return play(args),
         BagCommand::Export { path, csv } => {
             let n = furuta_graph::from_bag::export_csv(path, csv).map_err(|e| input_error(e.to_string()))?;
             println!("{n} episodes written to {} (episode_<id>.csv, episodes.csv)", csv.display());

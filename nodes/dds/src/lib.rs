@@ -84,6 +84,7 @@ pub mod bench;
 mod executor;
 pub mod launch;
 mod options;
+pub mod player;
 pub mod qos;
 pub mod rosargs;
 mod transport;

@@ -55,6 +55,11 @@ macro_rules! endpoints {
             pub(crate) fn guid(&self) -> rustdds::GUID {
                 match self { $(Writer::$variant(p) => p.guid()),* }
             }
+
+            /// The ROS type name (`pkg/msg/Type`) of what this writer writes.
+            pub(crate) fn type_name(&self) -> &'static str {
+                match self { $(Writer::$variant(_) => <$variant as RosMessage>::TYPE_NAME),* }
+            }
         }
 
         impl Reader {

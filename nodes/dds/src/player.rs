@@ -1,0 +1,412 @@
+//! `furuta bag play`: a bag's messages published onto the live DDS graph as `ros2 bag play` does —
+//! at their recorded timing scaled by a rate, from an offset, looped, with `/clock`, paused and
+//! stepped from the keyboard, each topic with its recorded QoS and under its remapped name.
+//!
+//! One tokio current-thread runtime paces the messages and listens to the keys; a reader thread
+//! reads ahead through the bag's indexes (the bag reader is blocking file I/O) into a bounded queue.
+
+use std::collections::BTreeMap;
+use std::net::Ipv4Addr;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use furuta_msgs::{Clock, Message, RosMessage, Time};
+use furuta_recorder::{BagReader, ReadFilter, TopicFilter, qos_from_yaml};
+use furuta_runtime::topics;
+use ros2_client::{Context as RosContext, NodeName, NodeOptions};
+use rustdds::DomainParticipantBuilder;
+use tokio::sync::mpsc;
+use tokio::time::Instant;
+use tracing::{info, warn};
+
+use crate::options::DiscoveryRange;
+use crate::transport::{MAPPED_TYPES, Writer};
+use crate::{DdsError, DdsOptions, qos};
+
+/// What to play and how.
+#[derive(Debug, Clone)]
+pub struct PlayOptions {
+    /// Domain, loopback or subnet, and `--remap` (`dds.remap`).
+    pub dds: DdsOptions,
+    /// Bag time per wall time (2: twice as fast).
+    pub rate: f64,
+    /// Start again from the beginning when the bag ends.
+    pub repeat: bool,
+    pub filter: TopicFilter,
+    /// Skip this much bag time from the first message.
+    pub start_offset: Duration,
+    /// Publish `/clock` with the bag's time at this rate (Hz).
+    pub clock_hz: Option<f64>,
+    pub start_paused: bool,
+    /// Wait this long after creating the publishers (discovery) before the first message.
+    pub delay: Duration,
+    /// Read keys from stdin: space pauses/resumes, `s` (or →) publishes the next message while paused.
+    pub keys: bool,
+}
+
+/// What a playback published.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PlayReport {
+    /// Messages published, per recorded topic name.
+    pub published: BTreeMap<String, u64>,
+    /// Topics of the bag left out, with the reason (not selected, no DDS mapping for the type).
+    pub skipped: BTreeMap<String, String>,
+    /// `/clock` messages published.
+    pub clock_messages: u64,
+    /// Times the bag was played through.
+    pub passes: u32,
+}
+
+impl PlayReport {
+    pub fn total(&self) -> u64 {
+        self.published.values().sum()
+    }
+}
+
+/// One played topic.
+struct Played {
+    /// The recorded name (for the report) and the writer under the remapped one.
+    topic: String,
+    writer: Writer,
+}
+
+/// From the reader thread: a message, or the end of one pass through the bag.
+enum Item {
+    Message { topic: usize, log_time: u64, data: Vec<u8> },
+    EndOfPass,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Key {
+    TogglePause,
+    Step,
+}
+
+/// Plays `bag` (a bag directory or one MCAP file) until its end (or forever with `repeat`).
+pub fn play(bag: &Path, opts: &PlayOptions) -> Result<PlayReport, DdsError> {
+    if !(opts.rate.is_finite() && opts.rate > 0.0) {
+        return Err(DdsError::Usage(format!("--rate {}: must be a number > 0", opts.rate)));
+    }
+    if let Some(hz) = opts.clock_hz
+        && !(hz.is_finite() && hz > 0.0)
+    {
+        return Err(DdsError::Usage(format!("--clock {hz}: must be a frequency > 0 Hz")));
+    }
+    let reader = BagReader::open(bag).map_err(|e| DdsError::Usage(e.to_string()))?;
+    let info = furuta_recorder::info(bag).map_err(|e| DdsError::Usage(e.to_string()))?;
+
+    let mut builder = DomainParticipantBuilder::new(opts.dds.domain_id);
+    if opts.dds.discovery == DiscoveryRange::Localhost {
+        builder = builder.with_only_networks([Ipv4Addr::LOCALHOST]);
+    }
+    let participant = builder.build().map_err(|e| DdsError::Setup(format!("DDS participant on domain {}: {e:?}", opts.dds.domain_id)))?;
+    let context = RosContext::from_domain_participant(participant).map_err(|e| DdsError::Setup(format!("ROS context: {e:?}")))?;
+    let node_name = NodeName::new(&opts.dds.namespace, "furuta_player").map_err(|e| DdsError::Usage(format!("node name: {e:?}")))?;
+    let mut node = context
+        .new_node(node_name, NodeOptions::new().enable_rosout(true).start_parameter_services(false))
+        .map_err(|e| DdsError::Setup(format!("ROS node furuta_player: {e:?}")))?;
+
+    // One writer per selected topic, with the QoS it was recorded with.
+    let mut report = PlayReport::default();
+    let mut played = Vec::new();
+    let mut index = BTreeMap::new();
+    for channel in reader.channels() {
+        let topic = &channel.topic;
+        if !opts.filter.accepts(topic) {
+            report.skipped.insert(topic.clone(), "not selected".into());
+            continue;
+        }
+        let Some(&type_name) = MAPPED_TYPES.iter().find(|t| **t == channel.type_name) else {
+            report.skipped.insert(topic.clone(), format!("type {} has no DDS mapping here", channel.type_name));
+            continue;
+        };
+        let recorded_qos = qos_from_yaml(&channel.offered_qos_profiles).unwrap_or(topics::DEFAULT);
+        let name = opts.dds.resolve(topic);
+        let writer = Writer::create(&mut node, &name, type_name, qos::writer_qos(&recorded_qos))?;
+        index.insert(topic.clone(), played.len());
+        played.push(Played { topic: topic.clone(), writer });
+        report.published.insert(topic.clone(), 0);
+    }
+    for (topic, why) in &report.skipped {
+        info!(topic, "not played: {why}");
+    }
+    let clock = match opts.clock_hz {
+        Some(_) => Some(Writer::create(&mut node, &opts.dds.resolve(topics::CLOCK), Clock::TYPE_NAME, qos::writer_qos(&topics::CLOCK_QOS))?),
+        None => None,
+    };
+    let start_ns = info.start_ns + opts.start_offset.as_nanos() as u64;
+    let filter = ReadFilter { topics: Some(index.keys().cloned().collect()), start_ns: Some(start_ns), end_ns: None };
+
+    // The reader thread: every pass through the bag into a bounded queue (read-ahead).
+    let (items, mut queue) = mpsc::channel::<Result<Item, String>>(4096);
+    let repeat = opts.repeat;
+    let index_for_reader = index.clone();
+    let bag_path: PathBuf = bag.to_path_buf();
+    let reading = std::thread::Builder::new()
+        .name("bag-reader".into())
+        .spawn(move || read_ahead(reader, &filter, &index_for_reader, repeat, &items, &bag_path))
+        .map_err(|e| DdsError::Setup(format!("bag reader thread: {e}")))?;
+
+    let (key_tx, keys) = mpsc::unbounded_channel();
+    let terminal = if opts.keys { spawn_key_reader(key_tx) } else { None };
+    let stop = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, stop.clone()).map_err(|e| DdsError::Setup(format!("signal handler: {e}")))?;
+    }
+
+    std::thread::sleep(opts.delay);
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_time()
+        .build()
+        .map_err(|e| DdsError::Setup(format!("tokio runtime: {e}")))?;
+    let result = runtime.block_on(pace(&played, clock.as_ref(), opts, start_ns, &mut queue, keys, &stop, &mut report));
+    if let Some(saved) = terminal {
+        stty(&[&saved]);
+    }
+    drop(queue); // the reader thread ends at its next send
+    let _ = reading.join();
+    result?;
+    // Reliable samples still being sent when the writers drop would be lost: let them go out.
+    std::thread::sleep(opts.dds.linger);
+    Ok(report)
+}
+
+fn read_ahead(
+    reader: BagReader,
+    filter: &ReadFilter,
+    index: &BTreeMap<String, usize>,
+    repeat: bool,
+    items: &mpsc::Sender<Result<Item, String>>,
+    bag: &Path,
+) {
+    loop {
+        let messages = match reader.read(filter) {
+            Ok(m) => m,
+            Err(e) => {
+                let _ = items.blocking_send(Err(e.to_string()));
+                return;
+            }
+        };
+        for m in messages {
+            let item = match m {
+                Ok(m) => match index.get(&m.channel.topic) {
+                    Some(&topic) => Ok(Item::Message { topic, log_time: m.log_time, data: m.data }),
+                    None => continue,
+                },
+                Err(e) => Err(format!("{}: {e}", bag.display())),
+            };
+            let failed = item.is_err();
+            if items.blocking_send(item).is_err() || failed {
+                return;
+            }
+        }
+        if items.blocking_send(Ok(Item::EndOfPass)).is_err() || !repeat {
+            return;
+        }
+    }
+}
+
+/// Keys from stdin, one byte at a time (a terminal is put in non-canonical mode with `stty`);
+/// returns the terminal's settings to restore, if stdin is one.
+fn spawn_key_reader(keys: mpsc::UnboundedSender<Key>) -> Option<String> {
+    use std::io::{IsTerminal, Read};
+    let terminal = std::io::stdin().is_terminal();
+    let saved = if terminal { stty(&["-g"]) } else { None };
+    if terminal {
+        stty(&["-icanon", "-echo", "min", "1"]);
+        eprintln!("furuta bag play: space pauses/resumes, s (or →) steps while paused, Ctrl-C stops");
+    }
+    let _ = std::thread::Builder::new().name("keys".into()).spawn(move || {
+        let mut stdin = std::io::stdin().lock();
+        let mut byte = [0u8; 1];
+        let mut escape = 0; // progress through ESC [ C (the right arrow)
+        while let Ok(1) = stdin.read(&mut byte) {
+            let key = match (escape, byte[0]) {
+                (_, 0x1b) => {
+                    escape = 1;
+                    None
+                }
+                (1, b'[') => {
+                    escape = 2;
+                    None
+                }
+                (2, b'C') => Some(Key::Step),
+                (_, b' ') => Some(Key::TogglePause),
+                (_, b's') => Some(Key::Step),
+                _ => None,
+            };
+            if byte[0] != 0x1b && byte[0] != b'[' {
+                escape = 0;
+            }
+            if let Some(key) = key
+                && keys.send(key).is_err()
+            {
+                break;
+            }
+        }
+    });
+    saved
+}
+
+/// Runs `stty` on the terminal of stdin; its output (for `-g`), if it ran.
+fn stty(args: &[&str]) -> Option<String> {
+    let out = std::process::Command::new("stty").args(args).stdin(std::process::Stdio::inherit()).output().ok()?;
+    out.status.success().then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+}
+
+/// The bag's clock during playback: bag time = `anchor_bag + (now − anchor_wall) · rate` while
+/// playing, frozen while paused.
+struct BagClock {
+    rate: f64,
+    anchor_wall: Instant,
+    anchor_bag: u64,
+    paused: bool,
+}
+
+impl BagClock {
+    fn now(&self) -> u64 {
+        if self.paused {
+            return self.anchor_bag;
+        }
+        self.anchor_bag + (self.anchor_wall.elapsed().as_secs_f64() * self.rate * 1e9) as u64
+    }
+
+    /// The wall time at which bag time `t` comes (while playing).
+    fn wall_at(&self, t: u64) -> Instant {
+        let ahead = t.saturating_sub(self.anchor_bag) as f64 / self.rate / 1e9;
+        self.anchor_wall + Duration::from_secs_f64(ahead)
+    }
+
+    fn pause(&mut self) {
+        self.anchor_bag = self.now();
+        self.paused = true;
+    }
+
+    fn resume(&mut self) {
+        self.anchor_wall = Instant::now();
+        self.paused = false;
+    }
+
+    /// Jump to bag time `t` (a step, a new pass).
+    fn set(&mut self, t: u64) {
+        self.anchor_bag = t;
+        self.anchor_wall = Instant::now();
+    }
+}
+
+async fn pace(
+    played: &[Played],
+    clock: Option<&Writer>,
+    opts: &PlayOptions,
+    start_ns: u64,
+    queue: &mut mpsc::Receiver<Result<Item, String>>,
+    mut keys: mpsc::UnboundedReceiver<Key>,
+    stop: &AtomicBool,
+    report: &mut PlayReport,
+) -> Result<(), DdsError> {
+    let mut bag = BagClock { rate: opts.rate, anchor_wall: Instant::now(), anchor_bag: start_ns, paused: opts.start_paused };
+    if opts.start_paused {
+        info!("paused: space resumes, s steps");
+    }
+    let clock_period = opts.clock_hz.map(|hz| Duration::from_secs_f64(1.0 / hz));
+    let mut next_clock = Instant::now();
+    let mut keys_open = opts.keys;
+    let result = async {
+        'items: while let Some(item) = queue.recv().await {
+            let (topic, log_time, data) = match item.map_err(DdsError::Usage)? {
+                Item::Message { topic, log_time, data } => (topic, log_time, data),
+                Item::EndOfPass => {
+                    report.passes += 1;
+                    bag.set(start_ns);
+                    continue;
+                }
+            };
+            // Wait for the message's time, publishing /clock and answering keys meanwhile.
+            loop {
+                if stop.load(Ordering::Relaxed) {
+                    info!("stopped by a signal");
+                    break 'items;
+                }
+                let due = if bag.paused { None } else { Some(bag.wall_at(log_time)) };
+                if due.is_some_and(|d| d <= Instant::now()) {
+                    break;
+                }
+                if bag.paused && !keys_open {
+                    warn!("paused with no keyboard (stdin closed): stopping");
+                    break 'items;
+                }
+                let clock_due = clock_period.map(|_| next_clock);
+                tokio::select! {
+                    _ = sleep_until(due), if due.is_some() => break,
+                    _ = sleep_until(clock_due), if clock_due.is_some() => {
+                        publish_clock(clock, bag.now(), report)?;
+                        next_clock += clock_period.unwrap_or_default();
+                    }
+                    key = keys.recv(), if keys_open => match key {
+                        Some(Key::TogglePause) if bag.paused => { bag.resume(); info!("playing"); }
+                        Some(Key::TogglePause) => { bag.pause(); info!("paused at {:.3} s", (bag.now() - start_ns) as f64 / 1e9); }
+                        Some(Key::Step) if bag.paused => { bag.set(log_time.max(bag.now())); bag.paused = true; break; }
+                        Some(Key::Step) => {}
+                        None => keys_open = false,
+                    },
+                    // Signals are seen within this.
+                    _ = tokio::time::sleep(Duration::from_millis(50)) => {}
+                }
+            }
+            let p = &played[topic];
+            let message = match Message::from_cdr(p.writer.type_name(), &data) {
+                Ok(m) => m,
+                Err(e) => {
+                    warn!(topic = %p.topic, log_time, "not published: {e}");
+                    continue;
+                }
+            };
+            p.writer.publish(&message).map_err(|e| DdsError::Setup(format!("publish on {}: {e}", p.topic)))?;
+            *report.published.entry(p.topic.clone()).or_default() += 1;
+        }
+        Ok(())
+    }
+    .await;
+    result
+}
+
+async fn sleep_until(at: Option<Instant>) {
+    match at {
+        Some(at) => tokio::time::sleep_until(at).await,
+        None => std::future::pending().await,
+    }
+}
+
+fn publish_clock(clock: Option<&Writer>, t: u64, report: &mut PlayReport) -> Result<(), DdsError> {
+    if let Some(writer) = clock {
+        let message = Message::Clock(Clock { clock: Time { sec: (t / 1_000_000_000) as i32, nanosec: (t % 1_000_000_000) as u32 } });
+        writer.publish(&message).map_err(|e| DdsError::Setup(format!("publish /clock: {e}")))?;
+        report.clock_messages += 1;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The bag clock: rate-scaled while playing, frozen while paused, resumed where it stopped.
+    #[test]
+    fn bag_clock_scales_freezes_and_resumes() {
+        let mut c = BagClock { rate: 2.0, anchor_wall: Instant::now(), anchor_bag: 1_000, paused: false };
+        // Two seconds of bag time come after one second of wall time.
+        let at = c.wall_at(1_000 + 2_000_000_000);
+        let dt = at.duration_since(c.anchor_wall).as_secs_f64();
+        assert!((dt - 1.0).abs() < 1e-9, "{dt}");
+        c.pause();
+        let frozen = c.now();
+        std::thread::sleep(Duration::from_millis(20));
+        assert_eq!(c.now(), frozen, "paused time stands still");
+        c.resume();
+        assert!(c.now() >= frozen && c.now() < frozen + 200_000_000, "resumes where it paused");
+        c.set(5);
+        assert!(c.now() < 5 + 200_000_000);
+    }
+}
