@@ -245,6 +245,7 @@ impl Node for EvaluatorNode {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use furuta_msgs::QubeState;
     use furuta_runtime::Probe;
 
     #[test]
