@@ -311,6 +311,14 @@ async fn pace(
         info!("paused: space resumes, s steps");
     }
     let clock_period = opts.clock_hz.map(|hz| Duration::from_secs_f64(1.0 / hz));
+    if clock.is_some() {
+        // The start time first, so use_sim_time nodes have a clock before the first message.
+        publish_clock(clock, start_ns, report)?;
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        if !bag.paused {
+            bag.set(start_ns);
+        }
+    }
     let mut next_clock = Instant::now();
     let mut keys_open = opts.keys;
     let result = async {

@@ -1,0 +1,195 @@
+//! `furuta bag play` heard over DDS by another process: `furuta node recorder` (its own participant,
+//! its own bag) records what the player publishes; its bag must hold every message of the chosen
+//! topics, in order, byte for byte, received at the chosen rate. A paused playback publishes
+//! nothing until stepped, one message per step, and the rest once resumed; a recorder run with
+//! `use_sim_time:=true` stamps what it hears with the player's `/clock`.
+//!
+//! Loopback only (the default discovery range), domains 181–183.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use furuta_msgs::{DiagnosticArray, QubeCommand, QubeState, RosMessage, Time};
+use furuta_recorder::{BagReader, BagWriter, WriterOptions};
+use furuta_runtime::topics;
+
+/// Steps recorded per topic, 2 ms apart (500 Hz): 0.598 s of bag time.
+const STEPS: u32 = 300;
+const PERIOD_NS: u64 = 2_000_000;
+const START_NS: u64 = 1_000_000_000_000;
+
+/// A recorded message: (topic, log time, CDR bytes).
+type Recorded = Vec<(String, u64, Vec<u8>)>;
+
+/// A bag of one episode's /qube/state and /qube/command (and a /diagnostics the player is told to
+/// leave out); returns it and its messages of the two loop topics in order.
+fn write_bag(dir: &Path) -> (PathBuf, Recorded) {
+    let bag = dir.join("source");
+    let mut w = BagWriter::create(&bag, "bag", WriterOptions::default()).unwrap();
+    let spec = |name: &str| topics::graph().into_iter().find(|t| t.name == name).unwrap();
+    let state = w.add_channel(topics::STATE, QubeState::TYPE_NAME, &QubeState::schema_text(), &spec(topics::STATE).qos).unwrap();
+    let command = w.add_channel(topics::COMMAND, QubeCommand::TYPE_NAME, &QubeCommand::schema_text(), &spec(topics::COMMAND).qos).unwrap();
+    let diag =
+        w.add_channel(topics::DIAGNOSTICS, DiagnosticArray::TYPE_NAME, &DiagnosticArray::schema_text(), &spec(topics::DIAGNOSTICS).qos).unwrap();
+    let mut sent = Vec::new();
+    for k in 0..STEPS {
+        let t = START_NS + k as u64 * PERIOD_NS;
+        let stamp = Time { sec: (t / 1_000_000_000) as i32, nanosec: (t % 1_000_000_000) as u32 };
+        let s = QubeState { stamp, episode_id: 7, step: k, alpha: 0.001 * k as f64, beta: -0.002 * k as f64, voltage: 0.0, status: 1 };
+        let bytes = s.to_cdr().unwrap();
+        w.write(state, t, t, &bytes).unwrap();
+        sent.push((topics::STATE.to_string(), t, bytes));
+        let c = QubeCommand { stamp, episode_id: 7, step: k, voltage: 0.01 * k as f64 };
+        let bytes = c.to_cdr().unwrap();
+        w.write(command, t + 1000, t + 1000, &bytes).unwrap();
+        sent.push((topics::COMMAND.to_string(), t + 1000, bytes));
+        if k % 100 == 0 {
+            w.write(diag, t, t, &DiagnosticArray::default().to_cdr().unwrap()).unwrap();
+        }
+    }
+    w.finish().unwrap();
+    (bag, sent)
+}
+
+struct Killed(Child);
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn furuta(domain: u16, args: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_furuta"));
+    c.args(args).env("ROS_DOMAIN_ID", domain.to_string()).env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST").stderr(Stdio::inherit());
+    c
+}
+
+/// `furuta node recorder` into `bag`, given time to discover before the player starts.
+fn recorder(domain: u16, bag: &Path, extra: &[&str]) -> Killed {
+    let bag_param = format!("bag:={}", bag.display());
+    let mut args = vec!["node", "recorder", "--ros-args", "-p", &bag_param];
+    for p in extra {
+        args.extend(["-p", p]);
+    }
+    let child = furuta(domain, &args).stdin(Stdio::null()).stdout(Stdio::null()).spawn().unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    Killed(child)
+}
+
+/// SIGINT: the recorder finishes its bag and exits 0.
+fn stop(mut recorder: Killed) {
+    std::thread::sleep(Duration::from_secs(1)); // the last samples in flight
+    assert!(Command::new("kill").args(["-INT", &recorder.0.id().to_string()]).status().unwrap().success());
+    assert!(recorder.0.wait().unwrap().success(), "the recorder finished its bag");
+}
+
+fn recorded(bag: &Path) -> Recorded {
+    let reader = BagReader::open(bag).unwrap();
+    let mut out: Recorded = Vec::new();
+    for m in reader.messages().unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic == topics::STATE || m.channel.topic == topics::COMMAND {
+            out.push((m.channel.topic.clone(), m.log_time, m.data));
+        }
+    }
+    out
+}
+
+fn per_topic(messages: &Recorded, topic: &str) -> Vec<Vec<u8>> {
+    messages.iter().filter(|(t, _, _)| t == topic).map(|(_, _, d)| d.clone()).collect()
+}
+
+fn unix_ns() -> u64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_nanos() as u64
+}
+
+#[test]
+fn another_process_hears_every_chosen_message_in_order_at_the_rate() {
+    let tmp = tempfile::Builder::new().prefix("furuta-bag-play-").tempdir().unwrap();
+    let (source, sent) = write_bag(tmp.path());
+    let domain = 181;
+    let heard = tmp.path().join("heard");
+    let rec = recorder(domain, &heard, &[]);
+    let source_arg = source.display().to_string();
+    let out = furuta(domain, &["bag", "play", &source_arg, "--rate", "0.5", "--topics", "/qube/state,/qube/command", "--delay", "1"])
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("/diagnostics: not played (not selected)") && text.contains("played 600 messages"), "{text}");
+    stop(rec);
+
+    let got = recorded(&heard);
+    for topic in [topics::STATE, topics::COMMAND] {
+        assert_eq!(per_topic(&got, topic), per_topic(&sent, topic), "{topic}: every message, in order, byte for byte");
+    }
+    assert!(BagReader::open(&heard).unwrap().channels().all(|c| c.topic != topics::DIAGNOSTICS), "/diagnostics was not played");
+    // Received at rate 0.5: the 0.598 s of the bag take 1.196 s (1× would take 0.6 s, 0.25× 2.4 s).
+    let span = (got.last().unwrap().1 - got.first().unwrap().1) as f64 / 1e9;
+    assert!((0.95..1.6).contains(&span), "span {span:.3} s at rate 0.5, expected about 1.196 s");
+}
+
+#[test]
+fn a_paused_playback_waits_steps_one_message_and_resumes() {
+    let tmp = tempfile::Builder::new().prefix("furuta-bag-play-").tempdir().unwrap();
+    let (source, sent) = write_bag(tmp.path());
+    let domain = 182;
+    let heard = tmp.path().join("heard");
+    let rec = recorder(domain, &heard, &[]);
+    let source_arg = source.display().to_string();
+    let mut play = Killed(
+        furuta(domain, &["bag", "play", &source_arg, "--start-paused", "--topics", "/qube/state", "--delay", "1"])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    use std::io::Write;
+    std::thread::sleep(Duration::from_secs(3));
+    let stdin = play.0.stdin.as_mut().unwrap();
+    let stepped = unix_ns();
+    stdin.write_all(b"s").unwrap();
+    stdin.flush().unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let resumed = unix_ns();
+    stdin.write_all(b" ").unwrap();
+    stdin.flush().unwrap();
+    assert!(play.0.wait().unwrap().success());
+    stop(rec);
+
+    let got = recorded(&heard);
+    assert_eq!(per_topic(&got, topics::STATE), per_topic(&sent, topics::STATE), "every state, in order");
+    assert!(got[0].1 >= stepped, "nothing before the step (first at {}, step at {stepped})", got[0].1);
+    assert!(got[0].1 < resumed, "the step published one message at once");
+    assert!(got[1].1 >= resumed, "one message per step (second at {}, resumed at {resumed})", got[1].1);
+}
+
+#[test]
+fn a_use_sim_time_node_follows_the_players_clock() {
+    let tmp = tempfile::Builder::new().prefix("furuta-bag-play-").tempdir().unwrap();
+    let (source, sent) = write_bag(tmp.path());
+    let domain = 183;
+    let heard = tmp.path().join("heard");
+    let rec = recorder(domain, &heard, &["use_sim_time:=true"]);
+    let source_arg = source.display().to_string();
+    let out = furuta(domain, &["bag", "play", &source_arg, "--clock", "200", "--topics", "/qube/state", "--delay", "1"])
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    stop(rec);
+
+    let got = recorded(&heard);
+    assert_eq!(per_topic(&got, topics::STATE), per_topic(&sent, topics::STATE), "every state, in order");
+    // The recorder's clock is the player's /clock (200 Hz of wall time at rate 1: 5 ms of bag
+    // time), not the wall clock (which is ~1.8e18 ns, far outside the bag's 1,000 s).
+    let end = START_NS + (STEPS as u64 - 1) * PERIOD_NS;
+    for ((_, heard_at, _), (_, sent_at, _)) in got.iter().zip(sent.iter().filter(|(t, _, _)| t == topics::STATE)) {
+        assert!(*heard_at <= end + 50_000_000, "stamped {heard_at}, after the bag's end {end}");
+        assert!(heard_at.abs_diff(*sent_at) < 50_000_000, "stamped {heard_at} for a message of bag time {sent_at}");
+    }
+    assert!(got.windows(2).all(|w| w[0].1 <= w[1].1), "sim time never goes back");
+}
