@@ -97,7 +97,11 @@ pub struct PlayArgs {
 
 fn play(args: &PlayArgs) -> anyhow::Result<()> {
     let seconds = |what: &str, v: f64| {
-        if v.is_finite() && v >= 0.0 { Ok(std::time::Duration::from_secs_f64(v)) } else { Err(input_error(format!("{what} {v}: must be a number of seconds ≥ 0"))) }
+        if v.is_finite() && v >= 0.0 {
+            Ok(std::time::Duration::from_secs_f64(v))
+        } else {
+            Err(input_error(format!("{what} {v}: must be a number of seconds ≥ 0")))
+        }
     };
     let mut dds = furuta_dds::DdsOptions::from_env().map_err(|e| input_error(e.to_string()))?;
     if let Some(d) = args.domain_id {

@@ -129,10 +129,14 @@ pub fn run(args: &BenchBagArgs) -> anyhow::Result<()> {
 /// Writes the stream into a new bag, by the calling thread or a writer thread; the bag's size.
 fn replay(stream: &[furuta_recorder::Message], dir: &std::path::Path, opts: WriterOptions, background: bool) -> anyhow::Result<u64> {
     enum Writer {
-        Direct(BagWriter),
+        Direct(Box<BagWriter>),
         Background(BackgroundWriter),
     }
-    let mut w = if background { Writer::Background(BackgroundWriter::create(dir, "bag", opts)?) } else { Writer::Direct(BagWriter::create(dir, "bag", opts)?) };
+    let mut w = if background {
+        Writer::Background(BackgroundWriter::create(dir, "bag", opts)?)
+    } else {
+        Writer::Direct(Box::new(BagWriter::create(dir, "bag", opts)?))
+    };
     let mut ids = std::collections::HashMap::new();
     for m in stream {
         let c = &m.channel;

@@ -30,8 +30,9 @@ fn write_bag(dir: &Path) -> (PathBuf, Recorded) {
     let spec = |name: &str| topics::graph().into_iter().find(|t| t.name == name).unwrap();
     let state = w.add_channel(topics::STATE, QubeState::TYPE_NAME, &QubeState::schema_text(), &spec(topics::STATE).qos).unwrap();
     let command = w.add_channel(topics::COMMAND, QubeCommand::TYPE_NAME, &QubeCommand::schema_text(), &spec(topics::COMMAND).qos).unwrap();
-    let diag =
-        w.add_channel(topics::DIAGNOSTICS, DiagnosticArray::TYPE_NAME, &DiagnosticArray::schema_text(), &spec(topics::DIAGNOSTICS).qos).unwrap();
+    let diag = w
+        .add_channel(topics::DIAGNOSTICS, DiagnosticArray::TYPE_NAME, &DiagnosticArray::schema_text(), &spec(topics::DIAGNOSTICS).qos)
+        .unwrap();
     let mut sent = Vec::new();
     for k in 0..STEPS {
         let t = START_NS + k as u64 * PERIOD_NS;
@@ -44,7 +45,7 @@ fn write_bag(dir: &Path) -> (PathBuf, Recorded) {
         let bytes = c.to_cdr().unwrap();
         w.write(command, t + 1000, t + 1000, &bytes).unwrap();
         sent.push((topics::COMMAND.to_string(), t + 1000, bytes));
-        if k % 100 == 0 {
+        if k.is_multiple_of(100) {
             w.write(diag, t, t, &DiagnosticArray::default().to_cdr().unwrap()).unwrap();
         }
     }

@@ -133,7 +133,9 @@ pub fn play(bag: &Path, opts: &PlayOptions) -> Result<PlayReport, DdsError> {
         info!(topic, "not played: {why}");
     }
     let clock = match opts.clock_hz {
-        Some(_) => Some(Writer::create(&mut node, &opts.dds.resolve(topics::CLOCK), Clock::TYPE_NAME, qos::writer_qos(&topics::CLOCK_QOS))?),
+        Some(_) => {
+            Some(Writer::create(&mut node, &opts.dds.resolve(topics::CLOCK), Clock::TYPE_NAME, qos::writer_qos(&topics::CLOCK_QOS))?)
+        }
         None => None,
     };
     let start_ns = info.start_ns + opts.start_offset.as_nanos() as u64;
@@ -157,11 +159,9 @@ pub fn play(bag: &Path, opts: &PlayOptions) -> Result<PlayReport, DdsError> {
     }
 
     std::thread::sleep(opts.delay);
-    let runtime = tokio::runtime::Builder::new_current_thread()
-        .enable_time()
-        .build()
-        .map_err(|e| DdsError::Setup(format!("tokio runtime: {e}")))?;
-    let result = runtime.block_on(pace(&played, clock.as_ref(), opts, start_ns, &mut queue, keys, &stop, &mut report));
+    let runtime =
+        tokio::runtime::Builder::new_current_thread().enable_time().build().map_err(|e| DdsError::Setup(format!("tokio runtime: {e}")))?;
+    let result = runtime.block_on(pace(&played, clock.as_ref(), opts, start_ns, &mut queue, Controls { keys, stop: &stop }, &mut report));
     if let Some(saved) = terminal {
         stty(&[&saved]);
     }
@@ -296,16 +296,22 @@ impl BagClock {
     }
 }
 
+/// What can interrupt the pacing: keys and signals.
+struct Controls<'a> {
+    keys: mpsc::UnboundedReceiver<Key>,
+    stop: &'a AtomicBool,
+}
+
 async fn pace(
     played: &[Played],
     clock: Option<&Writer>,
     opts: &PlayOptions,
     start_ns: u64,
     queue: &mut mpsc::Receiver<Result<Item, String>>,
-    mut keys: mpsc::UnboundedReceiver<Key>,
-    stop: &AtomicBool,
+    controls: Controls<'_>,
     report: &mut PlayReport,
 ) -> Result<(), DdsError> {
+    let Controls { mut keys, stop } = controls;
     let mut bag = BagClock { rate: opts.rate, anchor_wall: Instant::now(), anchor_bag: start_ns, paused: opts.start_paused };
     if opts.start_paused {
         info!("paused: space resumes, s steps");
@@ -321,63 +327,59 @@ async fn pace(
     }
     let mut next_clock = Instant::now();
     let mut keys_open = opts.keys;
-    let result = async {
-        'items: while let Some(item) = queue.recv().await {
-            let (topic, log_time, data) = match item.map_err(DdsError::Usage)? {
-                Item::Message { topic, log_time, data } => (topic, log_time, data),
-                Item::EndOfPass => {
-                    report.passes += 1;
-                    bag.set(start_ns);
-                    continue;
-                }
-            };
-            // Wait for the message's time, publishing /clock and answering keys meanwhile.
-            loop {
-                if stop.load(Ordering::Relaxed) {
-                    info!("stopped by a signal");
-                    break 'items;
-                }
-                let due = if bag.paused { None } else { Some(bag.wall_at(log_time)) };
-                if due.is_some_and(|d| d <= Instant::now()) {
-                    break;
-                }
-                if bag.paused && !keys_open {
-                    warn!("paused with no keyboard (stdin closed): stopping");
-                    break 'items;
-                }
-                let clock_due = clock_period.map(|_| next_clock);
-                tokio::select! {
-                    _ = sleep_until(due), if due.is_some() => break,
-                    _ = sleep_until(clock_due), if clock_due.is_some() => {
-                        publish_clock(clock, bag.now(), report)?;
-                        next_clock += clock_period.unwrap_or_default();
-                    }
-                    key = keys.recv(), if keys_open => match key {
-                        Some(Key::TogglePause) if bag.paused => { bag.resume(); info!("playing"); }
-                        Some(Key::TogglePause) => { bag.pause(); info!("paused at {:.3} s", (bag.now() - start_ns) as f64 / 1e9); }
-                        Some(Key::Step) if bag.paused => { bag.set(log_time.max(bag.now())); bag.paused = true; break; }
-                        Some(Key::Step) => {}
-                        None => keys_open = false,
-                    },
-                    // Signals are seen within this.
-                    _ = tokio::time::sleep(Duration::from_millis(50)) => {}
-                }
+    'items: while let Some(item) = queue.recv().await {
+        let (topic, log_time, data) = match item.map_err(DdsError::Usage)? {
+            Item::Message { topic, log_time, data } => (topic, log_time, data),
+            Item::EndOfPass => {
+                report.passes += 1;
+                bag.set(start_ns);
+                continue;
             }
-            let p = &played[topic];
-            let message = match Message::from_cdr(p.writer.type_name(), &data) {
-                Ok(m) => m,
-                Err(e) => {
-                    warn!(topic = %p.topic, log_time, "not published: {e}");
-                    continue;
+        };
+        // Wait for the message's time, publishing /clock and answering keys meanwhile.
+        loop {
+            if stop.load(Ordering::Relaxed) {
+                info!("stopped by a signal");
+                break 'items;
+            }
+            let due = if bag.paused { None } else { Some(bag.wall_at(log_time)) };
+            if due.is_some_and(|d| d <= Instant::now()) {
+                break;
+            }
+            if bag.paused && !keys_open {
+                warn!("paused with no keyboard (stdin closed): stopping");
+                break 'items;
+            }
+            let clock_due = clock_period.map(|_| next_clock);
+            tokio::select! {
+                _ = sleep_until(due), if due.is_some() => break,
+                _ = sleep_until(clock_due), if clock_due.is_some() => {
+                    publish_clock(clock, bag.now(), report)?;
+                    next_clock += clock_period.unwrap_or_default();
                 }
-            };
-            p.writer.publish(&message).map_err(|e| DdsError::Setup(format!("publish on {}: {e}", p.topic)))?;
-            *report.published.entry(p.topic.clone()).or_default() += 1;
+                key = keys.recv(), if keys_open => match key {
+                    Some(Key::TogglePause) if bag.paused => { bag.resume(); info!("playing"); }
+                    Some(Key::TogglePause) => { bag.pause(); info!("paused at {:.3} s", (bag.now() - start_ns) as f64 / 1e9); }
+                    Some(Key::Step) if bag.paused => { bag.set(log_time.max(bag.now())); bag.paused = true; break; }
+                    Some(Key::Step) => {}
+                    None => keys_open = false,
+                },
+                // Signals are seen within this.
+                _ = tokio::time::sleep(Duration::from_millis(50)) => {}
+            }
         }
-        Ok(())
+        let p = &played[topic];
+        let message = match Message::from_cdr(p.writer.type_name(), &data) {
+            Ok(m) => m,
+            Err(e) => {
+                warn!(topic = %p.topic, log_time, "not published: {e}");
+                continue;
+            }
+        };
+        p.writer.publish(&message).map_err(|e| DdsError::Setup(format!("publish on {}: {e}", p.topic)))?;
+        *report.published.entry(p.topic.clone()).or_default() += 1;
     }
-    .await;
-    result
+    Ok(())
 }
 
 async fn sleep_until(at: Option<Instant>) {

@@ -245,7 +245,7 @@ mod tests {
         let n = 3 * BATCH_MESSAGES as u64 + 17;
         for i in 0..n {
             let payload = [0u8, 1, 0, 0, (i % 251) as u8, (i >> 8) as u8];
-            w.write(if i % 3 == 0 { a } else { b }, 1_000 + i, 1_000 + i, &payload).unwrap();
+            w.write(if i.is_multiple_of(3) { a } else { b }, 1_000 + i, 1_000 + i, &payload).unwrap();
             if i == 5000 {
                 w.flush().unwrap();
                 w.write_metadata("run", &BTreeMap::from([("seed".into(), "7".into())])).unwrap();
@@ -259,7 +259,7 @@ mod tests {
             let m = m.unwrap();
             let i = i as u64;
             assert_eq!(m.log_time, 1_000 + i);
-            assert_eq!(m.channel.topic, if i % 3 == 0 { "/a" } else { "/b" });
+            assert_eq!(m.channel.topic, if i.is_multiple_of(3) { "/a" } else { "/b" });
             assert_eq!(m.data, vec![0u8, 1, 0, 0, (i % 251) as u8, (i >> 8) as u8]);
         }
     }
