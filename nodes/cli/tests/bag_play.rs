@@ -1,11 +1,16 @@
-//! `furuta bag play` heard over DDS by another process: `furuta node recorder` (its own participant,
-//! its own bag) records what the player publishes; its bag must hold every message of the chosen
-//! topics, in order, byte for byte, received at the chosen rate. A paused playback publishes
-//! nothing until stepped, one message per step, and the rest once resumed; a recorder run with
-//! `use_sim_time:=true` stamps what it hears with the player's `/clock`.
+//! `furuta bag play` heard over DDS by other processes:
+//! - a Cyclone DDS subscriber (tests/python/cyclone_play_subscriber.py; the middleware of
+//!   rmw_cyclonedds, an independent implementation) receives every message of the chosen topics,
+//!   in order, with the recorded values, at the chosen rate, under the remapped name, and `/clock`
+//!   following the bag;
+//! - `furuta node recorder` (its own participant, its own bag) holds every message byte for byte;
+//!   a paused playback publishes nothing until stepped, one message per step, the rest once
+//!   resumed; a recorder run with `use_sim_time:=true` stamps what it hears with the player's `/clock`.
 //!
-//! Loopback only (the default discovery range), domains 181–183.
+//! Loopback only (the default discovery range; Cyclone through tests/python/cyclone_loopback.xml),
+//! domains 181–184. Needs FURUTA_PYTHON (the README's test command sets it).
 
+use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
@@ -13,6 +18,7 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use furuta_msgs::{DiagnosticArray, QubeCommand, QubeState, RosMessage, Time};
 use furuta_recorder::{BagReader, BagWriter, WriterOptions};
 use furuta_runtime::topics;
+use serde_json::Value;
 
 /// Steps recorded per topic, 2 ms apart (500 Hz): 0.598 s of bag time.
 const STEPS: u32 = 300;
@@ -193,4 +199,59 @@ fn a_use_sim_time_node_follows_the_players_clock() {
         assert!(heard_at.abs_diff(*sent_at) < 50_000_000, "stamped {heard_at} for a message of bag time {sent_at}");
     }
     assert!(got.windows(2).all(|w| w[0].1 <= w[1].1), "sim time never goes back");
+}
+
+/// The Cyclone subscriber of `state_topic`, /qube/command and /clock, once its readers exist.
+fn cyclone(domain: u16, state_topic: &str) -> (Killed, std::io::Lines<BufReader<std::process::ChildStdout>>) {
+    let python = std::env::var("FURUTA_PYTHON").expect("FURUTA_PYTHON: run the README's test command (tests/run.sh)");
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/python");
+    let mut child = Command::new(python)
+        .arg(dir.join("cyclone_play_subscriber.py"))
+        .args([domain.to_string(), state_topic.into(), topics::COMMAND.into(), "2.0".into(), "90".into()])
+        .current_dir(&dir)
+        .env("CYCLONEDDS_URI", format!("file://{}", dir.join("cyclone_loopback.xml").display()))
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("run the Cyclone subscriber (FURUTA_PYTHON)");
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let ready = lines.next().unwrap().unwrap();
+    assert!(ready.starts_with("READY"), "{ready}");
+    (Killed(child), lines)
+}
+
+#[test]
+fn cyclone_hears_every_chosen_message_in_order_at_the_rate_with_clock_and_remap() {
+    let tmp = tempfile::Builder::new().prefix("furuta-bag-play-").tempdir().unwrap();
+    let (source, _) = write_bag(tmp.path());
+    let domain = 184;
+    let (mut sub, lines) = cyclone(domain, "/replay/state");
+    let source_arg = source.display().to_string();
+    let args = ["bag", "play", &source_arg, "--rate", "0.5", "--topics", "/qube/state,/qube/command", "--clock", "100"];
+    let out = furuta(domain, &args).args(["--remap", "/qube/state:=/replay/state", "--delay", "2"]).stdin(Stdio::null()).output().unwrap();
+    assert!(out.status.success());
+    let got: Vec<Value> = lines.map(|l| serde_json::from_str(&l.unwrap()).unwrap()).collect();
+    assert!(sub.0.wait().unwrap().success(), "the subscriber heard the playback and went quiet");
+
+    let of = |kind: &str| got.iter().filter(|v| v["kind"] == kind).collect::<Vec<_>>();
+    let all: Vec<u64> = (0..STEPS as u64).collect();
+    let steps = |kind: &str| of(kind).iter().map(|v| v["step"].as_u64().unwrap()).collect::<Vec<_>>();
+    assert_eq!(steps("state"), all, "every state, in order, under /replay/state");
+    assert_eq!(steps("command"), all, "every command, in order");
+    for v in of("state") {
+        let k = v["step"].as_f64().unwrap();
+        assert_eq!((v["episode_id"].as_u64(), v["alpha"].as_f64(), v["beta"].as_f64()), (Some(7), Some(0.001 * k), Some(-0.002 * k)));
+    }
+    // At rate 0.5 the 0.598 s of the bag take 1.196 s (1× would take 0.6 s, 0.25× 2.4 s).
+    let times: Vec<f64> = got.iter().filter(|v| v["kind"] != "clock").map(|v| v["t"].as_f64().unwrap()).collect();
+    let span = times.last().unwrap() - times.first().unwrap();
+    assert!((0.95..1.6).contains(&span), "span {span:.3} s at rate 0.5, expected about 1.196 s");
+    // /clock: the bag's time, never backwards, inside the bag's range, ~100 Hz of wall time.
+    let clock: Vec<u64> =
+        of("clock").iter().map(|v| v["clock"]["sec"].as_u64().unwrap() * 1_000_000_000 + v["clock"]["nanosec"].as_u64().unwrap()).collect();
+    assert!(clock.len() >= 60, "{} /clock messages in about 1.2 s at 100 Hz", clock.len());
+    assert!(clock.windows(2).all(|w| w[0] <= w[1]), "/clock never goes back");
+    let end = START_NS + (STEPS as u64 - 1) * PERIOD_NS + 1000;
+    assert!(clock.iter().all(|&t| (START_NS..=end).contains(&t)), "/clock within the bag's time");
 }
