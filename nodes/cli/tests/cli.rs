@@ -179,6 +179,13 @@ fn bag_commands_work_from_a_bag_and_name_bad_input() {
         (vec!["report", &nothing], "no-such-bag"),
         (vec!["train", "--out", &nothing, "--regex", "(unclosed"], "(unclosed"),
         (vec!["train", "--resume-from-bag", &nothing], "no-such-bag"),
+        (vec!["bag", "play", &nothing], "no-such-bag"),
+        (vec!["bag", "play", &bag, "--rate", "0"], "--rate 0"),
+        (vec!["bag", "play", &bag, "--rate", "NaN"], "--rate NaN"),
+        (vec!["bag", "play", &bag, "--clock=-5"], "--clock -5"),
+        (vec!["bag", "play", &bag, "--remap", "qube/state"], "--remap qube/state"),
+        (vec!["bag", "play", &bag, "--start-offset=-1"], "--start-offset -1"),
+        (vec!["bag", "play", &bag, "-x", "(unclosed"], "(unclosed"),
     ];
     for (args, needle) in cases {
         let o = furuta(&args);
