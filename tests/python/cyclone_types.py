@@ -77,6 +77,19 @@ class Evaluation(IdlStruct, typename="furuta_msgs::msg::dds_::Evaluation_"):
     margins: t.sequence[t.float64]
 
 
+@dataclass
+@annotate.final
+@annotate.cdrv0
+class Log(IdlStruct, typename="rcl_interfaces::msg::dds_::Log_"):
+    stamp: Time
+    level: t.uint8
+    name: str
+    msg: str
+    file: str
+    function: str
+    line: t.uint32
+
+
 def qos(depth=None):
     """Reliable, volatile, XCDR1; keep last `depth` or keep all."""
     history = Policy.History.KeepLast(depth) if depth else Policy.History.KeepAll

@@ -85,9 +85,12 @@ enum BenchCommand {
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
+    // stderr as RUST_LOG says (default: warnings), and /rosout from the DDS nodes (INFO and up).
+    use tracing_subscriber::prelude::*;
+    let stderr = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into());
+    tracing_subscriber::registry()
+        .with(tracing_subscriber::fmt::layer().with_writer(std::io::stderr).with_filter(stderr))
+        .with(furuta_dds::rosout::layer())
         .init();
     let cli = Cli::parse();
     let result = match &cli.command {

@@ -374,11 +374,14 @@ impl DdsExecutor {
         // One ROS node per furuta node (so `ros2 node list` shows them); each topic's endpoints
         // belong to the first node that declares it.
         let mut ros_nodes = Vec::with_capacity(self.slots.len());
+        let mut logging = crate::rosout::Registration::default();
         for slot in &self.slots {
             let node_name = NodeName::new(&self.opts.namespace, &slot.name)
                 .map_err(|e| DdsError::Usage(format!("node name {} in namespace {}: {e:?}", slot.name, self.opts.namespace)))?;
             let options = NodeOptions::new().enable_rosout(true).start_parameter_services(false);
-            ros_nodes.push(context.new_node(node_name, options).map_err(|e| DdsError::Setup(format!("ROS node {}: {e:?}", slot.name)))?);
+            let ros_node = context.new_node(node_name, options).map_err(|e| DdsError::Setup(format!("ROS node {}: {e:?}", slot.name)))?;
+            logging.add(&slot.name, ros_node.logging_handle());
+            ros_nodes.push(ros_node);
         }
         // Token → topic of the reader.
         let mut reader_topics = Vec::new();
@@ -540,6 +543,7 @@ impl DdsExecutor {
             self.route(&mut bus);
             std::thread::sleep(self.opts.linger);
         }
+        drop(logging);
         drop(ros_nodes);
         drop(context);
         result.map(|()| bus.stats)

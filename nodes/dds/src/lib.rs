@@ -87,6 +87,7 @@ mod options;
 pub mod player;
 pub mod qos;
 pub mod rosargs;
+pub mod rosout;
 mod transport;
 
 pub use executor::{DdsExecutor, DdsStats, StopHandle, run_nodes};

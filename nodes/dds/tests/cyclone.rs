@@ -1,7 +1,7 @@
 //! Interop with Cyclone DDS (Python `cyclonedds`, the middleware of `rmw_cyclonedds`), loopback
 //! only (`tests/python/cyclone_loopback.xml`). The scripts run with the interpreter in
 //! `FURUTA_PYTHON`, which the README's test command (`tests/run.sh`) sets to the project venv; the
-//! tests fail, never skip, without it. Domains 120…129.
+//! tests fail, never skip, without it. Domains 120…129 (122: /rosout).
 
 mod support;
 
@@ -176,4 +176,26 @@ fn cyclone_optimizer_gets_its_candidate_evaluated() {
     let got = evaluation_from_json(&serde_json::from_str(&line).unwrap());
     assert_eq!(tap.borrow().evaluations, vec![got.clone()], "what Cyclone got = what was published");
     assert_eq!(vec![got], expected, "= the composed executor's evaluation");
+}
+
+/// (c) A node's logs reach a Cyclone reader of `/rosout` (what rqt_console and `ros2 topic echo
+/// /rosout` read): an INFO record at start and another on SIGTERM, with the node's name and
+/// rcl_interfaces' INFO level (20), although the process logs only warnings to stderr.
+#[test]
+fn a_nodes_logs_reach_a_cyclone_reader_of_rosout() {
+    let domain = 122;
+    let dir = scratch("cyclone-rosout");
+    let mut sub = Killed(script("cyclone_rosout.py", &[domain.to_string(), "60".into(), "nodes started".into(), "signal received".into()]));
+    let mut lines = BufReader::new(sub.0.stdout.take().unwrap()).lines();
+    assert_eq!(lines.next().unwrap().unwrap(), "READY");
+    let mut plant = NodeProcess::start(&dir, "plant", &[], domain);
+    std::thread::sleep(Duration::from_secs(3)); // discovery, then the start record
+    plant.terminate();
+    let records: Vec<Value> = lines.map(|l| serde_json::from_str(&l.unwrap()).unwrap()).collect();
+    assert!(sub.0.wait().unwrap().success(), "both records reached /rosout: {records:?}");
+    for needle in ["nodes started", "signal received"] {
+        let r = records.iter().find(|r| r["msg"].as_str().unwrap().contains(needle)).unwrap();
+        assert_eq!((r["name"].as_str(), r["level"].as_u64()), (Some("plant"), Some(20)), "{r}");
+        assert_eq!(r["function"].as_str(), Some("furuta_dds::executor"), "{r}");
+    }
 }

@@ -1,8 +1,9 @@
 //! The recorder node: every topic of the graph into one rosbag2-style MCAP bag. Channels are made
 //! on the first message of each topic, with the QoS the graph declared for it; times are the
 //! graph's clock (sim time under lockstep, so a composed run records the same bytes every time).
-//! The open chunk is flushed at the end of every episode and evaluation, so a crash loses at most
-//! the episode in progress.
+//! The bag is written by a [`BackgroundWriter`] thread; the node asks it to close the open chunk
+//! at the end of every episode and evaluation, so a crash loses at most the episode in progress and
+//! the batches still queued to that thread (a few MiB).
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;

@@ -1,0 +1,160 @@
+//! Logs on `/rosout` (`rcl_interfaces/msg/Log`), so `ros2 topic echo /rosout` and rqt_console show
+//! what our nodes log: a `tracing` layer that publishes each event of our own crates (INFO and up,
+//! whatever `RUST_LOG` says for stderr) through the rosout writer of the node it names (a `node`
+//! field), else of the first node of the process.
+//!
+//! Install [`layer`] next to the stderr layer; the DDS executor registers its nodes while it runs.
+
+use std::cell::Cell;
+use std::fmt::Write as _;
+use std::sync::Mutex;
+
+use ros2_client::builtin_interfaces::Time;
+use ros2_client::log::Log;
+use ros2_client::ros2::LogLevel;
+use ros2_client::rosout::{NodeLoggingHandle, RosoutRaw};
+use tracing::field::{Field, Visit};
+use tracing::{Event, Level, Subscriber};
+use tracing_subscriber::filter::Targets;
+use tracing_subscriber::Layer;
+use tracing_subscriber::layer::Context;
+
+/// The rosout writers of the nodes running in this process, by node name, first registered first.
+static NODES: Mutex<Vec<(String, NodeLoggingHandle)>> = Mutex::new(Vec::new());
+
+thread_local! {
+    /// Set while an event is being published, so the client library's own log of it is not sent again.
+    static PUBLISHING: Cell<bool> = const { Cell::new(false) };
+}
+
+/// The layer to install (once per process), filtered to our crates' INFO, WARN and ERROR. The
+/// filter is the layer's own: it neither hides events from the stderr layer nor enables the
+/// libraries' debug and trace call sites (which stay free when stderr does not want them).
+pub fn layer<S>() -> impl Layer<S>
+where
+    S: Subscriber + for<'a> tracing_subscriber::registry::LookupSpan<'a>,
+{
+    RosoutLayer.with_filter(Targets::new().with_target("furuta", Level::INFO))
+}
+
+/// Publishes our crates' events on `/rosout`; see the module docs.
+#[derive(Debug, Clone, Copy)]
+pub struct RosoutLayer;
+
+/// The rosout severity of a `tracing` level (TRACE, which ROS 2 lacks, as DEBUG).
+pub fn rosout_level(level: &Level) -> LogLevel {
+    match *level {
+        Level::ERROR => LogLevel::Error,
+        Level::WARN => LogLevel::Warn,
+        Level::INFO => LogLevel::Info,
+        Level::DEBUG | Level::TRACE => LogLevel::Debug,
+    }
+}
+
+/// The nodes an executor registered; they leave the log's routing when this drops (also on an
+/// early error), so a later executor in the same process never logs through a closed node.
+#[derive(Debug, Default)]
+pub(crate) struct Registration(Vec<String>);
+
+impl Registration {
+    pub(crate) fn add(&mut self, node: &str, handle: NodeLoggingHandle) {
+        if let Ok(mut nodes) = NODES.lock() {
+            nodes.push((node.to_string(), handle));
+            self.0.push(node.to_string());
+        }
+    }
+}
+
+impl Drop for Registration {
+    fn drop(&mut self) {
+        if let Ok(mut nodes) = NODES.lock() {
+            for node in &self.0 {
+                if let Some(i) = nodes.iter().position(|(name, _)| name == node) {
+                    nodes.remove(i);
+                }
+            }
+        }
+    }
+}
+
+/// The event's message and its other fields (`k=v`, as the stderr log shows them), and its `node`.
+#[derive(Default)]
+struct Fields {
+    message: String,
+    rest: String,
+    node: Option<String>,
+}
+
+impl Visit for Fields {
+    fn record_str(&mut self, field: &Field, value: &str) {
+        match field.name() {
+            "message" => self.message.push_str(value),
+            "node" => self.node = Some(value.to_string()),
+            name => {
+                let _ = write!(self.rest, " {name}={value}");
+            }
+        }
+    }
+
+    fn record_debug(&mut self, field: &Field, value: &dyn std::fmt::Debug) {
+        match field.name() {
+            "message" => {
+                let _ = write!(self.message, "{value:?}");
+            }
+            "node" => self.node = Some(format!("{value:?}").trim_matches('"').to_string()),
+            name => {
+                let _ = write!(self.rest, " {name}={value:?}");
+            }
+        }
+    }
+}
+
+impl<S: Subscriber> Layer<S> for RosoutLayer {
+    fn on_event(&self, event: &Event<'_>, _ctx: Context<'_, S>) {
+        let meta = event.metadata();
+        if PUBLISHING.with(Cell::get) {
+            return;
+        }
+        let Ok(nodes) = NODES.lock() else { return };
+        if nodes.is_empty() {
+            return;
+        }
+        let mut fields = Fields::default();
+        event.record(&mut fields);
+        let (name, handle) = fields
+            .node
+            .as_deref()
+            .and_then(|n| nodes.iter().find(|(name, _)| name == n))
+            .unwrap_or(&nodes[0]);
+        let stamp = Time::now();
+        let Some(writer) = &*handle.rosout_writer() else { return };
+        let log = Log {
+            stamp,
+            level: rosout_level(meta.level()) as u8,
+            name: name.clone(),
+            msg: format!("{}{}", fields.message, fields.rest),
+            file: meta.file().unwrap_or("").to_string(),
+            function: meta.target().to_string(),
+            line: meta.line().unwrap_or(0),
+        };
+        // Written directly (not through `rosout_raw`, which logs each record again to stderr).
+        PUBLISHING.with(|p| p.set(true));
+        let _ = writer.publish(log);
+        PUBLISHING.with(|p| p.set(false));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// tracing's levels onto rcl_interfaces/msg/Log's (DEBUG 10, INFO 20, WARN 30, ERROR 40).
+    #[test]
+    fn levels_map_onto_the_ros_2_severities() {
+        assert_eq!(rosout_level(&Level::ERROR) as u8, 40);
+        assert_eq!(rosout_level(&Level::WARN) as u8, 30);
+        assert_eq!(rosout_level(&Level::INFO) as u8, 20);
+        assert_eq!(rosout_level(&Level::DEBUG) as u8, 10);
+        assert_eq!(rosout_level(&Level::TRACE) as u8, 10);
+    }
+}
