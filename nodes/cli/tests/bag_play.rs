@@ -229,7 +229,8 @@ fn cyclone_hears_every_chosen_message_in_order_at_the_rate_with_clock_and_remap(
     let (mut sub, lines) = cyclone(domain, "/replay/state");
     let source_arg = source.display().to_string();
     let args = ["bag", "play", &source_arg, "--rate", "0.5", "--topics", "/qube/state,/qube/command", "--clock", "100"];
-    let out = furuta(domain, &args).args(["--remap", "/qube/state:=/replay/state", "--delay", "2"]).stdin(Stdio::null()).output().unwrap();
+    // Cyclone takes up to ~2 s to match a new RustDDS writer (volatile samples sent before are lost).
+    let out = furuta(domain, &args).args(["--remap", "/qube/state:=/replay/state", "--delay", "4"]).stdin(Stdio::null()).output().unwrap();
     assert!(out.status.success());
     let got: Vec<Value> = lines.map(|l| serde_json::from_str(&l.unwrap()).unwrap()).collect();
     assert!(sub.0.wait().unwrap().success(), "the subscriber heard the playback and went quiet");
