@@ -21,21 +21,7 @@ fn small_configs() -> Configs {
 }
 
 fn options(out: &Path, iterations: usize, method: TrainMethod) -> TrainOptions {
-    TrainOptions {
-        method,
-        iterations: Some(iterations),
-        seed: Some(11),
-        out: out.to_path_buf(),
-        resume: false,
-        profile: "nominal".into(),
-        scenario: "standard".into(),
-        joint_state_every: 0,
-        record: furuta_graph::Record::All,
-        bag: Default::default(),
-        from_checkpoint: None,
-        progress: None,
-        metadata: Default::default(),
-    }
+    TrainOptions { iterations: Some(iterations), seed: Some(11), ..TrainOptions::new(method, out) }
 }
 
 fn run(out: &Path, iterations: usize) -> TrainResult {

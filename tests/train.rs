@@ -37,19 +37,12 @@ fn run_recording(out: &Path, iterations: usize, resume: bool, method: TrainMetho
     train(
         &small_configs(),
         TrainOptions {
-            method,
             iterations: Some(iterations),
             seed: Some(5),
-            out: out.to_path_buf(),
             resume,
-            profile: "nominal".into(),
-            scenario: "standard".into(),
             joint_state_every: 50,
             record,
-            bag: Default::default(),
-            from_checkpoint: None,
-            progress: None,
-            metadata: Default::default(),
+            ..TrainOptions::new(method, out)
         },
     )
     .unwrap()
@@ -130,21 +123,7 @@ fn a_resumed_run_equals_an_uninterrupted_one() {
 }
 
 fn options(out: &Path, method: TrainMethod) -> TrainOptions {
-    TrainOptions {
-        method,
-        iterations: Some(1),
-        seed: Some(5),
-        out: out.to_path_buf(),
-        resume: false,
-        profile: "nominal".into(),
-        scenario: "standard".into(),
-        joint_state_every: 0,
-        record: furuta_graph::Record::All,
-        bag: Default::default(),
-        from_checkpoint: None,
-        progress: None,
-        metadata: Default::default(),
-    }
+    TrainOptions { iterations: Some(1), seed: Some(5), ..TrainOptions::new(method, out) }
 }
 
 /// Every message of a bag as (topic, log time, CDR bytes), in file order.

@@ -30,19 +30,13 @@ pub fn run(args: &BenchBagArgs) -> anyhow::Result<()> {
     let configs = args.sim.configs()?;
     let tmp = tempfile::Builder::new().prefix("furuta-bench-bag-").tempdir()?;
     let options = |name: &str, record: Record, compression: Compression| TrainOptions {
-        method: TrainMethod::MoboGm,
         iterations: Some(args.iterations),
         seed: args.sim.seed,
-        out: tmp.path().join(name),
-        resume: false,
         profile: args.sim.plant.as_str().to_string(),
-        scenario: "standard".into(),
         joint_state_every: 10,
         record,
         bag: BagOptions { writer: WriterOptions { compression, ..Default::default() }, ..Default::default() },
-        from_checkpoint: None,
-        progress: None,
-        metadata: Default::default(),
+        ..TrainOptions::new(TrainMethod::MoboGm, tmp.path().join(name))
     };
     println!("training: 10 Sobol + {} MOBO-GM evaluations, fastest of {}", args.iterations, args.reps);
     let mut base = f64::INFINITY;

@@ -108,18 +108,43 @@ fn per_topic(messages: &Recorded, topic: &str) -> Vec<Vec<u8>> {
     messages.iter().filter(|(t, _, _)| t == topic).map(|(_, _, d)| d.clone()).collect()
 }
 
+/// A source bag in a temporary directory and `furuta node recorder` listening on `domain`.
+struct Scene {
+    _tmp: tempfile::TempDir,
+    /// The bag to play, as an argument.
+    source: String,
+    /// Its /qube/state and /qube/command messages.
+    sent: Recorded,
+    /// The recorder's bag.
+    heard_dir: PathBuf,
+    recorder: Option<Killed>,
+}
+
+impl Scene {
+    fn new(domain: u16, recorder_params: &[&str]) -> Self {
+        let tmp = tempfile::Builder::new().prefix("furuta-bag-play-").tempdir().unwrap();
+        let (source, sent) = write_bag(tmp.path());
+        let heard_dir = tmp.path().join("heard");
+        let recorder = Some(recorder(domain, &heard_dir, recorder_params));
+        Self { source: source.display().to_string(), sent, heard_dir, recorder, _tmp: tmp }
+    }
+
+    /// Stops the recorder and reads what it heard.
+    fn heard(&mut self) -> Recorded {
+        stop(self.recorder.take().expect("heard once"));
+        recorded(&self.heard_dir)
+    }
+}
+
 fn unix_ns() -> u64 {
     SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_nanos() as u64
 }
 
 #[test]
 fn another_process_hears_every_chosen_message_in_order_at_the_rate() {
-    let tmp = tempfile::Builder::new().prefix("furuta-bag-play-").tempdir().unwrap();
-    let (source, sent) = write_bag(tmp.path());
     let domain = 181;
-    let heard = tmp.path().join("heard");
-    let rec = recorder(domain, &heard, &[]);
-    let source_arg = source.display().to_string();
+    let mut scene = Scene::new(domain, &[]);
+    let source_arg = scene.source.clone();
     let out = furuta(domain, &["bag", "play", &source_arg, "--rate", "0.5", "--topics", "/qube/state,/qube/command", "--delay", "1"])
         .stdin(Stdio::null())
         .output()
@@ -127,13 +152,11 @@ fn another_process_hears_every_chosen_message_in_order_at_the_rate() {
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("/diagnostics: not played (not selected)") && text.contains("played 600 messages"), "{text}");
-    stop(rec);
-
-    let got = recorded(&heard);
+    let got = scene.heard();
     for topic in [topics::STATE, topics::COMMAND] {
-        assert_eq!(per_topic(&got, topic), per_topic(&sent, topic), "{topic}: every message, in order, byte for byte");
+        assert_eq!(per_topic(&got, topic), per_topic(&scene.sent, topic), "{topic}: every message, in order, byte for byte");
     }
-    assert!(BagReader::open(&heard).unwrap().channels().all(|c| c.topic != topics::DIAGNOSTICS), "/diagnostics was not played");
+    assert!(BagReader::open(&scene.heard_dir).unwrap().channels().all(|c| c.topic != topics::DIAGNOSTICS), "/diagnostics was not played");
     // Received at rate 0.5: the 0.598 s of the bag take 1.196 s (1× would take 0.6 s, 0.25× 2.4 s).
     let span = (got.last().unwrap().1 - got.first().unwrap().1) as f64 / 1e9;
     assert!((0.95..1.6).contains(&span), "span {span:.3} s at rate 0.5, expected about 1.196 s");
@@ -141,12 +164,9 @@ fn another_process_hears_every_chosen_message_in_order_at_the_rate() {
 
 #[test]
 fn a_paused_playback_waits_steps_one_message_and_resumes() {
-    let tmp = tempfile::Builder::new().prefix("furuta-bag-play-").tempdir().unwrap();
-    let (source, sent) = write_bag(tmp.path());
     let domain = 182;
-    let heard = tmp.path().join("heard");
-    let rec = recorder(domain, &heard, &[]);
-    let source_arg = source.display().to_string();
+    let mut scene = Scene::new(domain, &[]);
+    let source_arg = scene.source.clone();
     let mut play = Killed(
         furuta(domain, &["bag", "play", &source_arg, "--start-paused", "--topics", "/qube/state", "--delay", "1"])
             .stdin(Stdio::piped())
@@ -165,10 +185,8 @@ fn a_paused_playback_waits_steps_one_message_and_resumes() {
     stdin.write_all(b" ").unwrap();
     stdin.flush().unwrap();
     assert!(play.0.wait().unwrap().success());
-    stop(rec);
-
-    let got = recorded(&heard);
-    assert_eq!(per_topic(&got, topics::STATE), per_topic(&sent, topics::STATE), "every state, in order");
+    let got = scene.heard();
+    assert_eq!(per_topic(&got, topics::STATE), per_topic(&scene.sent, topics::STATE), "every state, in order");
     assert!(got[0].1 >= stepped, "nothing before the step (first at {}, step at {stepped})", got[0].1);
     assert!(got[0].1 < resumed, "the step published one message at once");
     assert!(got[1].1 >= resumed, "one message per step (second at {}, resumed at {resumed})", got[1].1);
@@ -176,25 +194,20 @@ fn a_paused_playback_waits_steps_one_message_and_resumes() {
 
 #[test]
 fn a_use_sim_time_node_follows_the_players_clock() {
-    let tmp = tempfile::Builder::new().prefix("furuta-bag-play-").tempdir().unwrap();
-    let (source, sent) = write_bag(tmp.path());
     let domain = 183;
-    let heard = tmp.path().join("heard");
-    let rec = recorder(domain, &heard, &["use_sim_time:=true"]);
-    let source_arg = source.display().to_string();
+    let mut scene = Scene::new(domain, &["use_sim_time:=true"]);
+    let source_arg = scene.source.clone();
     let out = furuta(domain, &["bag", "play", &source_arg, "--clock", "200", "--topics", "/qube/state", "--delay", "1"])
         .stdin(Stdio::null())
         .output()
         .unwrap();
     assert!(out.status.success());
-    stop(rec);
-
-    let got = recorded(&heard);
-    assert_eq!(per_topic(&got, topics::STATE), per_topic(&sent, topics::STATE), "every state, in order");
+    let got = scene.heard();
+    assert_eq!(per_topic(&got, topics::STATE), per_topic(&scene.sent, topics::STATE), "every state, in order");
     // The recorder's clock is the player's /clock (200 Hz of wall time at rate 1: 5 ms of bag
     // time), not the wall clock (which is ~1.8e18 ns, far outside the bag's 1,000 s).
     let end = START_NS + (STEPS as u64 - 1) * PERIOD_NS;
-    for ((_, heard_at, _), (_, sent_at, _)) in got.iter().zip(sent.iter().filter(|(t, _, _)| t == topics::STATE)) {
+    for ((_, heard_at, _), (_, sent_at, _)) in got.iter().zip(scene.sent.iter().filter(|(t, _, _)| t == topics::STATE)) {
         assert!(*heard_at <= end + 50_000_000, "stamped {heard_at}, after the bag's end {end}");
         assert!(heard_at.abs_diff(*sent_at) < 50_000_000, "stamped {heard_at} for a message of bag time {sent_at}");
     }

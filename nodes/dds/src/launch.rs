@@ -219,19 +219,11 @@ pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Resul
             let training = Training::prepare(
                 configs,
                 TrainOptions {
-                    method,
                     iterations: options.iterations,
-                    seed: None,
-                    out,
                     resume: options.resume,
                     profile: options.profile.clone(),
                     scenario: options.scenario.clone(),
-                    joint_state_every: 0,
-                    record: furuta_graph::Record::All,
-                    bag: Default::default(),
-                    from_checkpoint: None,
-                    progress: None,
-                    metadata: Default::default(),
+                    ..TrainOptions::new(method, out)
                 },
             )?;
             // It speaks first: wait for an evaluator to hear candidates and answer them.

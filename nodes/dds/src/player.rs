@@ -377,7 +377,9 @@ async fn pace(
             }
         };
         p.writer.publish(&message).map_err(|e| DdsError::Setup(format!("publish on {}: {e}", p.topic)))?;
-        *report.published.entry(p.topic.clone()).or_default() += 1;
+        if let Some(n) = report.published.get_mut(&p.topic) {
+            *n += 1; // every played topic is in the report from the start
+        }
     }
     Ok(())
 }

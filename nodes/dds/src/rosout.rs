@@ -15,8 +15,8 @@ use ros2_client::ros2::LogLevel;
 use ros2_client::rosout::{NodeLoggingHandle, RosoutRaw};
 use tracing::field::{Field, Visit};
 use tracing::{Event, Level, Subscriber};
-use tracing_subscriber::filter::Targets;
 use tracing_subscriber::Layer;
+use tracing_subscriber::filter::Targets;
 use tracing_subscriber::layer::Context;
 
 /// The rosout writers of the nodes running in this process, by node name, first registered first.
@@ -121,11 +121,7 @@ impl<S: Subscriber> Layer<S> for RosoutLayer {
         }
         let mut fields = Fields::default();
         event.record(&mut fields);
-        let (name, handle) = fields
-            .node
-            .as_deref()
-            .and_then(|n| nodes.iter().find(|(name, _)| name == n))
-            .unwrap_or(&nodes[0]);
+        let (name, handle) = fields.node.as_deref().and_then(|n| nodes.iter().find(|(name, _)| name == n)).unwrap_or(&nodes[0]);
         let stamp = Time::now();
         let Some(writer) = &*handle.rosout_writer() else { return };
         let log = Log {

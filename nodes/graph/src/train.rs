@@ -176,6 +176,28 @@ pub struct TrainOptions {
     pub metadata: BTreeMap<String, String>,
 }
 
+impl TrainOptions {
+    /// A fresh, fully recorded run of `method` into `out` with the configs' iterations and seed,
+    /// on the nominal plant, standard scenario, no joint states; set the rest with `..`.
+    pub fn new(method: TrainMethod, out: impl Into<PathBuf>) -> Self {
+        Self {
+            method,
+            iterations: None,
+            seed: None,
+            out: out.into(),
+            resume: false,
+            profile: "nominal".into(),
+            scenario: "standard".into(),
+            joint_state_every: 0,
+            record: Record::All,
+            bag: BagOptions::default(),
+            from_checkpoint: None,
+            progress: None,
+            metadata: BTreeMap::new(),
+        }
+    }
+}
+
 impl std::fmt::Debug for TrainOptions {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("TrainOptions")
