@@ -6,9 +6,9 @@ evaluator:
     episode_duration: 5.0            # s, performance and search episodes
     performance_episodes: 10         # episodes at kappa = 1, d = 0; performance = their mean return
     runs_per_level: 5                # a search level is stable only if all of these runs are
-    failure_angle_deg: 20.0          # |beta| above this fails the episode and stops it
-    stability_alpha_deg: 8.0         # stability box on the measured arm angle
-    stability_beta_deg: 4.0          # ... and on the measured pendulum angle
+    failure_angle_deg: 20.0          # |beta| above this fails the episode and stops it; range [0, 180]
+    stability_alpha_deg: 8.0         # stability box on the measured arm angle; range [0, 180]
+    stability_beta_deg: 4.0          # ... and on the measured pendulum angle; range [0, 180]
     stability_window: 1.0            # s: the box must hold over the LAST this many seconds of an episode
     reward_q: [1.0, 10.0, 0.0, 0.0]  # diag(Q) on [alpha, beta, alpha_dot, beta_dot] (velocities: finite differences)
     reward_r: 8.0                    # weight of the commanded voltage squared
@@ -22,7 +22,7 @@ evaluator:
     initial_state_range_deg: [2.0, 2.0, 5.0, 5.0]           # uniform in +- this (deg, deg, deg/s, deg/s)
     recheck:
       enabled: true
-      threshold: 0.5                 # re-check when the normalised robustness is at least this
+      threshold: 0.5                 # re-check when the normalised robustness is at least this; range [0, 1]
       duration: 10.0                 # s per re-check episode (the stability window stays the last second)
       runs: 5                        # any unstable re-check run marks the candidate an outlier
     max_fault_retries: 3             # a faulted episode is re-run with the same spec at most this often

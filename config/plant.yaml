@@ -4,7 +4,7 @@
 plant:
   ros__parameters:
     sample_rate_hz: 500.0          # control and sensor rate; Ts = 2 ms
-    substeps: 2                    # RK4 substeps per sample (>= 2); 1 ms steps, |lambda h| <= 0.03 for the fastest pole
+    substeps: 2                    # RK4 substeps per sample; 1 ms steps, |lambda h| <= 0.03 for the fastest pole; range [2, 64]
     voltage_limit: 10.0            # applied voltage clipped to +-10 V (the Qube's recommended limit)
     encoder_counts_per_rev: 2048   # both encoders
     # Divergence: beyond these the plant faults (error + fault flag; its measurement freezes).

@@ -10,6 +10,8 @@ use crate::{Controller, ControllerConfig};
 pub struct ControllerNode {
     name: String,
     cfg: ControllerConfig,
+    /// A config set while running, taken at the next episode request.
+    next_cfg: Option<ControllerConfig>,
     law: Controller,
     episode_id: Option<u32>,
     /// The newest state of an episode whose request has not arrived yet: over DDS the request (from
@@ -26,7 +28,7 @@ impl std::fmt::Debug for ControllerNode {
 impl ControllerNode {
     pub fn new(name: &str, cfg: ControllerConfig) -> Result<Self, crate::ControllerError> {
         cfg.validate()?;
-        Ok(Self { name: name.to_string(), cfg, law: Controller::Idle, episode_id: None, early: None })
+        Ok(Self { name: name.to_string(), cfg, next_cfg: None, law: Controller::Idle, episode_id: None, early: None })
     }
 }
 
@@ -56,6 +58,9 @@ impl Node for ControllerNode {
     fn on_message(&mut self, _topic: &str, message: &Message, ctx: &mut dyn Context) -> Result<(), NodeError> {
         match message {
             Message::EpisodeRequest(request) => {
+                if let Some(cfg) = self.next_cfg.take() {
+                    self.cfg = cfg;
+                }
                 self.episode_id = Some(request.episode_id);
                 let configured = self
                     .law
@@ -95,6 +100,16 @@ impl Node for ControllerNode {
 
     fn on_shutdown(&mut self, _ctx: &mut dyn Context) {
         self.law.stop();
+    }
+
+    fn reconfigure(&mut self, params: &furuta_runtime::params::ParamSet) -> Result<(), NodeError> {
+        let cfg: ControllerConfig = params.node("controller").map_err(|e| NodeError::new(&self.name, e.to_string()))?;
+        cfg.validate().map_err(|e| NodeError::new(&self.name, e.to_string()))?;
+        if cfg.sample_rate_hz != self.cfg.sample_rate_hz {
+            return Err(NodeError::new(&self.name, "sample_rate_hz is fixed while running"));
+        }
+        self.next_cfg = Some(cfg);
+        Ok(())
     }
 }
 
@@ -143,6 +158,25 @@ mod tests {
         )
         .unwrap();
         assert_eq!(commands(&probe).len(), 1, "no answer to a final sample");
+    }
+
+    #[test]
+    fn new_parameters_take_effect_at_the_next_episode_never_inside_one() {
+        let mut node = ControllerNode::new("controller", ControllerConfig::default()).unwrap();
+        let mut probe = Probe::default();
+        node.on_message("", &request(5, [0.0, -100.0, 0.0, 0.0]), &mut probe).unwrap();
+        node.on_message("", &state(5, 0, 0.05), &mut probe).unwrap();
+        let mut params = furuta_runtime::params::ParamSet::new();
+        params.add_yaml("controller:\n  ros__parameters: {sample_rate_hz: 500.0, velocity_filter_cutoff: 50.0, voltage_limit: 2.0, max_delay_steps: 200}\n", "t").unwrap();
+        node.reconfigure(&params).unwrap();
+        node.on_message("", &state(5, 1, 0.05), &mut probe).unwrap();
+        node.on_message("", &request(6, [0.0, -100.0, 0.0, 0.0]), &mut probe).unwrap();
+        node.on_message("", &state(6, 0, 0.05), &mut probe).unwrap();
+        let volts: Vec<f64> = commands(&probe).iter().map(|c| c.voltage).collect();
+        // u = −100 · 0.05 = −5 V: within the old 10 V limit for all of episode 5, clipped to 2 V from episode 6.
+        assert_eq!(volts, [-5.0, -5.0, -2.0]);
+        params.set("controller", "sample_rate_hz:=1000.0").unwrap();
+        assert!(node.reconfigure(&params).unwrap_err().to_string().contains("sample_rate_hz"));
     }
 
     #[test]

@@ -7,19 +7,20 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use furuta_msgs::{Clock, Message, RosMessage};
+use furuta_runtime::params::ParamSet;
 use furuta_runtime::ticker::Ticker;
 use furuta_runtime::{ALL_TOPICS, Context, Interface, Node, NodeError, Qos, topics};
 use mio::{Events, Interest, Poll, Token, Waker};
-use ros2_client::{Context as RosContext, Gid, NodeName, NodeOptions};
-use rustdds::{DomainParticipantBuilder, DomainParticipantStatusEvent, GUID, RTPSEntity, StatusEvented};
+use ros2_client::{Context as RosContext, Gid, NodeName};
+use rustdds::{DomainParticipant, DomainParticipantBuilder, GUID, RTPSEntity};
 use tracing::{debug, info, warn};
 
 use crate::options::{DdsOptions, DiscoveryRange, Ready};
+use crate::params::NodeParameters;
 use crate::transport::{Reader, Writer};
 use crate::{DdsError, qos};
 
 const WAKER: Token = Token(0);
-const STATUS: Token = Token(1);
 const SIGNALS: Token = Token(2);
 const FIRST_READER: usize = 16;
 
@@ -76,6 +77,8 @@ struct Slot {
     publishes: HashMap<String, usize>,
     /// Set for nodes that subscribe both loop topics.
     pairing: Option<Pairing>,
+    /// The node's declared ROS parameters (none: only `use_sim_time`).
+    parameters: Option<NodeParameters>,
 }
 
 /// State/command pairing for one node (crate docs, "Ordering"): the loop topics are delivered in
@@ -134,7 +137,7 @@ struct Topic {
     /// (node, the node's own name for the topic).
     subscribers: Vec<(usize, String)>,
     local_publishers: usize,
-    /// Matched endpoints of other participants.
+    /// Discovered endpoints of other participants on this topic (for readiness).
     remote_readers: BTreeSet<GUID>,
     remote_writers: BTreeSet<GUID>,
 }
@@ -272,6 +275,12 @@ impl DdsExecutor {
     /// Add a node; topics are remapped with the options' `remap`. Fails when two nodes disagree on
     /// a topic's type.
     pub fn add(&mut self, node: Box<dyn Node>) -> Result<(), DdsError> {
+        self.add_with_parameters(node, None)
+    }
+
+    /// Add a node with its declared ROS parameters (served by the parameter services; see
+    /// [`crate::params`]).
+    pub fn add_with_parameters(&mut self, node: Box<dyn Node>, parameters: Option<NodeParameters>) -> Result<(), DdsError> {
         let index = self.slots.len();
         let own = node.name().to_string();
         let name = self.opts.node_names.get(&own).cloned().unwrap_or(own);
@@ -292,7 +301,7 @@ impl DdsExecutor {
             self.topics[t].subscribe = true;
             self.topics[t].subscribers.push((index, spec.name));
         }
-        self.slots.push(Slot { node, name, publishes: published, pairing: None });
+        self.slots.push(Slot { node, name, publishes: published, pairing: None, parameters });
         Ok(())
     }
 
@@ -355,11 +364,9 @@ impl DdsExecutor {
             builder.build().map_err(|e| DdsError::Setup(format!("DDS participant on domain {}: {e:?}", self.opts.domain_id)))?;
         let own_guid = participant.guid();
         let own_gid_prefix = prefix_of(Gid::from(participant.guid()));
-        let mut status = participant.status_listener();
-        self.poll
-            .registry()
-            .register(status.as_status_source_mio1(), STATUS, Interest::READABLE)
-            .map_err(|e| DdsError::Setup(format!("status listener: {e}")))?;
+        // The participant's status events go to ros2-client's Spinners (parameter services): the
+        // channel has one receiver side, so readiness reads the discovered endpoints instead.
+        let discovery = participant.clone();
         let context = RosContext::from_domain_participant(participant).map_err(|e| DdsError::Setup(format!("ROS context: {e:?}")))?;
 
         let mut signals = if self.opts.handle_signals {
@@ -373,16 +380,28 @@ impl DdsExecutor {
 
         // One ROS node per furuta node (so `ros2 node list` shows them); each topic's endpoints
         // belong to the first node that declares it.
+        let mut spinners = Vec::with_capacity(self.slots.len());
         let mut ros_nodes = Vec::with_capacity(self.slots.len());
         let mut logging = crate::rosout::Registration::default();
-        for slot in &self.slots {
+        let (changes_tx, changes) = std::sync::mpsc::channel::<(usize, ParamSet)>();
+        for (index, slot) in self.slots.iter().enumerate() {
             let node_name = NodeName::new(&self.opts.namespace, &slot.name)
                 .map_err(|e| DdsError::Usage(format!("node name {} in namespace {}: {e:?}", slot.name, self.opts.namespace)))?;
-            let options = NodeOptions::new().enable_rosout(true).start_parameter_services(false);
-            let ros_node = context.new_node(node_name, options).map_err(|e| DdsError::Setup(format!("ROS node {}: {e:?}", slot.name)))?;
+            let options = crate::params::ros_options(
+                slot.parameters.clone(),
+                self.opts.use_sim_time,
+                self.opts.service_mapping,
+                changes_tx.clone(),
+                index,
+                self.stop.waker.clone(),
+            );
+            let mut ros_node =
+                context.new_node(node_name, options).map_err(|e| DdsError::Setup(format!("ROS node {}: {e:?}", slot.name)))?;
             logging.add(&slot.name, ros_node.logging_handle());
+            spinners.push(ros_node.spinner().map_err(|e| DdsError::Setup(format!("ROS node {} spinner: {e:?}", slot.name)))?);
             ros_nodes.push(ros_node);
         }
+        let spinning = crate::params::spin(spinners)?;
         // Token → topic of the reader.
         let mut reader_topics = Vec::new();
         let wildcard = self.wildcard.clone();
@@ -414,10 +433,6 @@ impl DdsExecutor {
                 reader_topics.push(i);
             }
         }
-        let writer_topic: HashMap<GUID, usize> =
-            self.topics.iter().enumerate().filter_map(|(i, t)| t.writer.as_ref().map(|w| (w.guid(), i))).collect();
-        let reader_topic: HashMap<GUID, usize> =
-            self.topics.iter().enumerate().flat_map(|(i, t)| t.readers.iter().map(move |(_, r)| (r.guid(), i))).collect();
         info!(
             nodes = ?self.slots.iter().map(|s| s.name.as_str()).collect::<Vec<_>>(),
             domain = self.opts.domain_id,
@@ -457,6 +472,7 @@ impl DdsExecutor {
 
             // Readiness: start the nodes once the conditions have held for `settle`.
             if !started {
+                self.refresh_remote(&discovery, own_guid);
                 let now = Instant::now();
                 if ready_at.is_none() && self.ready_missing().is_empty() {
                     ready_at = Some(now + self.opts.settle);
@@ -489,7 +505,7 @@ impl DdsExecutor {
             let mut fired: Vec<usize> = Vec::new();
             for event in events.iter() {
                 match event.token() {
-                    WAKER | STATUS => {}
+                    WAKER => {}
                     SIGNALS => {
                         if let Some(s) = &mut signals {
                             for signal in s.pending() {
@@ -524,8 +540,16 @@ impl DdsExecutor {
                     pump(slot, &self.topics, &mut bus, sim);
                 }
             }
-            while let Some(event) = status.try_recv_status() {
-                self.on_status(event, own_guid, &writer_topic, &reader_topic);
+            // Parameter changes accepted by the services (on the spinner thread).
+            while let Ok((index, params)) = changes.try_recv() {
+                let slot = &mut self.slots[index];
+                match slot.node.reconfigure(&params) {
+                    Ok(()) => info!(node = %slot.name, "new parameters: taken at the next episode"),
+                    Err(error) => warn!(node = %slot.name, %error, "new parameters not taken"),
+                }
+                if started {
+                    self.route(&mut bus);
+                }
             }
         }
 
@@ -544,6 +568,7 @@ impl DdsExecutor {
             std::thread::sleep(self.opts.linger);
         }
         drop(logging);
+        spinning.stop(&ros_nodes);
         drop(ros_nodes);
         drop(context);
         result.map(|()| bus.stats)
@@ -616,49 +641,23 @@ impl DdsExecutor {
         missing
     }
 
-    fn on_status(
-        &mut self,
-        event: DomainParticipantStatusEvent,
-        own: GUID,
-        writers: &HashMap<GUID, usize>,
-        readers: &HashMap<GUID, usize>,
-    ) {
-        match event {
-            DomainParticipantStatusEvent::RemoteReaderMatched { local_writer, remote_reader } if remote_reader.prefix != own.prefix => {
-                if let Some(&t) = writers.get(&local_writer) {
-                    debug!(topic = %self.topics[t].name, "remote reader matched");
-                    self.topics[t].remote_readers.insert(remote_reader);
-                }
-            }
-            DomainParticipantStatusEvent::RemoteWriterMatched { local_reader, remote_writer } if remote_writer.prefix != own.prefix => {
-                if let Some(&t) = readers.get(&local_reader) {
-                    debug!(topic = %self.topics[t].name, "remote writer matched");
-                    self.topics[t].remote_writers.insert(remote_writer);
-                }
-            }
-            DomainParticipantStatusEvent::ReaderLost { guid, .. } => {
-                self.topics.iter_mut().for_each(|t| {
-                    t.remote_readers.remove(&guid);
-                });
-            }
-            DomainParticipantStatusEvent::WriterLost { guid, .. } => {
-                self.topics.iter_mut().for_each(|t| {
-                    t.remote_writers.remove(&guid);
-                });
-            }
-            DomainParticipantStatusEvent::ParticipantLost { id, .. } => {
-                for t in &mut self.topics {
-                    t.remote_readers.retain(|g| g.prefix != id);
-                    t.remote_writers.retain(|g| g.prefix != id);
-                }
-            }
-            DomainParticipantStatusEvent::RemoteReaderQosIncompatible { remote_reader, .. } => {
-                warn!(?remote_reader, "a remote reader requests a QoS our writer does not offer");
-            }
-            DomainParticipantStatusEvent::RemoteWriterQosIncompatible { remote_writer, .. } => {
-                warn!(?remote_writer, "a remote writer offers a QoS our reader does not accept");
-            }
-            _ => {}
+    /// The endpoints other participants have on our topics, from discovery (remote endpoints
+    /// that leave drop out of it).
+    fn refresh_remote(&mut self, participant: &DomainParticipant, own: GUID) {
+        let readers = participant.discovered_readers();
+        let writers = participant.discovered_writers();
+        for t in &mut self.topics {
+            let dds_name = format!("rt{}", t.name);
+            t.remote_readers = readers
+                .iter()
+                .filter(|r| r.subscription_topic_data.topic_name == dds_name && r.reader_proxy.remote_reader_guid.prefix != own.prefix)
+                .map(|r| r.reader_proxy.remote_reader_guid)
+                .collect();
+            t.remote_writers = writers
+                .iter()
+                .filter(|w| w.publication_topic_data.topic_name == dds_name && w.writer_proxy.remote_writer_guid.prefix != own.prefix)
+                .map(|w| w.writer_proxy.remote_writer_guid)
+                .collect();
         }
     }
 

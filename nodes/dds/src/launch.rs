@@ -31,6 +31,7 @@
 //! The evaluator's robustness kind is its config's `robustness_kind` (`-p robustness_kind:=delay`).
 
 use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
 
 use furuta_controller::node::ControllerNode;
 use furuta_evaluator::node::EvaluatorNode;
@@ -42,10 +43,12 @@ use furuta_plant::node::PlantNode;
 use furuta_recorder::WriterOptions;
 use furuta_recorder::node::RecorderNode;
 use furuta_runtime::Node;
+use furuta_runtime::params::ParamSet;
 use furuta_runtime::topics;
 
+use crate::params::{Check, NodeParameters};
 use crate::rosargs::RosArgs;
-use crate::{DdsError, DdsOptions, DdsStats, Ready, run_nodes};
+use crate::{DdsError, DdsExecutor, DdsOptions, DdsStats, Ready};
 
 /// The nodes `furuta node` can start.
 pub const NODE_KINDS: &[&str] = &["plant", "controller", "evaluator", "optimizer", "recorder"];
@@ -265,6 +268,8 @@ fn bridge_config(configs: &Configs) -> Result<furuta_qube::BridgeConfig, LaunchE
 /// Nodes and options ready to run, nothing started yet.
 pub struct Prepared {
     pub nodes: Vec<Box<dyn Node>>,
+    /// Each node's declared ROS parameters, in the order of `nodes`.
+    pub parameters: Vec<Option<NodeParameters>>,
     pub kinds: Vec<String>,
     pub options: DdsOptions,
     pub node_options: NodeOptions,
@@ -290,13 +295,35 @@ pub fn prepare<S: AsRef<str>>(spec: &str, args: &[S], base: DdsOptions) -> Resul
     let Parsed { kinds, configs, node_options, mut options } = parse(spec, args, base)?;
     let mut nodes = Vec::new();
     let mut ready = Vec::new();
+    let shared = Arc::new(Mutex::new(configs.params.clone()));
+    let mut parameters = Vec::new();
     for kind in &kinds {
         let (node, rules) = build_node(kind, &configs, &node_options)?;
         nodes.push(node);
         ready.extend(rules);
+        parameters.push(declare_parameters(kind, &node_options, &shared));
     }
     options.ready = ready;
-    Ok(Prepared { nodes, kinds, options, node_options })
+    Ok(Prepared { nodes, parameters, kinds, options, node_options })
+}
+
+/// A node kind's ROS parameters: its config section, with what may change while it runs (module
+/// [`crate::params`]). The simulated plant and the controller take new values at the next
+/// episode; the sample rate, the Qube bridge, the evaluator's protocol and the optimizer are
+/// fixed for a run.
+fn declare_parameters(kind: &str, options: &NodeOptions, shared: &Arc<Mutex<ParamSet>>) -> Option<NodeParameters> {
+    let check: Check = Arc::new(|p: &ParamSet| Configs::from_params(p.clone()).map(|_| ()).map_err(|e| e.to_string()));
+    let fixed_rate = "one clock drives plant, controller and evaluator: set it at start (-p or a parameter file)";
+    let bridge = options.profile == "qube" || options.reset_swing_up;
+    let (live, why): (fn(&str) -> bool, &str) = match kind {
+        "plant" if bridge => (|_| false, "the Qube bridge takes its settings at start: restart it with -p or a parameter file"),
+        "plant" | "controller" => (|name| name != "sample_rate_hz", fixed_rate),
+        "evaluator" | "optimizer" => {
+            (|_| false, "fixed for a training run (its checkpoint and bag record it): set it at start (-p or a parameter file)")
+        }
+        _ => return None,
+    };
+    Some(NodeParameters::declare(kind, shared.clone(), live, why, check))
 }
 
 /// Everything `prepare` checks, without building a node: nothing is created on disk (the
@@ -426,7 +453,11 @@ pub fn run<S: AsRef<str>>(spec: &str, args: &[S]) -> Result<DdsStats, LaunchErro
     let mut prepared = prepare(spec, args, DdsOptions::from_env()?)?;
     prepared.options.handle_signals = true;
     stop_with_launcher();
-    let stats = run_nodes(prepared.nodes, &prepared.options)?;
+    let mut executor = DdsExecutor::new(prepared.options.clone())?;
+    for (node, parameters) in prepared.nodes.into_iter().zip(prepared.parameters) {
+        executor.add_with_parameters(node, parameters)?;
+    }
+    let stats = executor.run()?;
     if let Some(reason) = furuta_qube::fatal_error() {
         return Err(LaunchError::Hardware(format!("the Qube bridge stopped the run: {reason}")));
     }

@@ -45,8 +45,8 @@
 //! Discovery takes 0.1–0.4 s and a volatile sample written before a peer matched is lost to it,
 //! so a node that starts a conversation must not speak first. The executor calls no node's
 //! `on_start` (so nothing is published) until every condition of [`DdsOptions::ready`] holds —
-//! at least N matched remote endpoints, plus the local nodes that declare the other side, on a
-//! topic — and then waits [`DdsOptions::settle`] (100 ms) more for the other direction of
+//! at least N remote endpoints in the participant's discovery database, plus the local nodes that
+//! declare the other side, on a topic — and then waits [`DdsOptions::settle`] (100 ms) more for the other direction of
 //! discovery (the peer's writers matching our readers), which a participant cannot observe.
 //! After [`DdsOptions::ready_timeout`] it fails with [`DdsError::NotReady`], naming what is
 //! missing. [`Ready::evaluator`] is the evaluator's rule: `/episode/request` heard by two
@@ -56,8 +56,8 @@
 //!
 //! # Time
 //! [`furuta_runtime::Context::now_ns`] is the system clock, or with `use_sim_time` the newest
-//! `rosgraph_msgs/msg/Clock` on `/clock` seen by the process (ros2-client's own `/clock` reader has
-//! the wrong type and is not used; no spinner runs).
+//! `rosgraph_msgs/msg/Clock` on `/clock` seen by the process (ros2-client's own `/clock` reader,
+//! typed `builtin_interfaces/Time`, is not used for it).
 //!
 //! # Errors and shutdown
 //! A sample that does not decode as its topic's type is logged and dropped (RustDDS moves past
@@ -70,10 +70,12 @@
 //! event on the executor thread, so `on_shutdown` never runs concurrently with a node.
 //!
 //! # Spinner, parameters
-//! ros2-client's Spinner is not run: matched endpoints are tracked from the participant's status
-//! events directly (remote ones only), and parameters come from files and `-p` (see [`launch`]),
-//! so the ROS parameter services are not offered (`ros2 param` does not see the nodes;
-//! `ros2 node list` and `ros2 topic list` do).
+//! Every node has a ros2-client Spinner, all of them on one thread of their own, serving the
+//! node's parameter services ([`params`]): `ros2 param` lists, describes, gets and sets the config
+//! keys. A set accepted there reaches the executor thread through a channel and its waker, and the
+//! node takes it in `reconfigure`, between messages. The Spinners take the participant's status
+//! events (the channel has one receiver side), which is why readiness reads the discovery
+//! database.
 //!
 //! # Network
 //! [`DiscoveryRange::Localhost`] (the default, and what every test uses) restricts the participant
@@ -84,6 +86,7 @@ pub mod bench;
 mod executor;
 pub mod launch;
 mod options;
+pub mod params;
 pub mod player;
 pub mod qos;
 pub mod rosargs;

@@ -75,6 +75,9 @@ pub struct DdsOptions {
     pub linger: Duration,
     /// Stop the run after this long (benchmarks, tests); `None`: until a node or a signal stops it.
     pub max_duration: Option<Duration>,
+    /// The request/reply mapping of the parameter services: what the ROS 2 installation that calls
+    /// them speaks (`RMW_IMPLEMENTATION`, see [`Self::from_env`]).
+    pub service_mapping: ros2_client::ServiceMapping,
 }
 
 impl Default for DdsOptions {
@@ -99,6 +102,7 @@ impl DdsOptions {
             settle: Duration::from_millis(100),
             linger: Duration::from_millis(100),
             max_duration: None,
+            service_mapping: ros2_client::ServiceMapping::Enhanced,
         }
     }
 
@@ -106,7 +110,9 @@ impl DdsOptions {
     /// `ROS_AUTOMATIC_DISCOVERY_RANGE` (`LOCALHOST`, `SUBNET`, `SYSTEM_DEFAULT`) and the older
     /// `ROS_LOCALHOST_ONLY=1`. Without either variable the range is **localhost** (ROS 2 defaults
     /// to the subnet; we default to the safe side: set `ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET` for a
-    /// lab network).
+    /// lab network). `RMW_IMPLEMENTATION=rmw_cyclonedds_cpp` serves the parameter services with
+    /// rmw_cyclonedds' request/reply mapping; anything else with the RPC-over-DDS "enhanced" one
+    /// that rmw_fastrtps (the default) and rmw_connextdds use.
     pub fn from_env() -> Result<Self, DdsError> {
         Self::from_vars(|name| std::env::var(name).ok())
     }
@@ -132,7 +138,11 @@ impl DdsOptions {
             }
             None => DiscoveryRange::Localhost, // also when ROS_LOCALHOST_ONLY=1
         };
-        Ok(Self { domain_id, discovery, ..Self::localhost(domain_id) })
+        let service_mapping = match var("RMW_IMPLEMENTATION").as_deref().map(str::trim) {
+            Some("rmw_cyclonedds_cpp") => ros2_client::ServiceMapping::Cyclone,
+            _ => ros2_client::ServiceMapping::Enhanced,
+        };
+        Ok(Self { domain_id, discovery, service_mapping, ..Self::localhost(domain_id) })
     }
 
     /// The graph's name for a node's topic.
@@ -159,5 +169,8 @@ mod tests {
         assert_eq!(o.discovery, DiscoveryRange::Localhost);
         assert!(DdsOptions::from_vars(vars(&[("ROS_DOMAIN_ID", "300")])).unwrap_err().to_string().contains("ROS_DOMAIN_ID=300"));
         assert!(DdsOptions::from_vars(vars(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF")])).is_err());
+        assert_eq!(o.service_mapping, ros2_client::ServiceMapping::Enhanced);
+        let o = DdsOptions::from_vars(vars(&[("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp")])).unwrap();
+        assert_eq!(o.service_mapping, ros2_client::ServiceMapping::Cyclone);
     }
 }

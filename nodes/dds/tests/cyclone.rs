@@ -1,7 +1,7 @@
 //! Interop with Cyclone DDS (Python `cyclonedds`, the middleware of `rmw_cyclonedds`), loopback
 //! only (`tests/python/cyclone_loopback.xml`). The scripts run with the interpreter in
 //! `FURUTA_PYTHON`, which the README's test command (`tests/run.sh`) sets to the project venv; the
-//! tests fail, never skip, without it. Domains 120…129 (122: /rosout).
+//! tests fail, never skip, without it. Domains 120…129 (122: /rosout, 123: parameters).
 
 mod support;
 
@@ -198,4 +198,104 @@ fn a_nodes_logs_reach_a_cyclone_reader_of_rosout() {
         assert_eq!((r["name"].as_str(), r["level"].as_u64()), (Some("plant"), Some(20)), "{r}");
         assert_eq!(r["function"].as_str(), Some("furuta_dds::executor"), "{r}");
     }
+}
+
+/// (d) `ros2 param` as a ROS 2 installation on rmw_cyclonedds calls it (Cyclone DDS, its
+/// request/reply mapping): every config key is listed, typed, described from the shipped file's
+/// comment with its range; a bad, read-only or inconsistent value is refused with the reason and
+/// the old value stays; an accepted one is served back and taken at the next episode: every
+/// command of the evaluation that follows stays within the new limit, and some reach it.
+#[test]
+fn ros2_param_over_cyclone_lists_describes_and_sets_between_episodes() {
+    init_logs();
+    let domain = 123;
+    let dir = scratch("cyclone-params");
+    let params = fast_params(&dir);
+    let configs = fast_configs(&params);
+    let args = ["--ros-args", "--params-file", params.to_str().unwrap()];
+    let mut loop_process =
+        NodeProcess::start_with_env(&dir, "plant+controller", &args, domain, &[("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp")]);
+    let calls = [
+        serde_json::json!({"node": "controller", "call": "list"}),
+        serde_json::json!({"node": "plant", "call": "list"}),
+        serde_json::json!({"node": "controller", "call": "get", "names": ["voltage_limit", "max_delay_steps", "use_sim_time", "no_such_key"]}),
+        serde_json::json!({"node": "controller", "call": "describe", "names": ["voltage_limit", "sample_rate_hz"]}),
+        serde_json::json!({"node": "plant", "call": "describe", "names": ["substeps", "model.rm"]}),
+        serde_json::json!({"node": "controller", "call": "set", "name": "voltage_limit", "double": "nan"}),
+        serde_json::json!({"node": "controller", "call": "set", "name": "sample_rate_hz", "double": 250.0}),
+        serde_json::json!({"node": "controller", "call": "set", "name": "voltage_limit", "double": 12.0}),
+        serde_json::json!({"node": "controller", "call": "set", "name": "voltage_limit", "integer": 1}),
+        serde_json::json!({"node": "plant", "call": "set", "name": "substeps", "integer": 100}),
+        serde_json::json!({"node": "controller", "call": "set", "name": "voltage_limit", "double": 1.0}),
+        serde_json::json!({"node": "controller", "call": "get", "names": ["voltage_limit"]}),
+    ];
+    let mut script_args = vec![domain.to_string(), "60".into()];
+    script_args.extend(calls.iter().map(|c| c.to_string()));
+    let mut client = Killed(script("cyclone_params.py", &script_args));
+    let replies: Vec<Value> =
+        BufReader::new(client.0.stdout.take().unwrap()).lines().map(|l| serde_json::from_str(&l.unwrap()).unwrap()).collect();
+    assert!(client.0.wait().unwrap().success(), "every call answered: {replies:?}");
+    assert_eq!(replies.len(), calls.len());
+
+    let names = |r: &Value| -> Vec<String> { r["names"].as_array().unwrap().iter().map(|n| n.as_str().unwrap().to_string()).collect() };
+    let controller = names(&replies[0]);
+    for key in ["sample_rate_hz", "velocity_filter_cutoff", "voltage_limit", "max_delay_steps", "use_sim_time"] {
+        assert!(controller.contains(&key.to_string()), "{key} in {controller:?}");
+    }
+    assert_eq!(controller.len(), 5, "the four config keys and use_sim_time: {controller:?}");
+    let plant = names(&replies[1]);
+    for key in ["substeps", "model.rm", "model.lp", "twin.coulomb_friction", "scenarios.mass_5g.added_mass"] {
+        assert!(plant.contains(&key.to_string()), "{key} in {plant:?}");
+    }
+    // Values as the files give them (types: 3 double, 2 integer, 1 bool, 0 not set).
+    let values = replies[2]["values"].as_array().unwrap();
+    assert_eq!(values[0], serde_json::json!({"type": 3, "value": 10.0}));
+    assert_eq!(values[1], serde_json::json!({"type": 2, "value": configs.controller.max_delay_steps}));
+    assert_eq!(values[2], serde_json::json!({"type": 1, "value": false}));
+    assert_eq!(values[3], serde_json::json!({"type": 0}));
+    // Descriptions are the shipped file's comments; ranges and read-only as declared there.
+    let described = replies[3]["descriptors"].as_array().unwrap();
+    assert_eq!(described[0]["description"], "V; the Qube Servo 2's recommended limit");
+    assert_eq!((described[0]["read_only"].as_bool(), described[0]["type"].as_u64()), (Some(false), Some(3)));
+    assert_eq!(described[1]["read_only"], true, "{}", described[1]);
+    assert!(described[1]["additional_constraints"].as_str().unwrap().contains("one clock"), "{}", described[1]);
+    let described = replies[4]["descriptors"].as_array().unwrap();
+    assert_eq!(described[0]["integer_range"], serde_json::json!([[2, 64]]));
+    assert_eq!(described[1]["description"], "armature resistance (ohm)");
+    // Refused, each with its reason.
+    let result = |i: usize| {
+        (replies[i]["results"][0]["successful"].as_bool().unwrap(), replies[i]["results"][0]["reason"].as_str().unwrap().to_string())
+    };
+    let (ok, why) = result(5);
+    assert!(!ok && why.contains("voltage_limit") && why.contains("finite"), "NaN: {why}");
+    let (ok, why) = result(6);
+    assert!(!ok && why.contains("read-only") && why.contains("one clock"), "rate: {why}");
+    let (ok, why) = result(7);
+    assert!(!ok && why.contains("exceeds plant.voltage_limit"), "12 V: {why}");
+    let (ok, why) = result(8);
+    assert!(!ok && why.contains("type"), "an integer for a double: {why}");
+    let (ok, why) = result(9);
+    assert!(!ok && why.contains("out of its range [2, 64]"), "substeps 100: {why}");
+    assert!(result(10).0, "1.0 V accepted: {:?}", result(10));
+    assert_eq!(replies[11]["values"][0], serde_json::json!({"type": 3, "value": 1.0}), "served back");
+
+    // The next episodes run at the new limit: three times the LQR gains ask for more than 1 V.
+    let gains = LQR.map(|g| 3.0 * g);
+    let source = Rc::new(RefCell::new(CandidateSource::new(&[gains], "manual")));
+    let tap = Rc::new(RefCell::new(Tap::default()));
+    let kind = configs.evaluator.robustness_kind;
+    let evaluator = EvaluatorNode::new("evaluator", configs.evaluator.clone(), kind, "standard").unwrap();
+    let mut opts = DdsOptions::localhost(domain);
+    opts.ready = Ready::evaluator();
+    opts.ready_timeout = Duration::from_secs(30);
+    opts.max_duration = Some(Duration::from_secs(120));
+    run_nodes(vec![Shared::boxed(&source), Box::new(evaluator), Shared::boxed(&tap)], &opts).unwrap();
+    let commands = &tap.borrow().commands;
+    assert!(!commands.is_empty());
+    let largest = commands.iter().map(|c| c.voltage.abs()).fold(0.0, f64::max);
+    let at_limit = commands.iter().filter(|c| c.voltage.abs() == 1.0).count();
+    assert!(largest <= 1.0, "a command of {largest} V after the limit was set to 1 V");
+    assert!(at_limit > 0, "no command reached the new limit: the gains ask for more than 1 V");
+    loop_process.terminate();
+    assert!(loop_process.log_text().contains("new parameters"), "{}", loop_process.log_text());
 }

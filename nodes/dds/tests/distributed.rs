@@ -1,5 +1,5 @@
 //! The distributed executor against the composed one, across processes, over loopback DDS.
-//! Each test has its own domain id (110…119), so they run in parallel without hearing each other.
+//! Each test has its own domain id (110…119; 115: sim time), so they run in parallel without hearing each other.
 
 mod support;
 
@@ -181,4 +181,60 @@ fn evaluator_without_peers_fails_clearly() {
     let evaluator = EvaluatorNode::new("evaluator", configs.evaluator.clone(), configs.evaluator.robustness_kind, "standard").unwrap();
     let err = run_nodes(vec![Box::new(evaluator)], &opts).unwrap_err().to_string();
     assert!(err.contains("/episode/request: 0 of 2 subscriptions") && err.contains("ROS_DOMAIN_ID"), "{err}");
+}
+
+/// Records, for every state it hears, the state's stamp and the executor's `now` at that moment.
+#[derive(Debug, Default)]
+struct ClockProbe {
+    seen: Vec<(u64, u64)>,
+}
+
+impl Node for ClockProbe {
+    fn name(&self) -> &str {
+        "clock_probe"
+    }
+    fn interface(&self) -> furuta_runtime::Interface {
+        furuta_runtime::Interface {
+            publishes: vec![],
+            subscribes: vec![furuta_runtime::TopicSpec::new(topics::STATE, QubeState::TYPE_NAME, topics::LOOP)],
+        }
+    }
+    fn on_message(&mut self, _: &str, message: &Message, ctx: &mut dyn furuta_runtime::Context) -> Result<(), furuta_runtime::NodeError> {
+        if let Message::QubeState(s) = message {
+            self.seen.push((s.stamp.as_nanos() as u64, ctx.now_ns()));
+        }
+        Ok(())
+    }
+}
+
+/// `use_sim_time:=true` follows the graph's own `/clock`: the lockstep plant in another process
+/// publishes its simulated time there, and a node here reads `now` from it — simulated seconds
+/// since 0, never the wall clock, rising with the states' stamps and close behind them.
+#[test]
+fn use_sim_time_follows_the_graphs_clock() {
+    init_logs();
+    let domain = 115;
+    let dir = scratch("sim-time");
+    let params = fast_params(&dir);
+    let configs = fast_configs(&params);
+    let _loop_process = NodeProcess::start(&dir, "plant+controller", &["--ros-args", "--params-file", params.to_str().unwrap()], domain);
+    let kind = configs.evaluator.robustness_kind;
+    let source = Rc::new(RefCell::new(CandidateSource::new(&[LQR], "manual")));
+    let probe = Rc::new(RefCell::new(ClockProbe::default()));
+    let evaluator = EvaluatorNode::new("evaluator", configs.evaluator.clone(), kind, "standard").unwrap();
+    let mut opts = DdsOptions::localhost(domain);
+    opts.use_sim_time = true;
+    opts.ready = Ready::evaluator();
+    opts.ready_timeout = Duration::from_secs(20);
+    opts.max_duration = Some(Duration::from_secs(120));
+    run_nodes(vec![Shared::boxed(&source), Box::new(evaluator), Shared::boxed(&probe)], &opts).unwrap();
+    let seen = &probe.borrow().seen;
+    assert!(seen.len() > 1000, "{} states", seen.len());
+    let day_ns = 86_400 * 1_000_000_000u64;
+    assert!(seen.iter().all(|(_, now)| *now < day_ns), "now is simulated time, not the wall clock");
+    assert!(seen.windows(2).all(|w| w[0].1 <= w[1].1), "sim time never goes back");
+    let worst_lag = seen.iter().map(|(stamp, now)| stamp.abs_diff(*now)).max().unwrap();
+    assert!(worst_lag <= 2_000_000_000, "now within 2 s of the state being handled: {worst_lag} ns");
+    let (last_stamp, last_now) = *seen.last().unwrap();
+    assert!(last_stamp > 10_000_000_000 && last_now >= last_stamp - 2_000_000_000, "{last_stamp} {last_now}");
 }

@@ -6,7 +6,7 @@ use std::path::Path;
 use furuta_controller::ControllerConfig;
 use furuta_evaluator::EvaluatorConfig;
 use furuta_plant::PlantConfig;
-use furuta_runtime::params::ParamSet;
+use furuta_runtime::params::{KeyDoc, ParamSet, flatten, key_docs};
 
 use crate::GraphError;
 
@@ -48,8 +48,14 @@ impl Configs {
         Self::from_params(params)
     }
 
+    /// What the shipped files' comments say about each key (descriptions and `range [lo, hi]`).
+    pub fn key_docs() -> Vec<KeyDoc> {
+        DEFAULT_FILES.iter().flat_map(|(_, text)| key_docs(text)).collect()
+    }
+
     /// Typed configs from merged parameters, checked for consistency across nodes.
     pub fn from_params(params: ParamSet) -> Result<Self, GraphError> {
+        check_ranges(&params)?;
         let plant: PlantConfig = params.node("plant")?;
         let controller: ControllerConfig = params.node("controller")?;
         let evaluator: EvaluatorConfig = params.node("evaluator")?;
@@ -71,6 +77,23 @@ impl Configs {
         }
         Ok(Self { plant, controller, evaluator, params })
     }
+}
+
+/// Every value within the range its key's comment declares (`range [lo, hi]`): the same limits
+/// `ros2 param set` is held to.
+fn check_ranges(params: &ParamSet) -> Result<(), GraphError> {
+    let docs = Configs::key_docs();
+    for node in ["plant", "controller", "evaluator", "optimizer", "qube"] {
+        for (name, value) in flatten(&params.section(node)) {
+            let range = docs.iter().find(|d| d.node == node && d.name == name).and_then(|d| d.range);
+            if let (Some((lo, hi)), Some(v)) = (range, value.as_f64())
+                && !(lo..=hi).contains(&v)
+            {
+                return Err(GraphError::Inconsistent(format!("{node}.{name} = {v} is outside its range [{lo}, {hi}]")));
+            }
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -102,6 +125,24 @@ mod tests {
             let cfg = Configs::load(&[&file]).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
             assert!(typed(&cfg) != typed(&defaults), "{} changes nothing", file.display());
         }
+    }
+
+    #[test]
+    fn every_shipped_key_is_documented_and_ranges_are_enforced() {
+        let docs = Configs::key_docs();
+        let params = Configs::default_params();
+        for node in ["plant", "controller", "evaluator", "optimizer", "qube"] {
+            for (name, _) in flatten(&params.section(node)) {
+                let doc = docs.iter().find(|d| d.node == node && d.name == name);
+                assert!(doc.is_some_and(|d| !d.description.is_empty()), "{node}.{name} has no comment in config/{node}.yaml");
+            }
+        }
+        let ranged: Vec<_> = docs.iter().filter(|d| d.range.is_some()).collect();
+        assert!(ranged.len() >= 5, "{ranged:?}");
+        let mut params = Configs::default_params();
+        params.set("evaluator", "recheck.threshold:=1.5").unwrap();
+        let err = Configs::from_params(params).unwrap_err().to_string();
+        assert!(err.contains("evaluator.recheck.threshold = 1.5 is outside its range [0, 1]"), "{err}");
     }
 
     #[test]

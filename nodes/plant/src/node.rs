@@ -67,6 +67,8 @@ struct Running {
 pub struct PlantNode {
     name: String,
     cfg: PlantConfig,
+    /// A config set while running, taken at the next episode request.
+    next_cfg: Option<PlantConfig>,
     profile: String,
     timing: Timing,
     /// Publish `/qube/joint_states` every this many samples (0: never), for viewers.
@@ -92,6 +94,7 @@ impl PlantNode {
         Ok(Self {
             name: name.to_string(),
             cfg,
+            next_cfg: None,
             profile: profile.to_string(),
             timing: Timing::Lockstep,
             joint_state_every,
@@ -241,6 +244,9 @@ impl Node for PlantNode {
     fn on_message(&mut self, _topic: &str, message: &Message, ctx: &mut dyn Context) -> Result<(), NodeError> {
         match message {
             Message::EpisodeRequest(request) => {
+                if let Some(cfg) = self.next_cfg.take() {
+                    self.cfg = cfg;
+                }
                 let plant = Plant::new(&self.cfg, &self.profile, &request.scenario, request.seed, request.initial_state)
                     .map_err(|e| NodeError::new(&self.name, format!("episode {}: {e}", request.episode_id)))?;
                 let samples = episode_samples(request.duration, self.cfg.sample_rate_hz);
@@ -291,6 +297,17 @@ impl Node for PlantNode {
 
     fn on_shutdown(&mut self, _ctx: &mut dyn Context) {
         self.episode = None; // motor off
+    }
+
+    fn reconfigure(&mut self, params: &furuta_runtime::params::ParamSet) -> Result<(), NodeError> {
+        let cfg: PlantConfig = params.node("plant").map_err(|e| NodeError::new(&self.name, e.to_string()))?;
+        cfg.validate().map_err(|e| NodeError::new(&self.name, e.to_string()))?;
+        // The clock (realtime ticks, episode lengths in samples) runs at the rate it started with.
+        if cfg.sample_rate_hz != self.cfg.sample_rate_hz {
+            return Err(NodeError::new(&self.name, "sample_rate_hz is fixed while running"));
+        }
+        self.next_cfg = Some(cfg);
+        Ok(())
     }
 
     fn tick_period(&self) -> Option<std::time::Duration> {

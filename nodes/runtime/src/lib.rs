@@ -139,6 +139,13 @@ pub trait Node {
     }
     /// One tick of the node's clock.
     fn on_tick(&mut self, _tick: Tick, _ctx: &mut dyn Context) {}
+    /// New parameters while running (ROS `set_parameters`), already checked as parameter files
+    /// are. The node takes them where that is safe (the plant and the controller: at the next
+    /// episode request, never inside an episode). The default refuses: the node's keys are
+    /// declared read-only.
+    fn reconfigure(&mut self, _params: &params::ParamSet) -> Result<(), NodeError> {
+        Err(NodeError::new(self.name(), "takes no parameter changes while running"))
+    }
     /// A node that brings its own clock (the Qube bridge: the HIL card's hardware clock paces it)
     /// starts it here, once the executor runs, and calls `wake` whenever `on_tick` should run.
     /// Returns false if it has none (the default).

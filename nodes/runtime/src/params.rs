@@ -74,6 +74,13 @@ impl ParamSet {
             return Err(bad("empty parameter name"));
         }
         let value: Value = serde_yaml_ng::from_str(value).map_err(|e| bad(&e.to_string()))?;
+        self.set_value(node, name, value, &format!("-p {assignment}"));
+        Ok(())
+    }
+
+    /// Set one dotted parameter of `node` to a YAML value (a ROS `set_parameters` request);
+    /// `source` names where it came from in later errors.
+    pub fn set_value(&mut self, node: &str, name: &str, value: Value, source: &str) {
         let mut nested = value;
         for part in name.rsplit('.') {
             let mut map = Mapping::new();
@@ -82,8 +89,7 @@ impl ParamSet {
         }
         let Value::Mapping(map) = nested else { unreachable!("built as a mapping") };
         self.merge_node(normalise(node), map);
-        self.sources.push(format!("-p {assignment}"));
-        Ok(())
+        self.sources.push(source.to_string());
     }
 
     fn merge_node(&mut self, node: String, params: Mapping) {
@@ -105,8 +111,8 @@ impl ParamSet {
         }
     }
 
-    /// The merged parameters of `node` (`/**` first, then its own) as its typed config.
-    pub fn node<T: DeserializeOwned>(&self, node: &str) -> Result<T, ParamError> {
+    /// The merged parameters of `node`: `/**` first, then its own section.
+    pub fn section(&self, node: &str) -> Mapping {
         let node = normalise(node);
         let mut merged = Mapping::new();
         for (name, params) in &self.nodes {
@@ -119,6 +125,12 @@ impl ParamSet {
                 merge(&mut merged, params.clone());
             }
         }
+        merged
+    }
+
+    /// The merged parameters of `node` (`/**` first, then its own) as its typed config.
+    pub fn node<T: DeserializeOwned>(&self, node: &str) -> Result<T, ParamError> {
+        let merged = self.section(node);
         serde_yaml_ng::from_value(Value::Mapping(merged)).map_err(|e| ParamError::Invalid {
             node: node.trim_start_matches('/').to_string(),
             sources: if self.sources.is_empty() { "no file".into() } else { self.sources.join(", ") },
@@ -130,6 +142,110 @@ impl ParamSet {
     pub fn node_names(&self) -> Vec<String> {
         self.nodes.iter().map(|(n, _)| n.trim_start_matches('/').to_string()).collect()
     }
+}
+
+/// A mapping's leaves as dotted names (`model.rm`), in file order; ROS 2 parameters are flat.
+/// Empty mappings and nulls have no leaf.
+pub fn flatten(mapping: &Mapping) -> Vec<(String, Value)> {
+    fn walk(prefix: &str, mapping: &Mapping, out: &mut Vec<(String, Value)>) {
+        for (key, value) in mapping {
+            let key = match key {
+                Value::String(s) => s.clone(),
+                other => serde_yaml_ng::to_string(other).unwrap_or_default().trim().to_string(),
+            };
+            let name = if prefix.is_empty() { key } else { format!("{prefix}.{key}") };
+            match value {
+                Value::Mapping(inner) => walk(&name, inner, out),
+                Value::Null => {}
+                leaf => out.push((name, leaf.clone())),
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk("", mapping, &mut out);
+    out
+}
+
+/// What a parameter file's comments say about a key.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KeyDoc {
+    /// The section (node name, without `/`).
+    pub node: String,
+    /// Dotted name within `ros__parameters`.
+    pub name: String,
+    /// The key's own comment, else the nearest comment above it or of a parent key.
+    pub description: String,
+    /// A closed range written in the comment as `range [lo, hi]`.
+    pub range: Option<(f64, f64)>,
+}
+
+/// The documentation of every key of a parameter file, from its comments: the trailing `# …` of a
+/// key's line, or the comment lines right above it, or else its parent's. The shipped defaults
+/// are written this way, so `ros2 param describe` says what the files say.
+pub fn key_docs(text: &str) -> Vec<KeyDoc> {
+    let mut docs = Vec::new();
+    // (indent, key, comment) of the keys enclosing the current line.
+    let mut stack: Vec<(usize, String, String)> = Vec::new();
+    let mut above: Vec<String> = Vec::new();
+    for line in text.lines() {
+        let indent = line.len() - line.trim_start().len();
+        let body = line.trim();
+        if body.is_empty() {
+            above.clear();
+            continue;
+        }
+        if let Some(comment) = body.strip_prefix('#') {
+            above.push(comment.trim().to_string());
+            continue;
+        }
+        let (code, trailing) = match body.find(" #") {
+            Some(i) => (body[..i].trim_end(), body[i + 2..].trim()),
+            None => (body, ""),
+        };
+        let Some((key, rest)) = code.split_once(':') else {
+            above.clear();
+            continue;
+        };
+        let key = key.trim().trim_matches(|c| c == '"' || c == '\'').to_string();
+        while stack.last().is_some_and(|(i, _, _)| *i >= indent) {
+            stack.pop();
+        }
+        let own = [above.join(" "), trailing.to_string()].into_iter().filter(|s| !s.is_empty()).collect::<Vec<_>>().join(" ");
+        above.clear();
+        let inherited = stack.iter().rev().map(|(_, _, c)| c.as_str()).find(|c| !c.is_empty()).unwrap_or("");
+        let description = if own.is_empty() { inherited.to_string() } else { own.clone() };
+        let rest = rest.trim();
+        // A leaf: a value on the line (an inline `{…}` mapping counts as one, then split below).
+        if !rest.is_empty() && stack.len() >= 2 && stack[1].1 == "ros__parameters" {
+            let node = stack[0].1.trim_start_matches('/').to_string();
+            let path: Vec<&str> = stack[2..].iter().map(|(_, k, _)| k.as_str()).chain([key.as_str()]).collect();
+            let name = path.join(".");
+            let range = parse_range(&description);
+            match serde_yaml_ng::from_str::<Value>(rest) {
+                Ok(Value::Mapping(inline)) => {
+                    for (leaf, _) in flatten(&inline) {
+                        docs.push(KeyDoc {
+                            node: node.clone(),
+                            name: format!("{name}.{leaf}"),
+                            description: description.clone(),
+                            range: None,
+                        });
+                    }
+                }
+                _ => docs.push(KeyDoc { node, name, description, range }),
+            }
+        }
+        stack.push((indent, key, own));
+    }
+    docs
+}
+
+/// `range [lo, hi]` in a comment.
+fn parse_range(comment: &str) -> Option<(f64, f64)> {
+    let rest = &comment[comment.find("range [")? + "range [".len()..];
+    let (lo, rest) = rest.split_once(',')?;
+    let (hi, _) = rest.split_once(']')?;
+    Some((lo.trim().parse().ok()?, hi.trim().parse().ok()?))
 }
 
 /// `plant` and `/plant` name the same node; `/**` stays.
@@ -180,6 +296,29 @@ mod tests {
         set.set("plant", "model.kt:=0.05").unwrap();
         let cfg: Config = set.node("/plant").unwrap();
         assert_eq!(cfg, Config { rate: 500.0, model: Inner { rm: 9.0, kt: 0.05 } });
+    }
+
+    #[test]
+    fn comments_document_the_keys_they_sit_beside_or_above() {
+        let text = concat!(
+            "# file header\nplant:\n  ros__parameters:\n    rate: 500.0   # control rate (Hz)\n",
+            "    # Divergence limit.\n    # Second line.\n    max: 60.0\n",
+            "    model:       # nominal model\n      rm: 8.4  # resistance; range [1, 20]\n      g: 9.81\n",
+            "    grid: {start: 0.0, stop: 1.0}   # levels\n",
+        );
+        let docs = key_docs(text);
+        let find = |name: &str| docs.iter().find(|d| d.name == name).unwrap_or_else(|| panic!("{name} in {docs:?}"));
+        assert_eq!(docs.len(), 6, "{docs:?}");
+        assert!(docs.iter().all(|d| d.node == "plant"));
+        assert_eq!(find("rate").description, "control rate (Hz)");
+        assert_eq!(find("max").description, "Divergence limit. Second line.");
+        assert_eq!((find("model.rm").description.as_str(), find("model.rm").range), ("resistance; range [1, 20]", Some((1.0, 20.0))));
+        assert_eq!(find("model.g").description, "nominal model", "a key without a comment has its parent's");
+        assert_eq!(find("grid.stop").description, "levels");
+        let mut set = ParamSet::new();
+        set.add_yaml(text, "t").unwrap();
+        let names: Vec<String> = flatten(&set.section("plant")).into_iter().map(|(n, _)| n).collect();
+        assert_eq!(names, ["rate", "max", "model.rm", "model.g", "grid.start", "grid.stop"]);
     }
 
     #[test]

@@ -65,10 +65,16 @@ pub struct NodeProcess {
 
 impl NodeProcess {
     pub fn start(dir: &Path, spec: &str, args: &[&str], domain: u16) -> Self {
+        Self::start_with_env(dir, spec, args, domain, &[])
+    }
+
+    /// [`Self::start`] with extra environment variables.
+    pub fn start_with_env(dir: &Path, spec: &str, args: &[&str], domain: u16, env: &[(&str, &str)]) -> Self {
         let log = dir.join(format!("{}.log", spec.replace('+', "_")));
         let child = Command::new(node_bin())
             .arg(spec)
             .args(args)
+            .envs(env.iter().copied())
             .env("ROS_DOMAIN_ID", domain.to_string())
             .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
             .env("RUST_LOG", "info")
