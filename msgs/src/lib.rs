@@ -133,6 +133,8 @@ messages! {
     Clock => "rosgraph_msgs/msg/Clock",
     JointState => "sensor_msgs/msg/JointState",
     DiagnosticArray => "diagnostic_msgs/msg/DiagnosticArray",
+    StringMsg => "std_msgs/msg/String",
+    TFMessage => "tf2_msgs/msg/TFMessage",
 }
 
 impl RosMessage for ParetoPoint {
@@ -149,6 +151,18 @@ impl RosMessage for DiagnosticStatus {
 }
 impl RosMessage for KeyValue {
     const TYPE_NAME: &'static str = "diagnostic_msgs/msg/KeyValue";
+}
+impl RosMessage for Vector3 {
+    const TYPE_NAME: &'static str = "geometry_msgs/msg/Vector3";
+}
+impl RosMessage for Quaternion {
+    const TYPE_NAME: &'static str = "geometry_msgs/msg/Quaternion";
+}
+impl RosMessage for Transform {
+    const TYPE_NAME: &'static str = "geometry_msgs/msg/Transform";
+}
+impl RosMessage for TransformStamped {
+    const TYPE_NAME: &'static str = "geometry_msgs/msg/TransformStamped";
 }
 
 /// One sample value of every routable type (non-empty sequences), for tests and cross-checks.
@@ -203,12 +217,14 @@ mod tests {
         assert!(err.contains("encapsulation"), "{err}");
         let err = QubeState::from_cdr(&[0, 1, 0, 0, 1, 2]).unwrap_err().to_string();
         assert!(err.contains("cannot decode furuta_msgs/msg/QubeState"), "{err}");
-        assert!(Message::from_cdr("std_msgs/msg/String", &CDR_LE_HEADER).is_err());
+        assert!(Message::from_cdr("std_msgs/msg/Bool", &CDR_LE_HEADER).is_err());
     }
 
     #[test]
     fn dds_names() {
         assert_eq!(QubeState::dds_type_name(), "furuta_msgs::msg::dds_::QubeState_");
         assert_eq!(Clock::dds_type_name(), "rosgraph_msgs::msg::dds_::Clock_");
+        assert_eq!(StringMsg::dds_type_name(), "std_msgs::msg::dds_::String_");
+        assert_eq!(TFMessage::dds_type_name(), "tf2_msgs::msg::dds_::TFMessage_");
     }
 }

@@ -87,7 +87,7 @@ pub fn all() -> Vec<Message> {
         }
         .into(),
         DiagnosticArray {
-            header,
+            header: header.clone(),
             status: vec![DiagnosticStatus {
                 level: DiagnosticStatus::WARN,
                 name: "plant: loop timing".into(),
@@ -95,6 +95,28 @@ pub fn all() -> Vec<Message> {
                 hardware_id: "qube_servo2_usb:0".into(),
                 values: vec![KeyValue { key: "p99_us".into(), value: "42".into() }],
             }],
+        }
+        .into(),
+            StringMsg { data: "<robot name=\"qube\">µ</robot>".into() }.into(),
+        TFMessage {
+            transforms: vec![
+                TransformStamped {
+                    header: Header { stamp, frame_id: "base_link".into() },
+                    child_frame_id: "arm_link".into(),
+                    transform: Transform {
+                        translation: Vector3 { x: 0.0, y: 0.0, z: 0.149 },
+                        rotation: Quaternion { x: 0.0, y: 0.0, z: -0.25, w: 0.9682458365518543 },
+                    },
+                },
+                TransformStamped {
+                    header,
+                    child_frame_id: "pendulum_link".into(),
+                    transform: Transform {
+                        translation: Vector3 { x: 0.085, y: -0.5, z: 1.5 },
+                        rotation: Quaternion { x: 0.5, y: -0.5, z: 0.5, w: -0.5 },
+                    },
+                },
+            ],
         }
         .into(),
     ]
