@@ -5,12 +5,14 @@
 //! - [`PlantConfig`]: rates, limits, model, hardware-twin profile and named scenarios
 //!   (`config/plant.yaml`).
 //! - [`Plant`]: RK4 with a zero-order hold on the voltage, encoders, noise, latency, divergence faults.
+//! - [`robot`]: the URDF of the Qube and the `/tf` of its joints, for viewers (plant and bridge alike).
 
 mod config;
 mod error;
 mod model;
 pub mod node;
 mod plant;
+pub mod robot;
 pub mod sensors;
 
 pub use config::{PlantConfig, Scenario, TwinProfile};

@@ -236,7 +236,7 @@ pub(crate) mod tests {
 
     /// Position of a point on the pendulum at distance `l` from its pivot, in a frame fixed to the base.
     /// β > 0 tilts the pendulum against the arm's direction of motion (it lags when the arm accelerates).
-    fn point_position(lr: f64, l: f64, alpha: f64, beta: f64) -> [f64; 3] {
+    pub(crate) fn point_position(lr: f64, l: f64, alpha: f64, beta: f64) -> [f64; 3] {
         let (sa, ca) = alpha.sin_cos();
         let er = [ca, sa, 0.0];
         let et = [-sa, ca, 0.0];

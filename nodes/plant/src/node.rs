@@ -11,11 +11,18 @@
 //!
 //! Either way an episode ends after `duration`, or at the first measured |β| beyond the request's
 //! failure angle, when the motor is switched off (0 V) as the hardware bridge does.
+//!
+//! For viewers it publishes the robot model on `/robot_description` once at start (latched), and,
+//! when `joint_state_every` > 0, `/qube/joint_states` and `/tf` (the same measured angles, the
+//! same stamp) every that many samples.
 
-use furuta_msgs::{Clock, DiagnosticArray, DiagnosticStatus, EpisodeRequest, Header, JointState, KeyValue, Message, QubeState, Time};
+use furuta_msgs::{
+    Clock, DiagnosticArray, DiagnosticStatus, EpisodeRequest, Header, JointState, KeyValue, Message, QubeState, StringMsg, Time,
+};
 use furuta_runtime::{Context, Interface, Node, NodeError, Tick, TopicSpec, ticker::percentile, topics};
 use tracing::warn;
 
+use crate::robot::{self, RobotModel};
 use crate::{Plant, PlantConfig};
 
 /// The status of sample `step` of an episode of `samples` samples (steps 0 … samples−1 are answered
@@ -69,8 +76,9 @@ pub struct PlantNode {
     cfg: PlantConfig,
     profile: String,
     timing: Timing,
-    /// Publish `/qube/joint_states` every this many samples (0: never), for viewers.
+    /// Publish `/qube/joint_states` and `/tf` every this many samples (0: never), for viewers.
     joint_state_every: u32,
+    robot: RobotModel,
     episode: Option<Running>,
     /// Sim time in samples since the node started: it runs on across episodes (lockstep).
     clock_steps: u64,
@@ -89,12 +97,14 @@ impl PlantNode {
         if !matches!(profile, "nominal" | "twin") {
             return Err(crate::PlantError::UnknownProfile { name: profile.to_string() });
         }
+        let robot = RobotModel::of(&cfg.model);
         Ok(Self {
             name: name.to_string(),
             cfg,
             profile: profile.to_string(),
             timing: Timing::Lockstep,
             joint_state_every,
+            robot,
             episode: None,
             clock_steps: 0,
         })
@@ -138,12 +148,13 @@ impl PlantNode {
             let x = run.plant.state();
             let joints = JointState {
                 header: Header { stamp, frame_id: String::new() },
-                name: vec!["arm".into(), "pendulum".into()],
+                name: vec![robot::ARM_JOINT.into(), robot::PENDULUM_JOINT.into()],
                 position: vec![m.alpha, m.beta],
                 velocity: vec![x[2], x[3]],
                 effort: vec![run.plant.applied_voltage()],
             };
             ctx.publish(topics::JOINT_STATES, joints.into());
+            ctx.publish(topics::TF, self.robot.transforms(stamp, m.alpha, m.beta).into());
         }
         if status != QubeState::STATUS_RUNNING {
             // Motor off: nothing more is applied.
@@ -229,6 +240,8 @@ impl Node for PlantNode {
                 TopicSpec::new(topics::STATE, "furuta_msgs/msg/QubeState", topics::LOOP),
                 TopicSpec::new(topics::CLOCK, "rosgraph_msgs/msg/Clock", topics::CLOCK_QOS),
                 TopicSpec::new(topics::JOINT_STATES, "sensor_msgs/msg/JointState", topics::SENSOR),
+                TopicSpec::new(topics::TF, "tf2_msgs/msg/TFMessage", topics::TF_QOS),
+                TopicSpec::new(topics::ROBOT_DESCRIPTION, "std_msgs/msg/String", topics::LATCHED),
                 TopicSpec::new(topics::DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", topics::DEFAULT),
             ],
             subscribes: vec![
@@ -236,6 +249,11 @@ impl Node for PlantNode {
                 TopicSpec::new(topics::COMMAND, "furuta_msgs/msg/QubeCommand", topics::LOOP),
             ],
         }
+    }
+
+    fn on_start(&mut self, ctx: &mut dyn Context) -> Result<(), NodeError> {
+        ctx.publish(topics::ROBOT_DESCRIPTION, StringMsg { data: self.robot.urdf() }.into());
+        Ok(())
     }
 
     fn on_message(&mut self, _topic: &str, message: &Message, ctx: &mut dyn Context) -> Result<(), NodeError> {
@@ -381,5 +399,28 @@ mod tests {
         node.on_message("", &QubeCommand { episode_id: 4, step: 0, voltage: 1.0, ..Default::default() }.into(), &mut probe).unwrap();
         assert_eq!(states(&probe).iter().map(|s| s.step).collect::<Vec<_>>(), vec![0, 1]);
         assert!(PlantNode::new("plant", PlantConfig::default(), "hardware", 0).is_err());
+    }
+
+    #[test]
+    fn viewers_get_the_robot_once_and_a_tf_with_every_joint_state() {
+        let mut node = PlantNode::new("plant", PlantConfig::default(), "nominal", 5).unwrap();
+        let mut probe = Probe::default();
+        node.on_start(&mut probe).unwrap();
+        node.on_message("", &request(), &mut probe).unwrap();
+        for k in 0..20u32 {
+            node.on_message("", &QubeCommand { episode_id: 4, step: k, voltage: 1.0, ..Default::default() }.into(), &mut probe).unwrap();
+        }
+        let on = |topic: &str| probe.out.iter().filter(|(t, _)| t == topic).map(|(_, m)| m.clone()).collect::<Vec<_>>();
+        let description = on(topics::ROBOT_DESCRIPTION);
+        assert_eq!(description.len(), 1);
+        assert!(matches!(&description[0], Message::StringMsg(s) if s.data.contains("<robot name=\"qube_servo2\">")));
+        let (joints, tfs) = (on(topics::JOINT_STATES), on(topics::TF));
+        assert_eq!(joints.len(), 5, "steps 0, 5, 10, 15, 20");
+        assert_eq!(joints.len(), tfs.len());
+        let robot = RobotModel::of(&PlantConfig::default().model);
+        for (j, tf) in joints.iter().zip(&tfs) {
+            let (Message::JointState(j), Message::TFMessage(tf)) = (j, tf) else { panic!("{j:?} {tf:?}") };
+            assert_eq!(*tf, robot.transforms(j.header.stamp, j.position[0], j.position[1]));
+        }
     }
 }

@@ -78,7 +78,7 @@ pub fn qube_node(
     let rig = rig::HilRig::open(&hil, &options.card, &options.card_id, &cfg, plant.sample_rate_hz).map_err(QubeError::Open)?;
     let id = rig::Rig::hardware_id(&rig);
     let bridge = Bridge::new("plant", cfg, RigSpec::of(plant), ready_box_deg, hold_limit, true, &id);
-    Ok(QubePlantNode::new("plant", Box::new(rig), bridge))
+    Ok(QubePlantNode::new("plant", Box::new(rig), bridge, furuta_plant::robot::RobotModel::of(&plant.model)))
 }
 
 /// The plant node on the simulated twin in real time, with the reset before every episode
@@ -94,5 +94,5 @@ pub fn simulated_node(
     cfg.validate()?;
     let rig = rig::SimRig::new(plant, profile, &cfg, seed).map_err(|e| QubeError::Config(e.to_string()))?;
     let bridge = Bridge::new("plant", cfg, RigSpec::of(plant), ready_box_deg, hold_limit, true, "simulated twin");
-    Ok(QubePlantNode::new("plant", Box::new(rig), bridge))
+    Ok(QubePlantNode::new("plant", Box::new(rig), bridge, furuta_plant::robot::RobotModel::of(&plant.model)))
 }

@@ -17,7 +17,8 @@ use std::sync::{Arc, Mutex, OnceLock};
 use std::thread::JoinHandle;
 use std::time::{SystemTime, UNIX_EPOCH};
 
-use furuta_msgs::{EpisodeRequest, Header, JointState, Message, QubeCommand};
+use furuta_msgs::{EpisodeRequest, Header, JointState, Message, QubeCommand, StringMsg};
+use furuta_plant::robot::{self, RobotModel};
 use furuta_runtime::{Context, Interface, Node, NodeError, TickWaker, TopicSpec, topics};
 use tracing::{error, info, warn};
 
@@ -52,8 +53,11 @@ struct Running {
 /// The plant node over a rig.
 pub struct QubePlantNode {
     name: String,
-    /// Publish `/qube/joint_states` (from the episode's states) every this many samples (0: never).
+    /// Publish `/qube/joint_states` and `/tf` (from the episode's states) every this many samples
+    /// (0: never).
     joint_state_every: u32,
+    /// The robot model of `/robot_description` and `/tf`, the simulated plant's.
+    robot: RobotModel,
     shared: Arc<Mutex<Shared>>,
     running: Option<Running>,
 }
@@ -74,8 +78,9 @@ fn lock(shared: &Mutex<Shared>) -> std::sync::MutexGuard<'_, Shared> {
 
 impl QubePlantNode {
     /// Starts the I/O thread at once: an armed watchdog must be reloaded from the first sample on,
-    /// long before the executor has discovered its peers.
-    pub fn new(name: &str, rig: Box<dyn Rig>, bridge: Bridge) -> Self {
+    /// long before the executor has discovered its peers. `robot` is what viewers are shown
+    /// (`/robot_description`, `/tf`).
+    pub fn new(name: &str, rig: Box<dyn Rig>, bridge: Bridge, robot: RobotModel) -> Self {
         let shared: Arc<Mutex<Shared>> = Arc::default();
         let quit = Arc::new(AtomicBool::new(false));
         let (s, q) = (shared.clone(), quit.clone());
@@ -95,10 +100,10 @@ impl QubePlantNode {
                 }
             })
             .expect("cannot start the bridge's I/O thread");
-        Self { name: name.to_string(), joint_state_every: 0, shared, running: Some(Running { quit, thread }) }
+        Self { name: name.to_string(), joint_state_every: 0, robot, shared, running: Some(Running { quit, thread }) }
     }
 
-    /// Also publish `/qube/joint_states` every `n` samples of an episode, for viewers.
+    /// Also publish `/qube/joint_states` and `/tf` every `n` samples of an episode, for viewers.
     pub fn with_joint_states(mut self, n: u32) -> Self {
         self.joint_state_every = n;
         self
@@ -195,6 +200,8 @@ impl Node for QubePlantNode {
             publishes: vec![
                 TopicSpec::new(topics::STATE, "furuta_msgs/msg/QubeState", topics::LOOP),
                 TopicSpec::new(topics::JOINT_STATES, "sensor_msgs/msg/JointState", topics::SENSOR),
+                TopicSpec::new(topics::TF, "tf2_msgs/msg/TFMessage", topics::TF_QOS),
+                TopicSpec::new(topics::ROBOT_DESCRIPTION, "std_msgs/msg/String", topics::LATCHED),
                 TopicSpec::new(topics::DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", topics::DEFAULT),
             ],
             subscribes: vec![
@@ -202,6 +209,11 @@ impl Node for QubePlantNode {
                 TopicSpec::new(topics::COMMAND, "furuta_msgs/msg/QubeCommand", topics::LOOP),
             ],
         }
+    }
+
+    fn on_start(&mut self, ctx: &mut dyn Context) -> Result<(), NodeError> {
+        ctx.publish(topics::ROBOT_DESCRIPTION, StringMsg { data: self.robot.urdf() }.into());
+        Ok(())
     }
 
     fn on_message(&mut self, _topic: &str, message: &Message, _ctx: &mut dyn Context) -> Result<(), NodeError> {
@@ -227,18 +239,22 @@ impl Node for QubePlantNode {
         };
         for (topic, m) in messages {
             let joints = match &m {
-                Message::QubeState(s) if self.joint_state_every > 0 && s.step % self.joint_state_every == 0 => Some(JointState {
-                    header: Header { stamp: s.stamp, frame_id: String::new() },
-                    name: vec!["arm".into(), "pendulum".into()],
-                    position: vec![s.alpha, s.beta],
-                    velocity: vec![],
-                    effort: vec![s.voltage],
-                }),
+                Message::QubeState(s) if self.joint_state_every > 0 && s.step % self.joint_state_every == 0 => Some((
+                    JointState {
+                        header: Header { stamp: s.stamp, frame_id: String::new() },
+                        name: vec![robot::ARM_JOINT.into(), robot::PENDULUM_JOINT.into()],
+                        position: vec![s.alpha, s.beta],
+                        velocity: vec![],
+                        effort: vec![s.voltage],
+                    },
+                    self.robot.transforms(s.stamp, s.alpha, s.beta),
+                )),
                 _ => None,
             };
             ctx.publish(topic, m);
-            if let Some(j) = joints {
+            if let Some((j, tf)) = joints {
                 ctx.publish(topics::JOINT_STATES, j.into());
+                ctx.publish(topics::TF, tf.into());
             }
         }
         if ended {
@@ -302,7 +318,8 @@ mod tests {
         let shut = Arc::new(AtomicU32::new(0));
         let spec = RigSpec::of(&furuta_plant::PlantConfig::default());
         let bridge = Bridge::new("plant", BridgeConfig::default(), spec, [2.0, 2.0, 5.0, 5.0], 5, true, "panicky");
-        let mut node = QubePlantNode::new("plant", Box::new(Panicky { reads: 0, shut: shut.clone() }), bridge);
+        let robot = RobotModel::of(&furuta_plant::PlantConfig::default().model);
+        let mut node = QubePlantNode::new("plant", Box::new(Panicky { reads: 0, shut: shut.clone() }), bridge, robot);
         let t = std::time::Instant::now();
         while fatal_error().is_none() && t.elapsed() < std::time::Duration::from_secs(5) {
             std::thread::sleep(std::time::Duration::from_millis(5));

@@ -3,7 +3,7 @@
 
 use furuta_msgs::{
     Candidate, Clock, DiagnosticArray, EpisodeRequest, EpisodeResult, Evaluation, JointState, ParetoFront, QubeCommand, QubeState,
-    RosMessage,
+    RosMessage, StringMsg, TFMessage,
 };
 
 use crate::{Durability, Qos, Reliability, TopicSpec};
@@ -12,6 +12,10 @@ pub const STATE: &str = "/qube/state";
 pub const COMMAND: &str = "/qube/command";
 pub const JOINT_STATES: &str = "/qube/joint_states";
 pub const CLOCK: &str = "/clock";
+/// The URDF of the Qube (`std_msgs/msg/String`), once per run, latched, as robot_state_publisher.
+pub const ROBOT_DESCRIPTION: &str = "/robot_description";
+/// The joints' transforms from the angles, at the joint-state rate.
+pub const TF: &str = "/tf";
 pub const EPISODE_REQUEST: &str = "/episode/request";
 pub const EPISODE_RESULT: &str = "/episode/result";
 pub const CANDIDATE: &str = "/optimizer/candidate";
@@ -23,6 +27,9 @@ pub const DIAGNOSTICS: &str = "/diagnostics";
 pub const LOOP: Qos = Qos { reliability: Reliability::Reliable, durability: Durability::Volatile, depth: 10 };
 /// Viewer-only streams: best effort, a dropped sample costs nothing.
 pub const SENSOR: Qos = Qos { reliability: Reliability::BestEffort, durability: Durability::Volatile, depth: 10 };
+/// `/tf`: what tf2's broadcasters offer and its listeners (RViz) ask for, reliable, depth 100; a
+/// best-effort writer would not match them.
+pub const TF_QOS: Qos = Qos { reliability: Reliability::Reliable, durability: Durability::Volatile, depth: 100 };
 /// `/clock`: only the newest value matters.
 pub const CLOCK_QOS: Qos = Qos { reliability: Reliability::BestEffort, durability: Durability::Volatile, depth: 1 };
 /// Episode requests and results: every one counts.
@@ -42,6 +49,8 @@ pub fn graph() -> Vec<TopicSpec> {
         (STATE, QubeState::TYPE_NAME, LOOP),
         (COMMAND, QubeCommand::TYPE_NAME, LOOP),
         (JOINT_STATES, JointState::TYPE_NAME, SENSOR),
+        (TF, TFMessage::TYPE_NAME, TF_QOS),
+        (ROBOT_DESCRIPTION, StringMsg::TYPE_NAME, LATCHED),
         (CLOCK, Clock::TYPE_NAME, CLOCK_QOS),
         (EPISODE_REQUEST, EpisodeRequest::TYPE_NAME, EPISODE),
         (EPISODE_RESULT, EpisodeResult::TYPE_NAME, EPISODE),
