@@ -105,6 +105,33 @@ fn a_run_writes_its_directory_and_a_bag_that_holds_every_evaluation() {
     assert!(status.success(), "validate_bag.py rejected {}", result.bag_dir.display());
 }
 
+/// The robot model as viewers get it from a bag: the recorded URDF parsed by urdf_parser_py and
+/// checked against the plant's parameters, every recorded `/tf` against that URDF's forward
+/// kinematics at the joint state of the same stamp (tests/python/check_robot.py).
+#[test]
+fn the_bag_shows_the_pendulum_as_its_urdf_and_joint_states_say() {
+    let out = temp_dir("robot");
+    let result = train(
+        &small_configs(),
+        TrainOptions { iterations: Some(1), seed: Some(5), joint_state_every: 10, ..TrainOptions::new(TrainMethod::ScalarBo, &out) },
+    )
+    .unwrap();
+    let model = small_configs().plant.model;
+    let python = std::env::var("FURUTA_PYTHON").expect("FURUTA_PYTHON is not set: run the README's test command (tests/run.sh)");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/check_robot.py");
+    let output = Command::new(python)
+        .arg(&script)
+        .arg(&result.bag_dir)
+        .args(["--lr", &model.lr.to_string(), "--lp", &model.lp.to_string(), "--mr", &model.mr.to_string()])
+        .args(["--mp", &model.mp.to_string(), "--jr", &model.jr().to_string(), "--jp", &model.jp().to_string()])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "check_robot.py failed:\n{stdout}\n{}", String::from_utf8_lossy(&output.stderr));
+    assert_eq!(stdout.matches("PASS").count(), 2, "{stdout}");
+    println!("{stdout}");
+}
+
 #[test]
 fn a_resumed_run_equals_an_uninterrupted_one() {
     for method in [TrainMethod::MoboGm, TrainMethod::MoboDm] {
@@ -135,7 +162,7 @@ fn bag_messages(dir: &Path) -> Vec<(String, u64, Vec<u8>)> {
 #[test]
 fn a_run_recorded_without_its_streams_regenerates_them_bit_for_bit() {
     use furuta_graph::Record;
-    const STREAMS: [&str; 4] = ["/qube/state", "/qube/command", "/qube/joint_states", "/clock"];
+    const STREAMS: [&str; 5] = ["/qube/state", "/qube/command", "/qube/joint_states", "/tf", "/clock"];
     let full = run_recording(&temp_dir("record-all"), 2, false, TrainMethod::MoboDm, Record::All);
     let events_dir = temp_dir("record-events");
     let events = run_recording(&events_dir, 2, false, TrainMethod::MoboDm, Record::Events);

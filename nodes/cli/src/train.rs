@@ -33,12 +33,12 @@ pub struct TrainArgs {
     /// Continue the run in DIR from its checkpoint (no evaluation lost or repeated).
     #[arg(long, value_name = "DIR", conflicts_with = "out")]
     resume: Option<PathBuf>,
-    /// Publish /qube/joint_states for viewers every this many samples (0: never).
+    /// Publish /qube/joint_states and /tf for viewers every this many samples (0: never).
     #[arg(long, default_value_t = 10)]
     joint_states_every: u32,
     /// What the bag keeps: all (every topic), events (all but the 500 Hz streams /qube/state,
-    /// /qube/command, /qube/joint_states and /clock, which a simulated run regenerates bit for bit
-    /// from its seed and config) or none (no bag).
+    /// /qube/command, /qube/joint_states, /tf and /clock, which a simulated run regenerates bit for
+    /// bit from its seed and config) or none (no bag).
     #[arg(long, default_value = "all", value_parser = ["all", "events", "none"])]
     record: String,
     #[command(flatten)]

@@ -17,7 +17,8 @@
 //!   `card_id:=0` and `hil_library:=PATH` (else QUANSER_HIL_LIBRARY, else the SDK's locations);
 //! - `reset:=none|swing_up` — with `timing:=realtime` on the simulation: the simulated twin starts
 //!   hanging and the bridge's reset brings it upright before every episode, as on the Qube;
-//! - `joint_state_every:=N` — the plant publishes `/qube/joint_states` every N samples (default 0, off);
+//! - `joint_state_every:=N` — the plant publishes `/qube/joint_states` and `/tf` every N samples
+//!   (default 0, off); `/robot_description` is published once at start either way;
 //! - `scenario:=NAME` — the perturbation scenario of the evaluator's episodes (default standard);
 //! - `use_sim_time:=true|false` — `now_ns` from `/clock` (default false);
 //! - `timing:=lockstep|realtime`, `hold_limit:=N` — the plant's clock (default lockstep; realtime:

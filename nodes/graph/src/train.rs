@@ -105,7 +105,8 @@ pub enum Record {
     #[default]
     All,
     /// Everything but the 500 Hz streams (`/qube/state`, `/qube/command`, `/qube/joint_states`,
-    /// `/clock`): a simulated run's streams can be regenerated bit for bit from its seed and config.
+    /// `/tf`, `/clock`): a simulated run's streams can be regenerated bit for bit from its seed and
+    /// config.
     Events,
     /// No bag at all.
     None,
@@ -122,10 +123,10 @@ impl Record {
 
     /// The topics this selection leaves out of the bag.
     pub fn excluded_topics(self) -> &'static [&'static str] {
-        use furuta_runtime::topics::{CLOCK, COMMAND, JOINT_STATES, STATE};
+        use furuta_runtime::topics::{CLOCK, COMMAND, JOINT_STATES, STATE, TF};
         match self {
             Record::All | Record::None => &[],
-            Record::Events => &[STATE, COMMAND, JOINT_STATES, CLOCK],
+            Record::Events => &[STATE, COMMAND, JOINT_STATES, TF, CLOCK],
         }
     }
 }
