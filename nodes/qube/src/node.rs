@@ -329,4 +329,51 @@ mod tests {
         assert!(lock(&node.shared).ended, "the node asks the executor to stop");
         node.stop_thread();
     }
+
+    /// A rig at rest: a sample every millisecond, nothing moves.
+    struct AtRest;
+    impl Rig for AtRest {
+        fn read(&mut self) -> Result<Inputs, RigError> {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+            Ok(Inputs::default())
+        }
+        fn reload(&mut self) -> Result<(), RigError> {
+            Ok(())
+        }
+        fn write(&mut self, _: &Outputs) -> Result<(), RigError> {
+            Ok(())
+        }
+        fn shut_down(&mut self) {}
+        fn hardware_id(&self) -> String {
+            "at rest".into()
+        }
+    }
+
+    #[test]
+    fn viewers_get_the_simulated_plants_robot_and_a_tf_with_every_joint_state() {
+        let plant = furuta_plant::PlantConfig::default();
+        let bridge = Bridge::new("plant", BridgeConfig::default(), RigSpec::of(&plant), [2.0, 2.0, 5.0, 5.0], 5, false, "at rest");
+        let robot = RobotModel::of(&plant.model);
+        let mut node = QubePlantNode::new("plant", Box::new(AtRest), bridge, robot).with_joint_states(2);
+        let mut probe = furuta_runtime::Probe::default();
+        node.on_start(&mut probe).unwrap();
+        let Some((topic, Message::StringMsg(urdf))) = probe.out.first() else { panic!("{:?}", probe.out) };
+        assert_eq!((topic.as_str(), urdf.data.as_str()), (topics::ROBOT_DESCRIPTION, robot.urdf().as_str()), "the plant's URDF");
+        // Samples as the I/O thread queues them: steps 0, 2 and 4 get a joint state and a /tf.
+        for step in 0..5u32 {
+            let stamp = furuta_msgs::Time { sec: 1, nanosec: step * 2_000_000 };
+            let state = furuta_msgs::QubeState { stamp, step, alpha: 0.1 * step as f64, beta: 3.0 - 0.2 * step as f64, ..Default::default() };
+            lock(&node.shared).outbox.push((topics::STATE, state.into()));
+        }
+        node.on_tick(furuta_runtime::Tick::default(), &mut probe);
+        let on = |t: &str| probe.out.iter().filter(|(topic, _)| topic == t).map(|(_, m)| m.clone()).collect::<Vec<_>>();
+        let (joints, tfs) = (on(topics::JOINT_STATES), on(topics::TF));
+        assert_eq!((on(topics::STATE).len(), joints.len(), tfs.len()), (5, 3, 3));
+        for (j, tf) in joints.iter().zip(&tfs) {
+            let (Message::JointState(j), Message::TFMessage(tf)) = (j, tf) else { panic!("{j:?} {tf:?}") };
+            assert_eq!(j.name, [robot::ARM_JOINT, robot::PENDULUM_JOINT]);
+            assert_eq!(*tf, robot.transforms(j.header.stamp, j.position[0], j.position[1]));
+        }
+        node.stop_thread();
+    }
 }
