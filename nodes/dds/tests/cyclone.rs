@@ -1,7 +1,7 @@
 //! Interop with Cyclone DDS (Python `cyclonedds`, the middleware of `rmw_cyclonedds`), loopback
 //! only (`tests/python/cyclone_loopback.xml`). The scripts run with the interpreter in
 //! `FURUTA_PYTHON`, which the README's test command (`tests/run.sh`) sets to the project venv; the
-//! tests fail, never skip, without it. Domains 120…129 (122: /rosout).
+//! tests fail, never skip, without it. Domains 120…129 (122: /rosout, 123: /robot_description).
 
 mod support;
 
@@ -198,4 +198,22 @@ fn a_nodes_logs_reach_a_cyclone_reader_of_rosout() {
         assert_eq!((r["name"].as_str(), r["level"].as_u64()), (Some("plant"), Some(20)), "{r}");
         assert_eq!(r["function"].as_str(), Some("furuta_dds::executor"), "{r}");
     }
+}
+
+/// (d) A viewer that joins after the plant started (RViz's RobotModel display: reliable, transient
+/// local) still gets the plant's URDF on `/robot_description`, the one its model makes.
+#[test]
+fn a_late_cyclone_reader_gets_the_robot_description() {
+    let domain = 123;
+    let dir = scratch("cyclone-robot");
+    let _plant = NodeProcess::start(&dir, "plant", &[], domain);
+    std::thread::sleep(Duration::from_secs(2)); // the plant has started and published it, to no one
+    let mut sub = Killed(script("cyclone_robot.py", &[domain.to_string(), "30".into()]));
+    let mut lines = BufReader::new(sub.0.stdout.take().unwrap()).lines();
+    assert_eq!(lines.next().unwrap().unwrap(), "READY");
+    let line = lines.next().expect("the reader printed the URDF").unwrap();
+    assert!(sub.0.wait().unwrap().success());
+    let got: Value = serde_json::from_str(&line).unwrap();
+    let expected = furuta_plant::robot::RobotModel::of(&furuta_plant::PlantConfig::default().model).urdf();
+    assert_eq!(got["data"].as_str(), Some(expected.as_str()));
 }
