@@ -97,7 +97,7 @@ pub fn all() -> Vec<Message> {
             }],
         }
         .into(),
-            StringMsg { data: "<robot name=\"qube\">µ</robot>".into() }.into(),
+        StringMsg { data: "<robot name=\"qube\">µ</robot>".into() }.into(),
         TFMessage {
             transforms: vec![
                 TransformStamped {

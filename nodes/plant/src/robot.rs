@@ -157,12 +157,7 @@ impl RobotModel {
         let (sb, cb) = (beta / 2.0).sin_cos();
         TFMessage {
             transforms: vec![
-                stamped(
-                    BASE_LINK,
-                    ARM_LINK,
-                    Vector3 { x: 0.0, y: 0.0, z: self.axis_height },
-                    Quaternion { x: 0.0, y: 0.0, z: sa, w: ca },
-                ),
+                stamped(BASE_LINK, ARM_LINK, Vector3 { x: 0.0, y: 0.0, z: self.axis_height }, Quaternion { x: 0.0, y: 0.0, z: sa, w: ca }),
                 stamped(
                     ARM_LINK,
                     PENDULUM_LINK,

@@ -362,7 +362,8 @@ mod tests {
         // Samples as the I/O thread queues them: steps 0, 2 and 4 get a joint state and a /tf.
         for step in 0..5u32 {
             let stamp = furuta_msgs::Time { sec: 1, nanosec: step * 2_000_000 };
-            let state = furuta_msgs::QubeState { stamp, step, alpha: 0.1 * step as f64, beta: 3.0 - 0.2 * step as f64, ..Default::default() };
+            let state =
+                furuta_msgs::QubeState { stamp, step, alpha: 0.1 * step as f64, beta: 3.0 - 0.2 * step as f64, ..Default::default() };
             lock(&node.shared).outbox.push((topics::STATE, state.into()));
         }
         node.on_tick(furuta_runtime::Tick::default(), &mut probe);
