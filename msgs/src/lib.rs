@@ -134,6 +134,7 @@ messages! {
     JointState => "sensor_msgs/msg/JointState",
     DiagnosticArray => "diagnostic_msgs/msg/DiagnosticArray",
     StringMsg => "std_msgs/msg/String",
+    Log => "rcl_interfaces/msg/Log",
     TFMessage => "tf2_msgs/msg/TFMessage",
 }
 

@@ -98,6 +98,16 @@ pub fn all() -> Vec<Message> {
         }
         .into(),
         StringMsg { data: "<robot name=\"qube\">µ</robot>".into() }.into(),
+        Log {
+            stamp,
+            level: Log::WARN,
+            name: "plant".into(),
+            msg: "a loop message waited too long: délivré".into(),
+            file: "nodes/dds/src/executor.rs".into(),
+            function: "furuta_dds::executor".into(),
+            line: 712,
+        }
+        .into(),
         TFMessage {
             transforms: vec![
                 TransformStamped {

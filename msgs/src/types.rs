@@ -48,6 +48,28 @@ pub struct JointState {
     pub effort: Vec<f64>,
 }
 
+/// `rcl_interfaces/msg/Log`: a node's log record on `/rosout` (what rqt_console shows).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Log {
+    pub stamp: Time,
+    /// [`Log::INFO`] etc.
+    pub level: u8,
+    /// The node's name.
+    pub name: String,
+    pub msg: String,
+    pub file: String,
+    pub function: String,
+    pub line: u32,
+}
+
+impl Log {
+    pub const DEBUG: u8 = 10;
+    pub const INFO: u8 = 20;
+    pub const WARN: u8 = 30;
+    pub const ERROR: u8 = 40;
+    pub const FATAL: u8 = 50;
+}
+
 /// `std_msgs/msg/String` (named so as not to shadow Rust's `String`; serde sees `String`).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(rename = "String")]

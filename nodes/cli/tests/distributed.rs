@@ -95,6 +95,20 @@ fn distributed_training_equals_composed() {
     };
     assert_eq!(count(&distributed), count(&composed));
     assert!(!count(&composed).is_empty());
+    // The distributed bag keeps the logs of the other processes' nodes from /rosout (a late reader
+    // still gets each logger's newest record: transient local). The recorder's own process is not
+    // among them: its loggers' samples are not delivered to its own reader (README "Bags").
+    let reader = furuta_recorder::BagReader::open(distributed.join("bag")).unwrap();
+    let logs: Vec<furuta_msgs::Log> = reader
+        .read(&furuta_recorder::ReadFilter::topics(["/rosout"]))
+        .unwrap()
+        .map(|m| <furuta_msgs::Log as furuta_msgs::RosMessage>::from_cdr(&m.unwrap().data).unwrap())
+        .collect();
+    let names: Vec<(&str, &str)> = logs.iter().map(|l| (l.name.as_str(), l.msg.as_str())).collect();
+    for node in ["plant", "controller", "evaluator"] {
+        assert!(names.iter().any(|(n, _)| *n == node), "no record of {node} in {names:?}");
+    }
+    assert!(logs.iter().all(|l| [furuta_msgs::Log::INFO, furuta_msgs::Log::WARN, furuta_msgs::Log::ERROR].contains(&l.level)), "{names:?}");
 }
 
 #[test]

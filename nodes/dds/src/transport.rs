@@ -4,7 +4,7 @@
 
 use furuta_msgs::{
     Candidate, Clock, DiagnosticArray, EpisodeRequest, EpisodeResult, Evaluation, JointState, Message, ParetoFront, QubeCommand, QubeState,
-    RosMessage, StringMsg, TFMessage,
+    Log, RosMessage, StringMsg, TFMessage,
 };
 use ros2_client::{MessageInfo, MessageTypeName, Node as RosNode, Publisher, QosProfile, ReadError, Subscription, ros2::Name};
 
@@ -94,7 +94,7 @@ macro_rules! endpoints {
 
 endpoints! {
     QubeState, QubeCommand, EpisodeRequest, EpisodeResult, Candidate, Evaluation, ParetoFront, Clock, JointState, DiagnosticArray,
-    StringMsg, TFMessage,
+    StringMsg, TFMessage, Log,
 }
 
 #[cfg(test)]

@@ -171,7 +171,8 @@ mod tests {
         exec.add(Box::new(PlantNode::new("plant", configs.plant.clone(), "nominal", 1).unwrap()), &none).unwrap();
         let key = |t: &TopicSpec| (t.name.clone(), t.type_name, format!("{:?}", t.qos));
         let mut declared: Vec<_> = exec.topics().iter().map(key).collect();
-        let mut table: Vec<_> = topics::graph().iter().map(key).collect();
+        // `/rosout` is written by each DDS node's ROS 2 logger, not declared by a node.
+        let mut table: Vec<_> = topics::graph().iter().filter(|t| t.name != topics::ROSOUT).map(key).collect();
         declared.sort();
         table.sort();
         assert_eq!(declared, table);

@@ -2,7 +2,7 @@
 //! become on the wire.
 
 use furuta_msgs::{
-    Candidate, Clock, DiagnosticArray, EpisodeRequest, EpisodeResult, Evaluation, JointState, ParetoFront, QubeCommand, QubeState,
+    Candidate, Clock, DiagnosticArray, EpisodeRequest, EpisodeResult, Evaluation, JointState, Log, ParetoFront, QubeCommand, QubeState,
     RosMessage, StringMsg, TFMessage,
 };
 
@@ -22,6 +22,9 @@ pub const CANDIDATE: &str = "/optimizer/candidate";
 pub const EVALUATION: &str = "/evaluator/evaluation";
 pub const PARETO_FRONT: &str = "/optimizer/pareto_front";
 pub const DIAGNOSTICS: &str = "/diagnostics";
+/// The nodes' logs (`rcl_interfaces/msg/Log`), written by each DDS node's ROS 2 logger rather
+/// than by a node of the graph; in the list so that a recorder keeps those of other processes.
+pub const ROSOUT: &str = "/rosout";
 
 /// The 500 Hz loop topics. Reliable, since a lost sample stalls lockstep; depth 10 absorbs bursts.
 pub const LOOP: Qos = Qos { reliability: Reliability::Reliable, durability: Durability::Volatile, depth: 10 };
@@ -38,6 +41,8 @@ pub const EPISODE: Qos = Qos { reliability: Reliability::Reliable, durability: D
 pub const OPTIMIZATION: Qos = Qos { reliability: Reliability::Reliable, durability: Durability::Volatile, depth: 100 };
 /// The Pareto front: late joiners get the latest one.
 pub const LATCHED: Qos = Qos { reliability: Reliability::Reliable, durability: Durability::TransientLocal, depth: 1 };
+/// `/rosout`, as rcl's logger offers it (reliable, transient local) with rcl's depth.
+pub const ROSOUT_QOS: Qos = Qos { reliability: Reliability::Reliable, durability: Durability::TransientLocal, depth: 1000 };
 /// `/diagnostics`, as ROS 2 defaults.
 pub const DEFAULT: Qos = Qos { reliability: Reliability::Reliable, durability: Durability::Volatile, depth: 10 };
 
@@ -58,6 +63,7 @@ pub fn graph() -> Vec<TopicSpec> {
         (EVALUATION, Evaluation::TYPE_NAME, OPTIMIZATION),
         (PARETO_FRONT, ParetoFront::TYPE_NAME, LATCHED),
         (DIAGNOSTICS, DiagnosticArray::TYPE_NAME, DEFAULT),
+        (ROSOUT, Log::TYPE_NAME, ROSOUT_QOS),
     ]
     .into_iter()
     .map(|(name, type_name, qos)| TopicSpec::new(name, type_name, qos))
