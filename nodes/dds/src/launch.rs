@@ -28,6 +28,11 @@
 //!   suggestion (default 1, the evaluator; 2 with a recorder that must not miss it);
 //! - `bag:=DIR` — the recorder's bag directory (must not exist).
 //!
+//! The viewer (a live view for Foxglove over its WebSocket protocol, crate furuta-viewer) is
+//! configured by its `viewer` section: `-p port:=8765` (`-p viewer:port:=8765` in a process of
+//! several nodes), `-p address:=0.0.0.0` to serve beyond this machine (default 127.0.0.1); a port in
+//! use is a usage error (exit 2) naming the port.
+//!
 //! The evaluator's robustness kind is its config's `robustness_kind` (`-p robustness_kind:=delay`).
 
 use std::collections::HashMap;
@@ -43,12 +48,13 @@ use furuta_recorder::WriterOptions;
 use furuta_recorder::node::RecorderNode;
 use furuta_runtime::Node;
 use furuta_runtime::topics;
+use furuta_viewer::{ViewerConfig, ViewerNode};
 
 use crate::rosargs::RosArgs;
 use crate::{DdsError, DdsOptions, DdsStats, Ready, run_nodes};
 
 /// The nodes `furuta node` can start.
-pub const NODE_KINDS: &[&str] = &["plant", "controller", "evaluator", "optimizer", "recorder"];
+pub const NODE_KINDS: &[&str] = &["plant", "controller", "evaluator", "optimizer", "recorder", "viewer"];
 
 /// What went wrong, and the exit code it means.
 #[derive(Debug, thiserror::Error)]
@@ -242,6 +248,11 @@ pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Resul
                 .map_err(|e| LaunchError::Usage(format!("recorder: {e}")))?;
             (Box::new(recorder), vec![])
         }
+        "viewer" => {
+            let cfg = viewer_config(configs)?;
+            let viewer = ViewerNode::start("viewer", &cfg, &topics::graph()).map_err(viewer_error)?;
+            (Box::new(viewer), vec![])
+        }
         "controller" => (Box::new(ControllerNode::new("controller", configs.controller.clone()).map_err(GraphError::from)?), vec![]),
         "evaluator" => {
             if let Err(e) = configs.plant.scenario(&options.scenario) {
@@ -253,6 +264,17 @@ pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Resul
         }
         other => return Err(LaunchError::Usage(format!("unknown node `{other}` (nodes: {})", NODE_KINDS.join(", ")))),
     })
+}
+
+/// The viewer's settings: the `viewer` section of the parameter files (`-p port:=8765`), checked.
+fn viewer_config(configs: &Configs) -> Result<ViewerConfig, LaunchError> {
+    let cfg: ViewerConfig = configs.params.node("viewer").map_err(GraphError::from)?;
+    cfg.socket_addr().map_err(viewer_error)?;
+    Ok(cfg)
+}
+
+fn viewer_error(e: furuta_viewer::ViewerError) -> LaunchError {
+    if e.is_input() { LaunchError::Usage(e.to_string()) } else { LaunchError::Run(DdsError::Setup(e.to_string())) }
 }
 
 /// The bridge's settings: the `qube` section of the parameter files.
@@ -327,6 +349,10 @@ pub fn check<S: AsRef<str>>(spec: &str, args: &[S]) -> Result<(), LaunchError> {
                 if bag.exists() {
                     return Err(LaunchError::Usage(format!("-p bag:={}: already exists; a bag is never overwritten", bag.display())));
                 }
+            }
+            // The viewer: its settings, without binding the port.
+            "viewer" => {
+                viewer_config(&configs)?;
             }
             // The Qube: the settings and the SDK's symbols, without opening the card.
             "plant" if node_options.profile == "qube" => {
@@ -504,6 +530,9 @@ mod tests {
             ("plant", &["--ros-args", "--params-file", "/nonexistent.yaml"], "nonexistent"),
             ("plant+plant", &[], "twice"),
             ("controller", &["--ros-args", "-p", "sample_rate_hz:=1000.0"], "sample_rate_hz"),
+            ("viewer", &["--ros-args", "-p", "port:=70000"], "port"),
+            ("viewer", &["--ros-args", "-p", "address:=localhost:1"], "not an IP address"),
+            ("viewer", &["--ros-args", "-p", "portt:=1"], "portt"),
         ];
         for (spec, args, needle) in cases {
             let err = prep(spec, args).unwrap_err();

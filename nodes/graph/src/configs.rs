@@ -17,6 +17,7 @@ pub const DEFAULT_FILES: &[(&str, &str)] = &[
     ("config/evaluator.yaml", include_str!("../../../config/evaluator.yaml")),
     ("config/optimizer.yaml", include_str!("../../../config/optimizer.yaml")),
     ("config/qube.yaml", include_str!("../../../config/qube.yaml")),
+    ("config/viewer.yaml", include_str!("../../../config/viewer.yaml")),
 ];
 
 /// The configs of the simulated experiment's nodes.

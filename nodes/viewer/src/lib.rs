@@ -1,0 +1,389 @@
+//! A live view of the graph without ROS 2: the viewer node serves every topic of the graph to
+//! Foxglove (or any client of its WebSocket protocol, subprotocol `foxglove.sdk.v1`) through the
+//! `foxglove` crate's server.
+//!
+//! # What a client sees
+//! Every topic the graph declares ([`furuta_runtime::topics::graph`], passed in by the launcher) is
+//! advertised as soon as the server runs, with `encoding: cdr`, `schemaEncoding: ros2msg`, the
+//! type name (`furuta_msgs/msg/QubeState`) and the same schema text the bags carry
+//! ([`furuta_msgs::definition::schema_text`]); Foxglove decodes CDR and ros2msg itself. A topic that
+//! is not in that list is advertised when its first message arrives. Log times are the graph's
+//! clock (sim time in a composed run). Latched topics (transient local, as `/optimizer/pareto_front`
+//! and `/robot_description`) keep their last message, sent to each client when it subscribes.
+//!
+//! # Never in the graph's way
+//! The node runs on the executor's thread and does little there: for a topic no client
+//! subscribes (and that is not latched) it only looks the topic up; otherwise it appends the CDR
+//! payload to a batch, handed every [`BATCH_MESSAGES`] messages or [`BATCH_AGE`] to the server's
+//! thread over a bounded queue ([`ViewerConfig::queue`] batches). When that queue is full the batch is
+//! dropped and counted ([`ViewerStats::dropped`]), never waited for. The server thread (one tokio
+//! current-thread runtime) hands each message to the foxglove server, which keeps a bounded
+//! backlog per client and drops the oldest for a client that does not keep up. A client
+//! connecting, lagging or vanishing changes nothing for the graph.
+//!
+//! # Network
+//! The server binds 127.0.0.1 by default; `address: 0.0.0.0` serves a lab network (there is no
+//! authentication: anyone who reaches the port sees the graph).
+
+use std::collections::HashMap;
+use std::net::{IpAddr, SocketAddr};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use foxglove::websocket::{ChannelView, Client, ServerListener};
+use foxglove::{ChannelBuilder, Context as FoxContext, PartialMetadata, RawChannel, Schema, WebSocketServer};
+use furuta_msgs::{Message, definition};
+use furuta_runtime::{ALL_TOPICS, Context, Durability, Interface, Node, NodeError, TopicSpec, topics};
+use serde::Deserialize;
+use tokio::sync::mpsc;
+use tracing::{info, warn};
+
+/// A batch goes to the server thread once it holds this many messages…
+pub const BATCH_MESSAGES: usize = 64;
+/// …or its first message is this old (checked when the next message arrives, and at shutdown).
+pub const BATCH_AGE: Duration = Duration::from_millis(10);
+
+/// The viewer's settings: the `viewer` section of the parameter files (`-p port:=8765`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ViewerConfig {
+    /// TCP port of the WebSocket server (Foxglove's default is 8765; 0: any free port).
+    pub port: u16,
+    /// Address to bind: 127.0.0.1 (this machine only, the default) or 0.0.0.0 (every interface, for
+    /// a lab network; no authentication).
+    pub address: String,
+    /// Batches queued to the server thread before new ones are dropped.
+    pub queue: usize,
+    /// Messages the foxglove server keeps per client before it drops the oldest.
+    pub client_backlog: usize,
+}
+
+impl Default for ViewerConfig {
+    fn default() -> Self {
+        Self { port: 8765, address: "127.0.0.1".into(), queue: 64, client_backlog: 1024 }
+    }
+}
+
+impl ViewerConfig {
+    /// The address and port, checked.
+    pub fn socket_addr(&self) -> Result<SocketAddr, ViewerError> {
+        let ip: IpAddr = self.address.trim().parse().map_err(|_| {
+            ViewerError::Config(format!("viewer address `{}` is not an IP address (127.0.0.1, or 0.0.0.0 for every interface)", self.address))
+        })?;
+        if self.queue == 0 || self.client_backlog == 0 {
+            return Err(ViewerError::Config("viewer queue and client_backlog must be > 0".into()));
+        }
+        Ok(SocketAddr::new(ip, self.port))
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ViewerError {
+    /// Bad settings.
+    #[error("{0}")]
+    Config(String),
+    /// The port could not be bound (in use, or not allowed).
+    #[error("viewer: cannot serve on {addr} (port {port}): {reason}")]
+    Bind { addr: SocketAddr, port: u16, reason: String },
+    /// The server thread could not start.
+    #[error("viewer: {0}")]
+    Start(String),
+}
+
+impl ViewerError {
+    /// The user's input is at fault (a bad setting, a port in use), not the run.
+    pub fn is_input(&self) -> bool {
+        matches!(self, ViewerError::Config(_) | ViewerError::Bind { .. })
+    }
+}
+
+/// Counters shared by the node and its server thread.
+#[derive(Debug, Default)]
+struct Counters {
+    queued: AtomicU64,
+    dropped: AtomicU64,
+    sent: AtomicU64,
+}
+
+/// What the viewer did, so far.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ViewerStats {
+    /// Messages handed to the server thread.
+    pub queued: u64,
+    /// Messages dropped because the server thread's queue was full.
+    pub dropped: u64,
+    /// Messages the server thread gave the foxglove server (for at least one subscribed client).
+    pub sent: u64,
+}
+
+/// One topic as the node knows it.
+struct Topic {
+    name: String,
+    /// None: no schema for its type (not served).
+    channel: Option<Arc<RawChannel>>,
+    latched: bool,
+}
+
+#[derive(Default)]
+struct Batch {
+    payloads: Vec<u8>,
+    /// (channel, latched, log time, end of the payload in `payloads`)
+    entries: Vec<(Arc<RawChannel>, bool, u64, usize)>,
+    started: Option<Instant>,
+}
+
+/// Last message of each latched channel (channel id → log time, payload), for late subscribers.
+type LatchedStore = Arc<Mutex<HashMap<u64, (u64, Vec<u8>)>>>;
+
+/// The viewer node: subscribes every topic and serves it over the Foxglove WebSocket protocol.
+pub struct ViewerNode {
+    name: String,
+    context: Arc<FoxContext>,
+    topics: Vec<Topic>,
+    batch: Batch,
+    queue: Option<mpsc::Sender<Batch>>,
+    thread: Option<JoinHandle<()>>,
+    counters: Arc<Counters>,
+    addr: SocketAddr,
+}
+
+impl std::fmt::Debug for ViewerNode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ViewerNode").field("name", &self.name).field("addr", &self.addr).field("stats", &self.stats()).finish()
+    }
+}
+
+/// Sends each latched topic's last message to a client that subscribes it.
+struct Latch {
+    store: LatchedStore,
+    context: std::sync::Weak<FoxContext>,
+}
+
+impl ServerListener for Latch {
+    fn on_subscribe(&self, client: Client, channel: ChannelView) {
+        let id = u64::from(channel.id());
+        let Ok(store) = self.store.lock() else { return };
+        if let Some((time, payload)) = store.get(&id)
+            && let Some(context) = self.context.upgrade()
+            && let Some(raw) = context.get_channel_by_topic(channel.topic())
+        {
+            // Under the lock, so a newer message the server thread logs cannot be overtaken.
+            raw.log_with_meta_to_sink(payload, PartialMetadata::with_log_time(*time), client.sink_id());
+        }
+    }
+}
+
+impl ViewerNode {
+    /// Binds the server (an error names the port) and advertises `topics`; the server thread runs
+    /// until the node shuts down.
+    pub fn start(name: &str, config: &ViewerConfig, topics: &[TopicSpec]) -> Result<Self, ViewerError> {
+        let addr = config.socket_addr()?;
+        let context = FoxContext::new();
+        let store: LatchedStore = Arc::default();
+        let counters = Arc::new(Counters::default());
+        let (queue, batches) = mpsc::channel::<Batch>(config.queue);
+        let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel::<Result<SocketAddr, ViewerError>>(1);
+        let server = context
+            .websocket_server()
+            .name(format!("furuta-mobo {name}"))
+            .bind(addr.ip().to_string(), addr.port())
+            .message_backlog_size(config.client_backlog)
+            .listener(Arc::new(Latch { store: store.clone(), context: Arc::downgrade(&context) }));
+        let thread_counters = counters.clone();
+        let thread = std::thread::Builder::new()
+            .name("viewer".into())
+            .spawn(move || serve(server, addr, batches, store, thread_counters, ready_tx))
+            .map_err(|e| ViewerError::Start(format!("cannot start the server thread: {e}")))?;
+        let bound = match ready_rx.recv() {
+            Ok(Ok(bound)) => bound,
+            Ok(Err(e)) => {
+                let _ = thread.join();
+                return Err(e);
+            }
+            Err(_) => {
+                let _ = thread.join();
+                return Err(ViewerError::Start("the server thread stopped before it bound its port".into()));
+            }
+        };
+        let mut node = Self {
+            name: name.to_string(),
+            context,
+            topics: Vec::new(),
+            batch: Batch::default(),
+            queue: Some(queue),
+            thread: Some(thread),
+            counters,
+            addr: bound,
+        };
+        for spec in topics {
+            if spec.name != ALL_TOPICS {
+                node.add_topic(&spec.name, spec.type_name, spec.qos.durability == Durability::TransientLocal);
+            }
+        }
+        info!(node = name, "Foxglove WebSocket on ws://{bound} ({} topics advertised)", node.topics.len());
+        Ok(node)
+    }
+
+    /// The address the server listens on (the actual port when the config asked for 0).
+    pub fn local_addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    pub fn stats(&self) -> ViewerStats {
+        ViewerStats {
+            queued: self.counters.queued.load(Ordering::Relaxed),
+            dropped: self.counters.dropped.load(Ordering::Relaxed),
+            sent: self.counters.sent.load(Ordering::Relaxed),
+        }
+    }
+
+    fn add_topic(&mut self, topic: &str, type_name: &str, latched: bool) -> usize {
+        let channel = match definition::schema_text(type_name) {
+            Ok(schema) => ChannelBuilder::new(topic)
+                .context(&self.context)
+                .message_encoding("cdr")
+                .schema(Schema::new(type_name, "ros2msg", schema.into_bytes()))
+                .build_raw()
+                .map_err(|e| warn!(node = %self.name, topic, "not served: {e}"))
+                .ok(),
+            Err(e) => {
+                warn!(node = %self.name, topic, "not served: {e}");
+                None
+            }
+        };
+        self.topics.push(Topic { name: topic.to_string(), channel, latched });
+        self.topics.len() - 1
+    }
+
+    /// Append one message to the batch, if anybody may want it.
+    fn take(&mut self, topic: &str, message: &Message, now_ns: u64) -> Result<(), String> {
+        let index = match self.topics.iter().position(|t| t.name == topic) {
+            Some(i) => i,
+            None => {
+                let latched = topics::graph().iter().any(|t| t.name == topic && t.qos.durability == Durability::TransientLocal);
+                self.add_topic(topic, message.type_name(), latched)
+            }
+        };
+        let Topic { channel: Some(channel), latched, .. } = &self.topics[index] else { return Ok(()) };
+        if !*latched && !channel.has_sinks() {
+            return Ok(());
+        }
+        let start = self.batch.payloads.len();
+        if let Err(e) = message.append_cdr(&mut self.batch.payloads) {
+            self.batch.payloads.truncate(start);
+            return Err(e.to_string());
+        }
+        self.batch.entries.push((channel.clone(), *latched, now_ns, self.batch.payloads.len()));
+        let started = *self.batch.started.get_or_insert_with(Instant::now);
+        if self.batch.entries.len() >= BATCH_MESSAGES || *latched || started.elapsed() >= BATCH_AGE {
+            self.send_batch();
+        }
+        Ok(())
+    }
+
+    /// Hand the batch to the server thread, or drop it if its queue is full.
+    fn send_batch(&mut self) {
+        if self.batch.entries.is_empty() {
+            return;
+        }
+        let batch = std::mem::take(&mut self.batch);
+        let count = batch.entries.len() as u64;
+        let Some(queue) = &self.queue else { return };
+        match queue.try_send(batch) {
+            Ok(()) => self.counters.queued.fetch_add(count, Ordering::Relaxed),
+            Err(_) => self.counters.dropped.fetch_add(count, Ordering::Relaxed),
+        };
+    }
+
+    /// Send what is batched, stop the server and its thread; idempotent.
+    pub fn finish(&mut self) -> ViewerStats {
+        self.send_batch();
+        self.queue = None; // the server thread stops when the queue closes
+        if let Some(thread) = self.thread.take()
+            && thread.join().is_err()
+        {
+            warn!(node = %self.name, "the viewer's server thread panicked");
+        }
+        self.stats()
+    }
+}
+
+impl Drop for ViewerNode {
+    fn drop(&mut self) {
+        self.finish();
+    }
+}
+
+/// The server thread: bind, report, then log every batch until the queue closes.
+fn serve(
+    server: WebSocketServer,
+    addr: SocketAddr,
+    mut batches: mpsc::Receiver<Batch>,
+    store: LatchedStore,
+    counters: Arc<Counters>,
+    ready: std::sync::mpsc::SyncSender<Result<SocketAddr, ViewerError>>,
+) {
+    let runtime = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
+        Ok(rt) => rt,
+        Err(e) => {
+            let _ = ready.send(Err(ViewerError::Start(format!("tokio runtime: {e}"))));
+            return;
+        }
+    };
+    runtime.block_on(async move {
+        let handle = match server.start().await {
+            Ok(handle) => handle,
+            Err(e) => {
+                let reason = match &e {
+                    foxglove::FoxgloveError::Bind(io) => io.to_string(),
+                    other => other.to_string(),
+                };
+                let _ = ready.send(Err(ViewerError::Bind { addr, port: addr.port(), reason }));
+                return;
+            }
+        };
+        let _ = ready.send(Ok(SocketAddr::new(addr.ip(), handle.port())));
+        while let Some(batch) = batches.recv().await {
+            let mut start = 0;
+            for (channel, latched, time, end) in &batch.entries {
+                let payload = &batch.payloads[start..*end];
+                start = *end;
+                let meta = PartialMetadata::with_log_time(*time);
+                if *latched {
+                    let Ok(mut store) = store.lock() else { continue };
+                    store.insert(u64::from(channel.id()), (*time, payload.to_vec()));
+                    channel.log_with_meta(payload, meta);
+                } else {
+                    channel.log_with_meta(payload, meta);
+                }
+                if channel.has_sinks() {
+                    counters.sent.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+            // Let the server's tasks write to the clients between batches.
+            tokio::task::yield_now().await;
+        }
+        handle.stop().wait().await;
+    });
+}
+
+impl Node for ViewerNode {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn interface(&self) -> Interface {
+        Interface { publishes: vec![], subscribes: vec![TopicSpec::new(ALL_TOPICS, "*", topics::DEFAULT)] }
+    }
+
+    fn on_message(&mut self, topic: &str, message: &Message, ctx: &mut dyn Context) -> Result<(), NodeError> {
+        self.take(topic, message, ctx.now_ns()).map_err(|e| NodeError::new(&self.name, format!("{topic}: {e}")))
+    }
+
+    fn on_shutdown(&mut self, _ctx: &mut dyn Context) {
+        let stats = self.finish();
+        info!(node = %self.name, queued = stats.queued, sent = stats.sent, dropped = stats.dropped, "viewer stopped");
+    }
+}
