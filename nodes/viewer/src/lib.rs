@@ -25,6 +25,8 @@
 //! The server binds 127.0.0.1 by default; `address: 0.0.0.0` serves a lab network (there is no
 //! authentication: anyone who reaches the port sees the graph).
 
+pub mod client;
+
 use std::collections::HashMap;
 use std::net::{IpAddr, SocketAddr};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -104,16 +106,21 @@ impl ViewerError {
 struct Counters {
     queued: AtomicU64,
     dropped: AtomicU64,
+    handled: AtomicU64,
     sent: AtomicU64,
 }
 
 /// What the viewer did, so far.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct ViewerStats {
+    /// Messages of topics no client subscribed (and not latched): looked up, nothing more.
+    pub skipped: u64,
     /// Messages handed to the server thread.
     pub queued: u64,
     /// Messages dropped because the server thread's queue was full.
     pub dropped: u64,
+    /// Messages the server thread has taken from the queue.
+    pub handled: u64,
     /// Messages the server thread gave the foxglove server (for at least one subscribed client).
     pub sent: u64,
 }
@@ -146,6 +153,7 @@ pub struct ViewerNode {
     queue: Option<mpsc::Sender<Batch>>,
     thread: Option<JoinHandle<()>>,
     counters: Arc<Counters>,
+    skipped: u64,
     addr: SocketAddr,
 }
 
@@ -164,7 +172,7 @@ struct Latch {
 impl ServerListener for Latch {
     fn on_subscribe(&self, client: Client, channel: ChannelView) {
         let id = u64::from(channel.id());
-        let Ok(store) = self.store.lock() else { return };
+        let store = self.store.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
         if let Some((time, payload)) = store.get(&id)
             && let Some(context) = self.context.upgrade()
             && let Some(raw) = context.get_channel_by_topic(channel.topic())
@@ -215,6 +223,7 @@ impl ViewerNode {
             queue: Some(queue),
             thread: Some(thread),
             counters,
+            skipped: 0,
             addr: bound,
         };
         for spec in topics {
@@ -233,8 +242,10 @@ impl ViewerNode {
 
     pub fn stats(&self) -> ViewerStats {
         ViewerStats {
+            skipped: self.skipped,
             queued: self.counters.queued.load(Ordering::Relaxed),
             dropped: self.counters.dropped.load(Ordering::Relaxed),
+            handled: self.counters.handled.load(Ordering::Relaxed),
             sent: self.counters.sent.load(Ordering::Relaxed),
         }
     }
@@ -268,6 +279,7 @@ impl ViewerNode {
         };
         let Topic { channel: Some(channel), latched, .. } = &self.topics[index] else { return Ok(()) };
         if !*latched && !channel.has_sinks() {
+            self.skipped += 1;
             return Ok(());
         }
         let start = self.batch.payloads.len();
@@ -352,12 +364,13 @@ fn serve(
                 start = *end;
                 let meta = PartialMetadata::with_log_time(*time);
                 if *latched {
-                    let Ok(mut store) = store.lock() else { continue };
+                    let mut store = store.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
                     store.insert(u64::from(channel.id()), (*time, payload.to_vec()));
                     channel.log_with_meta(payload, meta);
                 } else {
                     channel.log_with_meta(payload, meta);
                 }
+                counters.handled.fetch_add(1, Ordering::Relaxed);
                 if channel.has_sinks() {
                     counters.sent.fetch_add(1, Ordering::Relaxed);
                 }
@@ -384,6 +397,132 @@ impl Node for ViewerNode {
 
     fn on_shutdown(&mut self, _ctx: &mut dyn Context) {
         let stats = self.finish();
-        info!(node = %self.name, queued = stats.queued, sent = stats.sent, dropped = stats.dropped, "viewer stopped");
+        info!(node = %self.name, skipped = stats.skipped, queued = stats.queued, sent = stats.sent, dropped = stats.dropped, "viewer stopped");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use furuta_msgs::{ParetoFront, ParetoPoint, QubeState, RosMessage};
+    use furuta_runtime::Probe;
+
+    fn loopback() -> ViewerConfig {
+        ViewerConfig { port: 0, ..ViewerConfig::default() }
+    }
+
+    fn front(n: u32) -> ParetoFront {
+        ParetoFront {
+            iteration: n,
+            hypervolume: 0.25 * n as f64,
+            objective_names: vec!["performance".into(), "gain_margin".into()],
+            points: vec![ParetoPoint { candidate_id: n, gains: [1.0, 2.0, 3.0, 4.0], objectives: vec![0.5, -(n as f64)], on_front: true, outlier: false }],
+            elbow_candidate_id: n,
+        }
+    }
+
+    fn state(step: u32) -> Message {
+        QubeState { episode_id: 7, step, alpha: step as f64 * 0.25, beta: -0.5, ..Default::default() }.into()
+    }
+
+    #[test]
+    fn shipped_config_is_the_default() {
+        let mut params = furuta_runtime::params::ParamSet::new();
+        params.add_yaml(include_str!("../../../config/viewer.yaml"), "config/viewer.yaml").unwrap();
+        let cfg: ViewerConfig = params.node("viewer").unwrap();
+        assert_eq!(cfg, ViewerConfig::default());
+        assert_eq!(cfg.socket_addr().unwrap().to_string(), "127.0.0.1:8765");
+        let bad = ViewerConfig { address: "lab".into(), ..ViewerConfig::default() };
+        assert!(bad.socket_addr().unwrap_err().is_input());
+    }
+
+    /// Every graph topic is advertised before any message; a latched topic's last message reaches a
+    /// client that subscribes later; a topic nobody subscribes costs no queued message.
+    #[test]
+    fn latched_topic_reaches_a_late_subscriber_and_unsubscribed_topics_queue_nothing() {
+        let mut viewer = ViewerNode::start("viewer", &loopback(), &topics::graph()).unwrap();
+        let mut probe = Probe { now: 42, ..Default::default() };
+        for step in 0..100 {
+            viewer.on_message(topics::STATE, &state(step), &mut probe).unwrap();
+        }
+        viewer.on_message(topics::PARETO_FRONT, &front(1).into(), &mut probe).unwrap();
+        probe.now = 43;
+        viewer.on_message(topics::PARETO_FRONT, &front(2).into(), &mut probe).unwrap();
+        assert_eq!(viewer.stats().queued, 2, "only the latched topic is queued without subscribers");
+
+        let mut client = client::Client::connect(viewer.local_addr(), Duration::from_secs(5)).unwrap();
+        let pareto = client.wait_for_channel(topics::PARETO_FRONT, Duration::from_secs(5)).unwrap();
+        let advertised: Vec<String> = client.channels().iter().map(|c| c.topic.clone()).collect();
+        for spec in topics::graph() {
+            assert!(advertised.contains(&spec.name), "{} not in {advertised:?}", spec.name);
+        }
+        assert_eq!((pareto.schema_name.as_str(), pareto.encoding.as_str()), (ParetoFront::TYPE_NAME, "cdr"));
+        assert_eq!(pareto.schema, ParetoFront::schema_text());
+        // Wait until the server thread has taken in the queued fronts, then subscribe.
+        let t0 = Instant::now();
+        while viewer.stats().handled < 2 {
+            assert!(t0.elapsed() < Duration::from_secs(5), "{:?}", viewer.stats());
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        client.subscribe(&[(9, pareto.id)]).unwrap();
+        let frame = client.next_frame(Duration::from_secs(5)).unwrap().expect("the latched front");
+        assert_eq!(frame.subscription, 9);
+        assert_eq!(frame.log_time, 43);
+        assert_eq!(ParetoFront::from_cdr(&frame.payload).unwrap(), front(2), "the last one");
+        assert!(client.next_frame(Duration::from_millis(200)).unwrap().is_none(), "only the last one");
+
+        // Now subscribed to the state too: states are queued and arrive, decoded, in order.
+        let state_channel = client.wait_for_channel(topics::STATE, Duration::from_secs(1)).unwrap();
+        client.subscribe(&[(10, state_channel.id)]).unwrap();
+        let t0 = Instant::now();
+        while !viewer.topics.iter().any(|t| t.name == topics::STATE && t.channel.as_ref().is_some_and(|c| c.has_sinks())) {
+            assert!(t0.elapsed() < Duration::from_secs(5), "subscription never reached the channel");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        for step in 0..200 {
+            viewer.on_message(topics::STATE, &state(step), &mut probe).unwrap();
+        }
+        viewer.send_batch();
+        for step in 0..200 {
+            let frame = client.next_frame(Duration::from_secs(5)).unwrap().expect("a state");
+            assert_eq!(frame.subscription, 10);
+            assert_eq!(Message::from_cdr(QubeState::TYPE_NAME, &frame.payload).unwrap(), state(step));
+        }
+        let stats = viewer.finish();
+        assert_eq!((stats.skipped, stats.queued, stats.dropped), (100, 202, 0), "{stats:?}");
+    }
+
+    /// A client that vanishes, and a queue too short for a burst, change nothing for the graph: every
+    /// message is either queued or counted as dropped, none waits, and the node stops cleanly.
+    #[test]
+    fn a_vanishing_client_and_a_full_queue_never_hold_the_graph_back() {
+        let cfg = ViewerConfig { queue: 1, client_backlog: 4, ..loopback() };
+        let mut viewer = ViewerNode::start("viewer", &cfg, &topics::graph()).unwrap();
+        let mut client = client::Client::connect(viewer.local_addr(), Duration::from_secs(5)).unwrap();
+        let channel = client.wait_for_channel(topics::STATE, Duration::from_secs(5)).unwrap();
+        client.subscribe(&[(1, channel.id)]).unwrap();
+        let t0 = Instant::now();
+        while !viewer.topics.iter().any(|t| t.name == topics::STATE && t.channel.as_ref().is_some_and(|c| c.has_sinks())) {
+            assert!(t0.elapsed() < Duration::from_secs(5), "subscription never reached the channel");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let mut probe = Probe::default();
+        let n = 200_000u32;
+        let t0 = Instant::now();
+        for step in 0..n {
+            viewer.on_message(topics::STATE, &state(step), &mut probe).unwrap();
+            if step == n / 2 {
+                drop(std::mem::replace(&mut client, client::Client::connect(viewer.local_addr(), Duration::from_secs(5)).unwrap()));
+            }
+        }
+        let elapsed = t0.elapsed();
+        drop(client);
+        let stats = viewer.finish();
+        assert_eq!(stats.skipped + stats.queued + stats.dropped, n as u64, "{stats:?}");
+        assert!(stats.queued > 0, "{stats:?}");
+        // 200 000 messages with a lagging, then vanished client: well under a second of graph time
+        // (about 0.1 µs each when measured; the bound is loose for a loaded machine).
+        assert!(elapsed < Duration::from_secs(5), "{elapsed:?} {stats:?}");
+        eprintln!("{n} states in {elapsed:?}: {stats:?}");
     }
 }
