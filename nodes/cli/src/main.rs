@@ -8,6 +8,7 @@ mod bench_dds;
 mod bench_mobo;
 mod bench_realtime;
 mod bench_sim;
+mod bench_viewer;
 mod common;
 mod episode;
 mod evaluate;
@@ -82,6 +83,8 @@ enum BenchCommand {
     Realtime(bench_realtime::BenchRealtimeArgs),
     /// The optimiser on the standard multi-objective test problems (BoTorch's definitions).
     Mobo(bench_mobo::BenchMoboArgs),
+    /// What the viewer node (Foxglove WebSocket) costs the graph, without and with a client.
+    Viewer(bench_viewer::BenchViewerArgs),
 }
 
 fn main() -> ExitCode {
@@ -114,6 +117,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Mobo(args)) => bench_mobo::run(args),
         Command::Bench(BenchCommand::Dds(args)) => bench_dds::run(args),
         Command::Bench(BenchCommand::Realtime(args)) => bench_realtime::run(args),
+        Command::Bench(BenchCommand::Viewer(args)) => bench_viewer::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -8,7 +8,7 @@ use clap::Args;
 use furuta_dds::{DdsExecutor, DdsOptions, Ready};
 use furuta_graph::report::write_run_dir;
 use furuta_graph::train::Training;
-use furuta_graph::{TrainMethod, TrainOptions, train};
+use furuta_graph::{TrainMethod, TrainOptions};
 use furuta_launch::{LaunchPlan, NodeProcess, Supervisor};
 use furuta_runtime::{RunStats, topics};
 
@@ -64,6 +64,10 @@ pub struct TrainArgs {
     /// swing-up, balance, settle) brings it upright before every episode, as on the Qube.
     #[arg(long, requires = "realtime")]
     swing_up_reset: bool,
+    /// Serve the run live to Foxglove on this port (its WebSocket protocol, 127.0.0.1 only; `furuta
+    /// node viewer -p address:=0.0.0.0` serves a lab network): every topic, CDR with ros2msg schemas.
+    #[arg(long, value_name = "PORT")]
+    viewer: Option<u16>,
     /// With --distributed (or --plant qube): the DDS domain (default: ROS_DOMAIN_ID, else 0).
     #[arg(long)]
     domain_id: Option<u16>,
@@ -168,7 +172,21 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         progress: Some(progress),
         metadata,
     };
-    let result = if args.distributed || qube { train_distributed(&configs, options, args)? } else { train(&configs, options)? };
+    let viewer = match args.viewer {
+        Some(port) => {
+            let cfg = furuta_viewer::ViewerConfig { port, ..Default::default() };
+            let node = furuta_viewer::ViewerNode::start("viewer", &cfg, &topics::graph())
+                .map_err(|e| if e.is_input() { input_error(e.to_string()) } else { anyhow::anyhow!(e) })?;
+            eprintln!("viewer: Foxglove WebSocket on ws://{}", node.local_addr());
+            Some(Box::new(node) as Box<dyn furuta_runtime::Node>)
+        }
+        None => None,
+    };
+    let result = if args.distributed || qube {
+        train_distributed(&configs, options, args, viewer)?
+    } else {
+        furuta_graph::train::train_with(&configs, options, viewer.into_iter().collect())?
+    };
     let files = write_run_dir(&out, &result)?;
     println!("{}", std::fs::read_to_string(&files.summary_md)?);
     println!("run directory: {}", out.display());
@@ -215,6 +233,7 @@ fn train_distributed(
     configs: &furuta_graph::Configs,
     options: TrainOptions,
     args: &TrainArgs,
+    viewer: Option<Box<dyn furuta_runtime::Node>>,
 ) -> anyhow::Result<furuta_graph::TrainResult> {
     use std::sync::Arc;
     use std::sync::atomic::{AtomicBool, Ordering};
@@ -239,6 +258,9 @@ fn train_distributed(
     exec.add(training.optimizer_node())?;
     if let Some(recorder) = training.recorder_node(&topics)? {
         exec.add(recorder)?;
+    }
+    if let Some(viewer) = viewer {
+        exec.add(viewer)?;
     }
 
     let plan = simulation_processes(&training, args, dds.domain_id);

@@ -512,6 +512,11 @@ impl Training {
 
 /// Run (or resume) a training in `opts.out` over the composed graph.
 pub fn train(configs: &Configs, opts: TrainOptions) -> Result<TrainResult, GraphError> {
+    train_with(configs, opts, Vec::new())
+}
+
+/// [`train`] with `extra` nodes in the graph (a viewer), added after the recorder.
+pub fn train_with(configs: &Configs, opts: TrainOptions, extra: Vec<Box<dyn Node>>) -> Result<TrainResult, GraphError> {
     let mut training = Training::prepare(configs, opts)?;
     let mut exec = ComposedExecutor::new();
     let none = HashMap::new();
@@ -521,6 +526,9 @@ pub fn train(configs: &Configs, opts: TrainOptions) -> Result<TrainResult, Graph
     }
     if let Some(recorder) = training.recorder_node(&exec.topics())? {
         exec.add(recorder, &none)?;
+    }
+    for node in extra {
+        exec.add(node, &none)?;
     }
     exec.run(None);
     let stats = exec.shutdown();
