@@ -54,9 +54,15 @@ impl Load {
                 }
                 client.subscribe(&subs)?;
                 let _ = ready_tx.send(());
+                // Until stopped, or the viewer stops its server at the end of the run.
                 while !stop.load(Ordering::Relaxed) {
-                    if client.next_frame(Duration::from_millis(50))?.is_some() {
-                        frames.fetch_add(1, Ordering::Relaxed);
+                    match client.next_frame(Duration::from_millis(50)) {
+                        Ok(Some(_)) => {
+                            frames.fetch_add(1, Ordering::Relaxed);
+                        }
+                        Ok(None) => {}
+                        Err(furuta_viewer::client::ClientError::Closed) => break,
+                        Err(e) => return Err(e.into()),
                     }
                 }
                 Ok(())
@@ -75,6 +81,37 @@ impl Load {
     }
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Extra {
+    None,
+    Null,
+    Viewer,
+}
+
+/// Subscribes to every topic and does nothing: the executor's own cost of one more wildcard node.
+struct NullNode;
+
+impl furuta_runtime::Node for NullNode {
+    fn name(&self) -> &str {
+        "null"
+    }
+    fn interface(&self) -> furuta_runtime::Interface {
+        furuta_runtime::Interface {
+            publishes: vec![],
+            subscribes: vec![furuta_runtime::TopicSpec::new(furuta_runtime::ALL_TOPICS, "*", topics::DEFAULT)],
+        }
+    }
+    fn on_message(
+        &mut self,
+        topic: &str,
+        message: &furuta_msgs::Message,
+        _: &mut dyn furuta_runtime::Context,
+    ) -> Result<(), furuta_runtime::NodeError> {
+        std::hint::black_box((topic, message));
+        Ok(())
+    }
+}
+
 struct Case {
     name: &'static str,
     seconds: f64,
@@ -88,12 +125,22 @@ pub fn run(args: &BenchViewerArgs) -> anyhow::Result<()> {
     let gains = default_lqr(&configs)?;
     let profile = args.sim.simulated()?;
     let config = ViewerConfig { port: 0, ..ViewerConfig::default() };
-    let mut cases = Vec::new();
-    for (name, viewer, client) in [("no viewer", false, false), ("viewer, no client", true, false), ("viewer + client on every topic", true, true)]
-    {
-        let mut best = Case { name, seconds: f64::INFINITY, messages: 0, viewer: None, frames: None };
-        for _ in 0..args.reps.max(1) {
+    let kinds = [
+        ("no viewer", Extra::None, false),
+        ("a do-nothing node on every topic", Extra::Null, false),
+        ("viewer, no client", Extra::Viewer, false),
+        ("viewer + client on every topic", Extra::Viewer, true),
+    ];
+    let mut cases: Vec<Case> =
+        kinds.iter().map(|(name, ..)| Case { name, seconds: f64::INFINITY, messages: 0, viewer: None, frames: None }).collect();
+    // Round-robin over the cases, so a busy machine slows them alike; the best of each is kept.
+    for _ in 0..args.reps.max(1) {
+        for (best, &(name, what, client)) in cases.iter_mut().zip(&kinds) {
+            let viewer = what == Extra::Viewer;
             let mut extra: Vec<Box<dyn furuta_runtime::Node>> = Vec::new();
+            if what == Extra::Null {
+                extra.push(Box::new(NullNode));
+            }
             let mut node = None;
             let mut load = None;
             if viewer {
@@ -110,11 +157,21 @@ pub fn run(args: &BenchViewerArgs) -> anyhow::Result<()> {
             let stats = node.map(|v| v.borrow_mut().finish());
             let frames = load.map(Load::stop).transpose()?;
             if seconds < best.seconds {
-                best = Case { name, seconds, messages: evaluation.stats.published, viewer: stats, frames };
+                *best = Case { name, seconds, messages: evaluation.stats.published, viewer: stats, frames };
             }
         }
-        cases.push(best);
     }
+    // The server's start and stop (thread, runtime, bind, shutdown), included in the viewer cases.
+    let lifetime_s = (0..args.reps.max(1))
+        .map(|_| -> anyhow::Result<f64> {
+            let t0 = Instant::now();
+            let mut v = ViewerNode::start("viewer", &config, &topics::graph())?;
+            v.finish();
+            Ok(t0.elapsed().as_secs_f64())
+        })
+        .collect::<anyhow::Result<Vec<f64>>>()?
+        .into_iter()
+        .fold(f64::INFINITY, f64::min);
     let base = cases[0].seconds;
     if args.json {
         let list: Vec<serde_json::Value> = cases
@@ -128,7 +185,7 @@ pub fn run(args: &BenchViewerArgs) -> anyhow::Result<()> {
                 })
             })
             .collect();
-        println!("{}", serde_json::Value::Array(list));
+        println!("{}", serde_json::json!({"cases": list, "viewer_start_stop_s": lifetime_s}));
         return Ok(());
     }
     println!("one candidate evaluation over the composed graph ({} messages routed), best of {}:", cases[0].messages, args.reps);
@@ -149,6 +206,7 @@ pub fn run(args: &BenchViewerArgs) -> anyhow::Result<()> {
         }
         println!();
     }
+    println!("viewer server start + stop (included above): {:.1} ms", lifetime_s * 1e3);
     println!(
         "the 500 Hz loop routes ~3 messages per 2 ms period; the per-message overhead above is what the viewer adds to each of them"
     );

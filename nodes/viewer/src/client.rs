@@ -20,6 +20,8 @@ pub enum ClientError {
     Ws(#[from] tungstenite::Error),
     #[error("protocol: {0}")]
     Protocol(String),
+    #[error("the server closed the connection")]
+    Closed,
     #[error("timed out waiting for {0}")]
     Timeout(&'static str),
 }
@@ -125,6 +127,7 @@ impl Client {
             Err(tungstenite::Error::Io(e)) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {
                 return Ok(None);
             }
+            Err(tungstenite::Error::ConnectionClosed | tungstenite::Error::AlreadyClosed) => return Err(ClientError::Closed),
             Err(e) => return Err(e.into()),
         };
         match message {

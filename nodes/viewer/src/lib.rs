@@ -282,6 +282,11 @@ impl ViewerNode {
             self.skipped += 1;
             return Ok(());
         }
+        // The server thread is behind (its queue full): drop before encoding anything.
+        if self.batch.entries.is_empty() && self.queue.as_ref().is_some_and(|q| q.capacity() == 0) {
+            self.counters.dropped.fetch_add(1, Ordering::Relaxed);
+            return Ok(());
+        }
         let start = self.batch.payloads.len();
         if let Err(e) = message.append_cdr(&mut self.batch.payloads) {
             self.batch.payloads.truncate(start);
