@@ -207,8 +207,6 @@ pub fn run(args: &BenchViewerArgs) -> anyhow::Result<()> {
         println!();
     }
     println!("viewer server start + stop (included above): {:.1} ms", lifetime_s * 1e3);
-    println!(
-        "the 500 Hz loop routes ~3 messages per 2 ms period; the per-message overhead above is what the viewer adds to each of them"
-    );
+    println!("the 500 Hz loop routes ~3 messages per 2 ms period; the per-message overhead above is what the viewer adds to each of them");
     Ok(())
 }

@@ -38,8 +38,12 @@ fn a_websocket_client_sees_the_graph_and_decodes_the_states_the_plant_sent() {
     let params = fast_params(&dir);
     let configs = fast_configs(&params);
     let port_arg = format!("viewer:port:={port}");
-    let mut graph =
-        NodeProcess::start(&dir, "plant+controller+viewer", &["--ros-args", "--params-file", params.to_str().unwrap(), "-p", &port_arg], domain);
+    let mut graph = NodeProcess::start(
+        &dir,
+        "plant+controller+viewer",
+        &["--ros-args", "--params-file", params.to_str().unwrap(), "-p", &port_arg],
+        domain,
+    );
 
     let mut client = Command::new(python())
         .arg(client_script())
@@ -129,7 +133,8 @@ fn a_websocket_client_sees_the_graph_and_decodes_the_states_the_plant_sent() {
     // The client subscribed before the evaluation began: it saw the first episode from step 0, and
     // (the queue being far from full at this rate) every sample of it.
     let first = states[0]["message"]["episode_id"].as_u64().unwrap();
-    let steps: Vec<u64> = states.iter().filter(|v| v["message"]["episode_id"] == first).map(|v| v["message"]["step"].as_u64().unwrap()).collect();
+    let steps: Vec<u64> =
+        states.iter().filter(|v| v["message"]["episode_id"] == first).map(|v| v["message"]["step"].as_u64().unwrap()).collect();
     assert_eq!(steps, (0..steps.len() as u64).collect::<Vec<_>>(), "no sample lost in the first episode");
     assert!(requests.iter().any(|r| r["message"]["episode_id"].as_u64() == Some(first)), "the episode's request was seen: {requests:?}");
 

@@ -13,7 +13,9 @@
 //!
 //! # Never in the graph's way
 //! The node runs on the executor's thread and does little there: for a topic no client
-//! subscribes (and that is not latched) it only looks the topic up; otherwise it appends the CDR
+//! subscribes (and that is not latched) it only looks the topic up and reads that topic's
+//! subscription count (kept by the server's listener); when the server thread's queue is full it
+//! drops before encoding; otherwise it appends the CDR
 //! payload to a batch, handed every [`BATCH_MESSAGES`] messages or [`BATCH_AGE`] to the server's
 //! thread over a bounded queue ([`ViewerConfig::queue`] batches). When that queue is full the batch is
 //! dropped and counted ([`ViewerStats::dropped`]), never waited for. The server thread (one tokio
@@ -29,7 +31,7 @@ pub mod client;
 
 use std::collections::HashMap;
 use std::net::{IpAddr, SocketAddr};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -72,7 +74,10 @@ impl ViewerConfig {
     /// The address and port, checked.
     pub fn socket_addr(&self) -> Result<SocketAddr, ViewerError> {
         let ip: IpAddr = self.address.trim().parse().map_err(|_| {
-            ViewerError::Config(format!("viewer address `{}` is not an IP address (127.0.0.1, or 0.0.0.0 for every interface)", self.address))
+            ViewerError::Config(format!(
+                "viewer address `{}` is not an IP address (127.0.0.1, or 0.0.0.0 for every interface)",
+                self.address
+            ))
         })?;
         if self.queue == 0 || self.client_backlog == 0 {
             return Err(ViewerError::Config("viewer queue and client_backlog must be > 0".into()));
@@ -131,6 +136,8 @@ struct Topic {
     /// None: no schema for its type (not served).
     channel: Option<Arc<RawChannel>>,
     latched: bool,
+    /// Client subscriptions of the channel (kept by the server's listener).
+    wanted: Arc<AtomicU32>,
 }
 
 #[derive(Default)]
@@ -153,6 +160,7 @@ pub struct ViewerNode {
     queue: Option<mpsc::Sender<Batch>>,
     thread: Option<JoinHandle<()>>,
     counters: Arc<Counters>,
+    subscribers: Subscribers,
     skipped: u64,
     addr: SocketAddr,
 }
@@ -163,15 +171,30 @@ impl std::fmt::Debug for ViewerNode {
     }
 }
 
-/// Sends each latched topic's last message to a client that subscribes it.
+/// Subscriptions per channel id, counted by the listener, read by the node with one relaxed load.
+type Subscribers = Arc<Mutex<HashMap<u64, Arc<AtomicU32>>>>;
+
+/// Counts the subscriptions of each channel, and sends each latched topic's last message to a
+/// client that subscribes it.
 struct Latch {
     store: LatchedStore,
+    subscribers: Subscribers,
     context: std::sync::Weak<FoxContext>,
 }
 
 impl ServerListener for Latch {
+    fn on_unsubscribe(&self, _client: Client, channel: ChannelView) {
+        let subscribers = self.subscribers.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        if let Some(count) = subscribers.get(&u64::from(channel.id())) {
+            let _ = count.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |n| n.checked_sub(1));
+        }
+    }
+
     fn on_subscribe(&self, client: Client, channel: ChannelView) {
         let id = u64::from(channel.id());
+        if let Some(count) = self.subscribers.lock().unwrap_or_else(|poisoned| poisoned.into_inner()).get(&id) {
+            count.fetch_add(1, Ordering::Relaxed);
+        }
         let store = self.store.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
         if let Some((time, payload)) = store.get(&id)
             && let Some(context) = self.context.upgrade()
@@ -190,6 +213,7 @@ impl ViewerNode {
         let addr = config.socket_addr()?;
         let context = FoxContext::new();
         let store: LatchedStore = Arc::default();
+        let subscribers: Subscribers = Arc::default();
         let counters = Arc::new(Counters::default());
         let (queue, batches) = mpsc::channel::<Batch>(config.queue);
         let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel::<Result<SocketAddr, ViewerError>>(1);
@@ -198,7 +222,7 @@ impl ViewerNode {
             .name(format!("furuta-mobo {name}"))
             .bind(addr.ip().to_string(), addr.port())
             .message_backlog_size(config.client_backlog)
-            .listener(Arc::new(Latch { store: store.clone(), context: Arc::downgrade(&context) }));
+            .listener(Arc::new(Latch { store: store.clone(), subscribers: subscribers.clone(), context: Arc::downgrade(&context) }));
         let thread_counters = counters.clone();
         let thread = std::thread::Builder::new()
             .name("viewer".into())
@@ -223,6 +247,7 @@ impl ViewerNode {
             queue: Some(queue),
             thread: Some(thread),
             counters,
+            subscribers,
             skipped: 0,
             addr: bound,
         };
@@ -251,6 +276,10 @@ impl ViewerNode {
     }
 
     fn add_topic(&mut self, topic: &str, type_name: &str, latched: bool) -> usize {
+        // Held until the count is registered: a client that subscribes the moment the channel is
+        // advertised waits for it, and is counted.
+        let mut subscribers = self.subscribers.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let wanted = Arc::new(AtomicU32::new(0));
         let channel = match definition::schema_text(type_name) {
             Ok(schema) => ChannelBuilder::new(topic)
                 .context(&self.context)
@@ -264,7 +293,11 @@ impl ViewerNode {
                 None
             }
         };
-        self.topics.push(Topic { name: topic.to_string(), channel, latched });
+        if let Some(channel) = &channel {
+            subscribers.insert(u64::from(channel.id()), wanted.clone());
+        }
+        drop(subscribers);
+        self.topics.push(Topic { name: topic.to_string(), channel, latched, wanted });
         self.topics.len() - 1
     }
 
@@ -277,8 +310,8 @@ impl ViewerNode {
                 self.add_topic(topic, message.type_name(), latched)
             }
         };
-        let Topic { channel: Some(channel), latched, .. } = &self.topics[index] else { return Ok(()) };
-        if !*latched && !channel.has_sinks() {
+        let Topic { channel: Some(channel), latched, wanted, .. } = &self.topics[index] else { return Ok(()) };
+        if !*latched && wanted.load(Ordering::Relaxed) == 0 {
             self.skipped += 1;
             return Ok(());
         }
@@ -421,7 +454,13 @@ mod tests {
             iteration: n,
             hypervolume: 0.25 * n as f64,
             objective_names: vec!["performance".into(), "gain_margin".into()],
-            points: vec![ParetoPoint { candidate_id: n, gains: [1.0, 2.0, 3.0, 4.0], objectives: vec![0.5, -(n as f64)], on_front: true, outlier: false }],
+            points: vec![ParetoPoint {
+                candidate_id: n,
+                gains: [1.0, 2.0, 3.0, 4.0],
+                objectives: vec![0.5, -(n as f64)],
+                on_front: true,
+                outlier: false,
+            }],
             elbow_candidate_id: n,
         }
     }
@@ -480,7 +519,7 @@ mod tests {
         let state_channel = client.wait_for_channel(topics::STATE, Duration::from_secs(1)).unwrap();
         client.subscribe(&[(10, state_channel.id)]).unwrap();
         let t0 = Instant::now();
-        while !viewer.topics.iter().any(|t| t.name == topics::STATE && t.channel.as_ref().is_some_and(|c| c.has_sinks())) {
+        while !viewer.topics.iter().any(|t| t.name == topics::STATE && t.wanted.load(Ordering::Relaxed) > 0) {
             assert!(t0.elapsed() < Duration::from_secs(5), "subscription never reached the channel");
             std::thread::sleep(Duration::from_millis(5));
         }
@@ -507,7 +546,7 @@ mod tests {
         let channel = client.wait_for_channel(topics::STATE, Duration::from_secs(5)).unwrap();
         client.subscribe(&[(1, channel.id)]).unwrap();
         let t0 = Instant::now();
-        while !viewer.topics.iter().any(|t| t.name == topics::STATE && t.channel.as_ref().is_some_and(|c| c.has_sinks())) {
+        while !viewer.topics.iter().any(|t| t.name == topics::STATE && t.wanted.load(Ordering::Relaxed) > 0) {
             assert!(t0.elapsed() < Duration::from_secs(5), "subscription never reached the channel");
             std::thread::sleep(Duration::from_millis(5));
         }
