@@ -47,6 +47,7 @@ fn every_command_has_help() {
         vec!["bench", "dds"],
         vec!["bench", "realtime"],
         vec!["bench", "mobo"],
+        vec!["bench", "viewer"],
     ];
     for cmd in commands {
         let mut args = cmd.clone();
@@ -102,6 +103,20 @@ fn episode_writes_a_trajectory() {
         assert!((r[5] / res - (r[5] / res).round()).abs() < 1e-6 && (r[5] - r[1]).abs() <= res / 2.0 + 1e-12);
         assert!(r[9].abs() <= 10.0);
     }
+}
+
+/// `train --viewer PORT` with the port taken: exit 2, one line naming the port, no run started.
+#[test]
+fn train_viewer_on_a_port_in_use_is_exit_2() {
+    let port = 18763;
+    let _taken = std::net::TcpListener::bind(("127.0.0.1", port)).unwrap();
+    let out = temp("viewer-run");
+    let o = furuta(&["train", "--iterations", "0", "--quiet", "--out", out.to_str().unwrap(), "--viewer", &port.to_string()]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains(&format!("port {port}")), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(!out.join("checkpoint.json").exists() && stdout(&o).is_empty());
 }
 
 #[test]
