@@ -315,8 +315,9 @@ impl ViewerNode {
             self.skipped += 1;
             return Ok(());
         }
-        // The server thread is behind (its queue full): drop before encoding anything.
-        if self.batch.entries.is_empty() && self.queue.as_ref().is_some_and(|q| q.capacity() == 0) {
+        // The server thread is behind (its queue full): drop before encoding anything (but a
+        // latched message, kept for the next batch).
+        if !*latched && self.batch.entries.is_empty() && self.queue.as_ref().is_some_and(|q| q.capacity() == 0) {
             self.counters.dropped.fetch_add(1, Ordering::Relaxed);
             return Ok(());
         }
@@ -342,14 +343,37 @@ impl ViewerNode {
         let count = batch.entries.len() as u64;
         let Some(queue) = &self.queue else { return };
         match queue.try_send(batch) {
-            Ok(()) => self.counters.queued.fetch_add(count, Ordering::Relaxed),
-            Err(_) => self.counters.dropped.fetch_add(count, Ordering::Relaxed),
-        };
+            Ok(()) => {
+                self.counters.queued.fetch_add(count, Ordering::Relaxed);
+            }
+            Err(mpsc::error::TrySendError::Full(batch) | mpsc::error::TrySendError::Closed(batch)) => {
+                // A latched message (one per evaluation at most) is never dropped: it stays for the
+                // next batch, so late subscribers get the newest one; the rest is dropped, counted.
+                let mut start = 0;
+                for (channel, latched, time, end) in batch.entries {
+                    if latched {
+                        self.batch.payloads.extend_from_slice(&batch.payloads[start..end]);
+                        self.batch.entries.push((channel, true, time, self.batch.payloads.len()));
+                        self.batch.started.get_or_insert(batch.started.unwrap_or_else(Instant::now));
+                    } else {
+                        self.counters.dropped.fetch_add(1, Ordering::Relaxed);
+                    }
+                    start = end;
+                }
+            }
+        }
     }
 
     /// Send what is batched, stop the server and its thread; idempotent.
     pub fn finish(&mut self) -> ViewerStats {
         self.send_batch();
+        // Latched messages kept back by a full queue: wait for room (the server thread drains it).
+        if let Some(queue) = self.queue.as_ref().filter(|_| !self.batch.entries.is_empty()) {
+            let count = self.batch.entries.len() as u64;
+            if queue.blocking_send(std::mem::take(&mut self.batch)).is_ok() {
+                self.counters.queued.fetch_add(count, Ordering::Relaxed);
+            }
+        }
         self.queue = None; // the server thread stops when the queue closes
         if let Some(thread) = self.thread.take()
             && thread.join().is_err()
@@ -568,5 +592,44 @@ mod tests {
         // (about 0.1 µs each when measured; the bound is loose for a loaded machine).
         assert!(elapsed < Duration::from_secs(5), "{elapsed:?} {stats:?}");
         eprintln!("{n} states in {elapsed:?}: {stats:?}");
+    }
+
+    /// A latched message is never dropped, even when the queue is full and every other message is:
+    /// a client that subscribes after the burst gets the newest front.
+    #[test]
+    fn a_full_queue_never_drops_a_latched_message() {
+        let cfg = ViewerConfig { queue: 1, ..loopback() };
+        let mut viewer = ViewerNode::start("viewer", &cfg, &topics::graph()).unwrap();
+        let mut client = client::Client::connect(viewer.local_addr(), Duration::from_secs(5)).unwrap();
+        let channel = client.wait_for_channel(topics::STATE, Duration::from_secs(5)).unwrap();
+        client.subscribe(&[(1, channel.id)]).unwrap();
+        let t0 = Instant::now();
+        while !viewer.topics.iter().any(|t| t.name == topics::STATE && t.wanted.load(Ordering::Relaxed) > 0) {
+            assert!(t0.elapsed() < Duration::from_secs(5), "subscription never reached the channel");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let mut probe = Probe::default();
+        for step in 0..100_000u32 {
+            viewer.on_message(topics::STATE, &state(step), &mut probe).unwrap();
+            if step % 10_000 == 9_999 {
+                probe.now = step as u64;
+                viewer.on_message(topics::PARETO_FRONT, &front(step / 10_000).into(), &mut probe).unwrap();
+            }
+        }
+        viewer.send_batch();
+        let t0 = Instant::now();
+        while viewer.stats().handled < viewer.stats().queued || !viewer.batch.entries.is_empty() {
+            assert!(t0.elapsed() < Duration::from_secs(5), "{:?}", viewer.stats());
+            viewer.send_batch();
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let mut late = client::Client::connect(viewer.local_addr(), Duration::from_secs(5)).unwrap();
+        let pareto = late.wait_for_channel(topics::PARETO_FRONT, Duration::from_secs(5)).unwrap();
+        late.subscribe(&[(2, pareto.id)]).unwrap();
+        let frame = late.next_frame(Duration::from_secs(5)).unwrap().expect("the latched front");
+        assert_eq!(ParetoFront::from_cdr(&frame.payload).unwrap(), front(9), "the newest front");
+        let stats = viewer.finish();
+        assert!(stats.dropped > 0, "the burst overflowed the queue: {stats:?}");
+        assert_eq!(stats.skipped + stats.queued + stats.dropped, 100_010, "{stats:?}");
     }
 }
