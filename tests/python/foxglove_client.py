@@ -19,6 +19,7 @@ import sys
 import time
 
 from mcap_ros2._dynamic import generate_dynamic
+from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 SUBPROTOCOL = "foxglove.sdk.v1"
@@ -106,8 +107,8 @@ def main() -> int:
         while counts[args.until_topic] < args.count and time.monotonic() < stop_at:
             try:
                 frame = ws.recv(timeout=max(0.1, stop_at - time.monotonic()))
-            except TimeoutError:
-                break
+            except (TimeoutError, ConnectionClosed):
+                break  # the counts below say how far it got
             if isinstance(frame, str) or frame[0] != 0x01:
                 other_frames += 1
                 continue
