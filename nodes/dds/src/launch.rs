@@ -29,6 +29,11 @@
 //!   suggestion (default 1, the evaluator; 2 with a recorder that must not miss it);
 //! - `bag:=DIR` — the recorder's bag directory (must not exist).
 //!
+//! The viewer (a live view for Foxglove over its WebSocket protocol, crate furuta-viewer) is
+//! configured by its `viewer` section: `-p port:=8765` (`-p viewer:port:=8765` in a process of
+//! several nodes), `-p address:=0.0.0.0` to serve beyond this machine (default 127.0.0.1); a port in
+//! use is a usage error (exit 2) naming the port.
+//!
 //! The evaluator's robustness kind is its config's `robustness_kind` (`-p robustness_kind:=delay`).
 
 use std::collections::HashMap;
@@ -46,13 +51,14 @@ use furuta_recorder::node::RecorderNode;
 use furuta_runtime::Node;
 use furuta_runtime::params::ParamSet;
 use furuta_runtime::topics;
+use furuta_viewer::{ViewerConfig, ViewerNode};
 
 use crate::params::{Check, NodeParameters};
 use crate::rosargs::RosArgs;
 use crate::{DdsError, DdsExecutor, DdsOptions, DdsStats, Ready};
 
 /// The nodes `furuta node` can start.
-pub const NODE_KINDS: &[&str] = &["plant", "controller", "evaluator", "optimizer", "recorder"];
+pub const NODE_KINDS: &[&str] = &["plant", "controller", "evaluator", "optimizer", "recorder", "viewer"];
 
 /// What went wrong, and the exit code it means.
 #[derive(Debug, thiserror::Error)]
@@ -246,6 +252,11 @@ pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Resul
                 .map_err(|e| LaunchError::Usage(format!("recorder: {e}")))?;
             (Box::new(recorder), vec![])
         }
+        "viewer" => {
+            let cfg = viewer_config(configs)?;
+            let viewer = ViewerNode::start("viewer", &cfg, &topics::graph()).map_err(viewer_error)?;
+            (Box::new(viewer), vec![])
+        }
         "controller" => (Box::new(ControllerNode::new("controller", configs.controller.clone()).map_err(GraphError::from)?), vec![]),
         "evaluator" => {
             if let Err(e) = configs.plant.scenario(&options.scenario) {
@@ -257,6 +268,17 @@ pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Resul
         }
         other => return Err(LaunchError::Usage(format!("unknown node `{other}` (nodes: {})", NODE_KINDS.join(", ")))),
     })
+}
+
+/// The viewer's settings: the `viewer` section of the parameter files (`-p port:=8765`), checked.
+fn viewer_config(configs: &Configs) -> Result<ViewerConfig, LaunchError> {
+    let cfg: ViewerConfig = configs.params.node("viewer").map_err(GraphError::from)?;
+    cfg.socket_addr().map_err(viewer_error)?;
+    Ok(cfg)
+}
+
+fn viewer_error(e: furuta_viewer::ViewerError) -> LaunchError {
+    if e.is_input() { LaunchError::Usage(e.to_string()) } else { LaunchError::Run(DdsError::Setup(e.to_string())) }
 }
 
 /// The bridge's settings: the `qube` section of the parameter files.
@@ -319,6 +341,7 @@ fn declare_parameters(kind: &str, options: &NodeOptions, shared: &Arc<Mutex<Para
     let (live, why): (fn(&str) -> bool, &str) = match kind {
         "plant" if bridge => (|_| false, "the Qube bridge takes its settings at start: restart it with -p or a parameter file"),
         "plant" | "controller" => (|name| name != "sample_rate_hz", fixed_rate),
+        "viewer" => (|_| false, "the viewer serves the address and port it started on: restart it with -p"),
         "evaluator" | "optimizer" => {
             (|_| false, "fixed for a training run (its checkpoint and bag record it): set it at start (-p or a parameter file)")
         }
@@ -355,6 +378,10 @@ pub fn check<S: AsRef<str>>(spec: &str, args: &[S]) -> Result<(), LaunchError> {
                 if bag.exists() {
                     return Err(LaunchError::Usage(format!("-p bag:={}: already exists; a bag is never overwritten", bag.display())));
                 }
+            }
+            // The viewer: its settings, without binding the port.
+            "viewer" => {
+                viewer_config(&configs)?;
             }
             // The Qube: the settings and the SDK's symbols, without opening the card.
             "plant" if node_options.profile == "qube" => {
@@ -536,6 +563,9 @@ mod tests {
             ("plant", &["--ros-args", "--params-file", "/nonexistent.yaml"], "nonexistent"),
             ("plant+plant", &[], "twice"),
             ("controller", &["--ros-args", "-p", "sample_rate_hz:=1000.0"], "sample_rate_hz"),
+            ("viewer", &["--ros-args", "-p", "port:=70000"], "port"),
+            ("viewer", &["--ros-args", "-p", "address:=localhost:1"], "not an IP address"),
+            ("viewer", &["--ros-args", "-p", "portt:=1"], "portt"),
         ];
         for (spec, args, needle) in cases {
             let err = prep(spec, args).unwrap_err();

@@ -17,6 +17,7 @@ pub const DEFAULT_FILES: &[(&str, &str)] = &[
     ("config/evaluator.yaml", include_str!("../../../config/evaluator.yaml")),
     ("config/optimizer.yaml", include_str!("../../../config/optimizer.yaml")),
     ("config/qube.yaml", include_str!("../../../config/qube.yaml")),
+    ("config/viewer.yaml", include_str!("../../../config/viewer.yaml")),
 ];
 
 /// The configs of the simulated experiment's nodes.
@@ -83,7 +84,7 @@ impl Configs {
 /// `ros2 param set` is held to.
 fn check_ranges(params: &ParamSet) -> Result<(), GraphError> {
     let docs = Configs::key_docs();
-    for node in ["plant", "controller", "evaluator", "optimizer", "qube"] {
+    for node in ["plant", "controller", "evaluator", "optimizer", "qube", "viewer"] {
         for (name, value) in flatten(&params.section(node)) {
             let range = docs.iter().find(|d| d.node == node && d.name == name).and_then(|d| d.range);
             if let (Some((lo, hi)), Some(v)) = (range, value.as_f64())
@@ -131,7 +132,7 @@ mod tests {
     fn every_shipped_key_is_documented_and_ranges_are_enforced() {
         let docs = Configs::key_docs();
         let params = Configs::default_params();
-        for node in ["plant", "controller", "evaluator", "optimizer", "qube"] {
+        for node in ["plant", "controller", "evaluator", "optimizer", "qube", "viewer"] {
             for (name, _) in flatten(&params.section(node)) {
                 let doc = docs.iter().find(|d| d.node == node && d.name == name);
                 assert!(doc.is_some_and(|d| !d.description.is_empty()), "{node}.{name} has no comment in config/{node}.yaml");
