@@ -224,13 +224,19 @@ class Client:
             if time.monotonic() > deadline:
                 raise SystemExit("the service was not discovered")
             time.sleep(0.02)
-        self.seq += 1
-        self.writer.write(self.request_type(client=CLIENT_ID, seq=self.seq, **fields))
+        # Matched on our side does not mean matched on the server's: a reply written before the
+        # server's writer has matched our reader is lost (volatile), so a request unanswered for
+        # a second is sent again under a new sequence number (every call here is idempotent).
         while time.monotonic() < deadline:
-            for s in self.reader.take(N=16):
-                if not isinstance(s, InvalidSample) and s.client == CLIENT_ID and s.seq == self.seq:
-                    return s
-            time.sleep(0.005)
+            self.seq += 1
+            self.writer.write(self.request_type(client=CLIENT_ID, seq=self.seq, **fields))
+            retry_at = time.monotonic() + 1.0
+            while time.monotonic() < min(retry_at, deadline):
+                for s in self.reader.take(N=16):
+                    if not isinstance(s, InvalidSample) and s.client == CLIENT_ID and s.seq == self.seq:
+                        return s
+                time.sleep(0.005)
+            print(f"no reply to request {self.seq} within 1 s: sending it again", file=sys.stderr)
         raise SystemExit(f"no reply to request {self.seq}")
 
 

@@ -3,8 +3,8 @@
 //! `furuta-msgs` (RustDDS encodes with the same `cdr-encoding` serde encoder, XCDR1 little endian).
 
 use furuta_msgs::{
-    Candidate, Clock, DiagnosticArray, EpisodeRequest, EpisodeResult, Evaluation, JointState, Message, ParetoFront, QubeCommand, QubeState,
-    Log, RosMessage, StringMsg, TFMessage,
+    Candidate, Clock, DiagnosticArray, EpisodeRequest, EpisodeResult, Evaluation, JointState, Log, Message, ParetoFront, QubeCommand,
+    QubeState, RosMessage, StringMsg, TFMessage,
 };
 use ros2_client::{MessageInfo, MessageTypeName, Node as RosNode, Publisher, QosProfile, ReadError, Subscription, ros2::Name};
 

@@ -19,13 +19,15 @@ use furuta_runtime::{Context, Interface, Node, NodeError, TopicSpec, topics};
 use support::*;
 
 /// Records states, commands and episode results; kills and restarts the controller process when
-/// the first episode is half-way through.
+/// the first episode to get half-way through does (on a loaded machine a loopback stall can fault
+/// an episode earlier; that one is re-run like any other).
 struct Saboteur {
     states: Vec<QubeState>,
     results: Vec<EpisodeResult>,
     controller: Option<NodeProcess>,
     restart: Box<dyn Fn() -> NodeProcess>,
-    killed_at_step: Option<u32>,
+    /// (episode, step) of the kill.
+    killed_at: Option<(u32, u32)>,
     restarted: bool,
 }
 
@@ -46,14 +48,14 @@ impl Node for Saboteur {
         match message {
             Message::QubeState(s) => {
                 self.states.push(*s);
-                if self.killed_at_step.is_none() && s.episode_id == 0 && s.step == 400 {
+                if self.killed_at.is_none() && s.step == 400 {
                     if let Some(mut controller) = self.controller.take() {
                         controller.child.take().map(|mut c| {
                             c.kill().unwrap(); // SIGKILL: no on_shutdown, no goodbye
                             c.wait().unwrap()
                         });
                     }
-                    self.killed_at_step = Some(s.step);
+                    self.killed_at = Some((s.episode_id, s.step));
                 }
             }
             Message::EpisodeResult(r) => {
@@ -96,7 +98,7 @@ fn a_killed_controller_means_zero_volts_a_fault_and_a_rerun() {
         results: Vec::new(),
         controller: Some(start_controller()),
         restart: Box::new(start_controller),
-        killed_at_step: None,
+        killed_at: None,
         restarted: false,
     }));
     let source = Rc::new(RefCell::new(CandidateSource::new(&[LQR], "manual")));
@@ -113,15 +115,15 @@ fn a_killed_controller_means_zero_volts_a_fault_and_a_rerun() {
     let s = saboteur.borrow();
     let evaluations = &source.borrow().evaluations;
     assert_eq!(evaluations.len(), 1, "the evaluation completed despite the fault ({:?}, {stats:?}); plant log:\n{plant_log}", t0.elapsed());
-    let killed = s.killed_at_step.expect("the controller was killed");
-    // Episode 0 ended as a communication fault, within the hold limit of the last command the
+    let (episode, killed) = s.killed_at.expect("the controller was killed");
+    // That episode ended as a communication fault, within the hold limit of the last command the
     // controller can have sent (it answered at most state `killed`; in flight at most a few more).
-    let fault = s.states.iter().find(|x| x.episode_id == 0 && x.status == QubeState::STATUS_COMM_FAULT).expect("a comm-fault sample");
+    let fault = s.states.iter().find(|x| x.episode_id == episode && x.status == QubeState::STATUS_COMM_FAULT).expect("a comm-fault sample");
     assert!(fault.step > killed && fault.step <= killed + 25 + 3, "fault at step {} after the kill at {killed}", fault.step);
-    assert!(s.states.iter().filter(|x| x.episode_id == 0).all(|x| x.step <= fault.step), "the plant ran on after the fault");
+    assert!(s.states.iter().filter(|x| x.episode_id == episode).all(|x| x.step <= fault.step), "the plant ran on after the fault");
     // The evaluator reported the fault and re-ran that episode (same spec, new id) to the end.
-    let first = &s.results[0];
-    assert!(first.fault && first.episode_id == 0, "{first:?}");
+    let killed_result = s.results.iter().find(|r| r.episode_id == episode).expect("a result of the killed episode");
+    assert!(killed_result.fault, "{killed_result:?}");
     let performance_episodes = configs.evaluator.performance_episodes as usize;
     let clean: Vec<_> = s.results.iter().filter(|r| !r.fault).collect();
     assert_eq!(clean.len(), performance_episodes, "{:?}", s.results);
