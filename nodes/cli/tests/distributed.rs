@@ -95,9 +95,9 @@ fn distributed_training_equals_composed() {
     };
     assert_eq!(count(&distributed), count(&composed));
     assert!(!count(&composed).is_empty());
-    // The distributed bag keeps the logs of the other processes' nodes from /rosout (a late reader
-    // still gets each logger's newest record: transient local). The recorder's own process is not
-    // among them: its loggers' samples are not delivered to its own reader (README "Bags").
+    // The distributed bag keeps the logs from /rosout: of the other processes' nodes (a late reader
+    // still gets each logger's newest record: transient local) and of the recorder's own process
+    // (handed over in-process).
     let reader = furuta_recorder::BagReader::open(distributed.join("bag")).unwrap();
     let logs: Vec<furuta_msgs::Log> = reader
         .read(&furuta_recorder::ReadFilter::topics(["/rosout"]))
@@ -108,6 +108,10 @@ fn distributed_training_equals_composed() {
     for node in ["plant", "controller", "evaluator"] {
         assert!(names.iter().any(|(n, _)| *n == node), "no record of {node} in {names:?}");
     }
+    assert!(
+        names.iter().any(|(n, m)| *n == "optimizer" && m.contains("nodes started")),
+        "no record of the recorder's process in {names:?}"
+    );
     assert!(logs.iter().all(|l| [furuta_msgs::Log::INFO, furuta_msgs::Log::WARN, furuta_msgs::Log::ERROR].contains(&l.level)), "{names:?}");
 }
 

@@ -398,6 +398,9 @@ impl DdsExecutor {
             let mut ros_node =
                 context.new_node(node_name, options).map_err(|e| DdsError::Setup(format!("ROS node {}: {e:?}", slot.name)))?;
             logging.add(&slot.name, ros_node.logging_handle());
+            if !self.wildcard.is_empty() {
+                logging.keep_local(); // a recorder here: our own records reach it in-process
+            }
             spinners.push(ros_node.spinner().map_err(|e| DdsError::Setup(format!("ROS node {} spinner: {e:?}", slot.name)))?);
             ros_nodes.push(ros_node);
         }
@@ -452,9 +455,11 @@ impl DdsExecutor {
         let ticks: Arc<Mutex<Vec<(usize, Instant, u64)>>> = Arc::default();
         let mut tickers: Vec<Ticker> = Vec::new();
 
+        let rosout = self.wildcard.first().and(self.topic_index.get(topics::ROSOUT).copied());
         loop {
-            // Deliver everything queued (local publications and released DDS samples).
+            // Deliver everything queued (local publications, released DDS samples, our own logs).
             if started {
+                self.queue_own_logs(rosout, &mut bus);
                 self.route(&mut bus);
             }
             if bus.shutdown && bus.queue.is_empty() {
@@ -564,6 +569,7 @@ impl DdsExecutor {
         }
         if started {
             bus.shutdown = false;
+            self.queue_own_logs(rosout, &mut bus);
             self.route(&mut bus);
             std::thread::sleep(self.opts.linger);
         }
@@ -682,6 +688,16 @@ impl DdsExecutor {
                         warn!(topic = %t.name, "sample dropped: {e}");
                     }
                 }
+            }
+        }
+    }
+
+    /// This process's records on `/rosout`, for its wildcard subscribers (a recorder): RustDDS does
+    /// not deliver a participant's own samples to it, so they come in-process.
+    fn queue_own_logs(&self, rosout: Option<usize>, bus: &mut Bus) {
+        if let Some(topic) = rosout {
+            for log in crate::rosout::take_local() {
+                bus.queue.push_back((topic, Target::All, log.into()));
             }
         }
     }

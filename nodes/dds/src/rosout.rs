@@ -8,6 +8,7 @@
 use std::cell::Cell;
 use std::fmt::Write as _;
 use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use ros2_client::builtin_interfaces::Time;
 use ros2_client::log::Log;
@@ -21,6 +22,18 @@ use tracing_subscriber::layer::Context;
 
 /// The rosout writers of the nodes running in this process, by node name, first registered first.
 static NODES: Mutex<Vec<(String, NodeLoggingHandle)>> = Mutex::new(Vec::new());
+
+/// This process's records, kept for a recorder in the same process: RustDDS does not hand a
+/// participant's own rosout samples to its readers. Kept only while an executor asks
+/// ([`Registration::keep_local`]) and drained by it ([`take_local`]); bounded all the same.
+static LOCAL: Mutex<Vec<furuta_msgs::Log>> = Mutex::new(Vec::new());
+static KEEP_LOCAL: AtomicBool = AtomicBool::new(false);
+const MAX_LOCAL: usize = 10_000;
+
+/// The records kept since the last call (see [`LOCAL`]).
+pub(crate) fn take_local() -> Vec<furuta_msgs::Log> {
+    LOCAL.lock().map(|mut l| std::mem::take(&mut *l)).unwrap_or_default()
+}
 
 thread_local! {
     /// Set while an event is being published, so the client library's own log of it is not sent again.
@@ -54,9 +67,15 @@ pub fn rosout_level(level: &Level) -> LogLevel {
 /// The nodes an executor registered; they leave the log's routing when this drops (also on an
 /// early error), so a later executor in the same process never logs through a closed node.
 #[derive(Debug, Default)]
-pub(crate) struct Registration(Vec<String>);
+pub(crate) struct Registration(Vec<String>, bool);
 
 impl Registration {
+    /// Keep this process's records for a local recorder until the registration drops.
+    pub(crate) fn keep_local(&mut self) {
+        KEEP_LOCAL.store(true, Ordering::SeqCst);
+        self.1 = true;
+    }
+
     pub(crate) fn add(&mut self, node: &str, handle: NodeLoggingHandle) {
         if let Ok(mut nodes) = NODES.lock() {
             nodes.push((node.to_string(), handle));
@@ -67,6 +86,10 @@ impl Registration {
 
 impl Drop for Registration {
     fn drop(&mut self) {
+        if self.1 {
+            KEEP_LOCAL.store(false, Ordering::SeqCst);
+            take_local();
+        }
         if let Ok(mut nodes) = NODES.lock() {
             for node in &self.0 {
                 if let Some(i) = nodes.iter().position(|(name, _)| name == node) {
@@ -133,6 +156,20 @@ impl<S: Subscriber> Layer<S> for RosoutLayer {
             function: meta.target().to_string(),
             line: meta.line().unwrap_or(0),
         };
+        if KEEP_LOCAL.load(Ordering::Relaxed)
+            && let Ok(mut local) = LOCAL.lock()
+            && local.len() < MAX_LOCAL
+        {
+            local.push(furuta_msgs::Log {
+                stamp: furuta_msgs::Time::from_nanos(log.stamp.to_nanos().max(0) as u64),
+                level: log.level,
+                name: log.name.clone(),
+                msg: log.msg.clone(),
+                file: log.file.clone(),
+                function: log.function.clone(),
+                line: log.line,
+            });
+        }
         // Written directly (not through `rosout_raw`, which logs each record again to stderr).
         PUBLISHING.with(|p| p.set(true));
         let _ = writer.publish(log);
