@@ -398,11 +398,11 @@ impl DdsExecutor {
             let mut ros_node =
                 context.new_node(node_name, options).map_err(|e| DdsError::Setup(format!("ROS node {}: {e:?}", slot.name)))?;
             logging.add(&slot.name, ros_node.logging_handle());
-            if !self.wildcard.is_empty() {
-                logging.keep_local(); // a recorder here: our own records reach it in-process
-            }
             spinners.push(ros_node.spinner().map_err(|e| DdsError::Setup(format!("ROS node {} spinner: {e:?}", slot.name)))?);
             ros_nodes.push(ros_node);
+        }
+        if !self.wildcard.is_empty() {
+            logging.keep_local(); // a recorder here: our own records reach it in-process
         }
         let spinning = crate::params::spin(spinners)?;
         // Token → topic of the reader.

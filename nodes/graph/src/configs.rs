@@ -83,15 +83,13 @@ impl Configs {
 /// Every value within the range its key's comment declares (`range [lo, hi]`): the same limits
 /// `ros2 param set` is held to.
 fn check_ranges(params: &ParamSet) -> Result<(), GraphError> {
-    let docs = Configs::key_docs();
-    for node in ["plant", "controller", "evaluator", "optimizer", "qube", "viewer"] {
-        for (name, value) in flatten(&params.section(node)) {
-            let range = docs.iter().find(|d| d.node == node && d.name == name).and_then(|d| d.range);
-            if let (Some((lo, hi)), Some(v)) = (range, value.as_f64())
-                && !(lo..=hi).contains(&v)
-            {
-                return Err(GraphError::Inconsistent(format!("{node}.{name} = {v} is outside its range [{lo}, {hi}]")));
-            }
+    for doc in Configs::key_docs() {
+        let Some((lo, hi)) = doc.range else { continue };
+        let value = flatten(&params.section(&doc.node)).into_iter().find(|(name, _)| *name == doc.name).and_then(|(_, v)| v.as_f64());
+        if let Some(v) = value
+            && !(lo..=hi).contains(&v)
+        {
+            return Err(GraphError::Inconsistent(format!("{}.{} = {v} is outside its range [{lo}, {hi}]", doc.node, doc.name)));
         }
     }
     Ok(())

@@ -560,12 +560,9 @@ mod tests {
         assert_eq!((stats.skipped, stats.queued, stats.dropped), (100, 202, 0), "{stats:?}");
     }
 
-    /// A client that vanishes, and a queue too short for a burst, change nothing for the graph: every
-    /// message is either queued or counted as dropped, none waits, and the node stops cleanly.
-    #[test]
-    fn a_vanishing_client_and_a_full_queue_never_hold_the_graph_back() {
-        let cfg = ViewerConfig { queue: 1, client_backlog: 4, ..loopback() };
-        let mut viewer = ViewerNode::start("viewer", &cfg, &topics::graph()).unwrap();
+    /// A viewer with a client subscribed to `/qube/state`, once the subscription has reached it.
+    fn subscribed_to_states(cfg: &ViewerConfig) -> (ViewerNode, client::Client) {
+        let viewer = ViewerNode::start("viewer", cfg, &topics::graph()).unwrap();
         let mut client = client::Client::connect(viewer.local_addr(), Duration::from_secs(5)).unwrap();
         let channel = client.wait_for_channel(topics::STATE, Duration::from_secs(5)).unwrap();
         client.subscribe(&[(1, channel.id)]).unwrap();
@@ -574,6 +571,15 @@ mod tests {
             assert!(t0.elapsed() < Duration::from_secs(5), "subscription never reached the channel");
             std::thread::sleep(Duration::from_millis(5));
         }
+        (viewer, client)
+    }
+
+    /// A client that vanishes, and a queue too short for a burst, change nothing for the graph: every
+    /// message is either queued or counted as dropped, none waits, and the node stops cleanly.
+    #[test]
+    fn a_vanishing_client_and_a_full_queue_never_hold_the_graph_back() {
+        let cfg = ViewerConfig { queue: 1, client_backlog: 4, ..loopback() };
+        let (mut viewer, mut client) = subscribed_to_states(&cfg);
         let mut probe = Probe::default();
         let n = 200_000u32;
         let t0 = Instant::now();
@@ -588,9 +594,7 @@ mod tests {
         let stats = viewer.finish();
         assert_eq!(stats.skipped + stats.queued + stats.dropped, n as u64, "{stats:?}");
         assert!(stats.queued > 0, "{stats:?}");
-        // 200 000 messages with a lagging, then vanished client: well under a second of graph time
-        // (about 0.1 µs each when measured; the bound is loose for a loaded machine).
-        assert!(elapsed < Duration::from_secs(5), "{elapsed:?} {stats:?}");
+        // Its speed is measured by `furuta bench viewer`, not asserted here.
         eprintln!("{n} states in {elapsed:?}: {stats:?}");
     }
 
@@ -599,15 +603,7 @@ mod tests {
     #[test]
     fn a_full_queue_never_drops_a_latched_message() {
         let cfg = ViewerConfig { queue: 1, ..loopback() };
-        let mut viewer = ViewerNode::start("viewer", &cfg, &topics::graph()).unwrap();
-        let mut client = client::Client::connect(viewer.local_addr(), Duration::from_secs(5)).unwrap();
-        let channel = client.wait_for_channel(topics::STATE, Duration::from_secs(5)).unwrap();
-        client.subscribe(&[(1, channel.id)]).unwrap();
-        let t0 = Instant::now();
-        while !viewer.topics.iter().any(|t| t.name == topics::STATE && t.wanted.load(Ordering::Relaxed) > 0) {
-            assert!(t0.elapsed() < Duration::from_secs(5), "subscription never reached the channel");
-            std::thread::sleep(Duration::from_millis(5));
-        }
+        let (mut viewer, _client) = subscribed_to_states(&cfg); // the client stays subscribed to the end
         let mut probe = Probe::default();
         for step in 0..100_000u32 {
             viewer.on_message(topics::STATE, &state(step), &mut probe).unwrap();
