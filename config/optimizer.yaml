@@ -29,3 +29,7 @@ optimizer:
       raw_samples: 1024       # scrambled Sobol candidates
       num_restarts: 6         # L-BFGS-B refinements from the best candidates
       max_iters: 40
+    abandoned:                # an evaluation abandoned after its fault retries is never data: its candidate is tried again, unless
+      max_in_a_row: 3         # this many abandoned evaluations in a row stop the training with the cause (exit 1)
+      max_fraction: 0.1       # ... or more than this share of all evaluation attempts, range [0, 1]
+      min_attempts: 20        # ... once this many attempts were made

@@ -4,8 +4,9 @@
 # Card, card id and library are node options: -p card:=qube_servo2_usb -p card_id:=0 -p hil_library:=PATH.
 qube:
   ros__parameters:
-    task_buffer_samples: 10        # the reader task's buffer (20 ms at 500 Hz); older samples are overwritten and counted as missed
+    task_buffer_samples: 50        # the reader task's buffer (100 ms at 500 Hz, the watchdog's timeout): a stalled loop gets samples late, not lost; older ones are overwritten and counted as missed
     watchdog_timeout: 0.1          # s without a reload: the card sets 0 V and the amplifier LOW by itself
+    late_limit: 0.02               # s: a sample handled later than this past its time (a stalled loop) aborts the episode as a realtime fault, re-run; never data
     arm_encoder_sign: 1            # +1: counts rise as alpha rises (V > 0 drives alpha positive); -1 flips
     pendulum_encoder_sign: 1       # +1: counts rise as beta rises; beta = sign * counts * 2 pi / 2048 + pi (hanging at open)
     arm_limit_deg: 120.0           # |alpha| beyond this while the motor is driven: 0 V, the episode (or reset attempt) fails, named on /diagnostics

@@ -56,10 +56,16 @@ pub struct TrainArgs {
     /// ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET); the optimiser and the recorder run in this process.
     #[arg(long)]
     distributed: bool,
-    /// With --distributed: the plant keeps its own 500 Hz clock (zero-order hold, stale-command
-    /// watchdog) instead of waiting for each command.
+    /// With --distributed: the plant keeps its own 500 Hz clock instead of waiting for each
+    /// command. The controller's law then runs in the plant's loop thread, and plant and evaluator
+    /// share one process (the rig); the optimiser and the recorder hear it over DDS.
     #[arg(long, requires = "distributed")]
     realtime: bool,
+    /// With --realtime or --plant qube: close the 500 Hz loop over DDS instead, through a
+    /// controller process (middleware experiments: a stalled peer aborts episodes, which are
+    /// re-run; README "Faults").
+    #[arg(long)]
+    dds_loop: bool,
     /// With --realtime: the simulated twin starts hanging and the bridge's automatic reset (drop,
     /// swing-up, balance, settle) brings it upright before every episode, as on the Qube.
     #[arg(long, requires = "realtime")]
@@ -151,6 +157,9 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         let _ = std::io::stderr().flush();
     });
     let qube = args.sim.plant == crate::common::Profile::Qube;
+    if args.dds_loop && !(args.realtime || qube) {
+        return Err(input_error("--dds-loop: needs --distributed --realtime or --plant qube (a lockstep loop is closed over DDS anyway)"));
+    }
     let mut metadata: std::collections::BTreeMap<String, String> =
         [("command_line".to_string(), std::env::args().collect::<Vec<_>>().join(" "))].into_iter().collect();
     if qube {
@@ -214,13 +223,21 @@ fn simulation_processes(training: &Training, args: &TrainArgs, domain: u16) -> L
     if let Some(lib) = &args.hil_library {
         env.push((furuta_qube_env().into(), lib.display().to_string()));
     }
-    let evaluator = vec![format!("scenario:={}", args.scenario), format!("robustness_kind:={}", training.method().robustness().as_str())];
-    LaunchPlan {
-        file: "furuta train --distributed".into(),
-        args: Default::default(),
-        nodes: vec![node("plant", plant), node("controller", vec![]), node("evaluator", evaluator)],
-        env,
-    }
+    let mut evaluator =
+        vec![format!("scenario:={}", args.scenario), format!("evaluator:robustness_kind:={}", training.method().robustness().as_str())];
+    let realtime = args.realtime || args.sim.plant == crate::common::Profile::Qube;
+    let nodes = if realtime && !args.dds_loop {
+        // The rig: plant (with the law in its loop) and evaluator in one process, so the 500 Hz
+        // loop and its judgement never cross a network hop.
+        plant.append(&mut evaluator);
+        vec![node("plant+evaluator", plant)]
+    } else {
+        if args.dds_loop {
+            plant.push("loop:=dds".into());
+        }
+        vec![node("plant", plant), node("controller", vec![]), node("evaluator", evaluator)]
+    };
+    LaunchPlan { file: "furuta train --distributed".into(), args: Default::default(), nodes, env }
 }
 
 /// The environment variable the bridge reads the library's path from.

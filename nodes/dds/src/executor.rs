@@ -454,6 +454,7 @@ impl DdsExecutor {
         // deadline and wakes the poll; the tick runs here, on the executor thread, like a message.
         let ticks: Arc<Mutex<Vec<(usize, Instant, u64)>>> = Arc::default();
         let mut tickers: Vec<Ticker> = Vec::new();
+        let mut own_clocks: Vec<(usize, Arc<AtomicBool>)> = Vec::new();
 
         let rosout = self.wildcard.first().and(self.topic_index.get(topics::ROSOUT).copied());
         loop {
@@ -488,7 +489,7 @@ impl DdsExecutor {
                     for slot in &mut self.slots {
                         call(slot, &self.topics, &mut bus, self.opts.use_sim_time, Call::Start);
                     }
-                    tickers = self.start_tickers(&ticks);
+                    tickers = self.start_tickers(&ticks, &mut own_clocks);
                     info!(after_ms = started_at.elapsed().as_millis() as u64, "nodes started");
                     continue;
                 }
@@ -539,6 +540,12 @@ impl DdsExecutor {
                 call(&mut self.slots[index], &self.topics, &mut bus, self.opts.use_sim_time, Call::Tick(tick));
                 self.route(&mut bus);
             }
+            for (index, pending) in &own_clocks {
+                if pending.swap(false, Ordering::AcqRel) {
+                    call(&mut self.slots[*index], &self.topics, &mut bus, self.opts.use_sim_time, Call::Tick(Default::default()));
+                    self.route(&mut bus);
+                }
+            }
             let sim = self.opts.use_sim_time;
             for slot in &mut self.slots {
                 if slot.pairing.as_ref().is_some_and(|p| !p.held.is_empty()) {
@@ -580,7 +587,7 @@ impl DdsExecutor {
         result.map(|()| bus.stats)
     }
 
-    fn start_tickers(&mut self, ticks: &TickQueue) -> Vec<Ticker> {
+    fn start_tickers(&mut self, ticks: &TickQueue, own_clocks: &mut Vec<(usize, Arc<AtomicBool>)>) -> Vec<Ticker> {
         let mut tickers = Vec::new();
         // The ticks run on this thread: it gets the clock thread's realtime priority too.
         if self.slots.iter().any(|s| s.node.tick_period().is_some()) {
@@ -597,14 +604,20 @@ impl DdsExecutor {
                 }));
             }
         }
-        // Nodes with a clock of their own (the Qube bridge's hardware clock) wake the poll themselves.
+        // Nodes with a clock of their own (the Qube bridge's loop) wake the poll themselves. Their
+        // wake is a flag and, when the flag was clear, one eventfd write: no lock on the loop's
+        // thread, and a busy executor is not woken once per sample.
         for (index, slot) in self.slots.iter_mut().enumerate() {
             if slot.node.tick_period().is_none() {
-                let (ticks, waker) = (ticks.clone(), self.stop.waker.clone());
-                slot.node.start_own_clock(Box::new(move || {
-                    ticks.lock().unwrap_or_else(|p| p.into_inner()).push((index, Instant::now(), 0));
-                    let _ = waker.wake();
-                }));
+                let (pending, waker) = (Arc::new(AtomicBool::new(false)), self.stop.waker.clone());
+                let flag = pending.clone();
+                if slot.node.start_own_clock(Box::new(move || {
+                    if !flag.swap(true, Ordering::AcqRel) {
+                        let _ = waker.wake();
+                    }
+                })) {
+                    own_clocks.push((index, pending));
+                }
             }
         }
         tickers

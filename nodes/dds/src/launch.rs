@@ -21,8 +21,12 @@
 //!   (default 0, off); `/robot_description` is published once at start either way;
 //! - `scenario:=NAME` — the perturbation scenario of the evaluator's episodes (default standard);
 //! - `use_sim_time:=true|false` — `now_ns` from `/clock` (default false);
-//! - `timing:=lockstep|realtime`, `hold_limit:=N` — the plant's clock (default lockstep; realtime:
-//!   500 Hz ticks, 0 V and a comm fault after N samples without a fresh command, default 5);
+//! - `timing:=lockstep|realtime` — the plant's clock (default lockstep). Realtime: the plant's own
+//!   loop thread at 500 Hz (absolute deadlines; on the Qube, the card's clock);
+//! - `loop:=local|dds` — where time is real, the controller's law runs in the plant's loop thread
+//!   and the plant publishes `/qube/command` as telemetry (local, the default: no controller node);
+//!   or a controller node answers over DDS (dds, for middleware experiments), and `hold_limit:=N`
+//!   samples without a fresh command are a comm fault (0 V, episode re-run; default 5);
 //! - `out:=DIR`, `method:=mobo-gm|mobo-dm|mobo-ugm|scalar-bo`, `resume:=true`, `iterations:=N` —
 //!   the optimizer's run directory (checkpoint after every evaluation) and budget;
 //! - `listeners:=N` — the optimizer waits for N subscribers of `/optimizer/candidate` before its first
@@ -127,6 +131,18 @@ pub struct NodeOptions {
     pub listeners: usize,
     pub card: furuta_qube::CardOptions,
     pub reset_swing_up: bool,
+    /// Where the realtime plant's commands come from (`loop:=local|dds`).
+    pub inner_loop: InnerLoopOption,
+}
+
+/// `-p loop:=local|dds`: where time is real, the controller's law runs in the plant's own loop
+/// thread (local, the default), or in a controller node over DDS (dds: for middleware experiments;
+/// a stalled peer then aborts episodes, README "Faults").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum InnerLoopOption {
+    #[default]
+    Local,
+    Dds,
 }
 
 impl Default for NodeOptions {
@@ -146,11 +162,17 @@ impl Default for NodeOptions {
             listeners: 1,
             card: furuta_qube::CardOptions::default(),
             reset_swing_up: false,
+            inner_loop: InnerLoopOption::Local,
         }
     }
 }
 
 impl NodeOptions {
+    /// Time is real and the law runs in the plant's loop (no controller node).
+    pub fn local_loop(&self) -> bool {
+        (self.realtime || self.profile == "qube") && self.inner_loop == InnerLoopOption::Local
+    }
+
     /// Take `name:=value` if it is a node option; `Ok(false)` if it is not one.
     fn take(&mut self, name: &str, value: &str) -> Result<bool, LaunchError> {
         let bad = |what: &str| LaunchError::Usage(format!("-p {name}:={value}: {what}"));
@@ -167,6 +189,11 @@ impl NodeOptions {
                 "none" => self.reset_swing_up = false,
                 "swing_up" => self.reset_swing_up = true,
                 _ => return Err(bad("reset is none or swing_up")),
+            },
+            "loop" => match value {
+                "local" => self.inner_loop = InnerLoopOption::Local,
+                "dds" => self.inner_loop = InnerLoopOption::Dds,
+                _ => return Err(bad("loop is local (the law in the plant's loop thread) or dds (a controller node over DDS)")),
             },
             "joint_state_every" => self.joint_state_every = value.parse().map_err(|_| bad("expected a sample count"))?,
             "scenario" => self.scenario = value.into(),
@@ -204,23 +231,42 @@ fn parse_bool(value: &str) -> Option<bool> {
 /// name in [`NODE_KINDS`]).
 pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Result<(Box<dyn Node>, Vec<Ready>), LaunchError> {
     Ok(match kind {
-        "plant" if options.profile == "qube" || options.reset_swing_up => {
+        "plant" if options.profile == "qube" || options.realtime => {
             let cfg = bridge_config(configs)?;
             let ready_box = configs.evaluator.initial_state_range_deg;
+            let inner = match options.inner_loop {
+                InnerLoopOption::Local => furuta_qube::InnerLoop::Local(configs.controller.clone()),
+                InnerLoopOption::Dds => furuta_qube::InnerLoop::Remote,
+            };
             let node = if options.profile == "qube" {
-                furuta_qube::qube_node(&configs.plant, cfg, ready_box, options.hold_limit, &options.card)
+                furuta_qube::qube_node(&configs.plant, cfg, ready_box, options.hold_limit, &options.card, inner)
+            } else if options.inner_loop == InnerLoopOption::Dds && !options.reset_swing_up {
+                // The middleware experiment without a reset: the simulated plant ticked by the
+                // executor, its commands from a controller node over DDS.
+                let plant = PlantNode::new("plant", configs.plant.clone(), &options.profile, options.joint_state_every)
+                    .map_err(GraphError::from)?
+                    .realtime(options.hold_limit);
+                return Ok((Box::new(plant), vec![]));
             } else {
-                if !options.realtime {
-                    return Err(LaunchError::Usage("-p reset:=swing_up: needs -p timing:=realtime (the reset runs in real time)".into()));
-                }
-                furuta_qube::simulated_node(&configs.plant, &options.profile, cfg, ready_box, options.hold_limit, configs.evaluator.seed)
+                furuta_qube::simulated_node(
+                    &configs.plant,
+                    &options.profile,
+                    cfg,
+                    ready_box,
+                    options.hold_limit,
+                    configs.evaluator.seed,
+                    options.reset_swing_up,
+                    inner,
+                )
             };
             (Box::new(node.map_err(qube_error)?.with_joint_states(options.joint_state_every)), vec![])
         }
         "plant" => {
+            if options.reset_swing_up {
+                return Err(LaunchError::Usage("-p reset:=swing_up: needs -p timing:=realtime (the reset runs in real time)".into()));
+            }
             let plant =
                 PlantNode::new("plant", configs.plant.clone(), &options.profile, options.joint_state_every).map_err(GraphError::from)?;
-            let plant = if options.realtime { plant.realtime(options.hold_limit) } else { plant };
             (Box::new(plant), vec![])
         }
         "optimizer" => {
@@ -264,7 +310,8 @@ pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Resul
             }
             let node = EvaluatorNode::new("evaluator", configs.evaluator.clone(), configs.evaluator.robustness_kind, &options.scenario)
                 .map_err(GraphError::from)?;
-            (Box::new(node), Ready::evaluator())
+            let ready = if options.local_loop() { Ready::evaluator_of_local_loop() } else { Ready::evaluator() };
+            (Box::new(node), ready)
         }
         other => return Err(LaunchError::Usage(format!("unknown node `{other}` (nodes: {})", NODE_KINDS.join(", ")))),
     })
@@ -337,7 +384,7 @@ pub fn prepare<S: AsRef<str>>(spec: &str, args: &[S], base: DdsOptions) -> Resul
 fn declare_parameters(kind: &str, options: &NodeOptions, shared: &Arc<Mutex<ParamSet>>) -> Option<NodeParameters> {
     let check: Check = Arc::new(|p: &ParamSet| Configs::from_params(p.clone()).map(|_| ()).map_err(|e| e.to_string()));
     let fixed_rate = "one clock drives plant, controller and evaluator: set it at start (-p or a parameter file)";
-    let bridge = options.profile == "qube" || options.reset_swing_up;
+    let bridge = options.profile == "qube" || options.realtime;
     let (live, why): (fn(&str) -> bool, &str) = match kind {
         "plant" if bridge => (|_| false, "the Qube bridge takes its settings at start: restart it with -p or a parameter file"),
         "plant" | "controller" => (|name| name != "sample_rate_hz", fixed_rate),
@@ -488,6 +535,9 @@ pub fn run<S: AsRef<str>>(spec: &str, args: &[S]) -> Result<DdsStats, LaunchErro
     let stats = executor.run()?;
     if let Some(reason) = furuta_qube::fatal_error() {
         return Err(LaunchError::Hardware(format!("the Qube bridge stopped the run: {reason}")));
+    }
+    if let Some(reason) = furuta_optimizer::node::stopped_run() {
+        return Err(LaunchError::Hardware(format!("the optimizer stopped the run: {reason}")));
     }
     eprintln!(
         "furuta node {}: stopped{} after on_shutdown; published {}, received {}, decode errors {}, node errors {}",

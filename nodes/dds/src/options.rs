@@ -45,6 +45,14 @@ impl Ready {
             Ready::Publishers { topic: topics::COMMAND.into(), count: 1 },
         ]
     }
+
+    /// The same where the plant runs the law in its own loop (`loop:=local`): the plant alone
+    /// hears the request, and publishes both streams.
+    pub fn evaluator_of_local_loop() -> Vec<Ready> {
+        let mut rules = Self::evaluator();
+        rules[0] = Ready::Subscribers { topic: topics::EPISODE_REQUEST.into(), count: 1 };
+        rules
+    }
 }
 
 /// Options of a distributed run.

@@ -95,7 +95,10 @@ impl RecordedRun {
                 Message::Candidate(c) => pending = Some(c),
                 Message::Evaluation(e) => {
                     // As the optimiser pairs them: the evaluation of the pending candidate.
-                    if let Some(c) = pending.take_if(|c| c.candidate_id == e.candidate_id && c.gains == e.gains) {
+                    // An abandoned one is not data: the optimiser sent its candidate again.
+                    if let Some(c) = pending.take_if(|c| c.candidate_id == e.candidate_id && c.gains == e.gains)
+                        && e.robustness_kind != furuta_optimizer::node::ABANDONED_KIND
+                    {
                         evaluations.push((c, e));
                     }
                 }
@@ -116,7 +119,7 @@ impl RecordedRun {
             optimizer.observe(&c.gains, &y).map_err(opt_err)?;
             observations.push(Observation { candidate_id: c.candidate_id, gains: c.gains, objectives: y, evaluation: e.clone() });
         }
-        Ok(Checkpoint { optimizer: optimizer.state().clone(), observations, method_name: self.method.name().to_string() })
+        Ok(Checkpoint { optimizer: optimizer.state().clone(), observations, method_name: self.method.name().to_string(), abandoned: Vec::new() })
     }
 
     /// The recording's evaluator config with a parameter file on top (e.g. another stability box).
@@ -400,7 +403,7 @@ fn rebuild(
                 let rejected = Evaluation {
                     candidate_id: candidate.candidate_id,
                     gains: candidate.gains,
-                    robustness_kind: "failed".into(),
+                    robustness_kind: furuta_optimizer::node::ABANDONED_KIND.into(),
                     ..Default::default()
                 };
                 return Ok((Some(rejected), None));

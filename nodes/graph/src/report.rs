@@ -24,8 +24,17 @@ fn csv_header(objective_names: &[String]) -> String {
         h.push(',');
         h.push_str(name);
     }
-    h.push_str(",performance_raw,robustness_raw,robustness_kind,episodes,stable_nominal,outlier,on_front\n");
+    h.push_str(",performance_raw,robustness_raw,robustness_kind,episodes,stable_nominal,outlier,on_front,used,not_used_because\n");
     h
+}
+
+/// An evaluation attempt that is not data (abandoned): its row has no objectives, `used` false and
+/// the reason, quoted as CSV quotes text with commas.
+fn abandoned_row(a: &furuta_optimizer::node::AbandonedAttempt, objectives: usize) -> String {
+    let mut row = format!("{},{},{},{},{}", a.candidate_id, a.gains[0], a.gains[1], a.gains[2], a.gains[3]);
+    row.push_str(&",".repeat(objectives));
+    let _ = writeln!(row, ",,,{},{},,,false,false,\"{}\"", furuta_optimizer::node::ABANDONED_KIND, a.episodes, a.reason.replace('"', "'"));
+    row
 }
 
 fn csv_row(o: &Observation, on_front: bool) -> String {
@@ -36,7 +45,7 @@ fn csv_row(o: &Observation, on_front: bool) -> String {
     let e = &o.evaluation;
     let _ = writeln!(
         row,
-        ",{},{},{},{},{},{},{}",
+        ",{},{},{},{},{},{},{},true,",
         e.performance_raw, e.robustness_raw, e.robustness_kind, e.episodes, e.stable_nominal, e.outlier, on_front
     );
     row
@@ -65,6 +74,9 @@ pub fn write_run_dir(dir: &Path, result: &TrainResult) -> Result<RunFiles, Graph
         if f {
             front.push_str(&csv_row(o, f));
         }
+    }
+    for a in &result.checkpoint.abandoned {
+        all.push_str(&abandoned_row(a, names.len()));
     }
     write(&files.observations_csv, all)?;
     write(&files.front_csv, front)?;
@@ -202,11 +214,27 @@ fn summary(result: &TrainResult, elbow: Option<&Observation>, files: &RunFiles) 
     }
     let episodes: u32 = result.checkpoint.observations.iter().map(|o| o.evaluation.episodes).sum();
     let _ = writeln!(s, "| episodes simulated | {episodes} |");
+    let abandoned = &result.checkpoint.abandoned;
+    if !abandoned.is_empty() {
+        let wasted: u32 = abandoned.iter().map(|a| a.episodes).sum();
+        let _ = writeln!(
+            s,
+            "| attempts not used as data | {} abandoned evaluations ({wasted} episodes), each tried again; listed below and in `observations.csv` (used = false) |",
+            abandoned.len()
+        );
+    }
     if let Some(bag) = &result.bag {
         let _ =
             writeln!(s, "| bag | `{}`: {} messages, {:.1} MB |", result.bag_dir.display(), bag.message_count, bag.size_bytes as f64 / 1e6);
     }
     let _ = writeln!(s);
+    if !abandoned.is_empty() {
+        let _ = writeln!(s, "## Evaluation attempts not used as data\n");
+        for a in abandoned {
+            let _ = writeln!(s, "- candidate {} (after {} observations): {}", a.candidate_id, a.after_observations, a.reason);
+        }
+        let _ = writeln!(s);
+    }
     match elbow {
         Some(e) => {
             let _ = writeln!(s, "## Elbow controller (candidate {})\n", e.candidate_id);

@@ -478,6 +478,13 @@ impl Training {
             None => (None, PathBuf::new()),
         };
         let node = self.optimizer.borrow();
+        if let Some(why) = node.stopped() {
+            return Err(GraphError::Run(format!(
+                "{why}; {} evaluations were observed and kept in {} (continue with --resume once the rig is fixed)",
+                node.observations().len(),
+                self.out.join(CHECKPOINT_FILE).display()
+            )));
+        }
         if !node.optimizer().finished() {
             let budget = node.optimizer().config().n_init + node.optimizer().config().iterations;
             return Err(GraphError::Run(format!(

@@ -91,6 +91,27 @@ pub struct OptimizerConfig {
     pub acquisition: AcquisitionConfig,
     pub scalarization: Scalarization,
     pub scalar_objective: usize,
+    /// When evaluations that could not be completed stop the run (they are never data).
+    pub abandoned: AbandonedConfig,
+}
+
+/// An evaluation the evaluator abandoned (its episodes kept faulting) is not an observation: its
+/// candidate is tried again. These bound how often that may happen before the training stops with
+/// the cause (on hardware, a broken rig must stop the run, not fill it with retries).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AbandonedConfig {
+    /// Abandoned evaluations in a row that stop the run.
+    pub max_in_a_row: usize,
+    /// Share of abandoned evaluation attempts that stops the run, once `min_attempts` were made.
+    pub max_fraction: f64,
+    pub min_attempts: usize,
+}
+
+impl Default for AbandonedConfig {
+    fn default() -> Self {
+        Self { max_in_a_row: 3, max_fraction: 0.1, min_attempts: 20 }
+    }
 }
 
 impl Default for OptimizerConfig {
@@ -110,6 +131,7 @@ impl Default for OptimizerConfig {
             acquisition: AcquisitionConfig::default(),
             scalarization: Scalarization::Objective,
             scalar_objective: 0,
+            abandoned: AbandonedConfig::default(),
         }
     }
 }
@@ -133,6 +155,12 @@ impl OptimizerConfig {
         let bad = |s: String| Err(OptError::Config(s));
         if self.bounds.is_empty() {
             return bad("bounds must list at least one [lo, hi]".into());
+        }
+        if self.abandoned.max_in_a_row == 0 {
+            return bad("abandoned.max_in_a_row must be ≥ 1".into());
+        }
+        if !(self.abandoned.max_fraction.is_finite() && (0.0..=1.0).contains(&self.abandoned.max_fraction)) {
+            return bad(format!("abandoned.max_fraction = {} must be in [0, 1]", self.abandoned.max_fraction));
         }
         for (i, b) in self.bounds.iter().enumerate() {
             if !b[0].is_finite() || !b[1].is_finite() || b[0] >= b[1] {

@@ -23,12 +23,27 @@ pub struct Observation {
     pub evaluation: Evaluation,
 }
 
+/// An evaluation attempt that is not data: the evaluator abandoned it (its episodes kept faulting).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct AbandonedAttempt {
+    pub candidate_id: u32,
+    pub gains: [f64; 4],
+    /// Episodes it ran before it was abandoned (faulted ones included).
+    pub episodes: u32,
+    /// Observations made before it (where it falls in the run).
+    pub after_observations: usize,
+    pub reason: String,
+}
+
 /// The node's checkpoint: the optimiser state plus the observation records.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Checkpoint {
     pub optimizer: OptimizerState,
     pub observations: Vec<Observation>,
     pub method_name: String,
+    /// Attempts that are not data (older checkpoints have none).
+    #[serde(default)]
+    pub abandoned: Vec<AbandonedAttempt>,
 }
 
 /// The objective vector of an evaluation for the optimiser: normalised performance, then (MOBO)
@@ -45,6 +60,19 @@ pub fn objectives(evaluation: &Evaluation, count: usize) -> Vec<f64> {
         .collect()
 }
 
+/// Why an optimizer node of this process stopped its run early, if one did (a node process's exit
+/// code reports it).
+static STOPPED: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+
+/// The reason an optimizer node of this process stopped the training (too many abandoned
+/// evaluations), if any.
+pub fn stopped_run() -> Option<&'static str> {
+    STOPPED.get().map(String::as_str)
+}
+
+/// The `robustness_kind` of an evaluation the evaluator abandoned.
+pub const ABANDONED_KIND: &str = "failed";
+
 pub struct OptimizerNode {
     name: String,
     optimizer: Optimizer,
@@ -56,6 +84,11 @@ pub struct OptimizerNode {
     checkpoint: Option<PathBuf>,
     /// Called after each observation (progress display), with the node's view.
     progress: Option<ProgressFn>,
+    abandoned: Vec<AbandonedAttempt>,
+    /// Abandoned evaluations since the last observation.
+    abandoned_in_a_row: usize,
+    /// Why the node stopped the run before its budget was spent.
+    stopped: Option<String>,
 }
 
 /// The progress callback of a training run.
@@ -88,6 +121,9 @@ impl OptimizerNode {
             pending: None,
             checkpoint: None,
             progress: None,
+            abandoned: Vec::new(),
+            abandoned_in_a_row: 0,
+            stopped: None,
         }
     }
 
@@ -96,6 +132,7 @@ impl OptimizerNode {
         let optimizer = Optimizer::from_state(checkpoint.optimizer)?;
         let mut node = Self::new(name, optimizer, &checkpoint.method_name, objective_names);
         node.observations = checkpoint.observations;
+        node.abandoned = checkpoint.abandoned;
         Ok(node)
     }
 
@@ -118,11 +155,22 @@ impl OptimizerNode {
         &self.optimizer
     }
 
+    /// Evaluation attempts that were not used as data, in order.
+    pub fn abandoned(&self) -> &[AbandonedAttempt] {
+        &self.abandoned
+    }
+
+    /// Why the node stopped the run before its budget was spent (too many abandoned evaluations).
+    pub fn stopped(&self) -> Option<&str> {
+        self.stopped.as_deref()
+    }
+
     pub fn checkpoint_data(&self) -> Checkpoint {
         Checkpoint {
             optimizer: self.optimizer.state().clone(),
             observations: self.observations.clone(),
             method_name: self.method_name.clone(),
+            abandoned: self.abandoned.clone(),
         }
     }
 
@@ -175,6 +223,53 @@ impl OptimizerNode {
         Ok(())
     }
 
+    /// An abandoned evaluation: recorded, never observed; the same candidate is tried again
+    /// unless the policy says the rig is broken, then the run stops with the cause.
+    fn on_abandoned(&mut self, evaluation: &Evaluation, ctx: &mut dyn Context) -> Result<(), NodeError> {
+        self.abandoned_in_a_row += 1;
+        let reason = format!(
+            "abandoned by the evaluator after {} episodes: its episodes kept faulting past max_fault_retries (a rig or \
+             communication fault, not the candidate's result)",
+            evaluation.episodes
+        );
+        self.abandoned.push(AbandonedAttempt {
+            candidate_id: evaluation.candidate_id,
+            gains: evaluation.gains,
+            episodes: evaluation.episodes,
+            after_observations: self.observations.len(),
+            reason,
+        });
+        self.save_checkpoint();
+        let policy = &self.optimizer.config().abandoned;
+        let attempts = self.observations.len() + self.abandoned.len();
+        let share = self.abandoned.len() as f64 / attempts as f64;
+        let stop = if self.abandoned_in_a_row >= policy.max_in_a_row {
+            Some(format!("{} evaluations in a row were abandoned (abandoned.max_in_a_row = {})", self.abandoned_in_a_row, policy.max_in_a_row))
+        } else if attempts >= policy.min_attempts && share > policy.max_fraction {
+            Some(format!(
+                "{} of {attempts} evaluation attempts were abandoned ({:.0} % > abandoned.max_fraction = {:.0} %)",
+                self.abandoned.len(),
+                share * 100.0,
+                policy.max_fraction * 100.0
+            ))
+        } else {
+            None
+        };
+        if let Some(why) = stop {
+            let why = format!("training stopped: {why}; the rig's faults are on /diagnostics and in the log");
+            error!(node = %self.name, "{why}");
+            let _ = STOPPED.set(why.clone());
+            self.stopped = Some(why);
+            self.pending = None;
+            ctx.request_shutdown();
+            return Ok(());
+        }
+        warn!(node = %self.name, candidate = evaluation.candidate_id, "evaluation abandoned: not data; trying the candidate again");
+        let candidate = self.pending.clone().expect("checked by on_message");
+        ctx.publish(topics::CANDIDATE, candidate.into());
+        Ok(())
+    }
+
     fn save_checkpoint(&self) {
         let Some(path) = &self.checkpoint else { return };
         let text = match serde_json::to_string(&self.checkpoint_data()) {
@@ -223,6 +318,10 @@ impl Node for OptimizerNode {
             warn!(node = %self.name, candidate = evaluation.candidate_id, expected = pending.candidate_id, "evaluation of another candidate: ignored");
             return Ok(());
         }
+        if evaluation.robustness_kind == ABANDONED_KIND {
+            return self.on_abandoned(evaluation, ctx);
+        }
+        self.abandoned_in_a_row = 0;
         let y = objectives(evaluation, self.optimizer.config().objectives);
         self.optimizer.observe(&pending.gains, &y).map_err(|e| NodeError::new(&self.name, format!("observe: {e}")))?;
         self.observations.push(Observation {

@@ -3,10 +3,17 @@
 //! (motor volts, amplifier enable, LED) and the messages to publish. Pure: no card, no clock, no
 //! transport — the rig and the node shell around it do the I/O.
 //!
-//! An episode runs as the realtime simulated plant's (`furuta_plant::node`): state k is published at
-//! sample k with the voltage applied over [k−1, k]; then the newest command (the answer to state
-//! k−1) is held until sample k+1. A command `hold_limit` samples old, or samples lost by the card
-//! (a realtime fault), end the episode at 0 V with STATUS_COMM_FAULT, which the evaluator re-runs.
+//! An episode's loop has one of two shapes ([`InnerLoop`]):
+//! - **local** (wherever time is real, the default): the controller's law runs inside the bridge, in
+//!   the loop's own thread. At sample k the bridge measures state k, computes its command from the
+//!   law the episode request configured (θ, κ, injected delay), and writes it at once: it is applied
+//!   over [k, k+1], as in the lockstep simulation. State and command are published as telemetry;
+//!   nothing waits for them. No transport, so no communication fault: only samples lost by the card
+//!   (its buffer overflowed: a realtime fault) abort an episode.
+//! - **remote** (middleware experiments): commands come from a controller node over DDS. State k is
+//!   published at sample k with the voltage applied over [k−1, k]; then the newest command (the
+//!   answer to state k−1) is held until sample k+1. A command `hold_limit` samples old ends the
+//!   episode at 0 V with STATUS_COMM_FAULT, which the evaluator re-runs.
 //! Between episodes the reset brings the pendulum upright into the initial-state box; episodes
 //! start at step 0 from there.
 
@@ -14,7 +21,7 @@ use furuta_msgs::{DiagnosticArray, DiagnosticStatus, EpisodeRequest, Header, Key
 use furuta_plant::node::{episode_samples, sample_status};
 use furuta_runtime::topics;
 
-use furuta_controller::VelocityEstimator;
+use furuta_controller::{Controller, ControllerConfig, VelocityEstimator};
 
 use crate::config::BridgeConfig;
 use crate::convert::{Conversion, VelocityWindow};
@@ -57,6 +64,19 @@ pub struct Inputs {
     pub stall_error: bool,
     /// Samples the card's buffer lost before this one.
     pub missed: u32,
+    /// How late the loop got this sample (ns past its nominal time on the rig's clock): the card
+    /// buffers samples, so a stalled loop gets them late, not lost, until its buffer overflows.
+    pub late_ns: u64,
+}
+
+/// Where an episode's commands come from (module docs).
+#[derive(Debug, Clone)]
+pub enum InnerLoop {
+    /// The law runs in the bridge, on the loop's thread; this config bounds it (voltage limit,
+    /// velocity filter, longest injected delay).
+    Local(ControllerConfig),
+    /// A controller node answers over DDS; a command `hold_limit` samples old is a comm fault.
+    Remote,
 }
 
 /// What to write this sample.
@@ -79,6 +99,9 @@ struct Episode {
     held: f64,
     missed: u32,
     arm_limit: bool,
+    /// How late each sample was handled (µs); reserved for the whole episode at its start, so the
+    /// loop does not allocate per sample.
+    lateness_us: Vec<f32>,
 }
 
 enum Mode {
@@ -99,6 +122,8 @@ pub struct Bridge {
     coefficients: furuta_plant::Coefficients,
     ready_box: [f64; 4],
     hold_limit: u32,
+    /// The law, when the loop is local (its config and the episode's law).
+    local: Option<(ControllerConfig, Controller)>,
     /// Run the reset before each episode (else episodes start at once, from wherever the rig is).
     reset_enabled: bool,
     hardware_id: String,
@@ -168,6 +193,7 @@ impl Bridge {
             coefficients: spec.coefficients,
             ready_box: ready_box_deg.map(|v| v * DEG),
             hold_limit: hold_limit.max(1),
+            local: None,
             reset_enabled,
             hardware_id: hardware_id.to_string(),
             conv,
@@ -186,8 +212,36 @@ impl Bridge {
         }
     }
 
+    /// Run the controller's law inside the bridge (module docs); the default is a remote loop.
+    pub fn with_inner_loop(mut self, inner: InnerLoop) -> Self {
+        self.local = match inner {
+            InnerLoop::Local(cfg) => Some((cfg, Controller::Idle)),
+            InnerLoop::Remote => None,
+        };
+        self
+    }
+
+    /// The rig's sample period (s).
+    pub fn sample_time(&self) -> f64 {
+        self.ts
+    }
+
+    /// Whether the law runs here (the node then publishes the commands instead of hearing them).
+    pub fn is_local(&self) -> bool {
+        self.local.is_some()
+    }
+
     pub fn stop_reason(&self) -> Option<&str> {
         self.stop_reason.as_deref()
+    }
+
+    /// The request whose episode starts at the next sample without a reset (a simulated rig then
+    /// places its state where the request says, before that sample is read).
+    pub fn starting_without_reset(&self) -> Option<&EpisodeRequest> {
+        match self.mode {
+            Mode::Idle if !self.reset_enabled => self.pending.as_ref(),
+            _ => None,
+        }
     }
 
     /// A new episode is asked for: it starts once the reset is done (at once without reset).
@@ -374,12 +428,17 @@ impl Bridge {
             Mode::Episode(mut ep) => {
                 ep.step += 1;
                 ep.missed += inputs.missed;
+                if ep.lateness_us.len() < ep.lateness_us.capacity() {
+                    ep.lateness_us.push(inputs.late_ns as f32 * 1e-3);
+                }
                 let age = match ep.latest {
                     Some((answered, _)) => (ep.step - 1).saturating_sub(answered),
                     None => ep.step,
                 };
-                // Lost samples (a realtime fault) or a stale command: both abort like a comm fault.
-                let forced = (ep.missed > 0 || age >= self.hold_limit).then_some(QubeState::STATUS_COMM_FAULT);
+                // Lost samples or one too late (a realtime fault), or a stale command: each aborts
+                // like a comm fault, and the evaluator re-runs the episode.
+                let too_late = inputs.late_ns as f64 * 1e-9 > self.cfg.late_limit;
+                let forced = (ep.missed > 0 || too_late || age >= self.hold_limit).then_some(QubeState::STATUS_COMM_FAULT);
                 let mut status = forced.unwrap_or_else(|| sample_status(ep.step, ep.samples, beta, ep.request.failure_angle, false));
                 if status == QubeState::STATUS_RUNNING && arm_over {
                     // The motor goes off as at |β| > the failure angle: the candidate failed.
@@ -397,6 +456,10 @@ impl Bridge {
                 };
                 out.push((topics::STATE, state.into()));
                 if status == QubeState::STATUS_RUNNING {
+                    let command = self.local_command(&ep, alpha, beta, now_ns, out);
+                    if let Some(v) = command {
+                        ep.latest = Some((ep.step, v));
+                    }
                     ep.held = ep.latest.map_or(0.0, |(_, v)| v).clamp(-self.voltage_limit, self.voltage_limit);
                     if !ep.held.is_finite() {
                         ep.held = 0.0;
@@ -407,6 +470,13 @@ impl Bridge {
                 } else {
                     let why = if ep.missed > 0 {
                         format!("{} samples missed by the card's task: realtime fault, episode aborted at 0 V", ep.missed)
+                    } else if too_late {
+                        format!(
+                            "sample {} handled {:.1} ms late (late_limit {:.1} ms): the loop stalled, realtime fault, episode aborted at 0 V",
+                            ep.step,
+                            inputs.late_ns as f64 * 1e-6,
+                            self.cfg.late_limit * 1e3
+                        )
                     } else if forced.is_some() {
                         format!("no fresh command for {age} samples (hold_limit {}): episode aborted at 0 V", self.hold_limit)
                     } else if ep.arm_limit {
@@ -414,7 +484,12 @@ impl Bridge {
                     } else {
                         "episode ended".to_string()
                     };
+                    if let Some((_, law)) = &mut self.local {
+                        law.stop();
+                    }
                     let level = if forced.is_some() { DiagnosticStatus::ERROR } else { DiagnosticStatus::OK };
+                    let mut lateness = std::mem::take(&mut ep.lateness_us);
+                    let (p50, p99, max) = lateness_percentiles(&mut lateness);
                     out.push((
                         topics::DIAGNOSTICS,
                         self.diagnostic(
@@ -426,6 +501,10 @@ impl Bridge {
                                 ("status", status.to_string()),
                                 ("missed_samples", ep.missed.to_string()),
                                 ("missed_samples_total", self.missed_total.to_string()),
+                                ("inner_loop", if self.local.is_some() { "local" } else { "remote" }.into()),
+                                ("sample_lateness_p50_us", format!("{p50:.1}")),
+                                ("sample_lateness_p99_us", format!("{p99:.1}")),
+                                ("sample_lateness_max_us", format!("{max:.1}")),
                             ],
                             now_ns,
                         )
@@ -450,6 +529,15 @@ impl Bridge {
         out: &mut Vec<(&'static str, Message)>,
     ) -> Outputs {
         let samples = episode_samples(request.duration, 1.0 / self.ts);
+        if let Some((cfg, law)) = &mut self.local {
+            // A request the law refuses (a NaN gain, a delay past max_delay_steps) drives 0 V for
+            // the whole episode, named on /diagnostics: nothing unchecked reaches the motor.
+            if let Err(e) = law.configure(cfg, request.gains, request.kappa, request.delay_steps) {
+                law.stop();
+                let message = format!("episode {}: {e}; commanding 0 V", request.episode_id);
+                out.push((topics::DIAGNOSTICS, self.diagnostic(DiagnosticStatus::ERROR, "controller", &message, vec![], now_ns).into()));
+            }
+        }
         let state = QubeState {
             stamp: Time::from_nanos(now_ns),
             episode_id: request.episode_id,
@@ -460,11 +548,47 @@ impl Bridge {
             status: QubeState::STATUS_RUNNING,
         };
         out.push((topics::STATE, state.into()));
-        self.mode = Mode::Episode(Episode { request, step: 0, samples, latest: None, held: 0.0, missed: 0, arm_limit: false });
-        // 0 V until the first command has arrived, as the simulated plant holds.
-        self.applied = 0.0;
-        Outputs { volts: 0.0, enable: true, led: Led::Running }
+        let mut ep = Episode {
+            request,
+            step: 0,
+            samples,
+            latest: None,
+            held: 0.0,
+            missed: 0,
+            arm_limit: false,
+            lateness_us: Vec::with_capacity(samples as usize + 1),
+        };
+        // Local: state 0 is answered now. Remote: 0 V until the first command has arrived, as the
+        // simulated plant holds.
+        if let Some(v) = self.local_command(&ep, alpha, beta, now_ns, out) {
+            ep.latest = Some((0, v));
+            ep.held = if v.is_finite() { v.clamp(-self.voltage_limit, self.voltage_limit) } else { 0.0 };
+        }
+        let volts = ep.held;
+        self.mode = Mode::Episode(ep);
+        self.applied = volts;
+        Outputs { volts, enable: true, led: Led::Running }
     }
+
+    /// Local loop: the law's command for this sample's state, published as telemetry (stamped
+    /// with the sample's time; the node shell restamps it when it is written). None when remote.
+    fn local_command(&mut self, ep: &Episode, alpha: f64, beta: f64, now_ns: u64, out: &mut Vec<(&'static str, Message)>) -> Option<f64> {
+        let (_, law) = self.local.as_mut()?;
+        let voltage = law.command(alpha, beta);
+        let command = QubeCommand { stamp: Time::from_nanos(now_ns), episode_id: ep.request.episode_id, step: ep.step, voltage };
+        out.push((topics::COMMAND, command.into()));
+        Some(voltage)
+    }
+}
+
+/// p50, p99 and max of a sample (nearest rank), 0 for none; sorts in place.
+fn lateness_percentiles(values: &mut [f32]) -> (f64, f64, f64) {
+    if values.is_empty() {
+        return (0.0, 0.0, 0.0);
+    }
+    values.sort_by(f32::total_cmp);
+    let at = |p: f64| f64::from(values[(((p / 100.0) * values.len() as f64).ceil().max(1.0) as usize - 1).min(values.len() - 1)]);
+    (at(50.0), at(99.0), at(100.0))
 }
 
 #[cfg(test)]
@@ -485,7 +609,8 @@ mod tests {
     }
 
     /// Upright, still: counts of β = 0.
-    const UP: Inputs = Inputs { counts: [0, 1024], amplifier_fault: false, stall_detected: false, stall_error: false, missed: 0 };
+    const UP: Inputs =
+        Inputs { counts: [0, 1024], amplifier_fault: false, stall_detected: false, stall_error: false, missed: 0, late_ns: 0 };
 
     #[test]
     fn an_episode_holds_commands_and_ends_done_like_the_simulated_plant() {
@@ -510,6 +635,47 @@ mod tests {
         assert_eq!(s[2].voltage, 1.5);
         assert_eq!(s.last().unwrap().status, QubeState::STATUS_DONE);
         assert!(s[..10].iter().all(|s| s.status == QubeState::STATUS_RUNNING));
+    }
+
+    #[test]
+    fn a_local_loop_answers_each_state_in_its_own_sample_and_never_goes_stale() {
+        let mut b = bridge(false).with_inner_loop(InnerLoop::Local(ControllerConfig::default()));
+        assert!(b.is_local());
+        let mut out = Vec::new();
+        // u = θ·x̂ with θ = [0, −10, 0, 0]: the pendulum held still 10 counts past upright reads
+        // β = 10·2π/2048 rad, its filtered velocity stays 0, so every command is −10·β.
+        let tilted = Inputs { counts: [0, 1034], ..UP };
+        let beta = 10.0 * 2.0 * std::f64::consts::PI / 2048.0;
+        b.request(EpisodeRequest { gains: [0.0, -10.0, 0.0, 0.0], kappa: 1.0, ..request(5) });
+        assert!(b.starting_without_reset().is_some(), "no reset: the episode starts at the next sample");
+        let mut volts = Vec::new();
+        // Far longer than the hold limit with no command from outside: never a comm fault.
+        for k in 0..11u64 {
+            volts.push(b.sample(&tilted, k, &mut out).volts);
+        }
+        assert!(b.starting_without_reset().is_none());
+        let s = states(&out);
+        let commands: Vec<QubeCommand> =
+            out.iter().filter_map(|(_, m)| if let Message::QubeCommand(c) = m { Some(*c) } else { None }).collect();
+        assert_eq!(s.iter().map(|s| s.status).collect::<Vec<_>>()[..10], [QubeState::STATUS_RUNNING; 10]);
+        assert_eq!(s.last().unwrap().status, QubeState::STATUS_DONE, "10 samples of 0.02 s, then done");
+        // State k is answered at sample k (the command's step is the state's), written at once.
+        assert_eq!(commands.iter().map(|c| c.step).collect::<Vec<_>>(), (0..10).collect::<Vec<_>>());
+        for (k, c) in commands.iter().enumerate() {
+            assert!((c.voltage - -10.0 * beta).abs() < 1e-9, "step {k}: {} V", c.voltage);
+            assert_eq!(volts[k], c.voltage, "written in the sample it answers");
+        }
+        // The voltage a state reports is the one applied over the sample before it.
+        assert_eq!(s[0].voltage, 0.0);
+        assert!((s[1].voltage - commands[0].voltage).abs() < 1e-12);
+        assert_eq!(volts[10], 0.0, "motor off at the closing sample");
+        // A request the law refuses drives 0 V, named.
+        out.clear();
+        b.request(EpisodeRequest { gains: [0.0, f64::NAN, 0.0, 0.0], kappa: 1.0, ..request(6) });
+        b.sample(&tilted, 20, &mut out);
+        assert_eq!(b.sample(&tilted, 21, &mut out).volts, 0.0);
+        let diag = out.iter().find_map(|(_, m)| if let Message::DiagnosticArray(d) = m { Some(d.clone()) } else { None }).unwrap();
+        assert!(diag.status[0].message.contains("not finite") && diag.status[0].message.contains("0 V"), "{:?}", diag.status[0]);
     }
 
     #[test]

@@ -14,6 +14,9 @@ pub struct BridgeConfig {
     pub task_buffer_samples: u32,
     /// Seconds without a watchdog reload before the card sets its expiration states.
     pub watchdog_timeout: f64,
+    /// Seconds past its time at which a sample is too late to be data: a loop that stalled this
+    /// long aborts the episode as a realtime fault (re-run). The buffer rides through shorter stalls.
+    pub late_limit: f64,
     /// ±1: how encoder counts map to α and β.
     pub arm_encoder_sign: i32,
     pub pendulum_encoder_sign: i32,
@@ -50,8 +53,9 @@ pub struct ResetConfig {
 impl Default for BridgeConfig {
     fn default() -> Self {
         BridgeConfig {
-            task_buffer_samples: 10,
+            task_buffer_samples: 50,
             watchdog_timeout: 0.1,
+            late_limit: 0.02,
             arm_encoder_sign: 1,
             pendulum_encoder_sign: 1,
             arm_limit_deg: 120.0,
@@ -86,6 +90,9 @@ impl BridgeConfig {
         let r = &self.reset;
         if self.task_buffer_samples == 0 {
             return bad("task_buffer_samples", "must be > 0");
+        }
+        if !(self.late_limit > 0.0 && self.late_limit < self.watchdog_timeout) {
+            return bad("late_limit", "must be > 0 s and below watchdog_timeout");
         }
         if !(self.watchdog_timeout > 0.0 && self.watchdog_timeout <= 1.0) {
             return bad("watchdog_timeout", "must be in (0, 1] s");

@@ -22,7 +22,7 @@ pub mod rig;
 
 use std::path::PathBuf;
 
-pub use bridge::{Bridge, RigSpec};
+pub use bridge::{Bridge, InnerLoop, RigSpec};
 pub use config::BridgeConfig;
 pub use node::{QubePlantNode, fatal_error};
 
@@ -65,24 +65,28 @@ pub fn check_library(options: &CardOptions) -> Result<std::sync::Arc<ffi::Hil>, 
     Ok(ffi::Hil::load(options.hil_library.as_deref())?)
 }
 
-/// The plant node on the Qube: loads the SDK, opens and arms the card (nothing moves yet).
+/// The plant node on the Qube: loads the SDK, opens and arms the card (nothing moves yet). It
+/// resets the pendulum before every episode.
 pub fn qube_node(
     plant: &furuta_plant::PlantConfig,
     cfg: BridgeConfig,
     ready_box_deg: [f64; 4],
     hold_limit: u32,
     options: &CardOptions,
+    inner: InnerLoop,
 ) -> Result<QubePlantNode, QubeError> {
     cfg.validate()?;
     let hil = check_library(options)?;
     let rig = rig::HilRig::open(&hil, &options.card, &options.card_id, &cfg, plant.sample_rate_hz).map_err(QubeError::Open)?;
     let id = rig::Rig::hardware_id(&rig);
-    let bridge = Bridge::new("plant", cfg, RigSpec::of(plant), ready_box_deg, hold_limit, true, &id);
+    let bridge = Bridge::new("plant", cfg, RigSpec::of(plant), ready_box_deg, hold_limit, true, &id).with_inner_loop(inner);
     Ok(QubePlantNode::new("plant", Box::new(rig), bridge, furuta_plant::robot::RobotModel::of(&plant.model)))
 }
 
-/// The plant node on the simulated twin in real time, with the reset before every episode
-/// (`-p reset:=swing_up`): the bridge's logic without hardware.
+/// The plant node on the simulated plant in real time, through the bridge's loop: with `reset`,
+/// the twin starts hanging and is swung up before every episode (`-p reset:=swing_up`), as on the
+/// Qube; without, each episode starts where its request says, as in the lockstep simulation.
+#[allow(clippy::too_many_arguments)]
 pub fn simulated_node(
     plant: &furuta_plant::PlantConfig,
     profile: &str,
@@ -90,9 +94,12 @@ pub fn simulated_node(
     ready_box_deg: [f64; 4],
     hold_limit: u32,
     seed: u64,
+    reset: bool,
+    inner: InnerLoop,
 ) -> Result<QubePlantNode, QubeError> {
     cfg.validate()?;
     let rig = rig::SimRig::new(plant, profile, &cfg, seed).map_err(|e| QubeError::Config(e.to_string()))?;
-    let bridge = Bridge::new("plant", cfg, RigSpec::of(plant), ready_box_deg, hold_limit, true, "simulated twin");
+    let id = format!("simulated {profile} plant");
+    let bridge = Bridge::new("plant", cfg, RigSpec::of(plant), ready_box_deg, hold_limit, reset, &id).with_inner_loop(inner);
     Ok(QubePlantNode::new("plant", Box::new(rig), bridge, furuta_plant::robot::RobotModel::of(&plant.model)))
 }

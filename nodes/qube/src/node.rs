@@ -1,10 +1,13 @@
 //! The bridge as the graph's plant node: the same name, topics and messages as the simulated plant.
 //!
-//! The rig's clock (the HIL card's hardware clock, or the simulated twin's deadline clock) paces an
-//! I/O thread that owns the rig: each sample it reads, reloads the watchdog, runs the [`Bridge`]
-//! core with the newest command, writes the outputs, and queues the messages; then it wakes the
-//! executor, whose `on_tick` publishes them. So the loop's timing and safety never wait for the
-//! executor or the network; commands and requests reach the thread through a mutex.
+//! The rig's clock (the HIL card's hardware clock, or the simulated twin's deadline clock) paces a
+//! loop thread that owns the rig. Each sample it reads, reloads the watchdog, runs the [`Bridge`]
+//! core — with the controller's law inside it when the loop is local (the default wherever time is
+//! real) — writes the outputs, and hands the sample's messages to the executor as telemetry. The
+//! hot path takes no lock, allocates nothing and logs nothing: requests and commands arrive through
+//! channels polled without blocking, telemetry leaves through a bounded channel whose slots exist
+//! from the start, and the executor is woken by a flag and an eventfd. So the loop never waits for
+//! the executor or the network: a stalled executor gets the samples late, never fewer of them.
 //!
 //! Every way out goes through the rig's `shut_down` (0 V, amplifier off, LED red, task stopped and
 //! deleted, card closed): the node's `on_shutdown` (end of run, SIGINT/SIGTERM), its drop (errors,
@@ -13,11 +16,12 @@
 //! watchdog.
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::mpsc::{Receiver, Sender, SyncSender, TrySendError};
+use std::sync::{Arc, OnceLock};
 use std::thread::JoinHandle;
-use std::time::{SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use furuta_msgs::{EpisodeRequest, Header, JointState, Message, QubeCommand, StringMsg};
+use furuta_msgs::{DiagnosticStatus, EpisodeRequest, Header, JointState, Message, QubeCommand, StringMsg, Time};
 use furuta_plant::robot::{self, RobotModel};
 use furuta_runtime::{Context, Interface, Node, NodeError, TickWaker, TopicSpec, topics};
 use tracing::{error, info, warn};
@@ -33,21 +37,35 @@ pub fn fatal_error() -> Option<&'static str> {
     FATAL.get().map(String::as_str)
 }
 
+/// Messages the loop can hand over before the executor must have taken some: 2^15 (about 30 s of
+/// states and commands at 500 Hz). An executor that far behind stops the run, named.
+const TELEMETRY_CAPACITY: usize = 1 << 15;
+
+/// What the loop thread and the node share besides the channels.
 #[derive(Default)]
-struct Shared {
+struct Signals {
     /// Set once the executor runs (`start_own_clock`); until then the thread samples, reloads the
     /// watchdog and keeps the motor off without waking anyone.
-    wake: Option<TickWaker>,
-    requests: Vec<EpisodeRequest>,
-    commands: Vec<QubeCommand>,
-    outbox: Vec<(&'static str, Message)>,
+    wake: OnceLock<TickWaker>,
     /// The thread has ended (stop or error); the node asks the executor to shut down.
-    ended: bool,
+    ended: AtomicBool,
+    quit: AtomicBool,
 }
 
-struct Running {
-    quit: Arc<AtomicBool>,
-    thread: JoinHandle<()>,
+impl Signals {
+    fn wake(&self) {
+        if let Some(w) = self.wake.get() {
+            w();
+        }
+    }
+}
+
+/// The loop thread's ends of the channels.
+struct LoopEnds {
+    requests: Receiver<EpisodeRequest>,
+    commands: Receiver<QubeCommand>,
+    telemetry: SyncSender<(&'static str, Message)>,
+    signals: Arc<Signals>,
 }
 
 /// The plant node over a rig.
@@ -58,13 +76,18 @@ pub struct QubePlantNode {
     joint_state_every: u32,
     /// The robot model of `/robot_description` and `/tf`, the simulated plant's.
     robot: RobotModel,
-    shared: Arc<Mutex<Shared>>,
-    running: Option<Running>,
+    /// The law runs in the loop: the node publishes `/qube/command` instead of hearing it.
+    local: bool,
+    requests: Sender<EpisodeRequest>,
+    commands: Sender<QubeCommand>,
+    telemetry: Receiver<(&'static str, Message)>,
+    signals: Arc<Signals>,
+    thread: Option<JoinHandle<()>>,
 }
 
 impl std::fmt::Debug for QubePlantNode {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("QubePlantNode").field("name", &self.name).field("running", &self.running.is_some()).finish()
+        f.debug_struct("QubePlantNode").field("name", &self.name).field("running", &self.thread.is_some()).finish()
     }
 }
 
@@ -72,35 +95,31 @@ fn now_ns() -> u64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
 }
 
-fn lock(shared: &Mutex<Shared>) -> std::sync::MutexGuard<'_, Shared> {
-    shared.lock().unwrap_or_else(|p| p.into_inner())
-}
-
 impl QubePlantNode {
-    /// Starts the I/O thread at once: an armed watchdog must be reloaded from the first sample on,
+    /// Starts the loop thread at once: an armed watchdog must be reloaded from the first sample on,
     /// long before the executor has discovered its peers. `robot` is what viewers are shown
     /// (`/robot_description`, `/tf`).
     pub fn new(name: &str, rig: Box<dyn Rig>, bridge: Bridge, robot: RobotModel) -> Self {
-        let shared: Arc<Mutex<Shared>> = Arc::default();
-        let quit = Arc::new(AtomicBool::new(false));
-        let (s, q) = (shared.clone(), quit.clone());
+        let (requests, requests_rx) = std::sync::mpsc::channel();
+        let (commands, commands_rx) = std::sync::mpsc::channel();
+        let (telemetry_tx, telemetry) = std::sync::mpsc::sync_channel(TELEMETRY_CAPACITY);
+        let signals = Arc::new(Signals::default());
+        let local = bridge.is_local();
+        let ends = LoopEnds { requests: requests_rx, commands: commands_rx, telemetry: telemetry_tx, signals: signals.clone() };
         let thread = std::thread::Builder::new()
-            .name("qube-io".into())
+            .name("qube-loop".into())
             .spawn(move || {
-                let shared = s.clone();
+                let signals = ends.signals.clone();
                 // A panic in the loop drops the rig while unwinding (its shut_down: 0 V, amplifier
                 // off, card closed); then the run stops, naming it, instead of waiting for samples.
-                if std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| io_loop(rig, bridge, s, q))).is_err() {
-                    let _ = FATAL.set("the bridge's I/O thread panicked; the card was made safe and closed".into());
-                    let mut st = lock(&shared);
-                    st.ended = true;
-                    if let Some(w) = &st.wake {
-                        w();
-                    }
+                if std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| io_loop(rig, bridge, ends))).is_err() {
+                    let _ = FATAL.set("the bridge's loop thread panicked; the card was made safe and closed".into());
+                    signals.ended.store(true, Ordering::SeqCst);
+                    signals.wake();
                 }
             })
-            .expect("cannot start the bridge's I/O thread");
-        Self { name: name.to_string(), joint_state_every: 0, robot, shared, running: Some(Running { quit, thread }) }
+            .expect("cannot start the bridge's loop thread");
+        Self { name: name.to_string(), joint_state_every: 0, robot, local, requests, commands, telemetry, signals, thread: Some(thread) }
     }
 
     /// Also publish `/qube/joint_states` and `/tf` every `n` samples of an episode, for viewers.
@@ -110,65 +129,103 @@ impl QubePlantNode {
     }
 
     fn stop_thread(&mut self) {
-        if let Some(running) = self.running.take() {
-            running.quit.store(true, Ordering::SeqCst);
-            if running.thread.join().is_err() {
-                error!(node = %self.name, "the bridge's I/O thread panicked; the rig was shut down while unwinding");
+        if let Some(thread) = self.thread.take() {
+            self.signals.quit.store(true, Ordering::SeqCst);
+            if thread.join().is_err() {
+                error!(node = %self.name, "the bridge's loop thread panicked; the rig was shut down while unwinding");
             }
         }
     }
 }
 
-/// The I/O loop: runs until `quit`, a safety stop or a rig error; the rig is shut down on every way
+/// How late each sample reaches the loop, on the rig's clock as the CPU's clock sees it. Sample k
+/// is due at origin + k·Ts (samples the card lost count too). A sample never arrives before its
+/// time, so the origin is the lower envelope of `arrival − k·Ts`; the envelope may rise by 100 ppm
+/// of a period per sample, so that a card's crystal running slower than the CPU's clock (tens of
+/// ppm) is never taken for a loop falling behind.
+#[derive(Debug)]
+struct Lateness {
+    period_ns: f64,
+    k: u64,
+    origin_ns: Option<f64>,
+    start: Instant,
+}
+
+impl Lateness {
+    const DRIFT_PER_SAMPLE: f64 = 1e-4;
+
+    fn new(period: Duration) -> Self {
+        Self { period_ns: period.as_nanos() as f64, k: 0, origin_ns: None, start: Instant::now() }
+    }
+
+    /// This sample's lateness in ns, given when it arrived and how many the card lost before it.
+    fn sample(&mut self, arrived: Instant, missed: u32) -> u64 {
+        self.k += 1 + u64::from(missed);
+        let implied = arrived.saturating_duration_since(self.start).as_nanos() as f64 - self.k as f64 * self.period_ns;
+        let origin = match self.origin_ns {
+            Some(o) => (o + Self::DRIFT_PER_SAMPLE * self.period_ns).min(implied),
+            None => implied,
+        };
+        self.origin_ns = Some(origin);
+        (implied - origin).max(0.0) as u64
+    }
+}
+
+/// The loop: runs until `quit`, a safety stop or a rig error; the rig is shut down on every way
 /// out. Requests that arrive before the executor runs cannot exist (they come through it).
-fn io_loop(mut rig: Box<dyn Rig>, mut bridge: Bridge, shared: Arc<Mutex<Shared>>, quit: Arc<AtomicBool>) {
-    let wake = |s: &Shared| {
-        if let Some(w) = &s.wake {
-            w();
-        }
-    };
-    furuta_runtime::ticker::raise_priority();
-    let mut out = Vec::new();
+fn io_loop(mut rig: Box<dyn Rig>, mut bridge: Bridge, ends: LoopEnds) {
+    let LoopEnds { requests, commands, telemetry, signals } = ends;
+    furuta_runtime::ticker::prepare_loop_thread();
+    let period = Duration::from_secs_f64(bridge.sample_time());
+    // Room for the most a sample publishes (state, command, a diagnostic or two), kept across samples.
+    let mut out: Vec<(&'static str, Message)> = Vec::with_capacity(16);
+    let mut lateness = Lateness::new(period);
     let failure: Option<String> = loop {
-        if quit.load(Ordering::SeqCst) {
+        if signals.quit.load(Ordering::SeqCst) {
             break None;
         }
-        let inputs = match rig.read() {
+        let mut inputs = match rig.read() {
             Ok(i) => i,
             Err(e) => break Some(format!("reading the card: {e}")),
         };
+        inputs.late_ns = lateness.sample(Instant::now(), inputs.missed);
         if let Err(e) = rig.reload() {
             break Some(e.to_string());
         }
-        {
-            let mut s = lock(&shared);
-            for r in s.requests.drain(..) {
-                bridge.request(r);
-            }
-            for c in s.commands.drain(..) {
-                bridge.command(&c);
-            }
+        while let Ok(r) = requests.try_recv() {
+            bridge.request(r);
+        }
+        while let Ok(c) = commands.try_recv() {
+            bridge.command(&c);
+        }
+        // A simulated rig without a reset starts each episode where its request says.
+        if let Some(placed) = bridge.starting_without_reset().and_then(|r| rig.place(r)) {
+            inputs = crate::bridge::Inputs { late_ns: inputs.late_ns, ..placed };
         }
         let outputs = bridge.sample(&inputs, now_ns(), &mut out);
+        // The command goes out now: its stamp says when (the evaluator measures the state → command latency).
+        let written = now_ns();
+        for (_, m) in &mut out {
+            if let Message::QubeCommand(c) = m {
+                c.stamp = Time::from_nanos(written);
+            }
+        }
         if let Err(e) = rig.write(&outputs) {
             break Some(format!("writing the card: {e}"));
         }
-        for (_, m) in &out {
-            if let Message::DiagnosticArray(d) = m {
-                for status in &d.status {
-                    if status.level >= furuta_msgs::DiagnosticStatus::WARN {
-                        warn!("{}: {}", status.name, status.message);
-                    } else {
-                        let values: Vec<String> = status.values.iter().map(|kv| format!("{}={}", kv.key, kv.value)).collect();
-                        info!("{}: {} ({})", status.name, status.message, values.join(", "));
-                    }
+        let mut handed = false;
+        for message in out.drain(..) {
+            match telemetry.try_send(message) {
+                Ok(()) => handed = true,
+                Err(TrySendError::Full(_)) => {
+                    let reason = format!("the executor fell {TELEMETRY_CAPACITY} messages behind the loop: stopping rather than losing samples");
+                    bridge.stop(reason, now_ns(), &mut Vec::new());
                 }
+                Err(TrySendError::Disconnected(_)) => {}
             }
         }
-        if !out.is_empty() {
-            let mut s = lock(&shared);
-            s.outbox.append(&mut out);
-            wake(&s);
+        if handed {
+            signals.wake();
         }
         if let Some(reason) = bridge.stop_reason() {
             break Some(reason.to_string());
@@ -177,17 +234,18 @@ fn io_loop(mut rig: Box<dyn Rig>, mut bridge: Bridge, shared: Arc<Mutex<Shared>>
     let _ = rig.write(&Outputs::SAFE);
     rig.shut_down();
     if let Some(reason) = failure {
-        error!("qube bridge stopped: {reason}");
         let mut tail = Vec::new();
         bridge.stop(reason.clone(), now_ns(), &mut tail);
         let _ = FATAL.set(reason);
-        let mut s = lock(&shared);
-        s.outbox.append(&mut tail);
-        s.ended = true;
-        wake(&s);
+        // Off the hot path now (the rig is safe): wait for room rather than lose the last words.
+        for message in tail {
+            let _ = telemetry.send(message);
+        }
     } else {
         info!("qube bridge: stopped on request; 0 V, amplifier off, card closed");
     }
+    signals.ended.store(true, Ordering::SeqCst);
+    signals.wake();
 }
 
 impl Node for QubePlantNode {
@@ -196,19 +254,21 @@ impl Node for QubePlantNode {
     }
 
     fn interface(&self) -> Interface {
-        Interface {
-            publishes: vec![
-                TopicSpec::new(topics::STATE, "furuta_msgs/msg/QubeState", topics::LOOP),
-                TopicSpec::new(topics::JOINT_STATES, "sensor_msgs/msg/JointState", topics::SENSOR),
-                TopicSpec::new(topics::TF, "tf2_msgs/msg/TFMessage", topics::TF_QOS),
-                TopicSpec::new(topics::ROBOT_DESCRIPTION, "std_msgs/msg/String", topics::LATCHED),
-                TopicSpec::new(topics::DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", topics::DEFAULT),
-            ],
-            subscribes: vec![
-                TopicSpec::new(topics::EPISODE_REQUEST, "furuta_msgs/msg/EpisodeRequest", topics::EPISODE),
-                TopicSpec::new(topics::COMMAND, "furuta_msgs/msg/QubeCommand", topics::LOOP),
-            ],
+        let mut publishes = vec![
+            TopicSpec::new(topics::STATE, "furuta_msgs/msg/QubeState", topics::LOOP),
+            TopicSpec::new(topics::JOINT_STATES, "sensor_msgs/msg/JointState", topics::SENSOR),
+            TopicSpec::new(topics::TF, "tf2_msgs/msg/TFMessage", topics::TF_QOS),
+            TopicSpec::new(topics::ROBOT_DESCRIPTION, "std_msgs/msg/String", topics::LATCHED),
+            TopicSpec::new(topics::DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", topics::DEFAULT),
+        ];
+        let mut subscribes = vec![TopicSpec::new(topics::EPISODE_REQUEST, "furuta_msgs/msg/EpisodeRequest", topics::EPISODE)];
+        let command = TopicSpec::new(topics::COMMAND, "furuta_msgs/msg/QubeCommand", topics::LOOP);
+        if self.local {
+            publishes.push(command);
+        } else {
+            subscribes.push(command);
         }
+        Interface { publishes, subscribes }
     }
 
     fn on_start(&mut self, ctx: &mut dyn Context) -> Result<(), NodeError> {
@@ -217,27 +277,29 @@ impl Node for QubePlantNode {
     }
 
     fn on_message(&mut self, _topic: &str, message: &Message, _ctx: &mut dyn Context) -> Result<(), NodeError> {
+        // A send fails only once the loop has ended; the run is stopping then.
         match message {
-            Message::EpisodeRequest(r) => lock(&self.shared).requests.push(r.clone()),
-            Message::QubeCommand(c) => lock(&self.shared).commands.push(*c),
+            Message::EpisodeRequest(r) => {
+                let _ = self.requests.send(r.clone());
+            }
+            Message::QubeCommand(c) if !self.local => {
+                let _ = self.commands.send(*c);
+            }
             other => return Err(NodeError::new(&self.name, format!("unexpected {}", other.type_name()))),
         }
         Ok(())
     }
 
     fn start_own_clock(&mut self, wake: TickWaker) -> bool {
-        let mut s = lock(&self.shared);
         wake();
-        s.wake = Some(wake);
+        let _ = self.signals.wake.set(wake);
         true
     }
 
     fn on_tick(&mut self, _tick: furuta_runtime::Tick, ctx: &mut dyn Context) {
-        let (messages, ended) = {
-            let mut s = lock(&self.shared);
-            (std::mem::take(&mut s.outbox), s.ended)
-        };
-        for (topic, m) in messages {
+        // `ended` first: everything the loop sent before it ended is then in the channel.
+        let ended = self.signals.ended.load(Ordering::SeqCst);
+        while let Ok((topic, m)) = self.telemetry.try_recv() {
             let joints = match &m {
                 Message::QubeState(s) if self.joint_state_every > 0 && s.step % self.joint_state_every == 0 => Some((
                     JointState {
@@ -249,6 +311,18 @@ impl Node for QubePlantNode {
                     },
                     self.robot.transforms(s.stamp, s.alpha, s.beta),
                 )),
+                Message::DiagnosticArray(d) => {
+                    // Logged here, on the executor's thread: the loop never waits on a log's write.
+                    for status in &d.status {
+                        if status.level >= DiagnosticStatus::WARN {
+                            warn!("{}: {}", status.name, status.message);
+                        } else {
+                            let values: Vec<String> = status.values.iter().map(|kv| format!("{}={}", kv.key, kv.value)).collect();
+                            info!("{}: {} ({})", status.name, status.message, values.join(", "));
+                        }
+                    }
+                    None
+                }
                 _ => None,
             };
             ctx.publish(topic, m);
@@ -258,6 +332,9 @@ impl Node for QubePlantNode {
             }
         }
         if ended {
+            if let Some(reason) = fatal_error() {
+                error!("qube bridge stopped: {reason}");
+            }
             ctx.request_shutdown();
         }
     }
@@ -281,6 +358,27 @@ mod tests {
     use crate::config::BridgeConfig;
     use crate::rig::RigError;
     use std::sync::atomic::AtomicU32;
+
+    #[test]
+    fn lateness_is_measured_against_the_rigs_clock_and_a_slow_crystal_is_not_a_stall() {
+        let ms = Duration::from_millis(1);
+        let mut l = Lateness::new(2 * ms);
+        let t0 = l.start;
+        // On time: samples 1, 2, 3 arrive at 2, 4, 6 ms.
+        assert_eq!([l.sample(t0 + 2 * ms, 0), l.sample(t0 + 4 * ms, 0), l.sample(t0 + 6 * ms, 0)], [0, 0, 0]);
+        // A 15 ms stall: samples 4 … 11 (due at 8 … 22 ms) all come at 23 ms, then the loop catches up.
+        let late: Vec<u64> = (4..=11).map(|_| l.sample(t0 + 23 * ms, 0)).collect();
+        // Each is late by 23 ms − its due time, less the envelope's allowed creep (200 ns a sample).
+        assert_eq!(late, (4..=11).map(|k: u64| 23_000_000 - 2_000_000 * k - 200 * (k - 3)).collect::<Vec<_>>());
+        assert_eq!(l.sample(t0 + 24 * ms, 0), 0, "sample 12 on time");
+        // Lost samples are counted: sample 15 comes after two lost ones, on time at 30 ms.
+        assert_eq!(l.sample(t0 + 30 * ms, 2), 0);
+        // A card crystal 50 ppm slow (each period 100 ns longer on the CPU's clock) for 10^5
+        // samples: the drift (10 ms in all) never shows as lateness.
+        let mut slow = Lateness::new(2 * ms);
+        let worst = (1..=100_000u64).map(|k| slow.sample(slow.start + Duration::from_nanos(2_000_100 * k), 0)).max().unwrap();
+        assert_eq!(worst, 0, "{worst} ns");
+    }
 
     /// A rig whose third read panics; counts its shut-downs.
     struct Panicky {
@@ -326,7 +424,7 @@ mod tests {
         }
         assert!(fatal_error().unwrap().contains("panicked"), "{:?}", fatal_error());
         assert!(shut.load(Ordering::SeqCst) >= 1, "the rig was shut down while unwinding");
-        assert!(lock(&node.shared).ended, "the node asks the executor to stop");
+        assert!(node.signals.ended.load(Ordering::SeqCst), "the node asks the executor to stop");
         node.stop_thread();
     }
 
@@ -352,24 +450,35 @@ mod tests {
     #[test]
     fn viewers_get_the_simulated_plants_robot_and_a_tf_with_every_joint_state() {
         let plant = furuta_plant::PlantConfig::default();
-        let bridge = Bridge::new("plant", BridgeConfig::default(), RigSpec::of(&plant), [2.0, 2.0, 5.0, 5.0], 5, false, "at rest");
+        let bridge = Bridge::new("plant", BridgeConfig::default(), RigSpec::of(&plant), [2.0, 2.0, 5.0, 5.0], 5, false, "at rest")
+            .with_inner_loop(crate::InnerLoop::Local(furuta_controller::ControllerConfig::default()));
         let robot = RobotModel::of(&plant.model);
         let mut node = QubePlantNode::new("plant", Box::new(AtRest), bridge, robot).with_joint_states(2);
+        let interface = node.interface();
+        assert!(interface.publishes.iter().any(|t| t.name == topics::COMMAND), "a local loop publishes its commands");
+        assert!(!interface.subscribes.iter().any(|t| t.name == topics::COMMAND));
         let mut probe = furuta_runtime::Probe::default();
         node.on_start(&mut probe).unwrap();
         let Some((topic, Message::StringMsg(urdf))) = probe.out.first() else { panic!("{:?}", probe.out) };
         assert_eq!((topic.as_str(), urdf.data.as_str()), (topics::ROBOT_DESCRIPTION, robot.urdf().as_str()), "the plant's URDF");
-        // Samples as the I/O thread queues them: steps 0, 2 and 4 get a joint state and a /tf.
-        for step in 0..5u32 {
-            let stamp = furuta_msgs::Time { sec: 1, nanosec: step * 2_000_000 };
-            let state =
-                furuta_msgs::QubeState { stamp, step, alpha: 0.1 * step as f64, beta: 3.0 - 0.2 * step as f64, ..Default::default() };
-            lock(&node.shared).outbox.push((topics::STATE, state.into()));
+        // One episode of 5 samples on the rig at rest (hanging, so β = π, 0 V): states 0 … 5 leave
+        // the loop; steps 0, 2 and 4 get a joint state and a /tf.
+        let request = furuta_msgs::EpisodeRequest { episode_id: 1, duration: 0.01, ..Default::default() };
+        node.on_message(topics::EPISODE_REQUEST, &request.into(), &mut probe).unwrap();
+        let done = |p: &furuta_runtime::Probe| {
+            p.out.iter().any(|(_, m)| matches!(m, Message::QubeState(s) if s.status == furuta_msgs::QubeState::STATUS_DONE))
+        };
+        let t = std::time::Instant::now();
+        while !done(&probe) && t.elapsed() < std::time::Duration::from_secs(120) {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+            node.on_tick(furuta_runtime::Tick::default(), &mut probe);
         }
         node.on_tick(furuta_runtime::Tick::default(), &mut probe);
+        assert!(done(&probe), "the episode ended DONE: {:?}", probe.out);
         let on = |t: &str| probe.out.iter().filter(|(topic, _)| topic == t).map(|(_, m)| m.clone()).collect::<Vec<_>>();
         let (joints, tfs) = (on(topics::JOINT_STATES), on(topics::TF));
-        assert_eq!((on(topics::STATE).len(), joints.len(), tfs.len()), (5, 3, 3));
+        assert_eq!((on(topics::STATE).len(), joints.len(), tfs.len()), (6, 3, 3));
+        assert_eq!(on(topics::COMMAND).len(), 5, "states 0 … 4 answered in the loop");
         for (j, tf) in joints.iter().zip(&tfs) {
             let (Message::JointState(j), Message::TFMessage(tf)) = (j, tf) else { panic!("{j:?} {tf:?}") };
             assert_eq!(j.name, [robot::ARM_JOINT, robot::PENDULUM_JOINT]);

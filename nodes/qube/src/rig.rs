@@ -47,6 +47,11 @@ pub trait Rig: Send {
     fn shut_down(&mut self);
     /// For /diagnostics.
     fn hardware_id(&self) -> String;
+    /// A simulated rig without a reset starts an episode where its request says (state, scenario,
+    /// seed) and returns the sample measured there; hardware cannot, and returns None.
+    fn place(&mut self, _request: &furuta_msgs::EpisodeRequest) -> Option<Inputs> {
+        None
+    }
 }
 
 /// How to explain a failed open, in one line.
@@ -130,6 +135,7 @@ impl Rig for HilRig {
             stall_detected: s.digital[1],
             stall_error: s.digital[2],
             missed,
+            late_ns: 0, // the loop measures it
         })
     }
 
@@ -198,6 +204,9 @@ impl Drop for HilRig {
 /// an absolute-deadline clock, reports counts as a card would.
 pub struct SimRig {
     plant: Plant,
+    /// To build an episode's plant where its request says (`place`).
+    plant_cfg: PlantConfig,
+    profile: String,
     conv: Conversion,
     volts: f64,
     start: Instant,
@@ -218,6 +227,8 @@ impl SimRig {
         let plant = Plant::new(plant_cfg, profile, "standard", seed, [0.0, std::f64::consts::PI, 0.0, 0.0])?;
         Ok(Self {
             plant,
+            plant_cfg: plant_cfg.clone(),
+            profile: profile.to_string(),
             conv: Conversion::new(cfg, plant_cfg.encoder_counts_per_rev),
             volts: 0.0,
             start: Instant::now(),
@@ -272,6 +283,18 @@ impl Rig for SimRig {
 
     fn hardware_id(&self) -> String {
         "simulated twin".into()
+    }
+
+    fn place(&mut self, request: &furuta_msgs::EpisodeRequest) -> Option<Inputs> {
+        // The request was checked by the evaluator; one the model refuses keeps the old state (the
+        // episode then runs from there, as on hardware) and says why.
+        match Plant::new(&self.plant_cfg, &self.profile, &request.scenario, request.seed, request.initial_state) {
+            Ok(plant) => self.plant = plant,
+            Err(e) => warn!("simulated twin: episode {} not placed: {e}", request.episode_id),
+        }
+        self.volts = 0.0;
+        let m = self.plant.measure();
+        Some(Inputs { counts: self.conv.counts_of(m.alpha, m.beta), ..Inputs::default() })
     }
 }
 

@@ -75,8 +75,34 @@ pub fn raise_priority() {
     let priority = ThreadPriority::Crossplatform(50u8.try_into().expect("50 is a valid priority"));
     if let Err(e) = set_thread_priority_and_policy(thread_native_id(), priority, policy) {
         static ONCE: std::sync::Once = std::sync::Once::new();
-        ONCE.call_once(|| tracing::info!("no realtime scheduling for the clock thread ({e:?}); running at normal priority"));
+        ONCE.call_once(|| {
+            tracing::warn!(
+                "no realtime scheduling for the loop thread ({e:?}): running at normal priority. Grant it with an rtprio limit \
+                 (`@realtime - rtprio 60` in /etc/security/limits.conf) or CAP_SYS_NICE (`setcap cap_sys_nice+ep furuta`); \
+                 README \"Realtime on the lab PC\""
+            )
+        });
     }
+}
+
+/// Make the calling thread fit to run a 500 Hz loop: SCHED_FIFO (see [`raise_priority`]) and the
+/// process's memory locked in RAM (`mlockall`, current and future pages), so that neither the
+/// scheduler nor a page fault stalls a sample. Where the OS does not allow it (no root, no rtprio or
+/// memlock limit) the loop runs anyway, with one warning saying how to grant it; its lateness then
+/// shows on /diagnostics and in `furuta bench soak`.
+pub fn prepare_loop_thread() {
+    raise_priority();
+    static LOCKED: std::sync::Once = std::sync::Once::new();
+    LOCKED.call_once(|| {
+        use nix::sys::mman::{MlockAllFlags, mlockall};
+        match mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE) {
+            Ok(()) => tracing::info!("loop process memory locked (mlockall)"),
+            Err(e) => tracing::warn!(
+                "cannot lock the loop's memory ({e}): page faults may stall samples. Grant it with `ulimit -l unlimited` \
+                 (or `memlock` in /etc/security/limits.conf) or CAP_IPC_LOCK; README \"Realtime on the lab PC\""
+            ),
+        }
+    });
 }
 
 /// Percentile of a sample (nearest rank), for timing reports.
