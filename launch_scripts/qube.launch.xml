@@ -1,6 +1,6 @@
-<!-- The paper's hardware training on a Quanser Qube Servo 2: the bridge (the plant node on the card,
-     through the Quanser HIL SDK), controller, evaluator, recorder and optimizer as five processes
-     over DDS. The bridge resets the pendulum before every episode; the launch ends when the optimizer
+<!-- The paper's hardware training on a Quanser Qube Servo 2: the rig (the plant node on the card,
+     through the Quanser HIL SDK, with the controller's law in its loop, and the evaluator), the
+     recorder and the optimizer as three processes over DDS. The bridge resets the pendulum before every episode; the launch ends when the optimizer
      has spent its budget, then `furuta report $(var out)` writes the report.
        furuta launch launch_scripts/qube.launch.xml out:=runs/qube1 [iterations:=70 method:=mobo-gm]
      `furuta train` with the plant qube and 70 iterations runs the same graph (optimizer and recorder
@@ -15,23 +15,17 @@
   <arg name="bag" default="$(var out)/bag" description="the recorder's bag directory (a new one when resuming)"/>
   <arg name="card" default="qube_servo2_usb" description="HIL card type"/>
   <arg name="card_id" default="0" description="HIL card identifier"/>
-  <arg name="hold_limit" default="5" description="samples without a fresh command before the bridge aborts the episode at 0 V"/>
   <arg name="params_file" default="$(dirname)/../config/qube.yaml" description="an extra ROS 2 parameter file read by every node (your overrides)"/>
 
-  <node pkg="furuta_mobo" exec="furuta" name="plant" args="node plant" on_exit="shutdown">
+  <!-- The rig: the bridge, with the controller's law in its 500 Hz loop thread, and the evaluator in
+       one process, so the loop and its judgement never cross a network hop. -->
+  <node pkg="furuta_mobo" exec="furuta" name="rig" args="node plant+evaluator" on_exit="shutdown">
     <param from="$(var params_file)"/>
     <param name="profile" value="qube"/>
     <param name="card" value="$(var card)"/>
     <param name="card_id" value="$(var card_id)"/>
-    <param name="hold_limit" value="$(var hold_limit)"/>
     <param name="joint_state_every" value="10"/>
-  </node>
-  <node pkg="furuta_mobo" exec="furuta" name="controller" args="node controller" on_exit="shutdown">
-    <param from="$(var params_file)"/>
-  </node>
-  <node pkg="furuta_mobo" exec="furuta" name="evaluator" args="node evaluator" on_exit="shutdown">
-    <param from="$(var params_file)"/>
-    <param name="robustness_kind" value="$(var robustness)"/>
+    <param name="evaluator:robustness_kind" value="$(var robustness)"/>
   </node>
   <node pkg="furuta_mobo" exec="furuta" name="recorder" args="node recorder" on_exit="shutdown">
     <param from="$(var params_file)"/>

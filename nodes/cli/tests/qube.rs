@@ -1,6 +1,6 @@
 //! The Qube bridge through the real `furuta` binary against the fake HIL library (furuta-fake-hil:
 //! `libhil.so` + the `fake-qube-device` process simulating the hardware twin), over DDS on loopback
-//! (domains 190–197). The device writes what the "hardware" does to a state file, one event a line
+//! (domains 189–197). The device writes what the "hardware" does to a state file, one event a line
 //! (`<ms> <event> key=value …`), which these tests read.
 
 use std::path::{Path, PathBuf};
@@ -416,3 +416,56 @@ fn episodes_run(rig: &Rig) -> u32 {
     let col = header.iter().position(|h| *h == "episodes").unwrap();
     csv.lines().skip(1).map(|l| l.split(',').nth(col).unwrap().parse::<u32>().unwrap()).sum()
 }
+
+/// The paper's protocol, not a shortened one: 10 performance episodes of 5 s (then the gain-margin
+/// search if the candidate is nominally stable on the twin behind the card), one candidate near
+/// the LQR, the automatic reset before every episode.
+const PROTOCOL: &str = "optimizer:
+  ros__parameters:
+    n_init: 1
+    bounds: [[0.3, 0.4], [-20.0, -19.0], [0.7, 0.8], [-1.3, -1.2]]
+";
+
+#[test]
+fn a_default_protocol_evaluation_on_the_card_completes_and_is_used_as_data() {
+    let _serial = one_at_a_time();
+    let rig = Rig::new("protocol");
+    std::fs::write(rig.dir.join("protocol.yaml"), PROTOCOL).unwrap();
+    let o = rig
+        .furuta("")
+        .args(["train", "--plant", "qube", "--method", "mobo-gm", "--quiet", "--iterations", "0", "--domain-id", "189"])
+        .arg("--config")
+        .arg(rig.dir.join("protocol.yaml"))
+        .arg("--out")
+        .arg(rig.dir.join("run"))
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    let csv = std::fs::read_to_string(rig.dir.join("run/observations.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv.lines().map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 2, "one evaluation, used:\n{csv}");
+    let col = |name: &str| rows[0].iter().position(|h| *h == name).unwrap_or_else(|| panic!("no column {name}"));
+    let row = &rows[1];
+    assert_eq!(row[col("used")], "true", "{csv}");
+    assert_eq!(row[col("robustness_kind")], "gain", "judged, not abandoned: {csv}");
+    let episodes: u32 = row[col("episodes")].parse().unwrap();
+    assert!(episodes >= 10, "the 10 performance episodes at least: {csv}");
+    // Every episode it counts ran on the card, each after a reset, each the protocol's 5 s unless
+    // the pendulum fell (the device logs the LED: green while an episode runs).
+    let lines = rig.lines();
+    let green: Vec<u64> = lines
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| l.contains("led 0,1,0"))
+        .map(|(i, l)| {
+            let start: u64 = l.split_whitespace().next().unwrap().parse().unwrap();
+            let end: u64 = lines[i + 1..].iter().find(|n| n.contains(" led ")).map_or(start, |n| n.split_whitespace().next().unwrap().parse().unwrap());
+            end - start
+        })
+        .collect();
+    assert_eq!(green.len() as u32, episodes, "{}", rig.state());
+    assert!(green.iter().filter(|ms| **ms >= 4_900).count() >= 10, "at least 10 full 5 s episodes: {green:?} ms");
+    assert!(lines.last().unwrap().contains("closed volts=0.000 amp=0 led=1,0,0 task_running=false"), "{}", rig.state());
+}
+

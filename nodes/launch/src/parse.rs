@@ -177,7 +177,14 @@ fn parse_node(ctx: &Ctx, element: roxmltree::Node) -> Result<NodeProcess, Launch
         Some("shutdown") => true,
         Some(other) => return Err(ctx.err(element, format!("on_exit=\"{other}\" is not supported (shutdown)"))),
     };
-    let mut ros_args = vec!["--ros-args".to_string(), "-r".into(), format!("__node:={name}")];
+    let args: Vec<String> = args;
+    // A process of several nodes (`node plant+evaluator`, a rig) keeps its nodes' own names: its
+    // launch name only names the process.
+    let composite = args.iter().any(|a| a.contains('+'));
+    let mut ros_args = vec!["--ros-args".to_string()];
+    if !composite {
+        ros_args.extend(["-r".into(), format!("__node:={name}")]);
+    }
     if let Some(ns) = ctx.attr(element, "namespace")? {
         ros_args.extend(["-r".into(), format!("__ns:={ns}")]);
     }

@@ -348,3 +348,84 @@ impl Node for OptimizerNode {
         self.suggest_next(ctx)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::OptimizerConfig;
+    use furuta_runtime::Probe;
+
+    fn candidates(p: &Probe) -> Vec<Candidate> {
+        p.messages().filter_map(|m| if let Message::Candidate(c) = m { Some(c.clone()) } else { None }).collect()
+    }
+
+    fn evaluation(c: &Candidate, kind: &str, performance: f64) -> Message {
+        Evaluation {
+            candidate_id: c.candidate_id,
+            gains: c.gains,
+            performance,
+            robustness: performance,
+            robustness_kind: kind.into(),
+            episodes: 7,
+            ..Default::default()
+        }
+        .into()
+    }
+
+    fn node(cfg: OptimizerConfig) -> OptimizerNode {
+        OptimizerNode::new("optimizer", Optimizer::new(cfg).unwrap(), "mobo-gm", vec!["performance".into(), "gain_margin".into()])
+    }
+
+    #[test]
+    fn an_abandoned_evaluation_is_not_observed_and_its_candidate_is_tried_again() {
+        let mut n = node(OptimizerConfig { n_init: 2, iterations: 0, ..Default::default() });
+        let mut p = Probe::default();
+        n.on_start(&mut p).unwrap();
+        let first = candidates(&p)[0].clone();
+        n.on_message("", &evaluation(&first, ABANDONED_KIND, 0.0), &mut p).unwrap();
+        assert_eq!(n.observations().len(), 0, "an abandoned evaluation is no data point");
+        assert_eq!(n.optimizer().n_observations(), 0);
+        let again = candidates(&p);
+        assert_eq!(again.len(), 2);
+        assert_eq!(again[1], first, "the same candidate again");
+        assert_eq!(n.abandoned().len(), 1);
+        assert!(n.abandoned()[0].reason.contains("7 episodes"), "{:?}", n.abandoned()[0]);
+        // Its evaluation on the second try is the data point; then the next candidate.
+        n.on_message("", &evaluation(&first, "gain", 0.6), &mut p).unwrap();
+        assert_eq!(n.observations().len(), 1);
+        assert_eq!(n.observations()[0].objectives, vec![0.6, 0.6]);
+        assert_eq!(n.checkpoint_data().abandoned.len(), 1, "the checkpoint keeps every attempt");
+        assert_eq!(candidates(&p).len(), 3);
+        assert!(n.stopped().is_none());
+    }
+
+    #[test]
+    fn abandoned_evaluations_in_a_row_or_too_often_stop_the_run_with_the_cause() {
+        let mut n = node(OptimizerConfig { n_init: 5, iterations: 0, ..Default::default() });
+        let mut p = Probe::default();
+        n.on_start(&mut p).unwrap();
+        for _ in 0..3 {
+            let c = candidates(&p).last().unwrap().clone();
+            n.on_message("", &evaluation(&c, ABANDONED_KIND, 0.0), &mut p).unwrap();
+        }
+        let why = n.stopped().expect("3 in a row (the default max_in_a_row) stop the run");
+        assert!(why.contains("3 evaluations in a row were abandoned"), "{why}");
+        assert_eq!(candidates(&p).len(), 3, "no candidate after the stop");
+        assert_eq!(n.observations().len(), 0);
+
+        // The share: 1 abandoned in 3 attempts is over 20 % once min_attempts = 3 were made.
+        let abandoned = crate::AbandonedConfig { max_in_a_row: 10, max_fraction: 0.2, min_attempts: 3 };
+        let mut n = node(OptimizerConfig { n_init: 5, iterations: 0, abandoned, ..Default::default() });
+        let mut p = Probe::default();
+        n.on_start(&mut p).unwrap();
+        let c = candidates(&p)[0].clone();
+        n.on_message("", &evaluation(&c, "gain", 0.5), &mut p).unwrap();
+        let c = candidates(&p)[1].clone();
+        n.on_message("", &evaluation(&c, "gain", 0.5), &mut p).unwrap();
+        assert!(n.stopped().is_none());
+        let c = candidates(&p)[2].clone();
+        n.on_message("", &evaluation(&c, ABANDONED_KIND, 0.0), &mut p).unwrap();
+        let why = n.stopped().expect("1 of 3 attempts > 20 %");
+        assert!(why.contains("1 of 3 evaluation attempts were abandoned (33 % > abandoned.max_fraction = 20 %)"), "{why}");
+    }
+}
