@@ -1,4 +1,4 @@
-//! A minimal blocking client of the Foxglove WebSocket protocol (`foxglove.sdk.v1`): connect, read
+//! A minimal blocking client of the Foxglove WebSocket protocol (`foxglove.sdk.v1` unless told otherwise): connect, read
 //! the advertised channels, subscribe, read MessageData frames. For the viewer's tests and the
 //! `furuta bench viewer` load, not for users (they have Foxglove).
 
@@ -52,8 +52,18 @@ pub struct Client {
 }
 
 impl Client {
-    /// Connect (retrying until `timeout` while the server is not up yet).
+    /// Connect (retrying until `timeout` while the server is not up yet), offering `foxglove.sdk.v1`.
     pub fn connect(addr: SocketAddr, timeout: Duration) -> Result<Self, ClientError> {
+        let (client, chosen) = Self::connect_offering(addr, timeout, &[SUBPROTOCOL])?;
+        if chosen != SUBPROTOCOL {
+            return Err(ClientError::Protocol(format!("server chose subprotocol `{chosen}`")));
+        }
+        Ok(client)
+    }
+
+    /// Connect offering `subprotocols` (one header, comma-separated, as browsers send them); the
+    /// client and the subprotocol the server chose.
+    pub fn connect_offering(addr: SocketAddr, timeout: Duration, subprotocols: &[&str]) -> Result<(Self, String), ClientError> {
         let deadline = Instant::now() + timeout;
         let stream = loop {
             match TcpStream::connect_timeout(&addr, Duration::from_secs(1)) {
@@ -64,14 +74,12 @@ impl Client {
         };
         let _ = stream.set_nodelay(true);
         let mut request = format!("ws://{addr}/").into_client_request()?;
-        request.headers_mut().insert("Sec-WebSocket-Protocol", HeaderValue::from_static(SUBPROTOCOL));
+        let offered = HeaderValue::from_str(&subprotocols.join(", ")).map_err(|e| ClientError::Protocol(e.to_string()))?;
+        request.headers_mut().insert("Sec-WebSocket-Protocol", offered);
         let (ws, response) =
             tungstenite::client::client(request, stream).map_err(|e| ClientError::Connect { addr, reason: e.to_string() })?;
-        let chosen = response.headers().get("Sec-WebSocket-Protocol").and_then(|v| v.to_str().ok()).unwrap_or("");
-        if chosen != SUBPROTOCOL {
-            return Err(ClientError::Protocol(format!("server chose subprotocol `{chosen}`")));
-        }
-        Ok(Self { ws, channels: Vec::new() })
+        let chosen = response.headers().get("Sec-WebSocket-Protocol").and_then(|v| v.to_str().ok()).unwrap_or("").to_string();
+        Ok((Self { ws, channels: Vec::new() }, chosen))
     }
 
     /// The channels advertised so far.

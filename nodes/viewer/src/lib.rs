@@ -1,6 +1,8 @@
 //! A live view of the graph without ROS 2: the viewer node serves every topic of the graph to
-//! Foxglove (or any client of its WebSocket protocol, subprotocol `foxglove.sdk.v1`) through the
-//! `foxglove` crate's server.
+//! Foxglove (or any client of its WebSocket protocol, under the subprotocol names
+//! `foxglove.websocket.v1`, `foxglove.sdk.v1` and `foxglove.sdk.v1.1`) through the `foxglove`
+//! crate's server, behind a small front on the viewer's port that lets clients in under the old
+//! name too ([`front`]).
 //!
 //! # What a client sees
 //! Every topic the graph declares ([`furuta_runtime::topics::graph`], passed in by the launcher) is
@@ -28,6 +30,7 @@
 //! authentication: anyone who reaches the port sees the graph).
 
 pub mod client;
+pub mod front;
 
 use std::collections::HashMap;
 use std::net::{IpAddr, SocketAddr};
@@ -220,7 +223,8 @@ impl ViewerNode {
         let server = context
             .websocket_server()
             .name(format!("furuta-mobo {name}"))
-            .bind(addr.ip().to_string(), addr.port())
+            // Reached only through the front on the viewer's port (module `front`).
+            .bind("127.0.0.1", 0)
             .message_backlog_size(config.client_backlog)
             .listener(Arc::new(Latch { store: store.clone(), subscribers: subscribers.clone(), context: Arc::downgrade(&context) }));
         let thread_counters = counters.clone();
@@ -407,18 +411,23 @@ fn serve(
         }
     };
     runtime.block_on(async move {
-        let handle = match server.start().await {
-            Ok(handle) => handle,
+        let (listener, bound) = match tokio::net::TcpListener::bind(addr).await.and_then(|l| Ok((l.local_addr()?, l))) {
+            Ok((bound, listener)) => (listener, bound),
             Err(e) => {
-                let reason = match &e {
-                    foxglove::FoxgloveError::Bind(io) => io.to_string(),
-                    other => other.to_string(),
-                };
-                let _ = ready.send(Err(ViewerError::Bind { addr, port: addr.port(), reason }));
+                let _ = ready.send(Err(ViewerError::Bind { addr, port: addr.port(), reason: e.to_string() }));
                 return;
             }
         };
-        let _ = ready.send(Ok(SocketAddr::new(addr.ip(), handle.port())));
+        let handle = match server.start().await {
+            Ok(handle) => handle,
+            Err(e) => {
+                let _ = ready.send(Err(ViewerError::Start(format!("the foxglove server on a loopback port: {e}"))));
+                return;
+            }
+        };
+        // Ends with this runtime, when the node stops.
+        tokio::spawn(front::serve(listener, SocketAddr::from(([127, 0, 0, 1], handle.port()))));
+        let _ = ready.send(Ok(bound));
         while let Some(batch) = batches.recv().await {
             let mut start = 0;
             for (channel, latched, time, end) in &batch.entries {
@@ -558,6 +567,45 @@ mod tests {
         }
         let stats = viewer.finish();
         assert_eq!((stats.skipped, stats.queued, stats.dropped), (100, 202, 0), "{stats:?}");
+    }
+
+    /// Each name Foxglove clients offer is answered with the one offered (the old
+    /// `foxglove.websocket.v1` through the front, the SDK's by the crate itself), and a client that
+    /// offered the old name alone gets the same advertisements and messages; an unknown name is
+    /// refused with the crate's 400.
+    #[test]
+    fn every_foxglove_subprotocol_name_is_answered_as_offered() {
+        let mut viewer = ViewerNode::start("viewer", &loopback(), &topics::graph()).unwrap();
+        let mut probe = Probe { now: 7, ..Default::default() };
+        viewer.on_message(topics::PARETO_FRONT, &front(3).into(), &mut probe).unwrap();
+        let addr = viewer.local_addr();
+        for (offered, chosen) in [
+            (&["foxglove.websocket.v1"][..], "foxglove.websocket.v1"),
+            (&["foxglove.sdk.v1"], "foxglove.sdk.v1"),
+            (&["foxglove.sdk.v1.1"], "foxglove.sdk.v1.1"),
+            (&["foxglove.sdk.v1", "foxglove.sdk.v1.1"], "foxglove.sdk.v1.1"),
+            (&["foxglove.websocket.v1", "foxglove.sdk.v1"], "foxglove.sdk.v1"),
+        ] {
+            let (_, got) = client::Client::connect_offering(addr, Duration::from_secs(5), offered).unwrap();
+            assert_eq!(got, chosen, "offered {offered:?}");
+        }
+        let err = client::Client::connect_offering(addr, Duration::from_secs(5), &["foxglove.websocket.v2"]).unwrap_err();
+        assert!(err.to_string().contains("400"), "{err}");
+
+        let (mut old, _) = client::Client::connect_offering(addr, Duration::from_secs(5), &["foxglove.websocket.v1"]).unwrap();
+        let pareto = old.wait_for_channel(topics::PARETO_FRONT, Duration::from_secs(5)).unwrap();
+        assert_eq!(pareto.schema, ParetoFront::schema_text());
+        let t0 = Instant::now();
+        while viewer.stats().handled < 1 {
+            assert!(t0.elapsed() < Duration::from_secs(5), "{:?}", viewer.stats());
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        old.subscribe(&[(4, pareto.id)]).unwrap();
+        let frame = old.next_frame(Duration::from_secs(5)).unwrap().expect("the latched front");
+        assert_eq!((frame.subscription, frame.log_time), (4, 7));
+        assert_eq!(ParetoFront::from_cdr(&frame.payload).unwrap(), front(3));
+        viewer.finish();
+        assert!(std::net::TcpStream::connect(addr).is_err(), "the port is closed with the node");
     }
 
     /// A viewer with a client subscribed to `/qube/state`, once the subscription has reached it.
