@@ -5,7 +5,8 @@ rcl_interfaces' request and response types, each sample led by rmw_cyclonedds' r
 server copies into its reply. The types are written here from rcl_interfaces' .msg/.srv files.
 
 Reads JSON calls from argv (one per argument), prints one JSON line per reply, in order:
-  {"node": "controller", "call": "list"}
+  {"node": "controller", "call": "list"}                                 (prefixes [], depth 0: every name)
+  {"node": "plant", "call": "list", "prefixes": ["model"], "depth": 1}
   {"node": "controller", "call": "get", "names": [...]}
   {"node": "controller", "call": "describe", "names": [...]}
   {"node": "controller", "call": "set", "name": "voltage_limit", "double": 1.0}   (or "integer"/"bool"/"string")
@@ -256,8 +257,8 @@ def main():
         client = clients[key]
         kind = call["call"]
         if kind == "list":
-            reply = client.call(deadline, prefixes=[], depth=0)
-            out = {"names": list(reply.result.names)}
+            reply = client.call(deadline, prefixes=call.get("prefixes", []), depth=call.get("depth", 0))
+            out = {"names": list(reply.result.names), "prefixes": list(reply.result.prefixes)}
         elif kind == "get":
             reply = client.call(deadline, names=call["names"])
             out = {"values": [value_json(v) for v in reply.values]}
