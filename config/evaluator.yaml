@@ -21,7 +21,7 @@ evaluator:
     delay_grid: {start: 0.0, stop: 60.0, step: 1.0}         # delay levels (samples); must start at 0
     initial_state_range_deg: [2.0, 2.0, 5.0, 5.0]           # uniform in +- this (deg, deg, deg/s, deg/s)
     recheck:
-      enabled: true
+      enabled: true                  # re-check robust candidates over longer episodes
       threshold: 0.5                 # re-check when the normalised robustness is at least this; range [0, 1]
       duration: 10.0                 # s per re-check episode (the stability window stays the last second)
       runs: 5                        # any unstable re-check run marks the candidate an outlier

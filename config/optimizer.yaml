@@ -5,9 +5,9 @@ optimizer:
     method: mobo              # mobo | scalar-bo | sobol
     n_init: 10                # Sobol points before the first model-based suggestion
     iterations: 200           # model-based iterations (paper: 200)
-    seed: 0
+    seed: 0                   # fixes the Sobol points and every random draw of the fits and the acquisition
     objectives: 2             # normalised performance, normalised robustness (both maximised)
-    reference_point: [0.0, 0.0]
+    reference_point: [0.0, 0.0]   # reference point of the hypervolume, one value per objective (maximised)
     # Box of the 4 gains θ = [k_alpha, k_beta, k_alpha_dot, k_beta_dot] (u = θ·x). It contains the
     # discrete LQR of Q = diag(1, 10, 0, 0), R = 8, θ ≈ [0.35, -19.7, 0.79, -1.24], up to 6x that LQR;
     # 29 % of uniform draws give a stable sampled linear loop (fewer pass the stability box), so most
@@ -20,12 +20,12 @@ optimizer:
     fit:
       restarts: 8             # prior draws screened by log posterior per fit
       refine: 2               # L-BFGS runs: previous optimum + best draw
-      max_iters: 60
+      max_iters: 60           # L-BFGS iterations per hyperparameter fit
       min_noise_var: 1.0e-6   # noise floor, standardised units
       refit_every: 5          # MAP refit every 5th model-based iteration, conditioned in between (choice: 3x faster)
     acquisition:
       correlated: false       # true: QMC EHVI on the joint ICM posterior
-      qmc_samples: 128
+      qmc_samples: 128        # quasi-Monte Carlo samples of the correlated EHVI
       raw_samples: 1024       # scrambled Sobol candidates
       num_restarts: 6         # L-BFGS-B refinements from the best candidates
-      max_iters: 40
+      max_iters: 40           # L-BFGS-B iterations per refinement

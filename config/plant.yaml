@@ -5,12 +5,12 @@ plant:
   ros__parameters:
     sample_rate_hz: 500.0          # control and sensor rate; Ts = 2 ms
     substeps: 2                    # RK4 substeps per sample; 1 ms steps, |lambda h| <= 0.03 for the fastest pole; range [2, 64]
-    voltage_limit: 10.0            # applied voltage clipped to +-10 V (the Qube's recommended limit)
+    voltage_limit: 10.0            # V: the applied voltage is clipped to +- this (the Qube's motor takes +-10 V); range [0, 10]
     encoder_counts_per_rev: 2048   # both encoders
     # Divergence: beyond these the plant faults (error + fault flag; its measurement freezes).
-    max_arm_angle: 60.0                # rad, about 9.5 turns
-    max_arm_speed: 200.0               # rad/s
-    max_pendulum_speed: 200.0          # rad/s
+    max_arm_angle: 60.0                # |alpha| beyond which the plant faults (rad, about 9.5 turns)
+    max_arm_speed: 200.0               # |alpha_dot| beyond which the plant faults (rad/s)
+    max_pendulum_speed: 200.0          # |beta_dot| beyond which the plant faults (rad/s)
     # Nominal model, Quanser workbook (the equations: docs/protocol.md).
     model:
       rm: 8.4          # armature resistance (ohm)
@@ -24,11 +24,11 @@ plant:
       # jp: 3.33e-5    # pendulum inertia about its centre; default mp lp^2 / 12
       dr: 0.0015       # arm damping (N m s / rad)
       dp: 0.0005       # pendulum damping (N m s / rad)
-      g: 9.81
+      g: 9.81          # gravitational acceleration (m / s^2)
     # Hardware twin (profile "twin"): for sim-to-real tests, never for training.
     twin:
-      dr: 5.0e-6                  # identified arm damping, replaces model.dr
-      dp: 1.0e-6                  # identified pendulum damping, replaces model.dp
+      dr: 5.0e-6                  # identified arm damping (N m s / rad), in place of the nominal model's
+      dp: 1.0e-6                  # identified pendulum damping (N m s / rad), in place of the nominal model's
       extra_arm_inertia: 4.6e-6   # rotor and hub, added to J0 (kg m^2)
       coulomb_friction: 0.0005    # F in tau_f = F tanh(alpha_dot / w) (N m); hardware 0.3e-3 .. 1e-3
       coulomb_width: 0.01         # w (rad/s)
@@ -44,9 +44,9 @@ plant:
       mass_2g:
         added_mass: 0.002         # kg at the pendulum tip
       mass_5g:
-        added_mass: 0.005
+        added_mass: 0.005         # kg at the pendulum tip
       mass_9g:
-        added_mass: 0.009
+        added_mass: 0.009         # kg at the pendulum tip
       mass_10g_long:
-        added_mass: 0.010
+        added_mass: 0.010         # kg at the tip of the lengthened pendulum
         added_mass_beyond_tip: 0.08   # pendulum 8 cm longer: the mass sits at L = lp + 0.08

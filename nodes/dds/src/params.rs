@@ -3,7 +3,8 @@
 //!
 //! - **Declared** from the merged config (defaults, parameter files, `-p`), as dotted names
 //!   (`model.rm`), typed by their YAML value; `describe` gives the shipped file's comment for the
-//!   key and the `range [lo, hi]` it declares.
+//!   key, the `range [lo, hi]` it declares and, as `additional_constraints`, what else the checks
+//!   hold it to ([`furuta_graph::configs::CONSTRAINTS`]: `> 0`, `at most plant.voltage_limit`, …).
 //! - **Set** is checked exactly as the parameter files are: the new value goes into a copy of the
 //!   process's merged parameters, which must pass the same typed parse and validation
 //!   ([`furuta_graph::Configs::from_params`]); a refused value keeps the old one and the reply says
@@ -73,7 +74,12 @@ impl NodeParameters {
                 name: name.clone(),
                 param_type: value.to_parameter_type(),
                 description: doc.map(|d| d.description.clone()).unwrap_or_default(),
-                additional_constraints: if read_only { read_only_why.to_string() } else { "takes effect at the next episode".to_string() },
+                // What the checks enforce beyond the range, then when a change applies.
+                additional_constraints: furuta_graph::configs::constraint(kind, &name)
+                    .into_iter()
+                    .chain([if read_only { read_only_why } else { "takes effect at the next episode" }])
+                    .collect::<Vec<_>>()
+                    .join("; "),
                 read_only,
                 dynamic_typing: false,
                 range,
@@ -252,7 +258,7 @@ mod tests {
         assert!(matches!(v, ParameterValue::Integer(2)));
         assert!(matches!(d.range, NumericRange::IntegerRange { from_value: 2, to_value: 64, .. }));
         let (d, _) = get("sample_rate_hz");
-        assert!(d.read_only && d.additional_constraints == "fixed");
+        assert!(d.read_only && d.additional_constraints.ends_with("; fixed"), "{}", d.additional_constraints);
         let (_, v) = get("twin.encoder_offset_counts");
         assert!(matches!(v, ParameterValue::IntegerArray(c) if c == &[1, 1]));
         assert!(p.declared.len() >= 25, "{}", p.declared.len());
@@ -267,10 +273,10 @@ mod tests {
         let next = p.try_set("voltage_limit", &ParameterValue::Double(5.0)).unwrap();
         assert_eq!(flatten(&next.section("controller")).into_iter().find(|(n, _)| n == "voltage_limit").unwrap().1, Value::from(5.0));
         let err = p.try_set("voltage_limit", &ParameterValue::Double(f64::NAN)).unwrap_err();
-        assert!(err.contains("voltage_limit") && err.contains("finite"), "{err}");
-        // Cross-node: the controller may not exceed the plant's limit.
+        assert!(err.contains("voltage_limit = NaN is outside its range [0, 10]"), "{err}");
+        // Beyond the motor's ±10 V (the cross-node rule: the test below).
         let err = p.try_set("voltage_limit", &ParameterValue::Double(12.0)).unwrap_err();
-        assert!(err.contains("exceeds plant.voltage_limit"), "{err}");
+        assert!(err.contains("outside its range [0, 10]"), "{err}");
         let e = NodeParameters::declare("evaluator", shared(), |_| true, "fixed", check());
         let err = e.try_set("recheck.threshold", &ParameterValue::Double(2.0)).unwrap_err();
         assert!(err.contains("outside its range [0, 1]"), "{err}");
@@ -278,6 +284,150 @@ mod tests {
         assert_eq!(p.shared.lock().unwrap().node::<furuta_controller::ControllerConfig>("controller").unwrap().voltage_limit, 10.0);
         p.commit(next);
         assert_eq!(p.shared.lock().unwrap().node::<furuta_controller::ControllerConfig>("controller").unwrap().voltage_limit, 5.0);
+    }
+
+    /// Every node kind with parameters, and every key it declares.
+    fn every_declared() -> Vec<(String, ParameterDescriptor, ParameterValue)> {
+        ["plant", "controller", "evaluator", "optimizer", "qube", "viewer"]
+            .into_iter()
+            .flat_map(|kind| {
+                let live = |n: &str| n != "sample_rate_hz";
+                NodeParameters::declare(kind, shared(), live, "fixed", check())
+                    .declared
+                    .into_iter()
+                    .map(move |(d, v)| (kind.to_string(), d, v))
+            })
+            .collect()
+    }
+
+    /// `describe` gives each key its own comment: never a commented-out key's line (`# jr: …`
+    /// above `model.dr`), a section's header (`# Nominal model …` for `model.g`) or a group's
+    /// header, and never a text that names another key. The headers and commented-out lines are
+    /// read from the shipped files here, line by line, not through `key_docs`.
+    #[test]
+    fn every_shipped_description_is_its_own_keys_comment() {
+        let is_key = |k: &str| !k.is_empty() && k.chars().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_');
+        let (mut headers, mut commented_out) = (Vec::<String>::new(), Vec::<String>::new());
+        for (_, text) in furuta_graph::configs::DEFAULT_FILES {
+            let lines: Vec<&str> = text.lines().map(str::trim).collect();
+            for (i, line) in lines.iter().enumerate() {
+                if let Some(comment) = line.strip_prefix('#') {
+                    if let Some((key, _)) = comment.trim().split_once(':')
+                        && is_key(key)
+                    {
+                        commented_out.push(key.to_string());
+                    }
+                    continue;
+                }
+                let (code, trailing) = line.split_once(" #").map_or((*line, None), |(c, t)| (c.trim(), Some(t.trim())));
+                let section = code.ends_with(':');
+                // A section's own comment is a header; so are the comment lines above a section,
+                // or above a key that has a comment of its own (they head a group).
+                if section && let Some(t) = trailing {
+                    headers.push(t.to_string());
+                }
+                if section || trailing.is_some() {
+                    headers.extend(lines[..i].iter().rev().map_while(|l| l.strip_prefix('#')).map(|c| c.trim().to_string()));
+                }
+            }
+        }
+        headers.retain(|h| !h.is_empty());
+        assert!(commented_out.contains(&"jr".to_string()) && headers.iter().any(|h| h.starts_with("Nominal model")), "{headers:?}");
+
+        let declared = every_declared();
+        let names: Vec<(String, String)> = declared.iter().map(|(k, d, _)| (k.clone(), d.name.clone())).collect();
+        for (kind, d, _) in &declared {
+            let what = format!("{kind}.{}: `{}`", d.name, d.description);
+            assert!(!d.description.is_empty(), "{what}: no comment of its own in config/{kind}.yaml");
+            for header in &headers {
+                assert!(!d.description.contains(header.as_str()), "{what} is a header: `{header}`");
+            }
+            let leaf = d.name.rsplit('.').next().unwrap();
+            for key in &commented_out {
+                assert!(!d.description.contains(&format!("{key}:")), "{what} holds the commented-out key `{key}`");
+            }
+            for (other_kind, other) in &names {
+                if (other_kind, other) == (kind, &d.name) {
+                    continue;
+                }
+                let other_leaf = other.rsplit('.').next().unwrap();
+                let named = |n: &str| {
+                    d.description.match_indices(n).any(|(i, _)| {
+                        let before = d.description[..i].chars().next_back();
+                        let after = d.description[i + n.len()..].chars().next();
+                        let word = |c: Option<char>| c.is_some_and(|c| c.is_alphanumeric() || c == '_' || c == '.');
+                        !word(before) && !word(after)
+                    })
+                };
+                let same_node = other_kind == kind;
+                let dotted = other.contains('.') && same_node;
+                assert!(!(dotted && named(other)), "{what} names {other}");
+                assert!(!named(&format!("{other_kind}.{other}")), "{what} names {other_kind}.{other}");
+                assert!(!same_node || other_leaf == leaf || !d.description.contains(&format!("{other_leaf}: ")), "{what} holds `{other_leaf}:`");
+            }
+        }
+        // The cases, spelled out.
+        let description = |kind: &str, name: &str| {
+            declared.iter().find(|(k, d, _)| k == kind && d.name == name).map(|(_, d, _)| d.description.clone()).unwrap()
+        };
+        assert_eq!(description("plant", "model.dr"), "arm damping (N m s / rad)");
+        assert_eq!(description("plant", "model.g"), "gravitational acceleration (m / s^2)");
+        assert_eq!(description("plant", "scenarios.mass_5g.added_mass"), "kg at the pendulum tip");
+    }
+
+    /// Whatever limit a set is refused for is declared: a value refused is outside the declared
+    /// range or breaks the declared `additional_constraints`; and each declared constraint is
+    /// enforced (a value breaking it is refused).
+    #[test]
+    fn every_limit_a_set_enforces_is_declared_and_every_declared_one_enforced() {
+        for kind in ["plant", "controller"] {
+            let p = NodeParameters::declare(kind, shared(), |n| n != "sample_rate_hz", "fixed", check());
+            for (d, value) in p.declared.iter().filter(|(d, _)| !d.read_only) {
+                let c = d.additional_constraints.as_str();
+                let (lo, hi) = match &d.range {
+                    NumericRange::IntegerRange { from_value, to_value, .. } => (*from_value as f64, *to_value as f64),
+                    NumericRange::FloatingPointRange { from_value, to_value, .. } => (*from_value, *to_value),
+                    NumericRange::NotSpecified => (f64::NEG_INFINITY, f64::INFINITY),
+                };
+                let probe = |x: f64| match value {
+                    ParameterValue::Integer(_) => Some(ParameterValue::Integer(x as i64)),
+                    ParameterValue::Double(_) => Some(ParameterValue::Double(x)),
+                    _ => None,
+                };
+                let what = format!("{kind}.{} (range [{lo}, {hi}], constraints `{c}`)", d.name);
+                for x in [-1.0, 0.0, 1.0e6, f64::NAN] {
+                    let Some(v) = probe(x) else { continue };
+                    if matches!(v, ParameterValue::Integer(_)) && x.is_nan() {
+                        continue;
+                    }
+                    let refused = p.try_set(&d.name, &v).is_err();
+                    let declared = !(lo..=hi).contains(&x)
+                        || (x.is_nan() && c.contains("finite"))
+                        || (x <= 0.0 && c.contains("> 0"))
+                        || (x < 0.0 && c.contains(">= 0"));
+                    assert_eq!(refused, declared, "{what}: {x} refused {refused}, declared as refused {declared}");
+                }
+            }
+        }
+        // The motor's ±10 V: both voltage limits say so, and the cross-node rule is declared.
+        let plant = NodeParameters::declare("plant", shared(), |_| true, "fixed", check());
+        let controller = NodeParameters::declare("controller", shared(), |_| true, "fixed", check());
+        let get = |p: &NodeParameters, name: &str| p.declared.iter().find(|(d, _)| d.name == name).unwrap().0.clone();
+        for p in [&plant, &controller] {
+            let d = get(p, "voltage_limit");
+            assert!(matches!(d.range, NumericRange::FloatingPointRange { from_value: 0.0, to_value: 10.0, .. }), "{d:?}");
+            let err = p.try_set("voltage_limit", &ParameterValue::Double(20.0)).unwrap_err();
+            assert!(err.contains("outside its range [0, 10]"), "{err}");
+        }
+        assert!(get(&plant, "voltage_limit").additional_constraints.contains("at least controller.voltage_limit"));
+        assert!(get(&controller, "voltage_limit").additional_constraints.contains("at most plant.voltage_limit"));
+        let err = plant.try_set("voltage_limit", &ParameterValue::Double(9.0)).unwrap_err();
+        assert!(err.contains("exceeds plant.voltage_limit"), "{err}");
+        // On load too: a parameter file beyond the motor's limit is refused.
+        let mut params = Configs::default_params();
+        params.set("plant", "voltage_limit:=20.0").unwrap();
+        let err = Configs::from_params(params).unwrap_err().to_string();
+        assert!(err.contains("plant.voltage_limit = 20 is outside its range [0, 10]"), "{err}");
     }
 
     #[test]

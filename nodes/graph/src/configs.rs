@@ -20,6 +20,52 @@ pub const DEFAULT_FILES: &[(&str, &str)] = &[
     ("config/viewer.yaml", include_str!("../../../config/viewer.yaml")),
 ];
 
+/// What the checks hold a key to beyond the `range [lo, hi]` of its comment, in words: `ros2 param
+/// describe` shows it as the descriptor's `additional_constraints`. (node, dotted key, `*` for any
+/// one level, text.) Each is enforced by the node's own `validate` or by [`Configs::from_params`],
+/// on load and on set; the tests set a value that breaks each one.
+pub const CONSTRAINTS: &[(&str, &str, &str)] = &[
+    ("plant", "sample_rate_hz", "finite, > 0; equal to controller.sample_rate_hz and evaluator.sample_rate_hz (one clock)"),
+    ("controller", "sample_rate_hz", "finite, > 0; equal to plant.sample_rate_hz and evaluator.sample_rate_hz (one clock)"),
+    ("evaluator", "sample_rate_hz", "equal to plant.sample_rate_hz and controller.sample_rate_hz (one clock)"),
+    ("plant", "voltage_limit", "finite, > 0; at least controller.voltage_limit"),
+    ("controller", "voltage_limit", "finite, > 0; at most plant.voltage_limit"),
+    ("controller", "velocity_filter_cutoff", "finite, >= 0"),
+    ("controller", "max_delay_steps", ">= 0 (a count of samples)"),
+    ("plant", "twin.latency_samples", ">= 0 (a count of samples)"),
+    ("plant", "max_arm_angle", "finite, > 0"),
+    ("plant", "max_arm_speed", "finite, > 0"),
+    ("plant", "max_pendulum_speed", "finite, > 0"),
+    ("plant", "encoder_counts_per_rev", "> 0"),
+    ("plant", "model.rm", "finite, > 0"),
+    ("plant", "model.kt", "finite, > 0"),
+    ("plant", "model.km", "finite, > 0"),
+    ("plant", "model.mr", "finite, > 0"),
+    ("plant", "model.lr", "finite, > 0"),
+    ("plant", "model.mp", "finite, > 0"),
+    ("plant", "model.lp", "finite, > 0"),
+    ("plant", "model.g", "finite, > 0"),
+    ("plant", "model.dr", "finite, >= 0"),
+    ("plant", "model.dp", "finite, >= 0"),
+    ("plant", "twin.dr", "finite, >= 0"),
+    ("plant", "twin.dp", "finite, >= 0"),
+    ("plant", "twin.extra_arm_inertia", "finite, >= 0"),
+    ("plant", "twin.coulomb_friction", "finite, >= 0"),
+    ("plant", "twin.coulomb_width", "finite, > 0"),
+    ("plant", "scenarios.*.motor_noise_std", "finite, >= 0"),
+    ("plant", "scenarios.*.added_mass", "finite, >= 0"),
+    ("plant", "scenarios.*.added_mass_beyond_tip", "finite"),
+];
+
+/// The [`CONSTRAINTS`] text of `node`'s key `name`, if any.
+pub fn constraint(node: &str, name: &str) -> Option<&'static str> {
+    let matches = |pattern: &str| {
+        let (p, n): (Vec<&str>, Vec<&str>) = (pattern.split('.').collect(), name.split('.').collect());
+        p.len() == n.len() && p.iter().zip(&n).all(|(p, n)| *p == "*" || p == n)
+    };
+    CONSTRAINTS.iter().find(|(n, pattern, _)| *n == node && matches(pattern)).map(|(_, _, text)| *text)
+}
+
 /// The configs of the simulated experiment's nodes.
 #[derive(Debug, Clone)]
 pub struct Configs {

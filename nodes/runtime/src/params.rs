@@ -173,19 +173,23 @@ pub struct KeyDoc {
     pub node: String,
     /// Dotted name within `ros__parameters`.
     pub name: String,
-    /// The key's own comment, else the nearest comment above it or of a parent key.
+    /// The key's own comment: the trailing `# …` of its line, else the comment lines right above
+    /// it; empty when it has neither (never a parent's or a section's comment).
     pub description: String,
     /// A closed range written in the comment as `range [lo, hi]`.
     pub range: Option<(f64, f64)>,
 }
 
 /// The documentation of every key of a parameter file, from its comments: the trailing `# …` of a
-/// key's line, or the comment lines right above it, or else its parent's. The shipped defaults
-/// are written this way, so `ros2 param describe` says what the files say.
+/// key's line, else the comment lines right above it. The shipped defaults are written this way,
+/// so `ros2 param describe` says what the files say. Comment lines above a key whose line has its
+/// own comment head a group of keys (`# Divergence: …`), and a commented-out key (`# jr: 5.72e-5`)
+/// documents nothing: neither is taken as a key's description. A key without a comment of its own
+/// gets none, not its parent's (a section's header says what the section is, not the key).
 pub fn key_docs(text: &str) -> Vec<KeyDoc> {
     let mut docs = Vec::new();
-    // (indent, key, comment) of the keys enclosing the current line.
-    let mut stack: Vec<(usize, String, String)> = Vec::new();
+    // (indent, key) of the keys enclosing the current line.
+    let mut stack: Vec<(usize, String)> = Vec::new();
     let mut above: Vec<String> = Vec::new();
     for line in text.lines() {
         let indent = line.len() - line.trim_start().len();
@@ -195,7 +199,13 @@ pub fn key_docs(text: &str) -> Vec<KeyDoc> {
             continue;
         }
         if let Some(comment) = body.strip_prefix('#') {
-            above.push(comment.trim().to_string());
+            let comment = comment.trim();
+            if is_commented_out_key(comment) {
+                // Lines above it were about it, not about the next key.
+                above.clear();
+            } else {
+                above.push(comment.to_string());
+            }
             continue;
         }
         let (code, trailing) = match body.find(" #") {
@@ -207,18 +217,16 @@ pub fn key_docs(text: &str) -> Vec<KeyDoc> {
             continue;
         };
         let key = key.trim().trim_matches(|c| c == '"' || c == '\'').to_string();
-        while stack.last().is_some_and(|(i, _, _)| *i >= indent) {
+        while stack.last().is_some_and(|(i, _)| *i >= indent) {
             stack.pop();
         }
-        let own = [above.join(" "), trailing.to_string()].into_iter().filter(|s| !s.is_empty()).collect::<Vec<_>>().join(" ");
+        let description = if trailing.is_empty() { above.join(" ") } else { trailing.to_string() };
         above.clear();
-        let inherited = stack.iter().rev().map(|(_, _, c)| c.as_str()).find(|c| !c.is_empty()).unwrap_or("");
-        let description = if own.is_empty() { inherited.to_string() } else { own.clone() };
         let rest = rest.trim();
         // A leaf: a value on the line (an inline `{…}` mapping counts as one, then split below).
         if !rest.is_empty() && stack.len() >= 2 && stack[1].1 == "ros__parameters" {
             let node = stack[0].1.trim_start_matches('/').to_string();
-            let path: Vec<&str> = stack[2..].iter().map(|(_, k, _)| k.as_str()).chain([key.as_str()]).collect();
+            let path: Vec<&str> = stack[2..].iter().map(|(_, k)| k.as_str()).chain([key.as_str()]).collect();
             let name = path.join(".");
             let range = parse_range(&description);
             match serde_yaml_ng::from_str::<Value>(rest) {
@@ -235,9 +243,16 @@ pub fn key_docs(text: &str) -> Vec<KeyDoc> {
                 _ => docs.push(KeyDoc { node, name, description, range }),
             }
         }
-        stack.push((indent, key, own));
+        stack.push((indent, key));
     }
     docs
+}
+
+/// `jr: 5.72e-5 …`: a key written out and commented (keys are snake_case; a sentence such as
+/// `Divergence: beyond …` is not).
+fn is_commented_out_key(comment: &str) -> bool {
+    let Some((key, _)) = comment.split_once(':') else { return false };
+    !key.is_empty() && key.chars().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_' || c == '.')
 }
 
 /// `range [lo, hi]` in a comment.
@@ -303,22 +318,27 @@ mod tests {
         let text = concat!(
             "# file header\nplant:\n  ros__parameters:\n    rate: 500.0   # control rate (Hz)\n",
             "    # Divergence limit.\n    # Second line.\n    max: 60.0\n",
-            "    model:       # nominal model\n      rm: 8.4  # resistance; range [1, 20]\n      g: 9.81\n",
+            "    # Nominal model, workbook.\n    model:       # nominal model\n      rm: 8.4  # resistance; range [1, 20]\n",
+            "      # jr: 5.7e-5  # arm inertia\n      # jp: 3.3e-5  # pendulum inertia\n      dr: 0.0015\n      g: 9.81\n",
+            "    # Limits: beyond these it faults.\n    angle: 60.0  # rad\n    speed: 200.0  # rad/s\n",
             "    grid: {start: 0.0, stop: 1.0}   # levels\n",
         );
         let docs = key_docs(text);
         let find = |name: &str| docs.iter().find(|d| d.name == name).unwrap_or_else(|| panic!("{name} in {docs:?}"));
-        assert_eq!(docs.len(), 6, "{docs:?}");
+        assert_eq!(docs.len(), 9, "{docs:?}");
         assert!(docs.iter().all(|d| d.node == "plant"));
         assert_eq!(find("rate").description, "control rate (Hz)");
         assert_eq!(find("max").description, "Divergence limit. Second line.");
         assert_eq!((find("model.rm").description.as_str(), find("model.rm").range), ("resistance; range [1, 20]", Some((1.0, 20.0))));
-        assert_eq!(find("model.g").description, "nominal model", "a key without a comment has its parent's");
+        assert_eq!(find("model.dr").description, "", "commented-out keys above it are not its comment");
+        assert_eq!(find("model.g").description, "", "a key without a comment gets none, not its section's");
+        assert_eq!(find("angle").description, "rad", "the group's header is not the first key's comment");
+        assert_eq!(find("speed").description, "rad/s");
         assert_eq!(find("grid.stop").description, "levels");
         let mut set = ParamSet::new();
         set.add_yaml(text, "t").unwrap();
         let names: Vec<String> = flatten(&set.section("plant")).into_iter().map(|(n, _)| n).collect();
-        assert_eq!(names, ["rate", "max", "model.rm", "model.g", "grid.start", "grid.stop"]);
+        assert_eq!(names, ["rate", "max", "model.rm", "model.dr", "model.g", "angle", "speed", "grid.start", "grid.stop"]);
     }
 
     #[test]
