@@ -2,7 +2,7 @@
 //! only (`tests/python/cyclone_loopback.xml`). The scripts run with the interpreter in
 //! `FURUTA_PYTHON`, which the README's test command (`tests/run.sh`) sets to the project venv; the
 //! tests fail, never skip, without it. Domains 120…129 (122: /rosout, 123: parameters, 124:
-//! /robot_description).
+//! /robot_description) and 200 (parameter listing).
 
 mod support;
 
@@ -224,7 +224,7 @@ fn ros2_param_over_cyclone_lists_describes_and_sets_between_episodes() {
         serde_json::json!({"node": "plant", "call": "describe", "names": ["substeps", "model.rm"]}),
         serde_json::json!({"node": "controller", "call": "set", "name": "voltage_limit", "double": "nan"}),
         serde_json::json!({"node": "controller", "call": "set", "name": "sample_rate_hz", "double": 250.0}),
-        serde_json::json!({"node": "controller", "call": "set", "name": "voltage_limit", "double": 12.0}),
+        serde_json::json!({"node": "plant", "call": "set", "name": "voltage_limit", "double": 9.0}),
         serde_json::json!({"node": "controller", "call": "set", "name": "voltage_limit", "integer": 1}),
         serde_json::json!({"node": "plant", "call": "set", "name": "substeps", "integer": 100}),
         serde_json::json!({"node": "controller", "call": "set", "name": "voltage_limit", "double": 1.0}),
@@ -256,7 +256,9 @@ fn ros2_param_over_cyclone_lists_describes_and_sets_between_episodes() {
     assert_eq!(values[3], serde_json::json!({"type": 0}));
     // Descriptions are the shipped file's comments; ranges and read-only as declared there.
     let described = replies[3]["descriptors"].as_array().unwrap();
-    assert_eq!(described[0]["description"], "V; the Qube Servo 2's recommended limit");
+    assert_eq!(described[0]["description"], "V; the Qube Servo 2's recommended limit; range [0, 10]");
+    assert_eq!(described[0]["floating_point_range"], serde_json::json!([[0.0, 10.0]]));
+    assert!(described[0]["additional_constraints"].as_str().unwrap().contains("at most plant.voltage_limit"), "{}", described[0]);
     assert_eq!((described[0]["read_only"].as_bool(), described[0]["type"].as_u64()), (Some(false), Some(3)));
     assert_eq!(described[1]["read_only"], true, "{}", described[1]);
     assert!(described[1]["additional_constraints"].as_str().unwrap().contains("one clock"), "{}", described[1]);
@@ -268,11 +270,11 @@ fn ros2_param_over_cyclone_lists_describes_and_sets_between_episodes() {
         (replies[i]["results"][0]["successful"].as_bool().unwrap(), replies[i]["results"][0]["reason"].as_str().unwrap().to_string())
     };
     let (ok, why) = result(5);
-    assert!(!ok && why.contains("voltage_limit") && why.contains("finite"), "NaN: {why}");
+    assert!(!ok && why.contains("voltage_limit") && why.contains("NaN"), "NaN: {why}");
     let (ok, why) = result(6);
     assert!(!ok && why.contains("read-only") && why.contains("one clock"), "rate: {why}");
     let (ok, why) = result(7);
-    assert!(!ok && why.contains("exceeds plant.voltage_limit"), "12 V: {why}");
+    assert!(!ok && why.contains("exceeds plant.voltage_limit"), "the plant's limit below the controller's: {why}");
     let (ok, why) = result(8);
     assert!(!ok && why.contains("type"), "an integer for a double: {why}");
     let (ok, why) = result(9);
@@ -317,4 +319,97 @@ fn a_late_cyclone_reader_gets_the_robot_description() {
     let got: Value = serde_json::from_str(&line).unwrap();
     let expected = furuta_plant::robot::RobotModel::of(&furuta_plant::PlantConfig::default().model).urdf();
     assert_eq!(got["data"].as_str(), Some(expected.as_str()));
+}
+
+/// rclcpp's `NodeParameters::list_parameters` (Jazzy and later, ros2/rclcpp#2300), transcribed
+/// from rclcpp/src/rclcpp/node_interfaces/node_parameters.cpp: depth 0 is recursive; with no
+/// prefix a name is listed when it has fewer than `depth` separators; a prefix lists itself and
+/// the names under `prefix.` whose rest has fewer than `depth` separators. Names in std::map
+/// (byte) order; the result's prefixes are the listed names' namespaces, first seen first.
+fn rclcpp_list(all: &[String], prefixes: &[&str], depth: u64) -> (Vec<String>, Vec<String>) {
+    let separators_less_than_depth = |s: &str| (s.matches('.').count() as u64) < depth;
+    let recursive = prefixes.is_empty() && depth == 0;
+    let mut sorted = all.to_vec();
+    sorted.sort();
+    let (mut names, mut namespaces) = (Vec::new(), Vec::<String>::new());
+    for name in sorted {
+        if !recursive {
+            let get_all = prefixes.is_empty() && separators_less_than_depth(&name);
+            let prefix_matches = prefixes.iter().any(|prefix| {
+                if name == *prefix {
+                    true
+                } else if name.starts_with(&format!("{prefix}.")) {
+                    depth == 0 || separators_less_than_depth(&name[prefix.len() + 1..])
+                } else {
+                    false
+                }
+            });
+            if !get_all && !prefix_matches {
+                continue;
+            }
+        }
+        if let Some((namespace, _)) = name.rsplit_once('.')
+            && !namespaces.iter().any(|n| n == namespace)
+        {
+            namespaces.push(namespace.to_string());
+        }
+        names.push(name);
+    }
+    (names, namespaces)
+}
+
+/// `ros2 param list` with prefixes and depths, as a Jazzy node answers it (the nodes announce
+/// Jazzy): prefix `model` at depth 1 lists the ten `model.*` keys. Every answer equals rclcpp's
+/// rule (above) applied to the full listing, and a few are spelled out from the shipped
+/// config/plant.yaml.
+#[test]
+fn ros2_param_list_with_prefixes_and_depths_answers_as_jazzy_rclcpp() {
+    init_logs();
+    let domain = 200;
+    let dir = scratch("cyclone-param-list");
+    let mut plant = NodeProcess::start_with_env(&dir, "plant", &[], domain, &[("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp")]);
+    let cases: Vec<(Vec<&str>, u64)> = [vec![], vec!["model"], vec!["scenarios"], vec!["twin", "model"], vec!["scenarios.mass_5g"], vec!["mod"]]
+        .into_iter()
+        .flat_map(|prefixes| [0, 1, 2].map(|depth| (prefixes.clone(), depth)))
+        .collect();
+    let calls: Vec<Value> =
+        cases.iter().map(|(prefixes, depth)| serde_json::json!({"node": "plant", "call": "list", "prefixes": prefixes, "depth": depth})).collect();
+    let mut script_args = vec![domain.to_string(), "60".into()];
+    script_args.extend(calls.iter().map(|c| c.to_string()));
+    let mut client = Killed(script("cyclone_params.py", &script_args));
+    let replies: Vec<Value> =
+        BufReader::new(client.0.stdout.take().unwrap()).lines().map(|l| serde_json::from_str(&l.unwrap()).unwrap()).collect();
+    assert!(client.0.wait().unwrap().success(), "every call answered: {replies:?}");
+    assert_eq!(replies.len(), calls.len(), "{replies:?}");
+    let strings = |v: &Value| -> Vec<String> { v.as_array().unwrap().iter().map(|n| n.as_str().unwrap().to_string()).collect() };
+    let answer = |prefixes: &[&str], depth: u64| -> (Vec<String>, Vec<String>) {
+        let i = cases.iter().position(|(p, d)| p == prefixes && *d == depth).unwrap();
+        (strings(&replies[i]["names"]), strings(&replies[i]["prefixes"]))
+    };
+
+    // The full listing is every key of the plant's section and use_sim_time.
+    let (all, _) = answer(&[], 0);
+    let mut shipped: Vec<String> = furuta_runtime::params::flatten(&furuta_graph::Configs::default_params().section("plant"))
+        .into_iter()
+        .map(|(name, _)| name)
+        .chain(["use_sim_time".to_string()])
+        .collect();
+    shipped.sort();
+    assert_eq!(all, shipped);
+    for (prefixes, depth) in &cases {
+        assert_eq!(answer(prefixes, *depth), rclcpp_list(&all, prefixes, *depth), "prefixes {prefixes:?}, depth {depth}");
+    }
+    // Spelled out from config/plant.yaml.
+    let model: Vec<String> = ["dp", "dr", "g", "km", "kt", "lp", "lr", "mp", "mr", "rm"].iter().map(|k| format!("model.{k}")).collect();
+    assert_eq!(answer(&["model"], 1), (model.clone(), vec!["model".to_string()]), "Jazzy: depth 1 lists the prefix's keys");
+    assert_eq!(answer(&["model"], 0).0, model);
+    assert_eq!(answer(&["model"], 2).0, model);
+    assert!(answer(&["scenarios"], 1).0.is_empty(), "every scenario key is two levels below `scenarios`");
+    assert!(answer(&["scenarios"], 2).0.contains(&"scenarios.mass_5g.added_mass".to_string()));
+    assert_eq!(answer(&["scenarios.mass_5g"], 1).0, ["scenarios.mass_5g.added_mass"]);
+    assert!(answer(&["mod"], 0).0.is_empty(), "a prefix is a whole namespace");
+    let top = answer(&[], 1).0;
+    assert!(top.contains(&"substeps".to_string()) && top.contains(&"use_sim_time".to_string()) && top.iter().all(|n| !n.contains('.')), "{top:?}");
+    assert_eq!(answer(&["twin", "model"], 1).0.len(), 10 + 7, "both prefixes' keys");
+    plant.terminate();
 }
