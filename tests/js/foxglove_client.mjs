@@ -9,10 +9,13 @@
 // Prints JSON lines: {"connected": the subprotocol the server chose}, {"advertised": [channels]},
 // {"subscribed": true}, then one {"topic", "log_time", "message"} per MessageData frame, and
 // {"done": {topic: count}} after --count messages of --until-topic (or --timeout seconds).
-import { FoxgloveClient } from "@foxglove/ws-protocol";
+// A CommonJS package to Node (its ESM build is for bundlers): its exports come as the default.
+import wsProtocol from "@foxglove/ws-protocol";
 import { parse } from "@foxglove/rosmsg";
 import { MessageReader } from "@foxglove/rosmsg2-serialization";
 import WebSocket from "ws";
+
+const { FoxgloveClient } = wsProtocol;
 
 const args = { subprotocol: [], subscribe: [], count: 100, timeout: 60, "connect-timeout": 20 };
 for (let i = 2; i < process.argv.length; i += 2) {
@@ -39,11 +42,14 @@ function plain(value) {
 }
 
 // Connect, retrying while the server is not up yet (a refusal is final only at the deadline).
-async function connect() {
+// `listen` attaches the handlers before the connection opens: the server's first messages may
+// arrive in the same read as its handshake answer.
+async function connect(listen) {
   const deadline = Date.now() + args["connect-timeout"] * 1000;
   for (;;) {
     const ws = new WebSocket(args.url, args.subprotocol);
     const client = new FoxgloveClient({ ws });
+    listen(client);
     const outcome = await new Promise((resolve) => {
       client.on("open", () => resolve(null));
       client.on("error", (error) => resolve(error ?? new Error("WebSocket error")));
@@ -55,24 +61,34 @@ async function connect() {
   }
 }
 
-const { ws, client } = await connect();
-if (!args.subprotocol.includes(ws.protocol)) fail(`server chose ${ws.protocol}, offered ${args.subprotocol}`);
-print(JSON.stringify({ connected: ws.protocol }));
-
 const channels = new Map();
 const counts = Object.fromEntries(args.subscribe.map((t) => [t, 0]));
 const readers = new Map(); // subscription id → [topic, MessageReader]
-let finish;
-const finished = new Promise((resolve) => (finish = resolve));
+// Once finished, later frames (already read in the same chunk) are not counted or printed.
+let stopped = false;
+let resolveFinished;
+const finished = new Promise((resolve) => (resolveFinished = resolve));
+const finish = () => {
+  stopped = true;
+  resolveFinished();
+};
 let advertisedAll;
 const allAdvertised = new Promise((resolve) => (advertisedAll = resolve));
 
-client.on("advertise", (list) => {
-  for (const channel of list) channels.set(channel.id, channel);
-  const topics = new Set([...channels.values()].map((c) => c.topic));
-  if (args.subscribe.every((t) => topics.has(t))) advertisedAll();
+const { ws, client } = await connect((client) => {
+  channels.clear(); // a failed attempt's, if any
+  client.on("advertise", (list) => {
+    for (const channel of list) channels.set(channel.id, channel);
+    const topics = new Set([...channels.values()].map((c) => c.topic));
+    if (args.subscribe.every((t) => topics.has(t))) advertisedAll();
+  });
+  client.on("message", onMessage);
 });
-client.on("message", ({ subscriptionId, timestamp, data }) => {
+if (!args.subprotocol.includes(ws.protocol)) fail(`server chose ${ws.protocol}, offered ${args.subprotocol}`);
+print(JSON.stringify({ connected: ws.protocol }));
+
+function onMessage({ subscriptionId, timestamp, data }) {
+  if (stopped) return;
   const entry = readers.get(subscriptionId);
   if (!entry) fail(`a message for subscription ${subscriptionId}, never made`);
   const [topic, reader] = entry;
@@ -81,7 +97,7 @@ client.on("message", ({ subscriptionId, timestamp, data }) => {
   // The log time as its exact digits (a u64 nanosecond count exceeds a double's integers).
   print(`{"topic":${JSON.stringify(topic)},"log_time":${timestamp.toString()},"message":${JSON.stringify(plain(message))}}`);
   if (counts[args["until-topic"]] >= args.count) finish();
-});
+}
 client.on("error", (error) => fail(`client error: ${error?.message ?? error}`));
 client.on("close", () => finish());
 

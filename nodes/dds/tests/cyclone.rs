@@ -270,7 +270,7 @@ fn ros2_param_over_cyclone_lists_describes_and_sets_between_episodes() {
         (replies[i]["results"][0]["successful"].as_bool().unwrap(), replies[i]["results"][0]["reason"].as_str().unwrap().to_string())
     };
     let (ok, why) = result(5);
-    assert!(!ok && why.contains("voltage_limit") && why.contains("NaN"), "NaN: {why}");
+    assert!(!ok && why.contains("voltage_limit") && why.contains("range [0, 10]"), "NaN: {why}");
     let (ok, why) = result(6);
     assert!(!ok && why.contains("read-only") && why.contains("one clock"), "rate: {why}");
     let (ok, why) = result(7);
