@@ -13,9 +13,12 @@
 
 use std::io;
 use std::net::SocketAddr;
+use std::time::Duration;
 
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
+use tokio::sync::oneshot;
+use tokio::task::JoinSet;
 use tracing::debug;
 
 /// The name of the ws-protocol spec (`@foxglove/ws-protocol`, older Foxglove, Lichtblick).
@@ -69,23 +72,36 @@ fn replace_header(head: &str, value: &str) -> String {
     lines.join("\r\n")
 }
 
-/// Accept connections on `listener` and relay each to the server at `backend`, until the task is
-/// dropped (the viewer's runtime ends with the node).
-pub async fn serve(listener: TcpListener, backend: SocketAddr) {
+/// Accept connections on `listener` and relay each to the server at `backend` until `stop`; then
+/// close the port and let the open relays pass on the server's close (the server has stopped, so
+/// each ends when its client has closed too), for at most [`LINGER`].
+pub async fn serve(listener: TcpListener, backend: SocketAddr, mut stop: oneshot::Receiver<()>) {
+    let mut relays = JoinSet::new();
     loop {
-        match listener.accept().await {
-            Ok((client, peer)) => {
-                tokio::spawn(async move {
-                    if let Err(e) = relay(client, backend).await {
-                        debug!("viewer client {peer}: {e}");
-                    }
-                });
-            }
-            // Out of descriptors or similar: refuse this one, keep serving.
-            Err(e) => debug!("viewer: accept failed: {e}"),
+        tokio::select! {
+            _ = &mut stop => break,
+            accepted = listener.accept() => match accepted {
+                Ok((client, peer)) => {
+                    relays.spawn(async move {
+                        if let Err(e) = relay(client, backend).await {
+                            debug!("viewer client {peer}: {e}");
+                        }
+                    });
+                }
+                // Out of descriptors or similar: refuse this one, keep serving.
+                Err(e) => debug!("viewer: accept failed: {e}"),
+            },
+            // Reap finished relays as they end.
+            Some(_) = relays.join_next(), if !relays.is_empty() => {}
         }
     }
+    drop(listener);
+    let _ = tokio::time::timeout(LINGER, async { while relays.join_next().await.is_some() {} }).await;
 }
+
+/// How long a stopping viewer waits for its clients to close after the server's close frame (a
+/// client that never does is then cut off).
+pub const LINGER: Duration = Duration::from_secs(1);
 
 /// One connection: the upgrade request (rewritten), the response (rewritten back), then the bytes.
 async fn relay(mut client: TcpStream, backend: SocketAddr) -> io::Result<()> {

@@ -425,8 +425,8 @@ fn serve(
                 return;
             }
         };
-        // Ends with this runtime, when the node stops.
-        tokio::spawn(front::serve(listener, SocketAddr::from(([127, 0, 0, 1], handle.port()))));
+        let (stop_front, stop) = tokio::sync::oneshot::channel();
+        let front = tokio::spawn(front::serve(listener, SocketAddr::from(([127, 0, 0, 1], handle.port())), stop));
         let _ = ready.send(Ok(bound));
         while let Some(batch) = batches.recv().await {
             let mut start = 0;
@@ -450,6 +450,9 @@ fn serve(
             tokio::task::yield_now().await;
         }
         handle.stop().wait().await;
+        // The server has sent its close to every relay: let them pass it on.
+        let _ = stop_front.send(());
+        let _ = front.await;
     });
 }
 
