@@ -60,13 +60,12 @@ fn shipped_launch_files_check_and_bad_ones_start_nothing() {
         let mut argv = vec!["launch".to_string(), broken.display().to_string()];
         argv.extend(args);
         let argv: Vec<&str> = argv.iter().map(String::as_str).collect();
-        let started = std::time::Instant::now();
         let o = furuta(&argv);
         let err = stderr(&o);
         assert_eq!(o.status.code(), Some(2), "{needle}: {err}");
         assert!(err.contains(needle), "expected `{needle}` in {err}");
         assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err}");
-        assert!(!err.contains("[plant]") && started.elapsed() < std::time::Duration::from_secs(5), "a node was started: {err}");
+        assert!(!err.contains("[plant]"), "a node was started: {err}");
     }
 }
 

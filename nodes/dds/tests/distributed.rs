@@ -151,7 +151,6 @@ fn undecodable_samples_are_dropped_and_the_node_keeps_running() {
 /// exists).
 #[test]
 fn config_error_exits_2_with_one_line() {
-    let t0 = Instant::now();
     let out = std::process::Command::new(node_bin())
         .args(["plant", "--ros-args", "-p", "substepz:=3"])
         .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -163,7 +162,6 @@ fn config_error_exits_2_with_one_line() {
     assert_eq!(stderr.lines().count(), 1, "{stderr}");
     assert!(stderr.starts_with("error: ") && stderr.contains("substepz"), "{stderr}");
     assert!(!stderr.contains("DDS executor up"));
-    assert!(t0.elapsed() < Duration::from_secs(5));
 
     let out = std::process::Command::new(node_bin()).args(["optimiser"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));

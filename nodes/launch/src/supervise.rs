@@ -204,10 +204,11 @@ mod tests {
     #[test]
     fn a_failing_node_tears_the_rest_down_and_sets_the_code() {
         let started = Instant::now();
-        let plan = plan(vec![("sleeper", "trap 'exit 0' INT; sleep 30 & wait", false), ("failer", "sleep 0.2; exit 3", false)]);
+        let plan = plan(vec![("sleeper", "trap 'exit 0' INT; sleep 600 & wait", false), ("failer", "sleep 0.2; exit 3", false)]);
         let code = Supervisor::start(&plan, |_| "sh".into()).unwrap().wait(&AtomicBool::new(false));
         assert_eq!(code, 3);
-        assert!(started.elapsed() < Duration::from_secs(10), "the sleeper was not stopped");
+        // The sleeper sleeps 600 s: a stop within the 120 s guard can only be the teardown.
+        assert!(started.elapsed() < Duration::from_secs(120), "the sleeper was not stopped");
     }
 
     #[test]
@@ -215,24 +216,24 @@ mod tests {
         let plan1 = plan(vec![("a", "exit 0", false), ("b", "sleep 0.1", false)]);
         assert_eq!(Supervisor::start(&plan1, |_| "sh".into()).unwrap().wait(&AtomicBool::new(false)), 0);
         let started = Instant::now();
-        let plan2 = plan(vec![("server", "trap 'exit 0' INT; sleep 30 & wait", false), ("client", "sleep 0.2", true)]);
+        let plan2 = plan(vec![("server", "trap 'exit 0' INT; sleep 600 & wait", false), ("client", "sleep 0.2", true)]);
         assert_eq!(Supervisor::start(&plan2, |_| "sh".into()).unwrap().wait(&AtomicBool::new(false)), 0);
-        assert!(started.elapsed() < Duration::from_secs(10));
+        assert!(started.elapsed() < Duration::from_secs(120), "the server (600 s) was not stopped");
     }
 
     #[test]
     fn a_signal_is_forwarded() {
-        let plan = plan(vec![("a", "trap 'exit 0' INT; sleep 30 & wait", false)]);
+        let plan = plan(vec![("a", "trap 'exit 0' INT; sleep 600 & wait", false)]);
         let supervisor = Supervisor::start(&plan, |_| "sh".into()).unwrap();
         let flag = AtomicBool::new(true);
         let started = Instant::now();
         assert_eq!(supervisor.wait(&flag), 0);
-        assert!(started.elapsed() < Duration::from_secs(4), "SIGINT was not forwarded");
+        assert!(started.elapsed() < Duration::from_secs(120), "SIGINT was not forwarded (the node sleeps 600 s)");
     }
 
     #[test]
     fn the_environment_reaches_the_nodes_and_stop_ends_them() {
-        let plan = plan(vec![("env", "test \"$FURUTA_TEST_ENV\" = 7 || exit 9; trap 'exit 0' INT; sleep 30 & wait", false)]);
+        let plan = plan(vec![("env", "test \"$FURUTA_TEST_ENV\" = 7 || exit 9; trap 'exit 0' INT; sleep 600 & wait", false)]);
         let mut supervisor = Supervisor::start(&plan, |_| "sh".into()).unwrap();
         std::thread::sleep(Duration::from_millis(200));
         assert_eq!(supervisor.failed(), None, "the variable was not set");

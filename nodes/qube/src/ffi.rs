@@ -508,7 +508,15 @@ impl Card {
                 mut_ptr_or_null(&mut out.other),
             )
         };
-        self.check("hil_task_read", r)?;
+        // It returns the number of samples read: 0 means the task stopped or finished and the
+        // buffers hold nothing new, so the loop must not run on the last sample's angles.
+        if self.check("hil_task_read", r)? != 1 {
+            return Err(HilError::Call {
+                call: "hil_task_read",
+                code: 0,
+                text: format!("returned {r} samples, not 1 (the task stopped or finished): no fresh sample, motor stopped"),
+            });
+        }
         out.digital.clear();
         out.digital.extend(digital[..ch.digital.len()].iter().map(|d| *d != 0));
         Ok(())

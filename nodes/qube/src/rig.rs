@@ -118,12 +118,11 @@ impl HilRig {
 
 impl Rig for HilRig {
     fn read(&mut self) -> Result<Inputs, RigError> {
-        let channels = self.channels.clone();
-        let mut sample = std::mem::take(&mut self.sample);
-        let card = self.card();
-        let r = card.task_read(&channels, &mut sample);
+        // Split borrows: no copy of the channel lists per sample (the loop allocates nothing).
+        let Self { card, channels, sample, .. } = self;
+        let card = card.as_mut().expect("card open until shut_down");
+        let r = card.task_read(channels, sample);
         let overflows = card.task_overflows();
-        self.sample = sample;
         r?;
         let total = overflows?;
         let missed = total.saturating_sub(self.overflows);

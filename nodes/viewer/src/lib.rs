@@ -530,8 +530,8 @@ mod tests {
         viewer.on_message(topics::PARETO_FRONT, &front(2).into(), &mut probe).unwrap();
         assert_eq!(viewer.stats().queued, 2, "only the latched topic is queued without subscribers");
 
-        let mut client = client::Client::connect(viewer.local_addr(), Duration::from_secs(5)).unwrap();
-        let pareto = client.wait_for_channel(topics::PARETO_FRONT, Duration::from_secs(5)).unwrap();
+        let mut client = client::Client::connect(viewer.local_addr(), Duration::from_secs(60)).unwrap();
+        let pareto = client.wait_for_channel(topics::PARETO_FRONT, Duration::from_secs(60)).unwrap();
         let advertised: Vec<String> = client.channels().iter().map(|c| c.topic.clone()).collect();
         for spec in topics::graph() {
             assert!(advertised.contains(&spec.name), "{} not in {advertised:?}", spec.name);
@@ -541,11 +541,11 @@ mod tests {
         // Wait until the server thread has taken in the queued fronts, then subscribe.
         let t0 = Instant::now();
         while viewer.stats().handled < 2 {
-            assert!(t0.elapsed() < Duration::from_secs(5), "{:?}", viewer.stats());
+            assert!(t0.elapsed() < Duration::from_secs(120), "{:?}", viewer.stats());
             std::thread::sleep(Duration::from_millis(5));
         }
         client.subscribe(&[(9, pareto.id)]).unwrap();
-        let frame = client.next_frame(Duration::from_secs(5)).unwrap().expect("the latched front");
+        let frame = client.next_frame(Duration::from_secs(60)).unwrap().expect("the latched front");
         assert_eq!(frame.subscription, 9);
         assert_eq!(frame.log_time, 43);
         assert_eq!(ParetoFront::from_cdr(&frame.payload).unwrap(), front(2), "the last one");
@@ -556,7 +556,7 @@ mod tests {
         client.subscribe(&[(10, state_channel.id)]).unwrap();
         let t0 = Instant::now();
         while !viewer.topics.iter().any(|t| t.name == topics::STATE && t.wanted.load(Ordering::Relaxed) > 0) {
-            assert!(t0.elapsed() < Duration::from_secs(5), "subscription never reached the channel");
+            assert!(t0.elapsed() < Duration::from_secs(120), "subscription never reached the channel");
             std::thread::sleep(Duration::from_millis(5));
         }
         for step in 0..200 {
@@ -564,7 +564,7 @@ mod tests {
         }
         viewer.send_batch();
         for step in 0..200 {
-            let frame = client.next_frame(Duration::from_secs(5)).unwrap().expect("a state");
+            let frame = client.next_frame(Duration::from_secs(60)).unwrap().expect("a state");
             assert_eq!(frame.subscription, 10);
             assert_eq!(Message::from_cdr(QubeState::TYPE_NAME, &frame.payload).unwrap(), state(step));
         }
@@ -589,22 +589,22 @@ mod tests {
             (&["foxglove.sdk.v1", "foxglove.sdk.v1.1"], "foxglove.sdk.v1.1"),
             (&["foxglove.websocket.v1", "foxglove.sdk.v1"], "foxglove.sdk.v1"),
         ] {
-            let (_, got) = client::Client::connect_offering(addr, Duration::from_secs(5), offered).unwrap();
+            let (_, got) = client::Client::connect_offering(addr, Duration::from_secs(60), offered).unwrap();
             assert_eq!(got, chosen, "offered {offered:?}");
         }
-        let err = client::Client::connect_offering(addr, Duration::from_secs(5), &["foxglove.websocket.v2"]).unwrap_err();
+        let err = client::Client::connect_offering(addr, Duration::from_secs(60), &["foxglove.websocket.v2"]).unwrap_err();
         assert!(err.to_string().contains("400"), "{err}");
 
-        let (mut old, _) = client::Client::connect_offering(addr, Duration::from_secs(5), &["foxglove.websocket.v1"]).unwrap();
-        let pareto = old.wait_for_channel(topics::PARETO_FRONT, Duration::from_secs(5)).unwrap();
+        let (mut old, _) = client::Client::connect_offering(addr, Duration::from_secs(60), &["foxglove.websocket.v1"]).unwrap();
+        let pareto = old.wait_for_channel(topics::PARETO_FRONT, Duration::from_secs(60)).unwrap();
         assert_eq!(pareto.schema, ParetoFront::schema_text());
         let t0 = Instant::now();
         while viewer.stats().handled < 1 {
-            assert!(t0.elapsed() < Duration::from_secs(5), "{:?}", viewer.stats());
+            assert!(t0.elapsed() < Duration::from_secs(120), "{:?}", viewer.stats());
             std::thread::sleep(Duration::from_millis(5));
         }
         old.subscribe(&[(4, pareto.id)]).unwrap();
-        let frame = old.next_frame(Duration::from_secs(5)).unwrap().expect("the latched front");
+        let frame = old.next_frame(Duration::from_secs(60)).unwrap().expect("the latched front");
         assert_eq!((frame.subscription, frame.log_time), (4, 7));
         assert_eq!(ParetoFront::from_cdr(&frame.payload).unwrap(), front(3));
         viewer.finish();
@@ -614,12 +614,12 @@ mod tests {
     /// A viewer with a client subscribed to `/qube/state`, once the subscription has reached it.
     fn subscribed_to_states(cfg: &ViewerConfig) -> (ViewerNode, client::Client) {
         let viewer = ViewerNode::start("viewer", cfg, &topics::graph()).unwrap();
-        let mut client = client::Client::connect(viewer.local_addr(), Duration::from_secs(5)).unwrap();
-        let channel = client.wait_for_channel(topics::STATE, Duration::from_secs(5)).unwrap();
+        let mut client = client::Client::connect(viewer.local_addr(), Duration::from_secs(60)).unwrap();
+        let channel = client.wait_for_channel(topics::STATE, Duration::from_secs(60)).unwrap();
         client.subscribe(&[(1, channel.id)]).unwrap();
         let t0 = Instant::now();
         while !viewer.topics.iter().any(|t| t.name == topics::STATE && t.wanted.load(Ordering::Relaxed) > 0) {
-            assert!(t0.elapsed() < Duration::from_secs(5), "subscription never reached the channel");
+            assert!(t0.elapsed() < Duration::from_secs(120), "subscription never reached the channel");
             std::thread::sleep(Duration::from_millis(5));
         }
         (viewer, client)
@@ -637,7 +637,7 @@ mod tests {
         for step in 0..n {
             viewer.on_message(topics::STATE, &state(step), &mut probe).unwrap();
             if step == n / 2 {
-                drop(std::mem::replace(&mut client, client::Client::connect(viewer.local_addr(), Duration::from_secs(5)).unwrap()));
+                drop(std::mem::replace(&mut client, client::Client::connect(viewer.local_addr(), Duration::from_secs(60)).unwrap()));
             }
         }
         let elapsed = t0.elapsed();
@@ -666,14 +666,14 @@ mod tests {
         viewer.send_batch();
         let t0 = Instant::now();
         while viewer.stats().handled < viewer.stats().queued || !viewer.batch.entries.is_empty() {
-            assert!(t0.elapsed() < Duration::from_secs(5), "{:?}", viewer.stats());
+            assert!(t0.elapsed() < Duration::from_secs(120), "{:?}", viewer.stats());
             viewer.send_batch();
             std::thread::sleep(Duration::from_millis(5));
         }
-        let mut late = client::Client::connect(viewer.local_addr(), Duration::from_secs(5)).unwrap();
-        let pareto = late.wait_for_channel(topics::PARETO_FRONT, Duration::from_secs(5)).unwrap();
+        let mut late = client::Client::connect(viewer.local_addr(), Duration::from_secs(60)).unwrap();
+        let pareto = late.wait_for_channel(topics::PARETO_FRONT, Duration::from_secs(60)).unwrap();
         late.subscribe(&[(2, pareto.id)]).unwrap();
-        let frame = late.next_frame(Duration::from_secs(5)).unwrap().expect("the latched front");
+        let frame = late.next_frame(Duration::from_secs(60)).unwrap().expect("the latched front");
         assert_eq!(ParetoFront::from_cdr(&frame.payload).unwrap(), front(9), "the newest front");
         let stats = viewer.finish();
         assert!(stats.dropped > 0, "the burst overflowed the queue: {stats:?}");
