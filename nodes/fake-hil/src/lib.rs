@@ -167,6 +167,8 @@ pub unsafe extern "C" fn hil_open(card_type: *const c_char, card_identifier: *co
     let buffer: Arc<(Mutex<TaskBuffer>, Condvar)> = Arc::default();
     let buf = buffer.clone();
     std::thread::spawn(move || {
+        // The samples reach the task's buffer as a card's driver puts them there: not behind the PC's other work.
+        furuta_runtime::ticker::raise_priority();
         let reader = BufReader::new(stdout);
         for line in reader.lines() {
             let Ok(line) = line else { break };

@@ -71,6 +71,8 @@ impl Device {
 }
 
 fn main() {
+    // The device stands in for the card's hardware clock, which a busy PC does not stall.
+    furuta_runtime::ticker::raise_priority();
     let start = Instant::now();
     let file = std::env::var_os("FAKE_HIL_STATE").and_then(|p| std::fs::OpenOptions::new().create(true).append(true).open(p).ok());
     let mut log = Log { file, start };
