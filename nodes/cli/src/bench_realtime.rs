@@ -104,6 +104,7 @@ impl Node for Soak {
     fn on_message(&mut self, _: &str, message: &Message, _: &mut dyn Context) -> Result<(), NodeError> {
         match message {
             Message::QubeState(s) => {
+                self.started.get_or_insert_with(Instant::now);
                 let ns = s.stamp.as_nanos();
                 self.states.insert((s.episode_id, s.step), ns);
                 // Period jitter: how far each sample's time is from one period after the previous one.
@@ -125,7 +126,7 @@ impl Node for Soak {
                 self.states.retain(|(e, _), _| *e > r.episode_id);
                 self.last_state_ns.remove(&r.episode_id);
                 if self.results.is_multiple_of(25) {
-                    let minutes = self.started.get_or_insert_with(Instant::now).elapsed().as_secs_f64() / 60.0;
+                    let minutes = self.started.map_or(0.0, |t| t.elapsed().as_secs_f64() / 60.0);
                     eprintln!("  {} episodes, {} faulted ({minutes:.1} min)", self.results, self.faulted_results);
                     let _ = std::io::stderr().flush();
                 }
@@ -237,6 +238,7 @@ pub fn run(args: &BenchRealtimeArgs) -> anyhow::Result<()> {
     let (l50, l99, lmax) = pct(&mut s.latencies_us);
     let (j50, j99, jmax) = pct(&mut s.period_jitter_us);
     let samples = s.period_jitter_us.len();
+    let lateness_known = !s.lateness_max_us.is_empty();
     let late50 = percentile(&mut s.lateness_p50_us, 50.0);
     let late99 = percentile(&mut s.lateness_p99_us, 100.0);
     let latemax = percentile(&mut s.lateness_max_us, 100.0);
@@ -252,7 +254,11 @@ pub fn run(args: &BenchRealtimeArgs) -> anyhow::Result<()> {
     println!("  realtime faults (samples lost or later than late_limit): {}", s.realtime_faults);
     println!("  missed samples (lost by the card's buffer): {}", s.missed_samples);
     println!("  period jitter over {samples} samples (|stamp_k - stamp_k-1 - Ts|): p50 {j50:.0} us, p99 {j99:.0} us, max {jmax:.0} us");
-    println!("  sample lateness (handled after its time on the rig's clock): median episode p50 {late50:.0} us, worst episode p99 {late99:.0} us, max {latemax:.0} us");
+    if lateness_known {
+        println!("  sample lateness (handled after its time on the rig's clock): median episode p50 {late50:.0} us, worst episode p99 {late99:.0} us, max {latemax:.0} us");
+    } else {
+        println!("  sample lateness: not measured by this plant (the loop over DDS ticks the simulated plant on its executor)");
+    }
     println!("  state -> command latency over {} steps: p50 {l50:.0} us, p99 {l99:.0} us, max {lmax:.0} us", s.latencies_us.len());
     if let Some(e) = source.borrow().evaluations.first() {
         println!("  LQR performance: return {:.4} (normalised {:.4})", e.performance_raw, e.performance);

@@ -26,7 +26,10 @@
 //! - `loop:=local|dds` — where time is real, the controller's law runs in the plant's loop thread
 //!   and the plant publishes `/qube/command` as telemetry (local, the default: no controller node);
 //!   or a controller node answers over DDS (dds, for middleware experiments), and `hold_limit:=N`
-//!   samples without a fresh command are a comm fault (0 V, episode re-run; default 5);
+//!   samples without a fresh command are a comm fault (0 V, episode re-run; default 5). The
+//!   evaluator belongs in the plant's process (`furuta node plant+evaluator`, the rig); one run
+//!   elsewhere takes `-p timing:=realtime` too, so that it waits for the plant alone to hear its
+//!   requests (no controller node);
 //! - `out:=DIR`, `method:=mobo-gm|mobo-dm|mobo-ugm|scalar-bo`, `resume:=true`, `iterations:=N` —
 //!   the optimizer's run directory (checkpoint after every evaluation) and budget;
 //! - `listeners:=N` — the optimizer waits for N subscribers of `/optimizer/candidate` before its first
