@@ -77,6 +77,10 @@ impl Rig {
             .arg(self.dir.join("run"));
         c
     }
+    /// `command` with `args`, `--config <dir>/<config> --out <dir>/run`, run to its end.
+    fn run_in_dir(&self, command: &mut Command, args: &[&str], config: &str) -> Output {
+        command.args(args).arg("--config").arg(self.dir.join(config)).arg("--out").arg(self.dir.join("run")).output().unwrap()
+    }
     /// Wait until the state file has a line containing `what`.
     fn wait_for(&self, what: &str, timeout: Duration) -> bool {
         let t = Instant::now();
@@ -286,16 +290,14 @@ fn a_training_over_the_bridge_resets_the_pendulum_before_every_episode() {
 fn the_same_reset_runs_on_the_simulated_twin_in_realtime() {
     let _serial = one_at_a_time();
     let rig = Rig::new("twin");
-    let o = rig
-        .furuta("")
-        .env("RUST_LOG", "warn,furuta_qube=info")
-        .args(["train", "--distributed", "--realtime", "--swing-up-reset", "--plant", "twin", "--method", "scalar-bo", "--quiet"])
-        .args(["--iterations", "0", "--domain-id", "196", "--joint-states-every", "0", "--config"])
-        .arg(rig.dir.join("fast.yaml"))
-        .arg("--out")
-        .arg(rig.dir.join("run"))
-        .output()
-        .unwrap();
+    let o = rig.run_in_dir(
+        rig.furuta("").env("RUST_LOG", "warn,furuta_qube=info"),
+        &["train", "--distributed", "--realtime", "--swing-up-reset", "--plant", "twin", "--method", "scalar-bo", "--quiet"]
+            .into_iter()
+            .chain(["--iterations", "0", "--domain-id", "196", "--joint-states-every", "0"])
+            .collect::<Vec<_>>(),
+        "fast.yaml",
+    );
     let err = stderr(&o);
     assert!(o.status.success(), "{err}");
     let resets: Vec<&str> = err.lines().filter(|l| l.contains("plant: reset: reset done: handing over at step 0")).collect();
@@ -432,15 +434,8 @@ fn a_default_protocol_evaluation_on_the_card_completes_and_is_used_as_data() {
     let _serial = one_at_a_time();
     let rig = Rig::new("protocol");
     std::fs::write(rig.dir.join("protocol.yaml"), PROTOCOL).unwrap();
-    let o = rig
-        .furuta("")
-        .args(["train", "--plant", "qube", "--method", "mobo-gm", "--quiet", "--iterations", "0", "--domain-id", "189"])
-        .arg("--config")
-        .arg(rig.dir.join("protocol.yaml"))
-        .arg("--out")
-        .arg(rig.dir.join("run"))
-        .output()
-        .unwrap();
+    let args = ["train", "--plant", "qube", "--method", "mobo-gm", "--quiet", "--iterations", "0", "--domain-id", "189"];
+    let o = rig.run_in_dir(&mut rig.furuta(""), &args, "protocol.yaml");
     let err = stderr(&o);
     assert!(o.status.success(), "{err}");
     let csv = std::fs::read_to_string(rig.dir.join("run/observations.csv")).unwrap();
