@@ -462,6 +462,12 @@ fn a_default_protocol_evaluation_on_the_card_completes_and_is_used_as_data() {
         .collect();
     assert_eq!(green.len() as u32, episodes, "{}", rig.state());
     assert!(green.iter().filter(|ms| **ms >= 4_900).count() >= 10, "at least 10 full 5 s episodes: {green:?} ms");
+    // The bag, recorded in another process over DDS, holds every sample: the judge run again on it
+    // reproduces every recorded episode result and the evaluation exactly.
+    let rejudge = rig.furuta("").args(["bag", "rejudge"]).arg(rig.dir.join("run/bag")).output().unwrap();
+    let out = String::from_utf8_lossy(&rejudge.stdout);
+    assert!(rejudge.status.success(), "{out}{}", stderr(&rejudge));
+    assert!(out.contains("reproduced exactly"), "{out}");
     assert!(lines.last().unwrap().contains("closed volts=0.000 amp=0 led=1,0,0 task_running=false"), "{}", rig.state());
 }
 

@@ -26,8 +26,10 @@ pub const DIAGNOSTICS: &str = "/diagnostics";
 /// than by a node of the graph; in the list so that a recorder keeps those of other processes.
 pub const ROSOUT: &str = "/rosout";
 
-/// The 500 Hz loop topics. Reliable, since a lost sample stalls lockstep; depth 10 absorbs bursts.
-pub const LOOP: Qos = Qos { reliability: Reliability::Reliable, durability: Durability::Volatile, depth: 10 };
+/// The 500 Hz loop topics. Reliable, since a lost sample stalls lockstep; depth 1000 (2 s at 500 Hz)
+/// so that where time is real a subscriber in another process (the recorder) that stalls for a
+/// while still gets every sample of the telemetry (at depth 10 a 20 ms stall lost samples from bags).
+pub const LOOP: Qos = Qos { reliability: Reliability::Reliable, durability: Durability::Volatile, depth: 1000 };
 /// Viewer-only streams: best effort, a dropped sample costs nothing.
 pub const SENSOR: Qos = Qos { reliability: Reliability::BestEffort, durability: Durability::Volatile, depth: 10 };
 /// `/tf`: what tf2's broadcasters offer and its listeners (RViz) ask for, reliable, depth 100; a
