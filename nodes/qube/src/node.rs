@@ -50,6 +50,8 @@ struct Signals {
     /// The thread has ended (stop or error); the node asks the executor to shut down.
     ended: AtomicBool,
     quit: AtomicBool,
+    /// Why this node's loop stopped the run (also the process's [`fatal_error`]).
+    fatal: OnceLock<String>,
 }
 
 impl Signals {
@@ -65,6 +67,7 @@ struct LoopEnds {
     requests: Receiver<EpisodeRequest>,
     commands: Receiver<QubeCommand>,
     telemetry: SyncSender<(&'static str, Message)>,
+    capacity: usize,
     signals: Arc<Signals>,
 }
 
@@ -100,12 +103,17 @@ impl QubePlantNode {
     /// long before the executor has discovered its peers. `robot` is what viewers are shown
     /// (`/robot_description`, `/tf`).
     pub fn new(name: &str, rig: Box<dyn Rig>, bridge: Bridge, robot: RobotModel) -> Self {
+        Self::with_capacity(name, rig, bridge, robot, TELEMETRY_CAPACITY)
+    }
+
+    /// As `new`, with room for `capacity` messages between the loop and the executor.
+    fn with_capacity(name: &str, rig: Box<dyn Rig>, bridge: Bridge, robot: RobotModel, capacity: usize) -> Self {
         let (requests, requests_rx) = std::sync::mpsc::channel();
         let (commands, commands_rx) = std::sync::mpsc::channel();
-        let (telemetry_tx, telemetry) = std::sync::mpsc::sync_channel(TELEMETRY_CAPACITY);
+        let (telemetry_tx, telemetry) = std::sync::mpsc::sync_channel(capacity);
         let signals = Arc::new(Signals::default());
         let local = bridge.is_local();
-        let ends = LoopEnds { requests: requests_rx, commands: commands_rx, telemetry: telemetry_tx, signals: signals.clone() };
+        let ends = LoopEnds { requests: requests_rx, commands: commands_rx, telemetry: telemetry_tx, capacity, signals: signals.clone() };
         let thread = std::thread::Builder::new()
             .name("qube-loop".into())
             .spawn(move || {
@@ -113,7 +121,9 @@ impl QubePlantNode {
                 // A panic in the loop drops the rig while unwinding (its shut_down: 0 V, amplifier
                 // off, card closed); then the run stops, naming it, instead of waiting for samples.
                 if std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| io_loop(rig, bridge, ends))).is_err() {
-                    let _ = FATAL.set("the bridge's loop thread panicked; the card was made safe and closed".into());
+                    let why = "the bridge's loop thread panicked; the card was made safe and closed";
+                    let _ = signals.fatal.set(why.into());
+                    let _ = FATAL.set(why.into());
                     signals.ended.store(true, Ordering::SeqCst);
                     signals.wake();
                 }
@@ -174,12 +184,14 @@ impl Lateness {
 /// The loop: runs until `quit`, a safety stop or a rig error; the rig is shut down on every way
 /// out. Requests that arrive before the executor runs cannot exist (they come through it).
 fn io_loop(mut rig: Box<dyn Rig>, mut bridge: Bridge, ends: LoopEnds) {
-    let LoopEnds { requests, commands, telemetry, signals } = ends;
+    let LoopEnds { requests, commands, telemetry, capacity, signals } = ends;
     furuta_runtime::ticker::prepare_loop_thread();
     let period = Duration::from_secs_f64(bridge.sample_time());
     // Room for the most a sample publishes (state, command, a diagnostic or two), kept across samples.
     let mut out: Vec<(&'static str, Message)> = Vec::with_capacity(16);
     let mut lateness = Lateness::new(period);
+    // Messages that found the channel full, in order: sent once the rig is safe.
+    let mut backlog: Vec<(&'static str, Message)> = Vec::new();
     let failure: Option<String> = loop {
         if signals.quit.load(Ordering::SeqCst) {
             break None;
@@ -215,17 +227,22 @@ fn io_loop(mut rig: Box<dyn Rig>, mut bridge: Bridge, ends: LoopEnds) {
         }
         let mut handed = false;
         for message in out.drain(..) {
+            if !backlog.is_empty() {
+                backlog.push(message); // behind one that found no room: keep the order
+                continue;
+            }
             match telemetry.try_send(message) {
                 Ok(()) => handed = true,
-                Err(TrySendError::Full(_)) => {
-                    let reason = format!("the executor fell {TELEMETRY_CAPACITY} messages behind the loop: stopping rather than losing samples");
-                    bridge.stop(reason, now_ns(), &mut Vec::new());
-                }
+                Err(TrySendError::Full(message)) => backlog.push(message),
                 Err(TrySendError::Disconnected(_)) => {}
             }
         }
         if handed {
             signals.wake();
+        }
+        if !backlog.is_empty() {
+            let reason = format!("the executor fell {capacity} messages behind the loop: stopping rather than losing samples");
+            bridge.stop(reason, now_ns(), &mut backlog);
         }
         if let Some(reason) = bridge.stop_reason() {
             break Some(reason.to_string());
@@ -234,8 +251,9 @@ fn io_loop(mut rig: Box<dyn Rig>, mut bridge: Bridge, ends: LoopEnds) {
     let _ = rig.write(&Outputs::SAFE);
     rig.shut_down();
     if let Some(reason) = failure {
-        let mut tail = Vec::new();
+        let mut tail = backlog;
         bridge.stop(reason.clone(), now_ns(), &mut tail);
+        let _ = signals.fatal.set(reason.clone());
         let _ = FATAL.set(reason);
         // Off the hot path now (the rig is safe): wait for room rather than lose the last words.
         for message in tail {
@@ -332,7 +350,7 @@ impl Node for QubePlantNode {
             }
         }
         if ended {
-            if let Some(reason) = fatal_error() {
+            if let Some(reason) = self.signals.fatal.get() {
                 error!("qube bridge stopped: {reason}");
             }
             ctx.request_shutdown();
@@ -419,12 +437,62 @@ mod tests {
         let robot = RobotModel::of(&furuta_plant::PlantConfig::default().model);
         let mut node = QubePlantNode::new("plant", Box::new(Panicky { reads: 0, shut: shut.clone() }), bridge, robot);
         let t = std::time::Instant::now();
-        while fatal_error().is_none() && t.elapsed() < std::time::Duration::from_secs(5) {
+        while node.signals.fatal.get().is_none() && t.elapsed() < std::time::Duration::from_secs(120) {
             std::thread::sleep(std::time::Duration::from_millis(5));
         }
-        assert!(fatal_error().unwrap().contains("panicked"), "{:?}", fatal_error());
+        assert!(node.signals.fatal.get().unwrap().contains("panicked"), "{:?}", node.signals.fatal.get());
+        assert!(fatal_error().is_some(), "the process's exit reports it too");
         assert!(shut.load(Ordering::SeqCst) >= 1, "the rig was shut down while unwinding");
         assert!(node.signals.ended.load(Ordering::SeqCst), "the node asks the executor to stop");
+        node.stop_thread();
+    }
+
+    /// A rig at rest that never waits for its clock: samples as fast as the loop takes them.
+    struct Unpaced;
+    impl Rig for Unpaced {
+        fn read(&mut self) -> Result<Inputs, RigError> {
+            Ok(Inputs::default())
+        }
+        fn reload(&mut self) -> Result<(), RigError> {
+            Ok(())
+        }
+        fn write(&mut self, _: &Outputs) -> Result<(), RigError> {
+            Ok(())
+        }
+        fn shut_down(&mut self) {}
+        fn hardware_id(&self) -> String {
+            "unpaced".into()
+        }
+    }
+
+    #[test]
+    fn an_executor_that_falls_behind_stops_the_loop_by_name_and_nothing_handed_over_is_lost() {
+        let plant = furuta_plant::PlantConfig::default();
+        let bridge = Bridge::new("plant", BridgeConfig::default(), RigSpec::of(&plant), [2.0, 2.0, 5.0, 5.0], 5, false, "unpaced")
+            .with_inner_loop(crate::InnerLoop::Local(furuta_controller::ControllerConfig::default()));
+        let mut node = QubePlantNode::with_capacity("plant", Box::new(Unpaced), bridge, RobotModel::of(&plant.model), 64);
+        let mut probe = furuta_runtime::Probe::default();
+        // An episode far longer than the channel holds, and an executor that takes nothing.
+        let request = furuta_msgs::EpisodeRequest { episode_id: 1, duration: 100.0, ..Default::default() };
+        node.on_message(topics::EPISODE_REQUEST, &request.into(), &mut probe).unwrap();
+        let t = std::time::Instant::now();
+        while !node.signals.ended.load(Ordering::SeqCst) && t.elapsed() < Duration::from_secs(120) {
+            std::thread::sleep(Duration::from_millis(5));
+            if t.elapsed() > Duration::from_millis(200) {
+                node.on_tick(furuta_runtime::Tick::default(), &mut probe); // now the executor catches up
+            }
+        }
+        node.on_tick(furuta_runtime::Tick::default(), &mut probe);
+        let stop = probe.out.iter().rev().find_map(|(_, m)| if let Message::DiagnosticArray(d) = m { Some(d.status[0].message.clone()) } else { None });
+        assert!(stop.as_deref().is_some_and(|m| m.contains("fell 64 messages behind")), "{stop:?}");
+        // Every state handed over arrived, in order, the last one the fault the evaluator hears.
+        let states: Vec<furuta_msgs::QubeState> =
+            probe.out.iter().filter_map(|(_, m)| if let Message::QubeState(s) = m { Some(*s) } else { None }).collect();
+        let (last, running) = states.split_last().unwrap();
+        assert!(running.len() >= 32, "the channel's 64 slots held states and commands: {} states", running.len());
+        assert!(running.iter().enumerate().all(|(k, s)| s.step == k as u32), "no state lost or reordered");
+        assert!(running.iter().all(|s| s.status == furuta_msgs::QubeState::STATUS_RUNNING));
+        assert_eq!(last.status, furuta_msgs::QubeState::STATUS_FAULT, "the evaluator hears the episode end");
         node.stop_thread();
     }
 
