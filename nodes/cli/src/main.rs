@@ -36,6 +36,7 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
+#[allow(clippy::large_enum_variant)] // parsed once per process: its size costs nothing
 enum Command {
     /// Print the LQR gains θ = −K in the controller's convention (u = θ·x).
     Lqr(lqr::LqrArgs),

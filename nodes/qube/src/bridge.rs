@@ -14,6 +14,7 @@
 //!   published at sample k with the voltage applied over [k−1, k]; then the newest command (the
 //!   answer to state k−1) is held until sample k+1. A command `hold_limit` samples old ends the
 //!   episode at 0 V with STATUS_COMM_FAULT, which the evaluator re-runs.
+//!
 //! Between episodes the reset brings the pendulum upright into the initial-state box; episodes
 //! start at step 0 from there.
 
