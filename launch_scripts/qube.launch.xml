@@ -26,6 +26,7 @@
     <param name="card_id" value="$(var card_id)"/>
     <param name="joint_state_every" value="10"/>
     <param name="evaluator:robustness_kind" value="$(var robustness)"/>
+    <param name="telemetry_listeners" value="1"/>
   </node>
   <node pkg="furuta_mobo" exec="furuta" name="recorder" args="node recorder" on_exit="shutdown">
     <param from="$(var params_file)"/>

@@ -228,8 +228,11 @@ fn simulation_processes(training: &Training, args: &TrainArgs, domain: u16) -> L
     let realtime = args.realtime || args.sim.plant == crate::common::Profile::Qube;
     let nodes = if realtime && !args.dds_loop {
         // The rig: plant (with the law in its loop) and evaluator in one process, so the 500 Hz
-        // loop and its judgement never cross a network hop.
+        // loop and its judgement never cross a network hop. A recorder here hears every sample.
         plant.append(&mut evaluator);
+        if args.record != "none" {
+            plant.push("telemetry_listeners:=1".into());
+        }
         vec![node("plant+evaluator", plant)]
     } else {
         if args.dds_loop {

@@ -322,7 +322,7 @@ fn signal_the_bridge(name: &str, domain: u16, sig: &str) -> (Rig, Option<std::pr
     let rig = Rig::new(name);
     let child = rig.train("", domain, 5).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
     let mut reaper = Reaper(Some(child));
-    assert!(rig.wait_for("led 0,1,0", Duration::from_secs(40)), "no episode began:\n{}", rig.state());
+    assert!(rig.wait_for("led 0,1,0", Duration::from_secs(120)), "no episode began:\n{}", rig.state());
     std::thread::sleep(Duration::from_millis(200));
     let bridge = rig.bridge_pid().expect("the bridge process");
     signal(bridge, sig);

@@ -34,7 +34,10 @@
 //!   the optimizer's run directory (checkpoint after every evaluation) and budget;
 //! - `listeners:=N` — the optimizer waits for N subscribers of `/optimizer/candidate` before its first
 //!   suggestion (default 1, the evaluator; 2 with a recorder that must not miss it);
-//! - `bag:=DIR` — the recorder's bag directory (must not exist).
+//! - `bag:=DIR` — the recorder's bag directory (must not exist);
+//! - `telemetry_listeners:=N` — with a local loop, the evaluator starts no episode before N
+//!   subscribers in other processes (a recorder) hear the loop's streams, so a bag misses none of
+//!   an episode's samples (default 0).
 //!
 //! The viewer (a live view for Foxglove over its WebSocket protocol, crate furuta-viewer) is
 //! configured by its `viewer` section: `-p port:=8765` (`-p viewer:port:=8765` in a process of
@@ -132,6 +135,8 @@ pub struct NodeOptions {
     pub iterations: Option<usize>,
     pub bag: Option<PathBuf>,
     pub listeners: usize,
+    /// Remote subscribers of the loop's streams the rig waits for (`telemetry_listeners:=N`).
+    pub telemetry_listeners: usize,
     pub card: furuta_qube::CardOptions,
     pub reset_swing_up: bool,
     /// Where the realtime plant's commands come from (`loop:=local|dds`).
@@ -163,6 +168,7 @@ impl Default for NodeOptions {
             iterations: None,
             bag: None,
             listeners: 1,
+            telemetry_listeners: 0,
             card: furuta_qube::CardOptions::default(),
             reset_swing_up: false,
             inner_loop: InnerLoopOption::Local,
@@ -211,6 +217,7 @@ impl NodeOptions {
             "out" => self.out = Some(PathBuf::from(value)),
             "bag" => self.bag = Some(PathBuf::from(value)),
             "listeners" => self.listeners = value.parse().ok().filter(|n| *n > 0).ok_or_else(|| bad("expected a count > 0"))?,
+            "telemetry_listeners" => self.telemetry_listeners = value.parse().map_err(|_| bad("expected a count"))?,
             "method" => {
                 value.parse::<TrainMethod>().map_err(|e| bad(&e))?;
                 self.method = value.into();
@@ -313,7 +320,11 @@ pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Resul
             }
             let node = EvaluatorNode::new("evaluator", configs.evaluator.clone(), configs.evaluator.robustness_kind, &options.scenario)
                 .map_err(GraphError::from)?;
-            let ready = if options.local_loop() { Ready::evaluator_of_local_loop() } else { Ready::evaluator() };
+            let ready = if options.local_loop() {
+                Ready::evaluator_of_local_loop(options.telemetry_listeners)
+            } else {
+                Ready::evaluator()
+            };
             (Box::new(node), ready)
         }
         other => return Err(LaunchError::Usage(format!("unknown node `{other}` (nodes: {})", NODE_KINDS.join(", ")))),

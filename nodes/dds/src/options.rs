@@ -47,10 +47,17 @@ impl Ready {
     }
 
     /// The same where the plant runs the law in its own loop (`loop:=local`): the plant alone
-    /// hears the request, and publishes both streams.
-    pub fn evaluator_of_local_loop() -> Vec<Ready> {
+    /// hears the request, and publishes both streams; and `remote` subscribers of both streams in
+    /// other processes (a recorder) are matched first, since a volatile writer sends nothing to a
+    /// reader it has not matched yet (a bag then missed the first seconds of one stream).
+    pub fn evaluator_of_local_loop(remote: usize) -> Vec<Ready> {
         let mut rules = Self::evaluator();
         rules[0] = Ready::Subscribers { topic: topics::EPISODE_REQUEST.into(), count: 1 };
+        if remote > 0 {
+            // The evaluator here is one subscriber of each.
+            rules.push(Ready::Subscribers { topic: topics::STATE.into(), count: 1 + remote });
+            rules.push(Ready::Subscribers { topic: topics::COMMAND.into(), count: 1 + remote });
+        }
         rules
     }
 }

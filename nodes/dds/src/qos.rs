@@ -61,7 +61,7 @@ mod tests {
         let w = writer_qos(&topics::LOOP);
         let r = reader_qos(&topics::LOOP);
         assert!(matches!(w.reliability, qos::Reliability::Reliable { .. }));
-        assert_eq!(w.history, History::KeepLast { depth: 10 });
+        assert_eq!(w.history, History::KeepLast { depth: topics::LOOP.depth });
         assert_eq!(r.history, History::KeepLast { depth: RELIABLE_READER_DEPTH });
         let c = reader_qos(&topics::CLOCK_QOS);
         assert_eq!((c.reliability, c.history), (qos::Reliability::BestEffort, History::KeepLast { depth: 1 }));

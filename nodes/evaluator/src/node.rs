@@ -234,7 +234,9 @@ impl Node for EvaluatorNode {
             }
             Message::QubeCommand(command) => {
                 let Some(episode) = self.current.as_mut().and_then(|c| c.episode.as_mut()) else { return Ok(()) };
-                episode.on_command(command).map_err(|e| NodeError::new(&self.name, e))?;
+                if episode.on_command(command).map_err(|e| NodeError::new(&self.name, e.to_string()))? {
+                    self.finish(ctx);
+                }
             }
             other => return Err(NodeError::new(&self.name, format!("unexpected {}", other.type_name()))),
         }

@@ -21,6 +21,13 @@ pub struct EpisodeTracker {
     judge: EpisodeJudge,
     /// States not yet answered, by step.
     unanswered: BTreeMap<u32, QubeState>,
+    /// Commands that came before their state, by step: a loop closed in one process publishes
+    /// state k and command k together, and a recorder in another process may hear them in either
+    /// order (two DDS topics). They pair when the state comes; both streams are in step order, so
+    /// pairs still complete in step order.
+    early: BTreeMap<u32, QubeCommand>,
+    /// The closing sample, when it came before the last commands.
+    closing: Option<QubeState>,
     latency_sum: f64,
     latency_count: u32,
     last_state_ns: Option<i64>,
@@ -33,6 +40,8 @@ impl EpisodeTracker {
             spec: spec.clone(),
             judge: EpisodeJudge::for_spec(cfg, spec)?,
             unanswered: BTreeMap::new(),
+            early: BTreeMap::new(),
+            closing: None,
             latency_sum: 0.0,
             latency_count: 0,
             last_state_ns: None,
@@ -53,35 +62,67 @@ impl EpisodeTracker {
         if let Some(last) = self.last_state_ns.replace(ns) {
             self.periods.push((ns - last) as f64 * 1e-9);
         }
-        match state.status {
-            QubeState::STATUS_RUNNING => {
-                self.unanswered.insert(state.step, *state);
-                Ok(false)
+        if state.status == QubeState::STATUS_RUNNING {
+            self.unanswered.insert(state.step, *state);
+            if let Some(command) = self.early.remove(&state.step) {
+                self.pair(&command)?;
             }
-            QubeState::STATUS_FAILED => {
-                // The plant switched the motor off at this sample: judged with u = 0.
-                self.judge.push(state.step, state.alpha, state.beta, 0.0)?;
+            return Ok(false);
+        }
+        // The closing sample is judged once every state before it has its command.
+        if self.unanswered.is_empty() {
+            self.close(state)?;
+            return Ok(true);
+        }
+        self.closing = Some(*state);
+        Ok(false)
+    }
+
+    /// One command; true when it completes an episode whose closing sample came first.
+    pub fn on_command(&mut self, command: &QubeCommand) -> Result<bool, EvaluatorError> {
+        if command.episode_id != self.spec.episode_id {
+            return Ok(false);
+        }
+        if !self.unanswered.contains_key(&command.step) {
+            self.early.insert(command.step, *command);
+            return Ok(false);
+        }
+        self.pair(command)?;
+        match self.closing {
+            Some(last) if self.unanswered.is_empty() => {
+                self.closing = None;
+                self.close(&last)?;
                 Ok(true)
             }
-            QubeState::STATUS_DONE => Ok(true),
-            _ => {
-                self.judge.report_fault();
-                Ok(true)
-            }
+            _ => Ok(false),
         }
     }
 
-    /// One command; an error if it answers a state never seen.
-    pub fn on_command(&mut self, command: &QubeCommand) -> Result<(), String> {
-        if command.episode_id != self.spec.episode_id {
-            return Ok(());
-        }
-        let Some(state) = self.unanswered.remove(&command.step) else {
-            return Err(format!("command for step {} of episode {} without its state", command.step, command.episode_id));
-        };
+    /// A command with its state (present in `unanswered`): one sample for the judge.
+    fn pair(&mut self, command: &QubeCommand) -> Result<(), EvaluatorError> {
+        let state = self.unanswered.remove(&command.step).expect("callers checked");
         self.latency_sum += (command.stamp.as_nanos() - state.stamp.as_nanos()) as f64 * 1e-9;
         self.latency_count += 1;
-        self.judge.push(state.step, state.alpha, state.beta, command.voltage).map_err(|e| e.to_string())?;
+        self.judge.push(state.step, state.alpha, state.beta, command.voltage)?;
+        Ok(())
+    }
+
+    /// The episode's closing sample: FAILED enters the return with u = 0 (the plant switched the
+    /// motor off there), DONE ends it, any other status (a plant or communication fault) makes it a
+    /// fault, unjudged.
+    fn close(&mut self, state: &QubeState) -> Result<(), EvaluatorError> {
+        if !self.early.is_empty() {
+            // Commands whose states never came: samples were lost, so the episode is no data.
+            self.judge.report_fault();
+            return Ok(());
+        }
+        match state.status {
+            QubeState::STATUS_FAILED => {
+                self.judge.push(state.step, state.alpha, state.beta, 0.0)?;
+            }
+            QubeState::STATUS_DONE => {}
+            _ => self.judge.report_fault(),
+        }
         Ok(())
     }
 
@@ -113,4 +154,102 @@ fn std_dev(values: &[f64]) -> f64 {
     }
     let mean = values.iter().sum::<f64>() / values.len() as f64;
     (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (values.len() - 1) as f64).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use furuta_msgs::{Message, Time};
+
+    fn spec(duration: f64) -> EpisodeSpec {
+        EpisodeSpec {
+            episode_id: 3,
+            candidate_id: 1,
+            gains: [0.0; 4],
+            kappa: 1.0,
+            delay_steps: 0,
+            duration,
+            failure_angle: 0.35,
+            seed: 0,
+            scenario: "standard".into(),
+            initial_state: [0.0; 4],
+        }
+    }
+
+    /// An episode of `n` samples (steps 0 … n−1 answered, step n closes it), as the loop publishes
+    /// it: state k then command k.
+    fn episode(n: u32, closing: u8) -> Vec<Message> {
+        let mut out = Vec::new();
+        for k in 0..=n {
+            let stamp = Time::from_nanos(u64::from(k) * 2_000_000);
+            let beta = 0.01 * (f64::from(k) * 0.3).sin();
+            let status = if k == n { closing } else { QubeState::STATUS_RUNNING };
+            out.push(Message::QubeState(QubeState { stamp, episode_id: 3, step: k, alpha: 0.002, beta, voltage: 0.5, status }));
+            if k < n {
+                out.push(Message::QubeCommand(QubeCommand { stamp, episode_id: 3, step: k, voltage: -0.2 * beta }));
+            }
+        }
+        out
+    }
+
+    /// Feeds messages in order; the result once the tracker says the episode is over.
+    fn feed(messages: &[Message]) -> Option<EpisodeResult> {
+        let cfg = EvaluatorConfig::default();
+        let mut t = EpisodeTracker::new(&cfg, &spec(0.2)).unwrap();
+        for m in messages {
+            let done = match m {
+                Message::QubeState(s) => t.on_state(s).unwrap(),
+                Message::QubeCommand(c) => t.on_command(c).unwrap(),
+                _ => false,
+            };
+            if done {
+                return Some(t.result().1);
+            }
+        }
+        None
+    }
+
+    /// The same messages as a recorder in another process may hear the two topics: each command
+    /// ahead of its state (`early`), or each command behind the next state (`late`: the closing
+    /// state then comes before the last command).
+    fn reordered(messages: &[Message], early: bool) -> Vec<Message> {
+        let states: Vec<&Message> = messages.iter().filter(|m| matches!(m, Message::QubeState(_))).collect();
+        let commands: Vec<&Message> = messages.iter().filter(|m| matches!(m, Message::QubeCommand(_))).collect();
+        let mut out = Vec::new();
+        for (k, s) in states.iter().enumerate() {
+            if early {
+                out.extend(commands.get(k).map(|c| (*c).clone()));
+                out.push((*s).clone());
+            } else {
+                out.push((*s).clone());
+                out.extend(k.checked_sub(1).and_then(|j| commands.get(j)).map(|c| (*c).clone()));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_order_two_topics_arrive_in_does_not_change_the_judgement() {
+        for closing in [QubeState::STATUS_DONE, QubeState::STATUS_FAILED, QubeState::STATUS_COMM_FAULT] {
+            let ordered = episode(100, closing);
+            let (early, late) = (reordered(&ordered, true), reordered(&ordered, false));
+            assert!(matches!(early[0], Message::QubeCommand(_)) && matches!(late.last(), Some(Message::QubeCommand(_))));
+            let a = feed(&ordered).expect("ends");
+            assert_eq!(feed(&early).expect("ends"), a, "status {closing}, commands first");
+            assert_eq!(feed(&late).expect("ends"), a, "status {closing}, commands behind");
+            assert_eq!(a.fault, closing == QubeState::STATUS_COMM_FAULT);
+            if closing == QubeState::STATUS_DONE {
+                assert_eq!(a.steps, 100, "every answered sample judged: {a:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_state_that_never_came_makes_the_episode_a_fault() {
+        let mut messages = episode(100, QubeState::STATUS_DONE);
+        // Drop state 40 (its command stays).
+        messages.retain(|m| !matches!(m, Message::QubeState(s) if s.step == 40));
+        let r = feed(&messages).expect("ends");
+        assert!(r.fault, "a lost sample is no data point: {r:?}");
+    }
 }

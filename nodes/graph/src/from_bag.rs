@@ -265,8 +265,12 @@ pub fn rejudge(bag: &Path, evaluator: Option<EvaluatorConfig>) -> Result<Rejudge
                 }
             }
             Message::QubeCommand(c) => {
-                if let Some((_, t, false)) = trackers.get_mut(&c.episode_id) {
-                    t.on_command(&c).map_err(|e| GraphError::Inconsistent(format!("episode {}: {e}", c.episode_id)))?;
+                if let Some((request, t, done)) = trackers.get_mut(&c.episode_id)
+                    && !*done
+                    && t.on_command(&c).map_err(|e| GraphError::Inconsistent(format!("episode {}: {e}", c.episode_id)))?
+                {
+                    *done = true;
+                    close(c.episode_id, t, request, &mut judged);
                 }
             }
             Message::EpisodeResult(r) => {
