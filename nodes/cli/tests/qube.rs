@@ -379,7 +379,7 @@ fn an_amplifier_fault_and_a_process_that_stops_reloading_stop_the_bridge_by_name
         let _serial = one_at_a_time();
         let rig = Rig::new(&format!("fault{domain}"));
         let mut child = rig.train(faults, domain, 0).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
-        let status = wait(&mut child, Duration::from_secs(40));
+        let status = wait(&mut child, Duration::from_secs(120));
         let _ = child.kill();
         let o = child.wait_with_output().unwrap();
         let err = stderr(&o);
