@@ -2,6 +2,11 @@
 # The test command of furuta-mobo (see README): installs what the tests need on a fresh machine
 # (the independent Python implementations they compare against, in .venv), then runs every test.
 # Extra arguments go to `cargo test` (e.g. `tests/run.sh -p furuta-msgs`).
+#
+# Every test binary runs even when one fails (--no-fail-fast), and the last line counts what
+# passed and failed in all of them. Then it checks that the tests left nothing behind: no file in
+# the run's own temporary directory, no process they started. Exit status: non-zero if a build or
+# a test failed or something was left behind.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -17,5 +22,81 @@ npm ci --prefix tests/js --no-audit --no-fund --silent
 # run time: cargo test does not build a cdylib or another package's binary for them.
 cargo build --release --locked -p furuta-fake-hil
 
+# The run's own temporary directory: tempfile, std::env::temp_dir and the Python/Node clients all
+# honour TMPDIR, so whatever is in it afterwards was left by a test, whoever else uses /tmp. Every
+# process started by a test inherits FURUTA_TEST_RUN, which is how the leftover check finds them
+# (and only them: never another user's furuta on a shared machine).
+run_id="$$-$(date +%s)"
+base_tmp="${TMPDIR:-/tmp}"
+run_tmp="$(mktemp -d "$base_tmp/furuta-tests-$run_id.XXXXXX")"
+log="$base_tmp/furuta-tests-$run_id.log"
+export FURUTA_TEST_RUN="$run_id"
+
+# The processes carrying this run's marker, other than this script and its cargo/libtest (none
+# should remain once cargo returns): pid and command line, one a line.
+leftover_processes() {
+    local env pid
+    for env in /proc/[0-9]*/environ; do
+        pid="${env#/proc/}"; pid="${pid%/environ}"
+        [ "$pid" = "$$" ] && continue
+        if tr '\0' '\n' < "$env" 2>/dev/null | grep -qx "FURUTA_TEST_RUN=$run_id"; then
+            printf '%s %s\n' "$pid" "$(tr '\0' ' ' < "/proc/$pid/cmdline" 2>/dev/null)"
+        fi
+    done
+}
+
 # Release profile: the numerics tests run thousands of simulated episodes.
-cargo test --release --workspace --locked "$@"
+start=$(date +%s)
+set +e
+TMPDIR="$run_tmp" cargo test --release --workspace --locked --no-fail-fast "$@" 2>&1 | tee "$log"
+status=${PIPESTATUS[0]}
+set -e
+elapsed=$(( $(date +%s) - start ))
+
+# One line for the whole run, from libtest's `test result:` lines and cargo's `Running` /
+# `Doc-tests` headers. The failed binaries are the ones cargo lists at the end (that list also
+# has a binary that died without a result line: a crash, a signal).
+summary=$(awk -v elapsed="$elapsed" '
+    /^ *(Running|Doc-tests) / { binaries++; current = $0; sub(/^ *(Running|Doc-tests) /, "", current); sub(/ \(.*$/, "", current) }
+    /^test result: / {
+        for (i = 1; i <= NF; i++) {
+            if ($(i + 1) ~ /^passed/) passed += $i
+            if ($(i + 1) ~ /^failed/) { failed += $i; if ($i > 0) bad = bad (bad ? ", " : "") current }
+            if ($(i + 1) ~ /^ignored/) ignored += $i
+        }
+    }
+    /^error: [0-9]+ targets? failed:/ { listing = 1; next }
+    listing && /^ +`.*`$/ { gsub(/^ +`|`$/, ""); crashed = crashed (crashed ? ", " : "") $0; next }
+    { listing = 0 }
+    END {
+        if (!binaries) exit 1
+        printf "tests: %d passed, %d failed, %d ignored in %d binaries; failed binaries: %s; %d min %d s\n", passed, failed, ignored, binaries, (crashed ? crashed : (bad ? bad : "none")), elapsed / 60, elapsed % 60
+    }' "$log") || summary=""
+rm -f "$log"
+
+# Nothing left behind. Processes first (a live child may still be writing its files); they are
+# named, then stopped, and the files named, then removed, so the next run starts clean.
+sleep 1
+procs=$(leftover_processes)
+files=$(cd "$run_tmp" && find . -mindepth 1 -maxdepth 1 | sed 's|^\./||' | sort)
+if [ -n "$procs" ]; then
+    echo "tests: leftover processes started by the tests (pid, command line):" >&2
+    echo "$procs" | sed 's/^/  /' >&2
+    echo "$procs" | while read -r pid _; do kill -TERM "$pid" 2>/dev/null || true; done
+fi
+if [ -n "$files" ]; then
+    echo "tests: leftover files in the tests' temporary directory ($run_tmp):" >&2
+    echo "$files" | sed 's/^/  /' >&2
+fi
+rm -rf "$run_tmp"
+
+if [ -z "$summary" ]; then
+    echo "tests: no test ran: the build failed (see above)"
+    exit $(( status ? status : 1 ))
+fi
+echo "$summary"
+if [ -n "$procs$files" ]; then
+    echo "tests: left behind: $(printf '%s' "$procs" | grep -c '^' || true) processes, $(printf '%s' "$files" | grep -c '^' || true) files (named above)"
+    exit 1
+fi
+exit "$status"
