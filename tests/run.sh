@@ -25,15 +25,15 @@ cargo build --release --locked -p furuta-fake-hil
 # The run's own temporary directory: tempfile, std::env::temp_dir and the Python/Node clients all
 # honour TMPDIR, so whatever is in it afterwards was left by a test, whoever else uses /tmp. Every
 # process started by a test inherits FURUTA_TEST_RUN, which is how the leftover check finds them
-# (and only them: never another user's furuta on a shared machine).
+# (and only them: never another user's furuta on a shared machine); only cargo test gets it, not
+# this script's own subshells.
 run_id="$$-$(date +%s)"
 base_tmp="${TMPDIR:-/tmp}"
 run_tmp="$(mktemp -d "$base_tmp/furuta-tests-$run_id.XXXXXX")"
 log="$base_tmp/furuta-tests-$run_id.log"
-export FURUTA_TEST_RUN="$run_id"
 
-# The processes carrying this run's marker, other than this script and its cargo/libtest (none
-# should remain once cargo returns): pid and command line, one a line.
+# The processes carrying this run's marker (none should remain once cargo test returns): pid and
+# command line, one a line.
 leftover_processes() {
     local env pid
     for env in /proc/[0-9]*/environ; do
@@ -48,7 +48,7 @@ leftover_processes() {
 # Release profile: the numerics tests run thousands of simulated episodes.
 start=$(date +%s)
 set +e
-TMPDIR="$run_tmp" cargo test --release --workspace --locked --no-fail-fast "$@" 2>&1 | tee "$log"
+TMPDIR="$run_tmp" FURUTA_TEST_RUN="$run_id" cargo test --release --workspace --locked --no-fail-fast "$@" 2>&1 | tee "$log"
 status=${PIPESTATUS[0]}
 set -e
 elapsed=$(( $(date +%s) - start ))

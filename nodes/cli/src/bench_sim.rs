@@ -10,18 +10,14 @@ use furuta_graph::{DirectRunner, evaluate_composed};
 use furuta_msgs::{Message, QubeCommand, QubeState};
 use furuta_runtime::{ComposedExecutor, Context, Interface, Node, NodeError, TopicSpec, topics};
 
-use crate::common::{SimArgs, default_lqr};
+use crate::common::{MeasureArgs, SimArgs, default_lqr};
 
 #[derive(Debug, Args)]
 pub struct BenchSimArgs {
     #[command(flatten)]
     sim: SimArgs,
-    /// Repetitions of each measurement (the best is reported).
-    #[arg(long, default_value_t = 5)]
-    reps: u32,
-    /// Print one JSON object.
-    #[arg(long)]
-    json: bool,
+    #[command(flatten)]
+    measure: MeasureArgs,
 }
 
 /// Best wall time (s) of `reps` runs of `f`.
@@ -103,13 +99,13 @@ pub fn run(args: &BenchSimArgs) -> anyhow::Result<()> {
         initial_state: [0.02, 0.02, 0.05, -0.05],
     };
     let outcome = runner.run_episode(&spec, None)?;
-    let episode_s = best(args.reps * 20, || runner.run_episode(&spec, None));
+    let episode_s = best(args.measure.reps * 20, || runner.run_episode(&spec, None));
     let report = runner.evaluate(0, gains, RobustnessKind::Gain, "standard")?;
-    let direct_eval_s = best(args.reps, || runner.evaluate(0, gains, RobustnessKind::Gain, "standard"));
-    let composed_eval_s = best(args.reps, || evaluate_composed(&configs, profile, &[gains], RobustnessKind::Gain, "standard", Vec::new()));
-    let routing_ns = (0..args.reps).map(|_| routing_ns_per_message(2_000_000)).fold(f64::INFINITY, f64::min);
+    let direct_eval_s = best(args.measure.reps, || runner.evaluate(0, gains, RobustnessKind::Gain, "standard"));
+    let composed_eval_s = best(args.measure.reps, || evaluate_composed(&configs, profile, &[gains], RobustnessKind::Gain, "standard", Vec::new()));
+    let routing_ns = (0..args.measure.reps).map(|_| routing_ns_per_message(2_000_000)).fold(f64::INFINITY, f64::min);
     let steps = outcome.steps;
-    if args.json {
+    if args.measure.json {
         println!(
             "{}",
             serde_json::json!({

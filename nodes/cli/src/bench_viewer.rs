@@ -17,18 +17,14 @@ use furuta_runtime::topics;
 use furuta_viewer::client::Client;
 use furuta_viewer::{ViewerConfig, ViewerNode, ViewerStats};
 
-use crate::common::{SimArgs, default_lqr};
+use crate::common::{MeasureArgs, SimArgs, default_lqr};
 
 #[derive(Debug, Args)]
 pub struct BenchViewerArgs {
     #[command(flatten)]
     sim: SimArgs,
-    /// Repetitions of each measurement (the best is reported).
-    #[arg(long, default_value_t = 5)]
-    reps: u32,
-    /// Print one JSON object.
-    #[arg(long)]
-    json: bool,
+    #[command(flatten)]
+    measure: MeasureArgs,
 }
 
 /// A client on its own thread: subscribes to every graph topic, then counts frames until stopped.
@@ -134,7 +130,7 @@ pub fn run(args: &BenchViewerArgs) -> anyhow::Result<()> {
     let mut cases: Vec<Case> =
         kinds.iter().map(|(name, ..)| Case { name, seconds: f64::INFINITY, messages: 0, viewer: None, frames: None }).collect();
     // Round-robin over the cases, so a busy machine slows them alike; the best of each is kept.
-    for _ in 0..args.reps.max(1) {
+    for _ in 0..args.measure.reps.max(1) {
         for (best, &(name, what, client)) in cases.iter_mut().zip(&kinds) {
             let viewer = what == Extra::Viewer;
             let mut extra: Vec<Box<dyn furuta_runtime::Node>> = Vec::new();
@@ -162,7 +158,7 @@ pub fn run(args: &BenchViewerArgs) -> anyhow::Result<()> {
         }
     }
     // The server's start and stop (thread, runtime, bind, shutdown), included in the viewer cases.
-    let lifetime_s = (0..args.reps.max(1))
+    let lifetime_s = (0..args.measure.reps.max(1))
         .map(|_| -> anyhow::Result<f64> {
             let t0 = Instant::now();
             let mut v = ViewerNode::start("viewer", &config, &topics::graph())?;
@@ -173,7 +169,7 @@ pub fn run(args: &BenchViewerArgs) -> anyhow::Result<()> {
         .into_iter()
         .fold(f64::INFINITY, f64::min);
     let base = cases[0].seconds;
-    if args.json {
+    if args.measure.json {
         let list: Vec<serde_json::Value> = cases
             .iter()
             .map(|c| {
@@ -188,7 +184,7 @@ pub fn run(args: &BenchViewerArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::json!({"cases": list, "viewer_start_stop_s": lifetime_s}));
         return Ok(());
     }
-    println!("one candidate evaluation over the composed graph ({} messages routed), best of {}:", cases[0].messages, args.reps);
+    println!("one candidate evaluation over the composed graph ({} messages routed), best of {}:", cases[0].messages, args.measure.reps);
     for c in &cases {
         print!(
             "    {:<32} {:>8.1} ms  {:>+6.1} %  {:>+6.1} ns/message",

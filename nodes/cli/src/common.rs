@@ -107,6 +107,17 @@ impl From<Robustness> for RobustnessKind {
     }
 }
 
+/// How a timing bench repeats and prints its measurements (`furuta bench sim`, `bench viewer`).
+#[derive(Debug, Clone, Args)]
+pub struct MeasureArgs {
+    /// Repetitions of each measurement (the best is reported).
+    #[arg(long, default_value_t = 5)]
+    pub reps: u32,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
 /// The simulated setup: parameter files, plant profile, seed.
 #[derive(Debug, Clone, Args)]
 pub struct SimArgs {

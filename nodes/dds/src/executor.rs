@@ -137,6 +137,9 @@ struct Topic {
     /// (node, the node's own name for the topic).
     subscribers: Vec<(usize, String)>,
     local_publishers: usize,
+    /// Declared with [`furuta_runtime::TopicSpec::many_publishers`] by one of its nodes: read from DDS even when
+    /// a local node publishes it.
+    many_publishers: bool,
     /// Discovered endpoints of other participants on this topic (for readiness).
     remote_readers: BTreeSet<GUID>,
     remote_writers: BTreeSet<GUID>,
@@ -290,6 +293,7 @@ impl DdsExecutor {
             let t = self.topic(&name, &self.opts.resolve(&spec.name), spec.type_name, spec.qos, index)?;
             self.topics[t].publish = true;
             self.topics[t].local_publishers += 1;
+            self.topics[t].many_publishers |= spec.many_publishers;
             published.insert(spec.name, t);
         }
         for spec in subscribes {
@@ -299,6 +303,7 @@ impl DdsExecutor {
             }
             let t = self.topic(&name, &self.opts.resolve(&spec.name), spec.type_name, spec.qos, index)?;
             self.topics[t].subscribe = true;
+            self.topics[t].many_publishers |= spec.many_publishers;
             self.topics[t].subscribers.push((index, spec.name));
         }
         self.slots.push(Slot { node, name, publishes: published, pairing: None, parameters });
@@ -327,6 +332,7 @@ impl DdsExecutor {
             readers: Vec::new(),
             subscribers: Vec::new(),
             local_publishers: 0,
+            many_publishers: false,
             remote_readers: BTreeSet::new(),
             remote_writers: BTreeSet::new(),
         });
@@ -349,6 +355,7 @@ impl DdsExecutor {
             for spec in topics::graph() {
                 let t = self.topic("executor", &spec.name, spec.type_name, spec.qos, owner)?;
                 self.topics[t].subscribe = true;
+                self.topics[t].many_publishers |= spec.many_publishers;
             }
         }
         if self.opts.use_sim_time {
@@ -408,7 +415,6 @@ impl DdsExecutor {
         // Token → topic of the reader.
         let mut reader_topics = Vec::new();
         let wildcard = self.wildcard.clone();
-        let diagnostics = self.opts.resolve(topics::DIAGNOSTICS);
         for (i, t) in self.topics.iter_mut().enumerate() {
             if t.publish {
                 t.writer = Some(Writer::create(&mut ros_nodes[t.owner], &t.name, t.type_name, qos::writer_qos(&t.qos))?);
@@ -416,9 +422,10 @@ impl DdsExecutor {
             // A topic a local node publishes is not read from DDS: its samples are routed
             // in-process, and in the graph each topic has a single publishing node. (RustDDS would
             // also match the local reader and push every sample through it.)
-            // `/diagnostics` is the exception: many nodes publish it by convention, so it is read
-            // from DDS too (own samples are dropped by GUID prefix, like every topic's).
-            if t.local_publishers > 0 && t.name != diagnostics {
+            // A topic with many publishers by convention (`/diagnostics`, TopicSpec::many_publishers)
+            // is read from DDS too, for the remote ones (own samples are dropped by GUID prefix,
+            // like every topic's).
+            if t.local_publishers > 0 && !t.many_publishers {
                 continue;
             }
             let mut targets: Vec<Target> = t.subscribers.iter().map(|(n, _)| Target::Node(*n)).collect();

@@ -61,9 +61,6 @@ use crate::params::{Check, NodeParameters};
 use crate::rosargs::RosArgs;
 use crate::{DdsError, DdsExecutor, DdsOptions, DdsStats, Ready};
 
-/// The nodes `furuta node` can start.
-pub const NODE_KINDS: &[&str] = &["plant", "controller", "evaluator", "optimizer", "recorder", "viewer"];
-
 /// What went wrong, and the exit code it means.
 #[derive(Debug, thiserror::Error)]
 pub enum LaunchError {
@@ -227,94 +224,137 @@ fn parse_bool(value: &str) -> Option<bool> {
     }
 }
 
-/// One node of a kind, with its readiness rule. **Adding a node kind is one arm here** (and its
-/// name in [`NODE_KINDS`]).
+/// A node kind: everything the launcher knows of it, in one row of [`KINDS`]. **Adding a node kind
+/// is one row there** (and its functions).
+struct NodeKind {
+    name: &'static str,
+    /// The node and its readiness rules.
+    build: fn(&Configs, &NodeOptions) -> Result<(Box<dyn Node>, Vec<Ready>), LaunchError>,
+    /// What [`check`] does for it: everything `build` checks, without creating anything on disk or
+    /// binding a port (the kinds whose building creates nothing are built and dropped).
+    check: fn(&Configs, &NodeOptions) -> Result<(), LaunchError>,
+    /// Its ROS parameters: which may change while it runs and why the others may not; `None`: it
+    /// declares none (module [`crate::params`]).
+    parameters: fn(&NodeOptions) -> Option<(fn(&str) -> bool, &'static str)>,
+}
+
+/// The nodes `furuta node` can start, in the order usage messages name them.
+const KINDS: &[NodeKind] = &[
+    NodeKind { name: "plant", build: build_plant, check: check_plant, parameters: plant_parameters },
+    NodeKind { name: "controller", build: build_controller, check: |c, o| build_controller(c, o).map(drop), parameters: controller_parameters },
+    NodeKind { name: "evaluator", build: build_evaluator, check: |c, o| build_evaluator(c, o).map(drop), parameters: run_fixed_parameters },
+    NodeKind { name: "optimizer", build: build_optimizer, check: check_optimizer, parameters: run_fixed_parameters },
+    NodeKind { name: "recorder", build: build_recorder, check: check_recorder, parameters: |_| None },
+    NodeKind { name: "viewer", build: build_viewer, check: check_viewer, parameters: viewer_parameters },
+];
+
+/// The names of the node kinds, as usage messages list them.
+pub fn node_kinds() -> Vec<&'static str> {
+    KINDS.iter().map(|k| k.name).collect()
+}
+
+fn kind_of(kind: &str) -> Result<&'static NodeKind, LaunchError> {
+    KINDS
+        .iter()
+        .find(|k| k.name == kind)
+        .ok_or_else(|| LaunchError::Usage(format!("unknown node `{kind}` (nodes: {})", node_kinds().join(", "))))
+}
+
+/// One node of a kind, with its readiness rule (the kind's row of [`KINDS`]).
 pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Result<(Box<dyn Node>, Vec<Ready>), LaunchError> {
-    Ok(match kind {
-        "plant" if options.profile == "qube" || options.realtime => {
-            let cfg = bridge_config(configs)?;
-            let ready_box = configs.evaluator.initial_state_range_deg;
-            let inner = match options.inner_loop {
-                InnerLoopOption::Local => furuta_qube::InnerLoop::Local(configs.controller.clone()),
-                InnerLoopOption::Dds => furuta_qube::InnerLoop::Remote,
-            };
-            let node = if options.profile == "qube" {
-                furuta_qube::qube_node(&configs.plant, cfg, ready_box, options.hold_limit, &options.card, inner)
-            } else if options.inner_loop == InnerLoopOption::Dds && !options.reset_swing_up {
-                // The middleware experiment without a reset: the simulated plant ticked by the
-                // executor, its commands from a controller node over DDS.
-                let plant = PlantNode::new("plant", configs.plant.clone(), &options.profile, options.joint_state_every)
-                    .map_err(GraphError::from)?
-                    .realtime(options.hold_limit);
-                return Ok((Box::new(plant), vec![]));
-            } else {
-                furuta_qube::simulated_node(
-                    &configs.plant,
-                    &options.profile,
-                    cfg,
-                    ready_box,
-                    options.hold_limit,
-                    configs.evaluator.seed,
-                    options.reset_swing_up,
-                    inner,
-                )
-            };
-            (Box::new(node.map_err(qube_error)?.with_joint_states(options.joint_state_every)), vec![])
-        }
-        "plant" => {
-            if options.reset_swing_up {
-                return Err(LaunchError::Usage("-p reset:=swing_up: needs -p timing:=realtime (the reset runs in real time)".into()));
-            }
-            let plant =
-                PlantNode::new("plant", configs.plant.clone(), &options.profile, options.joint_state_every).map_err(GraphError::from)?;
-            (Box::new(plant), vec![])
-        }
-        "optimizer" => {
-            let out = options.out.clone().ok_or_else(|| LaunchError::Usage("the optimizer needs its run directory: -p out:=DIR".into()))?;
-            let method: TrainMethod = options.method.parse().map_err(LaunchError::Usage)?;
-            let training = Training::prepare(
-                configs,
-                TrainOptions {
-                    iterations: options.iterations,
-                    resume: options.resume,
-                    profile: options.profile.clone(),
-                    scenario: options.scenario.clone(),
-                    ..TrainOptions::new(method, out)
-                },
-            )?;
-            // It speaks first: wait for an evaluator to hear candidates and answer them.
-            let ready = vec![
-                Ready::Subscribers { topic: topics::CANDIDATE.into(), count: options.listeners },
-                Ready::Publishers { topic: topics::EVALUATION.into(), count: 1 },
-            ];
-            (training.optimizer_node(), ready)
-        }
-        "recorder" => {
-            let bag = options.bag.clone().ok_or_else(|| LaunchError::Usage("the recorder needs its bag directory: -p bag:=DIR".into()))?;
-            if bag.exists() {
-                return Err(LaunchError::Usage(format!("-p bag:={}: already exists; a bag is never overwritten", bag.display())));
-            }
-            let recorder = RecorderNode::create("recorder", &bag, "bag", WriterOptions::default(), &topics::graph(), &[])
-                .map_err(|e| LaunchError::Usage(format!("recorder: {e}")))?;
-            (Box::new(recorder), vec![])
-        }
-        "viewer" => {
-            let cfg = viewer_config(configs)?;
-            let viewer = ViewerNode::start("viewer", &cfg, &topics::graph()).map_err(viewer_error)?;
-            (Box::new(viewer), vec![])
-        }
-        "controller" => (Box::new(ControllerNode::new("controller", configs.controller.clone()).map_err(GraphError::from)?), vec![]),
-        "evaluator" => {
-            if let Err(e) = configs.plant.scenario(&options.scenario) {
-                return Err(LaunchError::Usage(format!("-p scenario:={}: {e}", options.scenario)));
-            }
-            let node = EvaluatorNode::new("evaluator", configs.evaluator.clone(), configs.evaluator.robustness_kind, &options.scenario)
-                .map_err(GraphError::from)?;
-            let ready = if options.local_loop() { Ready::evaluator_of_local_loop() } else { Ready::evaluator() };
-            (Box::new(node), ready)
-        }
-        other => return Err(LaunchError::Usage(format!("unknown node `{other}` (nodes: {})", NODE_KINDS.join(", ")))),
-    })
+    (kind_of(kind)?.build)(configs, options)
+}
+
+type Built = Result<(Box<dyn Node>, Vec<Ready>), LaunchError>;
+
+fn build_plant(configs: &Configs, options: &NodeOptions) -> Built {
+    if options.profile == "qube" || options.realtime {
+        let cfg = bridge_config(configs)?;
+        let ready_box = configs.evaluator.initial_state_range_deg;
+        let inner = match options.inner_loop {
+            InnerLoopOption::Local => furuta_qube::InnerLoop::Local(configs.controller.clone()),
+            InnerLoopOption::Dds => furuta_qube::InnerLoop::Remote,
+        };
+        let node = if options.profile == "qube" {
+            furuta_qube::qube_node(&configs.plant, cfg, ready_box, options.hold_limit, &options.card, inner)
+        } else if options.inner_loop == InnerLoopOption::Dds && !options.reset_swing_up {
+            // The middleware experiment without a reset: the simulated plant ticked by the
+            // executor, its commands from a controller node over DDS.
+            let plant = PlantNode::new("plant", configs.plant.clone(), &options.profile, options.joint_state_every)
+                .map_err(GraphError::from)?
+                .realtime(options.hold_limit);
+            return Ok((Box::new(plant), vec![]));
+        } else {
+            furuta_qube::simulated_node(
+                &configs.plant,
+                &options.profile,
+                cfg,
+                ready_box,
+                options.hold_limit,
+                configs.evaluator.seed,
+                options.reset_swing_up,
+                inner,
+            )
+        };
+        return Ok((Box::new(node.map_err(qube_error)?.with_joint_states(options.joint_state_every)), vec![]));
+    }
+    if options.reset_swing_up {
+        return Err(LaunchError::Usage("-p reset:=swing_up: needs -p timing:=realtime (the reset runs in real time)".into()));
+    }
+    let plant =
+        PlantNode::new("plant", configs.plant.clone(), &options.profile, options.joint_state_every).map_err(GraphError::from)?;
+    Ok((Box::new(plant), vec![]))
+}
+
+fn build_optimizer(configs: &Configs, options: &NodeOptions) -> Built {
+    let out = options.out.clone().ok_or_else(|| LaunchError::Usage("the optimizer needs its run directory: -p out:=DIR".into()))?;
+    let method: TrainMethod = options.method.parse().map_err(LaunchError::Usage)?;
+    let training = Training::prepare(
+        configs,
+        TrainOptions {
+            iterations: options.iterations,
+            resume: options.resume,
+            profile: options.profile.clone(),
+            scenario: options.scenario.clone(),
+            ..TrainOptions::new(method, out)
+        },
+    )?;
+    // It speaks first: wait for an evaluator to hear candidates and answer them.
+    let ready = vec![
+        Ready::Subscribers { topic: topics::CANDIDATE.into(), count: options.listeners },
+        Ready::Publishers { topic: topics::EVALUATION.into(), count: 1 },
+    ];
+    Ok((training.optimizer_node(), ready))
+}
+
+fn build_recorder(_configs: &Configs, options: &NodeOptions) -> Built {
+    let bag = options.bag.clone().ok_or_else(|| LaunchError::Usage("the recorder needs its bag directory: -p bag:=DIR".into()))?;
+    if bag.exists() {
+        return Err(LaunchError::Usage(format!("-p bag:={}: already exists; a bag is never overwritten", bag.display())));
+    }
+    let recorder = RecorderNode::create("recorder", &bag, "bag", WriterOptions::default(), &topics::graph(), &[])
+        .map_err(|e| LaunchError::Usage(format!("recorder: {e}")))?;
+    Ok((Box::new(recorder), vec![]))
+}
+
+fn build_viewer(configs: &Configs, _options: &NodeOptions) -> Built {
+    let cfg = viewer_config(configs)?;
+    let viewer = ViewerNode::start("viewer", &cfg, &topics::graph()).map_err(viewer_error)?;
+    Ok((Box::new(viewer), vec![]))
+}
+
+fn build_controller(configs: &Configs, _options: &NodeOptions) -> Built {
+    Ok((Box::new(ControllerNode::new("controller", configs.controller.clone()).map_err(GraphError::from)?), vec![]))
+}
+
+fn build_evaluator(configs: &Configs, options: &NodeOptions) -> Built {
+    if let Err(e) = configs.plant.scenario(&options.scenario) {
+        return Err(LaunchError::Usage(format!("-p scenario:={}: {e}", options.scenario)));
+    }
+    let node = EvaluatorNode::new("evaluator", configs.evaluator.clone(), configs.evaluator.robustness_kind, &options.scenario)
+        .map_err(GraphError::from)?;
+    let ready = if options.local_loop() { Ready::evaluator_of_local_loop() } else { Ready::evaluator() };
+    Ok((Box::new(node), ready))
 }
 
 /// The viewer's settings: the `viewer` section of the parameter files (`-p port:=8765`), checked.
@@ -378,23 +418,36 @@ pub fn prepare<S: AsRef<str>>(spec: &str, args: &[S], base: DdsOptions) -> Resul
 }
 
 /// A node kind's ROS parameters: its config section, with what may change while it runs (module
-/// [`crate::params`]). The simulated plant and the controller take new values at the next
-/// episode; the sample rate, the Qube bridge, the evaluator's protocol and the optimizer are
-/// fixed for a run.
+/// [`crate::params`]; the kind's row of [`KINDS`] says which). The simulated plant and the
+/// controller take new values at the next episode; the sample rate, the Qube bridge, the
+/// evaluator's protocol and the optimizer are fixed for a run.
 fn declare_parameters(kind: &str, options: &NodeOptions, shared: &Arc<Mutex<ParamSet>>) -> Option<NodeParameters> {
     let check: Check = Arc::new(|p: &ParamSet| Configs::from_params(p.clone()).map(|_| ()).map_err(|e| e.to_string()));
-    let fixed_rate = "one clock drives plant, controller and evaluator: set it at start (-p or a parameter file)";
-    let bridge = options.profile == "qube" || options.realtime;
-    let (live, why): (fn(&str) -> bool, &str) = match kind {
-        "plant" if bridge => (|_| false, "the Qube bridge takes its settings at start: restart it with -p or a parameter file"),
-        "plant" | "controller" => (|name| name != "sample_rate_hz", fixed_rate),
-        "viewer" => (|_| false, "the viewer serves the address and port it started on: restart it with -p"),
-        "evaluator" | "optimizer" => {
-            (|_| false, "fixed for a training run (its checkpoint and bag record it): set it at start (-p or a parameter file)")
-        }
-        _ => return None,
-    };
+    let (live, why) = (kind_of(kind).ok()?.parameters)(options)?;
     Some(NodeParameters::declare(kind, shared.clone(), live, why, check))
+}
+
+const FIXED_RATE: &str = "one clock drives plant, controller and evaluator: set it at start (-p or a parameter file)";
+
+fn plant_parameters(options: &NodeOptions) -> Option<(fn(&str) -> bool, &'static str)> {
+    if options.profile == "qube" || options.realtime {
+        Some((|_| false, "the Qube bridge takes its settings at start: restart it with -p or a parameter file"))
+    } else {
+        controller_parameters(options)
+    }
+}
+
+fn controller_parameters(_options: &NodeOptions) -> Option<(fn(&str) -> bool, &'static str)> {
+    Some((|name| name != "sample_rate_hz", FIXED_RATE))
+}
+
+fn viewer_parameters(_options: &NodeOptions) -> Option<(fn(&str) -> bool, &'static str)> {
+    Some((|_| false, "the viewer serves the address and port it started on: restart it with -p"))
+}
+
+/// The evaluator's and the optimizer's.
+fn run_fixed_parameters(_options: &NodeOptions) -> Option<(fn(&str) -> bool, &'static str)> {
+    Some((|_| false, "fixed for a training run (its checkpoint and bag record it): set it at start (-p or a parameter file)"))
 }
 
 /// Everything `prepare` checks, without building a node: nothing is created on disk (the
@@ -402,53 +455,52 @@ fn declare_parameters(kind: &str, options: &NodeOptions, shared: &Arc<Mutex<Para
 pub fn check<S: AsRef<str>>(spec: &str, args: &[S]) -> Result<(), LaunchError> {
     let Parsed { kinds, configs, node_options, .. } = parse(spec, args, DdsOptions::localhost(0))?;
     for kind in &kinds {
-        match kind.as_str() {
-            "optimizer" => {
-                let out = node_options
-                    .out
-                    .clone()
-                    .ok_or_else(|| LaunchError::Usage("the optimizer needs its run directory: -p out:=DIR".into()))?;
-                furuta_graph::train::optimizer_config(&configs)?;
-                let has_run = out.join(furuta_graph::train::CHECKPOINT_FILE).exists();
-                if node_options.resume && !has_run {
-                    return Err(LaunchError::Usage(format!("-p resume:=true: {} holds no run", out.display())));
-                }
-                if !node_options.resume && has_run {
-                    return Err(LaunchError::Usage(format!("{} already holds a run: -p resume:=true to continue it", out.display())));
-                }
-            }
-            "recorder" => {
-                let bag = node_options
-                    .bag
-                    .clone()
-                    .ok_or_else(|| LaunchError::Usage("the recorder needs its bag directory: -p bag:=DIR".into()))?;
-                if bag.exists() {
-                    return Err(LaunchError::Usage(format!("-p bag:={}: already exists; a bag is never overwritten", bag.display())));
-                }
-            }
-            // The viewer: its settings, without binding the port.
-            "viewer" => {
-                viewer_config(&configs)?;
-            }
-            // The Qube: the settings and the SDK's symbols, without opening the card.
-            "plant" if node_options.profile == "qube" => {
-                bridge_config(&configs)?;
-                furuta_qube::check_library(&node_options.card).map_err(qube_error)?;
-            }
-            other => {
-                build_node(other, &configs, &node_options)?;
-            }
-        }
+        (kind_of(kind)?.check)(&configs, &node_options)?;
     }
     Ok(())
+}
+
+fn check_optimizer(configs: &Configs, node_options: &NodeOptions) -> Result<(), LaunchError> {
+    let out = node_options.out.clone().ok_or_else(|| LaunchError::Usage("the optimizer needs its run directory: -p out:=DIR".into()))?;
+    furuta_graph::train::optimizer_config(configs)?;
+    let has_run = out.join(furuta_graph::train::CHECKPOINT_FILE).exists();
+    if node_options.resume && !has_run {
+        return Err(LaunchError::Usage(format!("-p resume:=true: {} holds no run", out.display())));
+    }
+    if !node_options.resume && has_run {
+        return Err(LaunchError::Usage(format!("{} already holds a run: -p resume:=true to continue it", out.display())));
+    }
+    Ok(())
+}
+
+fn check_recorder(_configs: &Configs, node_options: &NodeOptions) -> Result<(), LaunchError> {
+    let bag = node_options.bag.clone().ok_or_else(|| LaunchError::Usage("the recorder needs its bag directory: -p bag:=DIR".into()))?;
+    if bag.exists() {
+        return Err(LaunchError::Usage(format!("-p bag:={}: already exists; a bag is never overwritten", bag.display())));
+    }
+    Ok(())
+}
+
+/// The viewer: its settings, without binding the port.
+fn check_viewer(configs: &Configs, _options: &NodeOptions) -> Result<(), LaunchError> {
+    viewer_config(configs)?;
+    Ok(())
+}
+
+/// The Qube: the settings and the SDK's symbols, without opening the card; any other plant is built.
+fn check_plant(configs: &Configs, node_options: &NodeOptions) -> Result<(), LaunchError> {
+    if node_options.profile == "qube" {
+        bridge_config(configs)?;
+        furuta_qube::check_library(&node_options.card).map_err(qube_error)?;
+        return Ok(());
+    }
+    build_plant(configs, node_options).map(drop)
 }
 
 fn parse<S: AsRef<str>>(spec: &str, args: &[S], base: DdsOptions) -> Result<Parsed, LaunchError> {
     let kinds: Vec<String> = spec.split('+').map(|k| k.trim().to_string()).collect();
     for kind in &kinds {
-        if !NODE_KINDS.contains(&kind.as_str()) {
-            return Err(LaunchError::Usage(format!("unknown node `{kind}` (nodes: {})", NODE_KINDS.join(", "))));
-        }
+        kind_of(kind)?;
     }
     if (1..kinds.len()).any(|i| kinds[..i].contains(&kinds[i])) {
         return Err(LaunchError::Usage(format!("`{spec}` names a node twice")));
@@ -557,6 +609,25 @@ mod tests {
 
     fn prep(spec: &str, args: &[&str]) -> Result<Prepared, LaunchError> {
         prepare(spec, args, DdsOptions::localhost(0))
+    }
+
+    /// The table names each kind once, in the order usage messages list them, and an unknown
+    /// kind is named with that list.
+    #[test]
+    fn one_table_of_node_kinds() {
+        assert_eq!(node_kinds(), ["plant", "controller", "evaluator", "optimizer", "recorder", "viewer"]);
+        let err = prep("plant+pump", &[]).err().unwrap().to_string();
+        assert_eq!(err, "unknown node `pump` (nodes: plant, controller, evaluator, optimizer, recorder, viewer)");
+        assert!(build_node("pump", &Configs::load(&[]).unwrap(), &NodeOptions::default()).is_err());
+        // Parameters: the recorder declares none; the simulated plant and the controller take
+        // all but the sample rate while running; the others none.
+        let opts = NodeOptions::default();
+        let live = |kind: &str, key: &str| (kind_of(kind).unwrap().parameters)(&opts).map(|(live, _)| live(key));
+        assert_eq!(live("recorder", "x"), None);
+        assert_eq!(live("plant", "mass"), Some(true));
+        assert_eq!(live("controller", "sample_rate_hz"), Some(false));
+        assert_eq!(live("evaluator", "seed"), Some(false));
+        assert_eq!(live("viewer", "port"), Some(false));
     }
 
     #[test]

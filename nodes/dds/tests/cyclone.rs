@@ -4,7 +4,7 @@
 //! tests fail, never skip, without it. Domains 120…129 (122: /rosout, 123: parameters, 124:
 //! /robot_description) and 200 (parameter listing).
 
-mod support;
+use super::support;
 
 use std::cell::RefCell;
 use std::io::{BufRead, BufReader};

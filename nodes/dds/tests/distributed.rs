@@ -1,7 +1,7 @@
 //! The distributed executor against the composed one, across processes, over loopback DDS.
 //! Each test has its own domain id (110…119; 115: sim time), so they run in parallel without hearing each other.
 
-mod support;
+use super::support;
 
 use std::cell::RefCell;
 use std::rc::Rc;
@@ -13,7 +13,7 @@ use furuta_evaluator::node::EvaluatorNode;
 use furuta_graph::{CandidateSource, evaluate_composed};
 use furuta_msgs::{EpisodeRequest, Message, QubeCommand, QubeState, RosMessage};
 use furuta_plant::node::PlantNode;
-use furuta_runtime::{Node, topics};
+use furuta_runtime::{Context, Interface, Node, NodeError, TopicSpec, topics};
 use support::*;
 
 /// Plant + controller in a child process, evaluator + candidate source here: the evaluation equals
@@ -237,4 +237,121 @@ fn use_sim_time_follows_the_graphs_clock() {
     assert!(worst_lag <= 2_000_000_000, "now within 2 s of the state being handled: {worst_lag} ns");
     let (last_stamp, last_now) = *seen.last().unwrap();
     assert!(last_stamp > 10_000_000_000 && last_now >= last_stamp - 2_000_000_000, "{last_stamp} {last_now}");
+}
+
+/// Publishes one `/diagnostics` status named `local`, numbered, for every `peer` status it hears.
+struct DiagnosticsEcho {
+    sent: std::sync::Arc<std::sync::atomic::AtomicU32>,
+}
+
+/// Hears `/diagnostics`: the statuses' names and numbers, in order; stops the run once it has
+/// heard a few of both.
+struct DiagnosticsListener {
+    heard: std::sync::Arc<std::sync::Mutex<Vec<(String, String)>>>,
+}
+
+fn diagnostics(name: &str, number: u32) -> furuta_msgs::DiagnosticArray {
+    furuta_msgs::DiagnosticArray {
+        header: Default::default(),
+        status: vec![furuta_msgs::DiagnosticStatus { name: name.into(), message: number.to_string(), ..Default::default() }],
+    }
+}
+
+fn diagnostics_spec() -> TopicSpec {
+    TopicSpec::new(topics::DIAGNOSTICS, furuta_msgs::DiagnosticArray::TYPE_NAME, topics::DEFAULT)
+}
+
+impl Node for DiagnosticsEcho {
+    fn name(&self) -> &str {
+        "echo"
+    }
+    fn interface(&self) -> Interface {
+        Interface { publishes: vec![diagnostics_spec()], subscribes: vec![diagnostics_spec()] }
+    }
+    fn on_message(&mut self, _: &str, message: &Message, ctx: &mut dyn Context) -> Result<(), NodeError> {
+        if let Message::DiagnosticArray(d) = message
+            && d.status.iter().any(|s| s.name == "peer")
+        {
+            let n = self.sent.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+            ctx.publish(topics::DIAGNOSTICS, diagnostics("local", n).into());
+        }
+        Ok(())
+    }
+}
+
+impl Node for DiagnosticsListener {
+    fn name(&self) -> &str {
+        "listener"
+    }
+    fn interface(&self) -> Interface {
+        Interface { publishes: vec![], subscribes: vec![diagnostics_spec()] }
+    }
+    fn on_message(&mut self, _: &str, message: &Message, ctx: &mut dyn Context) -> Result<(), NodeError> {
+        if let Message::DiagnosticArray(d) = message {
+            let mut heard = self.heard.lock().unwrap();
+            heard.extend(d.status.iter().map(|s| (s.name.clone(), s.message.clone())));
+            let count = |who: &str| heard.iter().filter(|(n, _)| n == who).count();
+            if count("peer") >= 3 && count("local") >= 3 {
+                ctx.request_shutdown();
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A topic several nodes publish by convention (`/diagnostics`, `TopicSpec::many_publishers`)
+/// reaches a local subscriber from a local publisher (in-process, once) and from a remote one
+/// (read from DDS although a local node publishes it). The graph's other topics have one
+/// publisher each and are not marked (`all_nodes_in_one_process_equal_composed`: nothing read
+/// from DDS when every publisher is local).
+#[test]
+fn a_topic_with_many_publishers_is_heard_from_local_and_remote_ones_once_each() {
+    use ros2_client::{Context as RosContext, MessageTypeName, NodeName, NodeOptions, ros2::Name};
+    use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+    use std::sync::{Arc, Mutex};
+    init_logs();
+    assert!(diagnostics_spec().many_publishers, "/diagnostics has many publishers by convention");
+    assert!(!TopicSpec::new(topics::STATE, QubeState::TYPE_NAME, topics::LOOP).many_publishers);
+    let domain = 201;
+    let sent = Arc::new(AtomicU32::new(0));
+    let heard = Arc::new(Mutex::new(Vec::new()));
+    let done = Arc::new(AtomicBool::new(false));
+    let runner = {
+        let (sent, heard, done) = (sent.clone(), heard.clone(), done.clone());
+        std::thread::spawn(move || {
+            let mut opts = DdsOptions::localhost(domain);
+            opts.max_duration = Some(Duration::from_secs(120)); // a guard: no progress in 120 s
+            let mut exec = DdsExecutor::new(opts).unwrap();
+            exec.add(Box::new(DiagnosticsEcho { sent })).unwrap();
+            exec.add(Box::new(DiagnosticsListener { heard })).unwrap();
+            let stats = exec.run();
+            done.store(true, Ordering::SeqCst);
+            stats.unwrap()
+        })
+    };
+    // The remote publisher: a plain ROS 2 node on the same domain, publishing until the run ends.
+    let dp = rustdds::DomainParticipantBuilder::new(domain).with_only_networks([std::net::Ipv4Addr::LOCALHOST]).build().unwrap();
+    let ctx = RosContext::from_domain_participant(dp).unwrap();
+    let mut node = ctx.new_node(NodeName::new("/", "peer").unwrap(), NodeOptions::new().start_parameter_services(false)).unwrap();
+    let qos = furuta_dds::qos::writer_qos(&topics::DEFAULT);
+    let topic = node
+        .create_topic(&Name::parse(topics::DIAGNOSTICS).unwrap(), MessageTypeName::new("diagnostic_msgs", "DiagnosticArray"), &qos)
+        .unwrap();
+    let publisher = node.create_publisher::<furuta_msgs::DiagnosticArray>(&topic, Some(qos.clone())).unwrap();
+    let mut n = 0;
+    while !done.load(Ordering::SeqCst) {
+        publisher.publish(diagnostics("peer", n)).unwrap();
+        n += 1;
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let stats = runner.join().unwrap();
+    let heard = heard.lock().unwrap().clone();
+    let numbers = |who: &str| heard.iter().filter(|(n, _)| n == who).map(|(_, m)| m.parse::<u32>().unwrap()).collect::<Vec<_>>();
+    let (peer, local) = (numbers("peer"), numbers("local"));
+    assert!(peer.len() >= 3 && local.len() >= 3, "heard {heard:?}");
+    // Each local status once and in order (its DDS loop-back is dropped), none that was not sent.
+    assert!(local.windows(2).all(|w| w[0] < w[1]), "local statuses repeated or out of order: {local:?}");
+    assert!(local.iter().all(|&k| k < sent.load(Ordering::SeqCst)), "{local:?}");
+    assert!(peer.windows(2).all(|w| w[0] < w[1]), "peer statuses repeated or out of order: {peer:?}");
+    assert!(stats.received >= peer.len() as u64, "the peer's statuses came through DDS: {stats:?}");
 }

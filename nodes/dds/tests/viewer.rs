@@ -8,7 +8,7 @@
 //! Domains 198–199, ports 18761–18762. Needs Node.js and tests/js/node_modules (the README's test
 //! command installs them).
 
-mod support;
+use super::support;
 
 use std::cell::RefCell;
 use std::collections::HashMap;

@@ -183,7 +183,7 @@ impl ComposedExecutor {
 
     /// The graph's topics with their types and QoS, in the order they were declared.
     pub fn topics(&self) -> Vec<TopicSpec> {
-        self.topics.iter().map(|t| TopicSpec { name: t.name.clone(), type_name: t.type_name, qos: t.qos }).collect()
+        self.topics.iter().map(|t| TopicSpec::new(&t.name, t.type_name, t.qos)).collect()
     }
 
     /// Sim time: the newest `/clock` routed so far.

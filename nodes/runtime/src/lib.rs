@@ -42,11 +42,23 @@ pub struct TopicSpec {
     pub name: String,
     pub type_name: &'static str,
     pub qos: Qos,
+    /// Several nodes publish it by convention, in this process and others (`/diagnostics`: every
+    /// node reports its status there). In the graph every other topic has one publishing node, so
+    /// an executor routes it in-process when that node is local and reads it from DDS only when
+    /// it is not; a topic with many publishers is read from DDS as well, so the remote ones reach
+    /// local subscribers. Set by [`TopicSpec::new`] from [`topics::MANY_PUBLISHERS`].
+    pub many_publishers: bool,
 }
 
 impl TopicSpec {
     pub fn new(name: &str, type_name: &'static str, qos: Qos) -> Self {
-        Self { name: name.to_string(), type_name, qos }
+        Self { name: name.to_string(), type_name, qos, many_publishers: topics::MANY_PUBLISHERS.contains(&name) }
+    }
+
+    /// The same topic with [`Self::many_publishers`] set as given (a topic of a node's own that
+    /// others publish too).
+    pub fn with_many_publishers(self, many_publishers: bool) -> Self {
+        Self { many_publishers, ..self }
     }
 }
 

@@ -22,6 +22,10 @@ pub const CANDIDATE: &str = "/optimizer/candidate";
 pub const EVALUATION: &str = "/evaluator/evaluation";
 pub const PARETO_FRONT: &str = "/optimizer/pareto_front";
 pub const DIAGNOSTICS: &str = "/diagnostics";
+/// The topics that several nodes publish by convention, in several processes
+/// ([`crate::TopicSpec::many_publishers`]): `/diagnostics`. (`/rosout` has many writers too, but
+/// they are the DDS nodes' loggers, never a node of the graph.)
+pub const MANY_PUBLISHERS: &[&str] = &[DIAGNOSTICS];
 /// The nodes' logs (`rcl_interfaces/msg/Log`), written by each DDS node's ROS 2 logger rather
 /// than by a node of the graph; in the list so that a recorder keeps those of other processes.
 pub const ROSOUT: &str = "/rosout";

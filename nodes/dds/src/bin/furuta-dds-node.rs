@@ -14,7 +14,7 @@ fn main() -> ExitCode {
         .init();
     let args: Vec<String> = std::env::args().skip(1).collect();
     let Some((spec, rest)) = args.split_first() else {
-        eprintln!("error: usage: furuta-dds-node <{}>[+…] [--ros-args …]", furuta_dds::launch::NODE_KINDS.join("|"));
+        eprintln!("error: usage: furuta-dds-node <{}>[+…] [--ros-args …]", furuta_dds::launch::node_kinds().join("|"));
         return ExitCode::from(2);
     };
     match furuta_dds::launch::run(spec, rest) {
