@@ -39,8 +39,10 @@ leftover_processes() {
     for env in /proc/[0-9]*/environ; do
         pid="${env#/proc/}"; pid="${pid%/environ}"
         [ "$pid" = "$$" ] && continue
-        if tr '\0' '\n' < "$env" 2>/dev/null | grep -qx "FURUTA_TEST_RUN=$run_id"; then
-            printf '%s %s\n' "$pid" "$(tr '\0' ' ' < "/proc/$pid/cmdline" 2>/dev/null)"
+        # grep opens the file itself, so one of a process that is gone (or a kernel thread's) is
+        # silently skipped.
+        if grep -qzx "FURUTA_TEST_RUN=$run_id" "$env" 2>/dev/null; then
+            printf '%s %s\n' "$pid" "$( { tr '\0' ' ' < "/proc/$pid/cmdline"; } 2>/dev/null || true)"
         fi
     done
 }

@@ -25,7 +25,10 @@ fn python() -> PathBuf {
 
 fn validate(bag: &Path, sent: &[Sent], extra: &[&str]) {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/python/validate_bag.py");
-    let expect = bag.with_extension("expect.json");
+    // In a directory of its own: beside the bag it would land outside the test's directory when
+    // the bag is that directory (the empty bag), and stay in the temp directory.
+    let scratch = test_dir("expect");
+    let expect = scratch.path().join("expect.json");
     std::fs::write(&expect, expect_json(sent)).unwrap();
     let out = Command::new(python())
         .arg(&script)
