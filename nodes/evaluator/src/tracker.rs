@@ -28,6 +28,10 @@ pub struct EpisodeTracker {
     early: BTreeMap<u32, QubeCommand>,
     /// The closing sample, when it came before the last commands.
     closing: Option<QubeState>,
+    /// Wait for the commands of states before the closing sample (a recorded bag, whose two loop
+    /// topics were heard in either order); live, the episode ends at its closing sample, as a
+    /// controller that died may never send them.
+    await_late_commands: bool,
     latency_sum: f64,
     latency_count: u32,
     last_state_ns: Option<i64>,
@@ -42,11 +46,19 @@ impl EpisodeTracker {
             unanswered: BTreeMap::new(),
             early: BTreeMap::new(),
             closing: None,
+            await_late_commands: false,
             latency_sum: 0.0,
             latency_count: 0,
             last_state_ns: None,
             periods: Vec::new(),
         })
+    }
+
+    /// Judge a recording: commands that come after the closing sample still count (see
+    /// `await_late_commands`).
+    pub fn for_recording(mut self) -> Self {
+        self.await_late_commands = true;
+        self
     }
 
     pub fn spec(&self) -> &EpisodeSpec {
@@ -69,8 +81,9 @@ impl EpisodeTracker {
             }
             return Ok(false);
         }
-        // The closing sample is judged once every state before it has its command.
-        if self.unanswered.is_empty() {
+        // A recording's closing sample is judged once every state before it has its command (or
+        // at `flush`, when the recording has moved on).
+        if self.unanswered.is_empty() || !self.await_late_commands {
             self.close(state)?;
             return Ok(true);
         }
@@ -95,6 +108,19 @@ impl EpisodeTracker {
                 Ok(true)
             }
             _ => Ok(false),
+        }
+    }
+
+    /// A recording has moved on (the next episode was requested, or the bag ended): an episode
+    /// still waiting for commands after its closing sample ends now, without them. True if it
+    /// was waiting.
+    pub fn flush(&mut self) -> Result<bool, EvaluatorError> {
+        match self.closing.take() {
+            Some(last) => {
+                self.close(&last)?;
+                Ok(true)
+            }
+            None => Ok(false),
         }
     }
 
@@ -195,7 +221,7 @@ mod tests {
     /// Feeds messages in order; the result once the tracker says the episode is over.
     fn feed(messages: &[Message]) -> Option<EpisodeResult> {
         let cfg = EvaluatorConfig::default();
-        let mut t = EpisodeTracker::new(&cfg, &spec(0.2)).unwrap();
+        let mut t = EpisodeTracker::new(&cfg, &spec(0.2)).unwrap().for_recording();
         for m in messages {
             let done = match m {
                 Message::QubeState(s) => t.on_state(s).unwrap(),
@@ -242,6 +268,37 @@ mod tests {
                 assert_eq!(a.steps, 100, "every answered sample judged: {a:?}");
             }
         }
+    }
+
+    #[test]
+    fn live_the_episode_ends_at_its_closing_sample_even_without_the_last_commands() {
+        // A controller that died in the last samples: states 97–99 are never answered.
+        let messages: Vec<Message> =
+            episode(100, QubeState::STATUS_DONE).into_iter().filter(|m| !matches!(m, Message::QubeCommand(c) if c.step >= 97)).collect();
+        let cfg = EvaluatorConfig::default();
+        let mut live = EpisodeTracker::new(&cfg, &spec(0.2)).unwrap();
+        let mut ended = false;
+        for m in &messages {
+            ended = match m {
+                Message::QubeState(s) => live.on_state(s).unwrap(),
+                Message::QubeCommand(c) => live.on_command(c).unwrap(),
+                _ => false,
+            };
+        }
+        assert!(ended, "the evaluator is never left waiting");
+        assert_eq!(live.result().1.steps, 97);
+        assert_eq!(feed(&messages), None, "a recording waits for commands that never came, until it moves on");
+        let cfg = EvaluatorConfig::default();
+        let mut recorded = EpisodeTracker::new(&cfg, &spec(0.2)).unwrap().for_recording();
+        for m in &messages {
+            match m {
+                Message::QubeState(s) => assert!(!recorded.on_state(s).unwrap()),
+                Message::QubeCommand(c) => assert!(!recorded.on_command(c).unwrap()),
+                _ => {}
+            }
+        }
+        assert!(recorded.flush().unwrap(), "it was waiting");
+        assert_eq!(recorded.result().1, live.result().1, "then judged as live");
     }
 
     #[test]

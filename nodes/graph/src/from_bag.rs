@@ -252,7 +252,15 @@ pub fn rejudge(bag: &Path, evaluator: Option<EvaluatorConfig>) -> Result<Rejudge
         match decode(bag, &m)? {
             Message::Candidate(c) => candidates.push(c),
             Message::EpisodeRequest(r) => {
-                let tracker = EpisodeTracker::new(&cfg, &spec_of_request(&r))?;
+                // The evaluator asks for the next episode only once the last one ended: one still
+                // waiting for commands after its closing sample ends here, without them.
+                for (id, (request, t, done)) in trackers.iter_mut() {
+                    if !*done && t.flush()? {
+                        *done = true;
+                        close(*id, t, request, &mut judged);
+                    }
+                }
+                let tracker = EpisodeTracker::new(&cfg, &spec_of_request(&r))?.for_recording();
                 trackers.insert(r.episode_id, (r, tracker, false));
             }
             Message::QubeState(s) => {
@@ -280,6 +288,13 @@ pub fn rejudge(bag: &Path, evaluator: Option<EvaluatorConfig>) -> Result<Rejudge
                 recorded_evaluations.insert(e.candidate_id, e);
             }
             _ => {}
+        }
+    }
+    // The bag ended: episodes still waiting for commands after their closing sample end now.
+    for (id, (request, t, done)) in trackers.iter_mut() {
+        if !*done && t.flush()? {
+            *done = true;
+            close(*id, t, request, &mut judged);
         }
     }
     let mut changed_episodes = 0;

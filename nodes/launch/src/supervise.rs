@@ -201,10 +201,33 @@ mod tests {
         }
     }
 
+    /// A node script that stops cleanly (exit 0) on SIGINT once it says so: it touches `ready`
+    /// after its trap is set, so no test signals a shell that has not installed it yet (the
+    /// default SIGINT would end it with a signal, on a loaded machine).
+    fn sleeper(ready: &std::path::Path) -> String {
+        format!("trap 'exit 0' INT; touch '{}'; sleep 600 & wait", ready.display())
+    }
+
+    /// A script line that waits for `ready` (no timing: it waits as long as the sleeper needs).
+    fn after(ready: &std::path::Path) -> String {
+        format!("while [ ! -e '{}' ]; do sleep 0.05; done", ready.display())
+    }
+
+    fn wait_ready(ready: &std::path::Path) {
+        let t = Instant::now();
+        while !ready.exists() {
+            assert!(t.elapsed() < Duration::from_secs(120), "the node never set its trap");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
     #[test]
     fn a_failing_node_tears_the_rest_down_and_sets_the_code() {
+        let dir = tempfile::tempdir().unwrap();
+        let ready = dir.path().join("ready");
         let started = Instant::now();
-        let plan = plan(vec![("sleeper", "trap 'exit 0' INT; sleep 600 & wait", false), ("failer", "sleep 0.2; exit 3", false)]);
+        let failer = format!("{}; exit 3", after(&ready));
+        let plan = plan(vec![("sleeper", &sleeper(&ready), false), ("failer", &failer, false)]);
         let code = Supervisor::start(&plan, |_| "sh".into()).unwrap().wait(&AtomicBool::new(false));
         assert_eq!(code, 3);
         // The sleeper sleeps 600 s: a stop within the 120 s guard can only be the teardown.
@@ -215,16 +238,21 @@ mod tests {
     fn all_clean_exits_give_zero_and_a_shutdown_node_ends_the_launch() {
         let plan1 = plan(vec![("a", "exit 0", false), ("b", "sleep 0.1", false)]);
         assert_eq!(Supervisor::start(&plan1, |_| "sh".into()).unwrap().wait(&AtomicBool::new(false)), 0);
+        let dir = tempfile::tempdir().unwrap();
+        let ready = dir.path().join("ready");
         let started = Instant::now();
-        let plan2 = plan(vec![("server", "trap 'exit 0' INT; sleep 600 & wait", false), ("client", "sleep 0.2", true)]);
+        let plan2 = plan(vec![("server", &sleeper(&ready), false), ("client", &after(&ready), true)]);
         assert_eq!(Supervisor::start(&plan2, |_| "sh".into()).unwrap().wait(&AtomicBool::new(false)), 0);
         assert!(started.elapsed() < Duration::from_secs(120), "the server (600 s) was not stopped");
     }
 
     #[test]
     fn a_signal_is_forwarded() {
-        let plan = plan(vec![("a", "trap 'exit 0' INT; sleep 600 & wait", false)]);
+        let dir = tempfile::tempdir().unwrap();
+        let ready = dir.path().join("ready");
+        let plan = plan(vec![("a", &sleeper(&ready), false)]);
         let supervisor = Supervisor::start(&plan, |_| "sh".into()).unwrap();
+        wait_ready(&ready);
         let flag = AtomicBool::new(true);
         let started = Instant::now();
         assert_eq!(supervisor.wait(&flag), 0);
@@ -233,9 +261,12 @@ mod tests {
 
     #[test]
     fn the_environment_reaches_the_nodes_and_stop_ends_them() {
-        let plan = plan(vec![("env", "test \"$FURUTA_TEST_ENV\" = 7 || exit 9; trap 'exit 0' INT; sleep 600 & wait", false)]);
+        let dir = tempfile::tempdir().unwrap();
+        let ready = dir.path().join("ready");
+        let script = format!("test \"$FURUTA_TEST_ENV\" = 7 || exit 9; {}", sleeper(&ready));
+        let plan = plan(vec![("env", &script, false)]);
         let mut supervisor = Supervisor::start(&plan, |_| "sh".into()).unwrap();
-        std::thread::sleep(Duration::from_millis(200));
+        wait_ready(&ready); // past the test of the variable
         assert_eq!(supervisor.failed(), None, "the variable was not set");
         assert_eq!(supervisor.stop(), 0);
     }
