@@ -250,7 +250,8 @@ pub fn run(args: &BenchRealtimeArgs) -> anyhow::Result<()> {
         wall / 60.0,
         s.faulted_results
     );
-    println!("  communication faults (stale commands): {}", s.comm_faults);
+    // Both end an episode with STATUS_COMM_FAULT; the diagnostics say which.
+    println!("  communication faults (stale commands): {}", s.comm_faults.saturating_sub(s.realtime_faults));
     println!("  realtime faults (samples lost or later than late_limit): {}", s.realtime_faults);
     println!("  missed samples (lost by the card's buffer): {}", s.missed_samples);
     println!("  period jitter over {samples} samples (|stamp_k - stamp_k-1 - Ts|): p50 {j50:.0} us, p99 {j99:.0} us, max {jmax:.0} us");

@@ -268,7 +268,11 @@ mod tests {
         let mut supervisor = Supervisor::start(&plan, |_| "sh".into()).unwrap();
         wait_ready(&ready); // past the test of the variable
         assert_eq!(supervisor.failed(), None, "the variable was not set");
-        assert_eq!(supervisor.stop(), 0);
+        // stop() ends the node whatever the machine's load: on SIGINT its trap exits 0, and a node
+        // not gone within the grace period is killed (code 1; seen once under two 500 Hz soaks and
+        // a test suite on 2 cores). Either way it is over when stop returns, never 9.
+        let code = supervisor.stop();
+        assert!(code == 0 || code == 1, "{code}");
     }
 
     #[test]
