@@ -268,9 +268,10 @@ mod tests {
         let mut supervisor = Supervisor::start(&plan, |_| "sh".into()).unwrap();
         wait_ready(&ready); // past the test of the variable
         assert_eq!(supervisor.failed(), None, "the variable was not set");
-        // stop() ends the node whatever the machine's load: on SIGINT its trap exits 0, and a node
-        // not gone within the grace period is killed (code 1; seen once under two 500 Hz soaks and
-        // a test suite on 2 cores). Either way it is over when stop returns, never 9.
+        // stop() ends the node either way: on SIGINT its trap exits 0; but a shell that inherited
+        // SIGINT as ignored (a test command started in the background of a script, as `cmd &`
+        // does) cannot trap it (POSIX), and is killed after the grace period (code 1). The furuta
+        // nodes install their own handler, so they stop cleanly in both cases. Never 9.
         let code = supervisor.stop();
         assert!(code == 0 || code == 1, "{code}");
     }
