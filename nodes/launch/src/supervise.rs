@@ -205,7 +205,9 @@ mod tests {
     /// after its trap is set, so no test signals a shell that has not installed it yet (the
     /// default SIGINT would end it with a signal, on a loaded machine).
     fn sleeper(ready: &std::path::Path) -> String {
-        format!("trap 'exit 0' INT; touch '{}'; sleep 600 & wait", ready.display())
+        // The trap ends the background sleep too: a shell's background job ignores SIGINT (POSIX),
+        // and would outlive the test.
+        format!("trap 'kill $! 2>/dev/null; exit 0' INT; touch '{}'; sleep 600 & wait", ready.display())
     }
 
     /// A script line that waits for `ready` (no timing: it waits as long as the sleeper needs).
