@@ -447,30 +447,12 @@ mod tests {
         node.stop_thread();
     }
 
-    /// A rig at rest that never waits for its clock: samples as fast as the loop takes them.
-    struct Unpaced;
-    impl Rig for Unpaced {
-        fn read(&mut self) -> Result<Inputs, RigError> {
-            Ok(Inputs::default())
-        }
-        fn reload(&mut self) -> Result<(), RigError> {
-            Ok(())
-        }
-        fn write(&mut self, _: &Outputs) -> Result<(), RigError> {
-            Ok(())
-        }
-        fn shut_down(&mut self) {}
-        fn hardware_id(&self) -> String {
-            "unpaced".into()
-        }
-    }
-
     #[test]
     fn an_executor_that_falls_behind_stops_the_loop_by_name_and_nothing_handed_over_is_lost() {
         let plant = furuta_plant::PlantConfig::default();
-        let bridge = Bridge::new("plant", BridgeConfig::default(), RigSpec::of(&plant), [2.0, 2.0, 5.0, 5.0], 5, false, "unpaced")
+        let bridge = Bridge::new("plant", BridgeConfig::default(), RigSpec::of(&plant), [2.0, 2.0, 5.0, 5.0], 5, false, "at rest")
             .with_inner_loop(crate::InnerLoop::Local(furuta_controller::ControllerConfig::default()));
-        let mut node = QubePlantNode::with_capacity("plant", Box::new(Unpaced), bridge, RobotModel::of(&plant.model), 64);
+        let mut node = QubePlantNode::with_capacity("plant", Box::new(AtRest { pace: Duration::ZERO }), bridge, RobotModel::of(&plant.model), 64);
         let mut probe = furuta_runtime::Probe::default();
         // An episode far longer than the channel holds, and an executor that takes nothing.
         let request = furuta_msgs::EpisodeRequest { episode_id: 1, duration: 100.0, ..Default::default() };
@@ -496,11 +478,14 @@ mod tests {
         node.stop_thread();
     }
 
-    /// A rig at rest: a sample every millisecond, nothing moves.
-    struct AtRest;
+    /// A rig at rest (nothing moves) whose clock ticks every `pace`; zero: as fast as the loop
+    /// takes samples.
+    struct AtRest {
+        pace: Duration,
+    }
     impl Rig for AtRest {
         fn read(&mut self) -> Result<Inputs, RigError> {
-            std::thread::sleep(std::time::Duration::from_millis(1));
+            std::thread::sleep(self.pace);
             Ok(Inputs::default())
         }
         fn reload(&mut self) -> Result<(), RigError> {
@@ -521,7 +506,7 @@ mod tests {
         let bridge = Bridge::new("plant", BridgeConfig::default(), RigSpec::of(&plant), [2.0, 2.0, 5.0, 5.0], 5, false, "at rest")
             .with_inner_loop(crate::InnerLoop::Local(furuta_controller::ControllerConfig::default()));
         let robot = RobotModel::of(&plant.model);
-        let mut node = QubePlantNode::new("plant", Box::new(AtRest), bridge, robot).with_joint_states(2);
+        let mut node = QubePlantNode::new("plant", Box::new(AtRest { pace: Duration::from_millis(1) }), bridge, robot).with_joint_states(2);
         let interface = node.interface();
         assert!(interface.publishes.iter().any(|t| t.name == topics::COMMAND), "a local loop publishes its commands");
         assert!(!interface.subscribes.iter().any(|t| t.name == topics::COMMAND));
