@@ -1,5 +1,6 @@
 # Simulated Qube Servo 2 (crate furuta-plant). ROS 2 parameter-file form; every key is required except
-# model.jr / model.jp (derived as m L²/12 when absent) and the per-scenario fields (0 / false when absent).
+# model.jr / model.jp (derived as m L²/12 when absent), the per-scenario fields (0 / false when absent)
+# and spread / spreads (none when absent).
 # Units SI: s, V, kg, m, rad. Unknown keys are rejected.
 plant:
   ros__parameters:
@@ -50,3 +51,24 @@ plant:
       mass_10g_long:
         added_mass: 0.010         # kg at the tip of the lengthened pendulum
         added_mass_beyond_tip: 0.08   # pendulum 8 cm longer: the mass sits at L = lp + 0.08
+    # Parameter spread: with `spread: <name>` the nominal profile draws every episode's plant from
+    # spreads.<name>, keyed by the episode's seed (so by training seed, candidate and episode); the twin
+    # never takes one. `furuta train --spread public` selects it. Draws: dr, dp, coulomb_friction
+    # log-uniform on [lo, hi]; rm, km (kt follows), mr, lr, mp, lp a uniform factor on [lo, hi] of the
+    # nominal value (Jr, Jp follow); extra_arm_inertia (kg m^2) and latency_samples (real) uniform;
+    # encoder_offset_counts a whole count, uniform, per encoder. Sources in full: docs/experiments.md.
+    spread: ""
+    spreads:
+      public:
+        dr: {range: [5.0e-6, 1.5e-3], source: "quanser_robots/SimuRLacra identified 5e-6 ... Quanser courseware 1.5e-3"}
+        dp: {range: [1.0e-6, 5.0e-4], source: "quanser_robots/SimuRLacra identified 1e-6 ... Quanser courseware 5e-4"}
+        coulomb_friction: {range: [5.5e-5, 1.1e-3], source: "QuanserInterface.jl estimate_friction.jl: breakaway 0.11 V = 0.55 mN m; x0.1 (frictionless models) ... x2"}
+        rm: {range: [0.8, 1.2], source: "SimuRLacra default randomiser: std = nominal/5"}
+        km: {range: [0.8, 1.2], source: "SimuRLacra default randomiser: std = nominal/5"}
+        mr: {range: [0.8, 1.2], source: "SimuRLacra default randomiser: std = nominal/5"}
+        lr: {range: [0.8, 1.2], source: "SimuRLacra default randomiser: std = nominal/5"}
+        mp: {range: [0.8, 1.2], source: "SimuRLacra default randomiser: std = nominal/5"}
+        lp: {range: [0.8, 1.2], source: "SimuRLacra default randomiser: std = nominal/5"}
+        extra_arm_inertia: {range: [0.0, 4.6e-6], source: "courseware omits it ... Qube-Servo 2 manual rotor 4.0e-6 + hub 0.6e-6"}
+        latency_samples: {range: [0.0, 1.0], source: "read, compute, write within one 2 ms sample (HIL task): 0 ... 1 sample"}
+        encoder_offset_counts: {range: [-1, 1], source: "pendulum zeroed hanging at card open: within one count (2048/rev)"}

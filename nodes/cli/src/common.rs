@@ -130,6 +130,11 @@ pub struct SimArgs {
     /// Seed of the evaluator (initial states and plant noise); default: the config's.
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Draw every episode's plant from this parameter spread (config/plant.yaml `spreads`, e.g.
+    /// `public`) around the nominal model; `none` for the nominal model itself. Default: the
+    /// config's `plant.spread`.
+    #[arg(long, value_name = "NAME")]
+    pub spread: Option<String>,
 }
 
 impl SimArgs {
@@ -143,6 +148,20 @@ impl SimArgs {
         let mut configs = Configs::load(&files)?;
         if let Some(seed) = self.seed {
             configs.evaluator.seed = seed;
+        }
+        if let Some(spread) = &self.spread {
+            configs.plant.spread = if spread == "none" { String::new() } else { spread.clone() };
+            configs.plant.selected_spread().map_err(|e| input_error(format!("--spread: {e}")))?;
+        }
+        // A spread in a run's parameter file is fine on the twin (it applies to the nominal model
+        // only); asking for one on the hardware is a mistake worth naming.
+        if self.spread.is_some() && !configs.plant.spread.is_empty() && self.plant != Profile::Nominal {
+            return Err(input_error(format!(
+                "spread `{}` with --plant {}: a spread varies the nominal model for training; the twin and the Qube are \
+                 the hardware, which no spread changes (use --plant nominal, or --spread none)",
+                configs.plant.spread,
+                self.plant.as_str()
+            )));
         }
         Ok(configs)
     }

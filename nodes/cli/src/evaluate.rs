@@ -2,7 +2,7 @@
 //! or the direct runner.
 
 use clap::{Args, ValueEnum};
-use furuta_graph::{DirectRunner, evaluate_composed};
+use furuta_graph::{DirectRunner, evaluate_composed_from};
 
 use crate::common::{GainsArg, Robustness, SimArgs, fmt_gains};
 
@@ -26,6 +26,10 @@ pub struct EvaluateArgs {
     scenario: String,
     #[command(flatten)]
     sim: SimArgs,
+    /// The candidate id, which seeds the episodes (initial states, noise, spread draws): a
+    /// training's candidate N is reproduced with `--candidate N`.
+    #[arg(long, default_value_t = 0)]
+    candidate: u32,
     /// How to run the nodes.
     #[arg(long, value_enum, default_value = "composed")]
     executor: Executor,
@@ -41,9 +45,9 @@ pub fn run(args: &EvaluateArgs) -> anyhow::Result<()> {
     let profile = args.sim.simulated()?;
     let started = std::time::Instant::now();
     let report = match args.executor {
-        Executor::Direct => DirectRunner::new(configs.clone(), profile)?.evaluate(0, gains, kind, &args.scenario)?,
+        Executor::Direct => DirectRunner::new(configs.clone(), profile)?.evaluate(args.candidate, gains, kind, &args.scenario)?,
         Executor::Composed => {
-            let mut run = evaluate_composed(&configs, profile, &[gains], kind, &args.scenario, Vec::new())?;
+            let mut run = evaluate_composed_from(args.candidate, &configs, profile, &[gains], kind, &args.scenario, Vec::new())?;
             run.reports.pop().ok_or_else(|| anyhow::anyhow!("the evaluator produced no report"))?
         }
     };

@@ -33,13 +33,21 @@ pub struct RetestArgs {
     /// How each run's controller is picked: elbow (the paper's), most-robust, best-performance.
     #[arg(long, default_value = "elbow")]
     rule: String,
+    /// Test in the scenarios of this table (sim2real: Table I's, hardware: Table II's); default:
+    /// the experiment's own.
+    #[arg(long, value_name = "KIND")]
+    scenarios: Option<Kind>,
     /// Where the tests and the table go (created).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
 }
 
 fn retest(args: &RetestArgs) -> anyhow::Result<()> {
-    let plan = Plan::load(&args.experiment).map_err(|e| input_error(format!("cannot retest {}: {e}", args.experiment.display())))?;
+    let mut plan = Plan::load(&args.experiment).map_err(|e| input_error(format!("cannot retest {}: {e}", args.experiment.display())))?;
+    // The tests and tables follow the scenarios' table; the runs stay the experiment's.
+    if let Some(kind) = args.scenarios {
+        plan.kind = kind;
+    }
     let rule = args.rule.parse().map_err(input_error)?;
     for c in &args.configs {
         if !c.is_file() {
@@ -83,12 +91,16 @@ pub struct ExperimentArgs {
     /// Parameter file(s) given to every training (repeatable), e.g. an ablation's setting.
     #[arg(long = "config", value_name = "FILE")]
     configs: Vec<PathBuf>,
+    /// Every training draws its plants from this parameter spread (`furuta train --spread`, e.g.
+    /// `public`); sim2real only.
+    #[arg(long, value_name = "NAME")]
+    spread: Option<String>,
     /// Experiment directory (default: runs/experiment-<kind>).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Continue the experiment in DIR as planned: finished runs are kept, killed ones resumed
     /// from their checkpoints.
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "methods", "iterations", "configs", "test_runs", "record"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "methods", "iterations", "configs", "test_runs", "record", "spread"])]
     resume: Option<PathBuf>,
 }
 
@@ -129,6 +141,7 @@ pub fn run(command: &ExperimentCommand) -> anyhow::Result<()> {
                 test_runs: args.test_runs,
                 record: args.record.clone(),
                 configs,
+                spread: args.spread.clone(),
             };
             (out, plan)
         }
@@ -136,7 +149,11 @@ pub fn run(command: &ExperimentCommand) -> anyhow::Result<()> {
     plan.validate().map_err(|e| input_error(e.to_string()))?;
     // Each parameter file must also make a valid configuration before anything starts.
     let files: Vec<&std::path::Path> = plan.configs.iter().map(PathBuf::as_path).collect();
-    furuta_graph::Configs::load(&files)?;
+    let mut configs = furuta_graph::Configs::load(&files)?;
+    if let Some(spread) = &plan.spread {
+        configs.plant.spread = spread.clone();
+        configs.plant.selected_spread().map_err(|e| input_error(format!("--spread: {e}")))?;
+    }
     plan.save(&out)?;
     let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let started = Instant::now();

@@ -120,6 +120,10 @@ pub struct Plan {
     pub record: String,
     /// Parameter files given to every training (absolute paths), e.g. an ablation's setting.
     pub configs: Vec<PathBuf>,
+    /// The parameter spread every training draws its plants from (`furuta train --spread`); none
+    /// when absent (also in plans written before spreads existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spread: Option<String>,
 }
 
 pub const PLAN_FILE: &str = "experiment.json";
@@ -164,6 +168,12 @@ impl Plan {
             return bad("--test-runs must be at least 1".into());
         }
         self.record.parse::<furuta_graph::Record>().map_err(ExperimentError::Invalid)?;
+        if self.spread.is_some() && self.kind.train_profile() != "nominal" {
+            return bad(format!(
+                "--spread: the {} experiment trains on the hardware (the twin stands for it), which no spread changes",
+                self.kind.name()
+            ));
+        }
         for c in &self.configs {
             if !c.is_file() {
                 return bad(format!("parameter file {} does not exist", c.display()));

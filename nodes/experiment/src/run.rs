@@ -106,6 +106,9 @@ fn train_process(dir: &Path, plan: &Plan, exe: &Path, method: &str, seed: u64) -
         cmd.arg("--out").arg(dir);
     }
     cmd.args(["--iterations", &plan.iterations.to_string(), "--record", &plan.record, "--quiet"]);
+    if let Some(spread) = &plan.spread {
+        cmd.args(["--spread", spread]);
+    }
     for c in &plan.configs {
         cmd.arg("--config").arg(c);
     }

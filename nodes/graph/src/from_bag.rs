@@ -161,6 +161,7 @@ fn result_of(run: &RecordedRun, checkpoint: Checkpoint, configs: &Configs) -> Re
         seed: run.seed,
         scenario: run.scenario.clone(),
         profile: run.profile.clone(),
+        spread: configs.plant.spread.clone(),
         elbow_tests,
     })
 }

@@ -28,6 +28,15 @@ impl CandidateSource {
             gains.iter().enumerate().map(|(i, g)| Candidate { candidate_id: i as u32, gains: *g, method: method.to_string() }).collect();
         Self { candidates, evaluations: Vec::new() }
     }
+
+    /// The same candidates numbered from `first` (a candidate's id seeds its episodes, so a
+    /// training's evaluation is reproduced under its own id).
+    pub fn numbered_from(mut self, first: u32) -> Self {
+        for (i, c) in self.candidates.iter_mut().enumerate() {
+            c.candidate_id = first + i as u32;
+        }
+        self
+    }
 }
 
 impl Node for CandidateSource {
@@ -125,9 +134,22 @@ pub fn evaluate_composed(
     scenario: &str,
     extra: Vec<Box<dyn Node>>,
 ) -> Result<ComposedEvaluation, GraphError> {
+    evaluate_composed_from(0, configs, profile, gains, kind, scenario, extra)
+}
+
+/// [`evaluate_composed`] with the candidates numbered from `first_candidate`.
+pub fn evaluate_composed_from(
+    first_candidate: u32,
+    configs: &Configs,
+    profile: &str,
+    gains: &[[f64; 4]],
+    kind: RobustnessKind,
+    scenario: &str,
+    extra: Vec<Box<dyn Node>>,
+) -> Result<ComposedEvaluation, GraphError> {
     // The plant would only find out at the first episode, inside the graph.
     configs.plant.scenario(scenario)?;
-    let source = Rc::new(RefCell::new(CandidateSource::new(gains, "manual")));
+    let source = Rc::new(RefCell::new(CandidateSource::new(gains, "manual").numbered_from(first_candidate)));
     let evaluator = Rc::new(RefCell::new(EvaluatorNode::new("evaluator", configs.evaluator.clone(), kind, scenario)?));
     let mut exec = ComposedExecutor::new();
     let none = HashMap::new();

@@ -13,7 +13,7 @@ pub mod train;
 
 pub use configs::Configs;
 pub use direct::{DirectRunner, TraceRow};
-pub use graph::{CandidateSource, ComposedEvaluation, Shared, evaluate_composed};
+pub use graph::{CandidateSource, ComposedEvaluation, Shared, evaluate_composed, evaluate_composed_from};
 pub use train::{Record, TrainMethod, TrainOptions, TrainResult, train};
 
 /// What went wrong, naming the node or the file.

@@ -87,6 +87,7 @@ pub fn write_run_dir(dir: &Path, result: &TrainResult) -> Result<RunFiles, Graph
         "seed": result.seed,
         "scenario": result.scenario,
         "plant": result.profile,
+        "spread": result.spread_in_use(),
         "evaluations": observations.len(),
         "hypervolume": result.front.hypervolume,
         "objective_names": names,
@@ -206,7 +207,11 @@ fn summary(result: &TrainResult, elbow: Option<&Observation>, files: &RunFiles) 
     let _ = writeln!(s, "| method | {} (evaluator robustness: {}) |", result.method.name(), result.method.robustness().as_str());
     let _ = writeln!(s, "| evaluations | {n} ({} Sobol + {} model-based) |", cfg.n_init, n.saturating_sub(cfg.n_init));
     let _ = writeln!(s, "| seed | {} |", result.seed);
-    let _ = writeln!(s, "| plant, scenario | {}, {} |", result.profile, result.scenario);
+    let plant = match result.spread_in_use() {
+        Some(spread) => format!("{} (each episode drawn from spread `{spread}`)", result.profile),
+        None => result.profile.clone(),
+    };
+    let _ = writeln!(s, "| plant, scenario | {plant}, {} |", result.scenario);
     let _ = writeln!(s, "| gain box | {:?} |", cfg.bounds);
     let _ = writeln!(s, "| hypervolume (reference {:?}) | {:.4} |", cfg.reference_point, result.front.hypervolume);
     if result.elapsed_s > 0.0 {
@@ -248,13 +253,15 @@ fn summary(result: &TrainResult, elbow: Option<&Observation>, files: &RunFiles) 
             }
             let _ = writeln!(
                 s,
-                "\nReproduce its evaluation: `furuta evaluate --gains={},{},{},{} --robustness {} --seed {}`\n",
+                "\nReproduce its evaluation: `furuta evaluate --gains={},{},{},{} --robustness {} --seed {} --candidate {}{}`\n",
                 e.gains[0],
                 e.gains[1],
                 e.gains[2],
                 e.gains[3],
                 if e.evaluation.robustness_kind == "none" { "none" } else { e.evaluation.robustness_kind.as_str() },
-                result.seed
+                result.seed,
+                e.candidate_id,
+                result.spread_in_use().map(|n| format!(" --spread {n}")).unwrap_or_default()
             );
         }
         None => {

@@ -223,8 +223,17 @@ pub struct TrainResult {
     pub seed: u64,
     pub scenario: String,
     pub profile: String,
+    /// The parameter spread the nominal plant drew its episodes from (empty: none).
+    pub spread: String,
     /// The elbow controller in every test scenario, 5 runs each (the paper's protocol).
     pub elbow_tests: Vec<crate::scenarios::ScenarioRow>,
+}
+
+impl TrainResult {
+    /// The spread the training's episodes were drawn from, if any: the twin never takes one.
+    pub fn spread_in_use(&self) -> Option<&str> {
+        (!self.spread.is_empty() && self.profile == "nominal").then_some(self.spread.as_str())
+    }
 }
 
 pub const CHECKPOINT_FILE: &str = "checkpoint.json";
@@ -513,6 +522,7 @@ impl Training {
             seed: self.seed,
             scenario: self.scenario.clone(),
             profile: self.profile.clone(),
+            spread: self.configs.plant.spread.clone(),
             elbow_tests,
         })
     }
@@ -573,6 +583,7 @@ pub fn load_result(dir: &Path, profile: &str, scenario: &str) -> Result<TrainRes
         seed,
         scenario: scenario.to_string(),
         profile: profile.to_string(),
+        spread: configs.plant.spread.clone(),
         elbow_tests,
     })
 }

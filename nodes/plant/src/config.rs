@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::{PlantError, QubeModel};
+use crate::{PlantError, QubeModel, Spread};
 
 /// Everything the simulated plant is built from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -31,6 +31,14 @@ pub struct PlantConfig {
     pub twin: TwinProfile,
     /// Perturbation scenarios by name.
     pub scenarios: BTreeMap<String, Scenario>,
+    /// The spread the nominal profile draws every episode's plant from: a key of `spreads`, or
+    /// empty for the nominal model itself. The twin never takes a spread: it is held-out hardware.
+    /// (Absent in files written before spreads existed, as in older bags: none.)
+    #[serde(default)]
+    pub spread: String,
+    /// Parameter spreads by name.
+    #[serde(default)]
+    pub spreads: BTreeMap<String, Spread>,
 }
 
 /// Differences of the hardware twin from the nominal model (DESIGN §4).
@@ -114,6 +122,8 @@ impl Default for PlantConfig {
             model: QubeModel::default(),
             twin: TwinProfile::default(),
             scenarios: scenarios.into_iter().map(|(n, s)| (n.to_string(), s)).collect(),
+            spread: String::new(),
+            spreads: [("public".to_string(), Spread::public())].into(),
         }
     }
 }
@@ -170,6 +180,17 @@ impl PlantConfig {
         Ok(composed)
     }
 
+    /// The spread the nominal profile draws from (`spread`), if one is selected.
+    pub fn selected_spread(&self) -> Result<Option<&Spread>, PlantError> {
+        if self.spread.is_empty() {
+            return Ok(None);
+        }
+        self.spreads.get(&self.spread).map(Some).ok_or_else(|| PlantError::UnknownSpread {
+            name: self.spread.clone(),
+            known: self.spreads.keys().cloned().collect::<Vec<_>>().join(", "),
+        })
+    }
+
     /// Names of the scenarios, comma separated (for error messages).
     pub fn scenario_names(&self) -> String {
         self.scenarios.keys().cloned().collect::<Vec<_>>().join(", ")
@@ -208,6 +229,10 @@ impl PlantConfig {
             }
         }
         self.model.validate()?;
+        for (name, spread) in &self.spreads {
+            spread.validate(name)?;
+        }
+        self.selected_spread()?;
         for (name, s) in &self.scenarios {
             let fields = [s.motor_noise_std, s.added_mass, s.added_mass_beyond_tip];
             if fields.iter().any(|v| !v.is_finite()) || s.motor_noise_std < 0.0 || s.added_mass < 0.0 {

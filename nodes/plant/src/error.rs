@@ -40,6 +40,10 @@ pub enum PlantError {
     Diverged { step: u64, fault: Fault },
     #[error("plant faulted at step {step} ({fault}) and cannot step any more; build a new one")]
     Faulted { step: u64, fault: Fault },
+    #[error("spread `{spread}`: {param} = {range:?} {reason}")]
+    InvalidSpread { spread: String, param: &'static str, range: [f64; 2], reason: &'static str },
+    #[error("unknown spread `{name}`; known spreads: {known}")]
+    UnknownSpread { name: String, known: String },
     #[error("plant config: {0}")]
     Yaml(String),
 }

@@ -30,8 +30,11 @@ pub struct Plant {
     encoders: [Encoder; 2],
     encoder_noise: bool,
     motor_noise_std: f64,
-    /// Commands not yet applied (I/O latency); empty without latency.
+    /// Commands not yet applied (the whole samples of the I/O latency); empty without latency.
     pending: VecDeque<f64>,
+    /// The rest of the latency (0 ≤ f < 1 samples): over the first f·Ts of a sample the motor still
+    /// sees the previous sample's voltage.
+    latency_fraction: f64,
     applied: f64,
     /// Two streams, so that how often `measure` is called does not change the motor noise.
     motor_rng: Pcg64Mcg,
@@ -43,29 +46,39 @@ pub struct Plant {
 }
 
 impl Plant {
-    /// profile: "nominal" | "twin"; scenario: a key of `cfg.scenarios`, or keys joined by `+`.
+    /// profile: "nominal" (drawn from `cfg.spread` when one is selected, by `seed`) | "twin";
+    /// scenario: a key of `cfg.scenarios`, or keys joined by `+`.
     pub fn new(cfg: &PlantConfig, profile: &str, scenario: &str, seed: u64, initial_state: [f64; 4]) -> Result<Plant, PlantError> {
         cfg.validate()?;
         let sc = &cfg.scenario(scenario)?;
-        let mut coeffs = cfg.model.coefficients();
-        let (latency, offsets) = match profile {
-            "nominal" => (0, [0, 0]),
-            "twin" => {
+        let (mut coeffs, latency, offsets, lp) = match (profile, cfg.selected_spread()?) {
+            ("nominal", None) => (cfg.model.coefficients(), 0.0, [0, 0], cfg.model.lp),
+            ("nominal", Some(spread)) => {
+                let drawn = spread.draw(&cfg.model, seed);
+                let mut coeffs = drawn.model.coefficients();
+                coeffs.j0 += drawn.extra_arm_inertia;
+                coeffs.coulomb_torque = drawn.coulomb_friction;
+                coeffs.coulomb_width = cfg.twin.coulomb_width;
+                (coeffs, drawn.latency_samples, drawn.encoder_offset_counts, drawn.model.lp)
+            }
+            ("twin", _) => {
                 let t = &cfg.twin;
+                let mut coeffs = cfg.model.coefficients();
                 coeffs.dr = t.dr;
                 coeffs.dp = t.dp;
                 coeffs.j0 += t.extra_arm_inertia;
                 coeffs.coulomb_torque = t.coulomb_friction;
                 coeffs.coulomb_width = t.coulomb_width;
-                (t.latency_samples as usize, t.encoder_offset_counts)
+                (coeffs, f64::from(t.latency_samples), t.encoder_offset_counts, cfg.model.lp)
             }
-            other => {
+            (other, _) => {
                 return Err(PlantError::UnknownProfile { name: other.to_string() });
             }
         };
         if sc.added_mass > 0.0 {
-            coeffs = coeffs.with_point_mass(sc.added_mass, cfg.model.lp + sc.added_mass_beyond_tip);
+            coeffs = coeffs.with_point_mass(sc.added_mass, lp + sc.added_mass_beyond_tip);
         }
+        let (whole_latency, latency_fraction) = (latency.floor() as usize, latency.fract());
         let plant = Plant {
             coeffs,
             state: initial_state,
@@ -82,7 +95,8 @@ impl Plant {
             encoder_noise: sc.encoder_noise,
             motor_noise_std: sc.motor_noise_std,
             // Capacity latency: `step` pops before it pushes, so it never reallocates.
-            pending: std::iter::repeat_n(0.0, latency).collect(),
+            pending: std::iter::repeat_n(0.0, whole_latency).collect(),
+            latency_fraction,
             applied: 0.0,
             motor_rng: Pcg64Mcg::seed_from_u64(seed),
             encoder_rng: Pcg64Mcg::seed_from_u64(seed ^ 0x9E37_79B9_7F4A_7C15),
@@ -143,12 +157,25 @@ impl Plant {
             0.0
         };
         let v = (delayed + noise).clamp(-self.voltage_limit, self.voltage_limit);
+        let previous = self.applied;
         self.applied = v;
 
-        let dt = self.ts / f64::from(self.substeps);
         let mut x = self.state;
-        for _ in 0..self.substeps {
-            x = self.coeffs.rk4_step(&x, v, dt);
+        if self.latency_fraction == 0.0 {
+            let dt = self.ts / f64::from(self.substeps);
+            for _ in 0..self.substeps {
+                x = self.coeffs.rk4_step(&x, v, dt);
+            }
+        } else {
+            // Two zero-order holds: the previous voltage for f·Ts, then this one; each part in
+            // steps no longer than Ts / substeps.
+            for (voltage, span) in [(previous, self.latency_fraction), (v, 1.0 - self.latency_fraction)] {
+                let n = (span * f64::from(self.substeps)).ceil().max(1.0);
+                let dt = span * self.ts / n;
+                for _ in 0..n as u32 {
+                    x = self.coeffs.rk4_step(&x, voltage, dt);
+                }
+            }
         }
         self.steps += 1;
         if let Some(fault) = self.check(&x) {
@@ -237,6 +264,106 @@ mod tests {
         for i in 0..4 {
             assert!((p.state()[i] - fine[i]).abs() < 1e-7, "state {:?} vs {fine:?}", p.state());
         }
+    }
+
+    /// A spread whose every range is one point: the twin's values, or the nominal model without
+    /// damping or friction, with the given latency, so that a spread plant can be compared with a
+    /// fixed one or with an analytic value.
+    fn point_spread(cfg: &PlantConfig, twin_like: bool, latency: f64) -> crate::Spread {
+        let mut s = crate::Spread::public();
+        let t = &cfg.twin;
+        let (dr, dp, friction, inertia, offset) =
+            if twin_like { (t.dr, t.dp, t.coulomb_friction, t.extra_arm_inertia, 1.0) } else { (1e-300, 1e-300, 1e-300, 0.0, 0.0) };
+        for (r, v) in [(&mut s.dr, dr), (&mut s.dp, dp), (&mut s.coulomb_friction, friction), (&mut s.extra_arm_inertia, inertia)] {
+            r.range = [v, v];
+        }
+        for r in [&mut s.rm, &mut s.km, &mut s.mr, &mut s.lr, &mut s.mp, &mut s.lp] {
+            r.range = [1.0, 1.0];
+        }
+        s.latency_samples.range = [latency, latency];
+        s.encoder_offset_counts.range = [offset, offset];
+        s
+    }
+
+    fn with_spread(spread: crate::Spread) -> PlantConfig {
+        let mut cfg = PlantConfig::default();
+        cfg.spreads.insert("point".into(), spread);
+        cfg.spread = "point".into();
+        cfg
+    }
+
+    #[test]
+    fn a_point_spread_at_the_twins_values_runs_as_the_twin() {
+        // Two code paths, one plant: the spread's draws (log-uniform of a point, a whole latency of
+        // 1.0, offsets of 1 count) against the twin profile. exp(ln x) may differ from x by an ulp.
+        let cfg = PlantConfig::default();
+        let spread_cfg = with_spread(point_spread(&cfg, true, 1.0));
+        let x0 = [0.05, 0.1, 0.0, 0.0];
+        let mut a = Plant::new(&spread_cfg, "nominal", "motor_noise", 9, x0).unwrap();
+        let mut b = Plant::new(&cfg, "twin", "motor_noise", 9, x0).unwrap();
+        for k in 0..300 {
+            let (ma, mb) = (a.measure(), b.measure());
+            assert_eq!(ma, mb, "measurements at step {k}");
+            let u = -2.0 * ma.alpha + 30.0 * ma.beta;
+            a.step(u).unwrap();
+            b.step(u).unwrap();
+            for i in 0..4 {
+                assert!((a.state()[i] - b.state()[i]).abs() < 1e-9, "step {k}: {:?} vs {:?}", a.state(), b.state());
+            }
+        }
+    }
+
+    #[test]
+    fn the_twin_takes_no_spread_and_the_nominal_model_draws_per_seed() {
+        let cfg = with_spread(crate::Spread::public());
+        let twin = |seed| *Plant::new(&cfg, "twin", "standard", seed, [0.0; 4]).unwrap().coefficients();
+        assert_eq!(twin(1), *plant("twin", "standard", [0.0; 4]).coefficients());
+        assert_eq!(twin(1), twin(2));
+        let nominal = |seed| *Plant::new(&cfg, "nominal", "standard", seed, [0.0; 4]).unwrap().coefficients();
+        assert_eq!(nominal(1), nominal(1));
+        assert_ne!(nominal(1), nominal(2));
+        let drawn = crate::Spread::public().draw(&cfg.model, 1);
+        assert_eq!(nominal(1).dr, drawn.model.dr);
+        assert_eq!(nominal(1).coulomb_torque, drawn.coulomb_friction);
+    }
+
+    #[test]
+    fn a_fraction_of_a_sample_of_latency_delays_the_step_by_that_fraction() {
+        // From rest upright, a step of V at sample 0 reaches the motor (1 − f)·Ts into the sample
+        // with latency f. Over one 2 ms sample the arm's speed is, to first order in Ts,
+        // α̇ = (J2 / det M)·(kt/Rm)·V·(1 − f)·Ts (the accelerations are constant while the state
+        // has barely moved); the back-EMF (0.1 % over a sample) and the pendulum's motion enter at
+        // second order.
+        let cfg = PlantConfig::default();
+        let c = cfg.model.coefficients();
+        let accel = c.j2 / (c.j0 * c.j2 - c.h * c.h) * c.torque_per_volt * 5.0;
+        for f in [0.0, 0.25, 0.5, 0.9] {
+            let mut p = Plant::new(&with_spread(point_spread(&cfg, false, f)), "nominal", "standard", 0, [0.0; 4]).unwrap();
+            p.step(5.0).unwrap();
+            let expected = accel * (1.0 - f) * 0.002;
+            let got = p.state()[2];
+            assert!((got - expected).abs() < 0.005 * expected, "f = {f}: alpha_dot {got}, first-order {expected}");
+            // A sample later the whole step is in: the speed gained over the second sample is the full
+            // one (within 2 %: by now the back-EMF and the pendulum act).
+            p.step(5.0).unwrap();
+            assert!((p.state()[2] - got - accel * 0.002).abs() < 0.02 * accel * 0.002, "f = {f}: second sample");
+        }
+        // The fraction's two holds sum to the one of a sample without latency when both voltages agree.
+        let mut a = Plant::new(&with_spread(point_spread(&cfg, false, 0.4)), "nominal", "standard", 0, [0.0, 0.3, 0.0, 0.0]).unwrap();
+        let mut b = Plant::new(&with_spread(point_spread(&cfg, false, 0.0)), "nominal", "standard", 0, [0.0, 0.3, 0.0, 0.0]).unwrap();
+        a.step(0.0).unwrap();
+        b.step(0.0).unwrap();
+        for i in 0..4 {
+            assert!((a.state()[i] - b.state()[i]).abs() < 1e-9, "{:?} vs {:?}", a.state(), b.state());
+        }
+    }
+
+    #[test]
+    fn an_unknown_spread_is_named() {
+        let mut cfg = PlantConfig::default();
+        cfg.spread = "pubilc".into();
+        let err = Plant::new(&cfg, "nominal", "standard", 0, [0.0; 4]).unwrap_err().to_string();
+        assert!(err.contains("pubilc") && err.contains("public"), "{err}");
     }
 
     #[test]
