@@ -195,3 +195,42 @@ fn a_run_recorded_without_its_streams_regenerates_them_bit_for_bit() {
         let _ = std::fs::remove_dir_all(temp_dir(dir));
     }
 }
+
+#[test]
+fn a_training_over_the_spread_is_deterministic_and_each_candidates_plants_are_its_own() {
+    use furuta_graph::Record;
+    let spread_configs = || {
+        let mut configs = small_configs();
+        configs.plant.spread = "public".into();
+        configs
+    };
+    let train_in = |name: &str, configs: &Configs| {
+        let out = temp_dir(name);
+        let result =
+            train(configs, TrainOptions { record: Record::All, iterations: Some(2), ..options(&out, TrainMethod::MoboGm) }).unwrap();
+        (result, out)
+    };
+    let (a, _) = train_in("spread-a", &spread_configs());
+    let (b, _) = train_in("spread-b", &spread_configs());
+    let recorded = bag_messages(&a.bag_dir);
+    assert!(recorded.len() > 10_000, "only {} messages", recorded.len());
+    assert_eq!(recorded, bag_messages(&b.bag_dir), "two trainings over the spread with one seed differ");
+    assert_eq!(a.checkpoint, b.checkpoint);
+    assert_eq!(a.spread_in_use(), Some("public"));
+    // The spread is in effect: the nominal model alone gives other evaluations.
+    let (nominal, _) = train_in("spread-none", &small_configs());
+    assert_ne!(nominal.checkpoint.observations, a.checkpoint.observations);
+    // A candidate's plants are keyed by (seed, candidate, episode) alone: each candidate evaluated
+    // on its own, by a fresh direct runner, gives the training's objectives bit for bit.
+    let mut configs = spread_configs();
+    configs.evaluator.seed = 5;
+    let runner = furuta_graph::DirectRunner::new(configs, "nominal").unwrap();
+    for o in a.checkpoint.observations.iter().rev() {
+        let report = runner.evaluate(o.candidate_id, o.gains, furuta_evaluator::RobustnessKind::Gain, "standard").unwrap();
+        assert_eq!(report.performance.to_bits(), o.objectives[0].to_bits(), "candidate {}", o.candidate_id);
+        assert_eq!(report.robustness.to_bits(), o.objectives[1].to_bits(), "candidate {}", o.candidate_id);
+    }
+    for dir in ["spread-a", "spread-b", "spread-none"] {
+        let _ = std::fs::remove_dir_all(temp_dir(dir));
+    }
+}

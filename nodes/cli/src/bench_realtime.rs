@@ -171,7 +171,8 @@ pub fn run(args: &BenchRealtimeArgs) -> anyhow::Result<()> {
     for file in args.sim.configs.iter().chain([&protocol]) {
         ros_args.extend(["--params-file".into(), file.display().to_string()]);
     }
-    let mut plant = vec![format!("profile:={}", if args.rig == Rig::Qube { "qube" } else { args.sim.plant.as_str() }), "timing:=realtime".into()];
+    let mut plant =
+        vec![format!("profile:={}", if args.rig == Rig::Qube { "qube" } else { args.sim.plant.as_str() }), "timing:=realtime".into()];
     if args.rig == Rig::Reset {
         plant.push("reset:=swing_up".into());
     }
@@ -256,7 +257,9 @@ pub fn run(args: &BenchRealtimeArgs) -> anyhow::Result<()> {
     println!("  missed samples (lost by the card's buffer): {}", s.missed_samples);
     println!("  period jitter over {samples} samples (|stamp_k - stamp_k-1 - Ts|): p50 {j50:.0} us, p99 {j99:.0} us, max {jmax:.0} us");
     if lateness_known {
-        println!("  sample lateness (handled after its time on the rig's clock): median episode p50 {late50:.0} us, worst episode p99 {late99:.0} us, max {latemax:.0} us");
+        println!(
+            "  sample lateness (handled after its time on the rig's clock): median episode p50 {late50:.0} us, worst episode p99 {late99:.0} us, max {latemax:.0} us"
+        );
     } else {
         println!("  sample lateness: not measured by this plant (the loop over DDS ticks the simulated plant on its executor)");
     }

@@ -102,7 +102,8 @@ pub fn run(args: &BenchSimArgs) -> anyhow::Result<()> {
     let episode_s = best(args.measure.reps * 20, || runner.run_episode(&spec, None));
     let report = runner.evaluate(0, gains, RobustnessKind::Gain, "standard")?;
     let direct_eval_s = best(args.measure.reps, || runner.evaluate(0, gains, RobustnessKind::Gain, "standard"));
-    let composed_eval_s = best(args.measure.reps, || evaluate_composed(&configs, profile, &[gains], RobustnessKind::Gain, "standard", Vec::new()));
+    let composed_eval_s =
+        best(args.measure.reps, || evaluate_composed(&configs, profile, &[gains], RobustnessKind::Gain, "standard", Vec::new()));
     let routing_ns = (0..args.measure.reps).map(|_| routing_ns_per_message(2_000_000)).fold(f64::INFINITY, f64::min);
     let steps = outcome.steps;
     if args.measure.json {

@@ -226,17 +226,66 @@ fn the_hardware_experiment_trains_on_the_twin_and_tests_table_two() {
 fn bad_experiment_arguments_are_named() {
     let tmp = TempDir::new("bad");
     let out = tmp.0.join("x");
-    let cases: [(&[&str], &str); 3] = [
+    let cases: [(&[&str], &str); 4] = [
         (&["--methods", "mobo-xx"], "mobo-xx"),
         (&["--config", "/nonexistent/params.yaml"], "/nonexistent/params.yaml"),
         (&["--test-runs", "0"], "--test-runs"),
+        (&["--spread", "pubilc"], "pubilc"),
     ];
     for (extra, named) in cases {
         let output = furuta().args(["experiment", "sim2real", "--out"]).arg(&out).args(extra).output().unwrap();
         assert_eq!(output.status.code(), Some(2), "{extra:?}");
         assert!(String::from_utf8_lossy(&output.stderr).contains(named), "{extra:?}: {}", String::from_utf8_lossy(&output.stderr));
     }
+    // The hardware experiment trains on the hardware, which no spread changes.
+    let output = furuta().args(["experiment", "hardware", "--spread", "public", "--out"]).arg(&out).output().unwrap();
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("no spread changes"), "{}", String::from_utf8_lossy(&output.stderr));
     let output = furuta().args(["experiment", "sim2real", "--resume"]).arg(tmp.0.join("nothing")).output().unwrap();
     assert_eq!(output.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&output.stderr).contains("cannot resume"));
+}
+
+#[test]
+fn a_spread_experiment_trains_over_the_spread_and_its_controllers_retest_in_table_two() {
+    let tmp = TempDir::new("spread");
+    let config = small_config(&tmp);
+    let out = tmp.0.join("spread");
+    let mut args = experiment_args("sim2real", &config, &out, 1);
+    args.splice(2..6, ["--methods", "scalar-bo", "--seeds", "1", "--spread", "public"].map(String::from));
+    let output = furuta().args(&args).output().unwrap();
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let run = out.join("runs/scalar-bo-seed0");
+    assert_eq!(json(&run.join("pareto_front.json"))["spread"], "public");
+    assert!(std::fs::read_to_string(run.join("parameters.yaml")).unwrap().contains("spread: public"));
+    assert!(std::fs::read_to_string(out.join("summary.md")).unwrap().contains("drawn from spread `public`"));
+    // The twin takes no spread: the run's test is `furuta scenarios` on the twin without one.
+    let test = json(&run.join("test.json"));
+    let gains: Vec<String> = test["gains"].as_array().unwrap().iter().map(|g| g.as_f64().unwrap().to_string()).collect();
+    let scenarios = |spread: &str| {
+        let output = furuta()
+            .args(["scenarios", "--json", "--plant", "twin", "--seed", "0", "--spread", spread, "--config"])
+            .arg(run.join("parameters.yaml"))
+            .arg(format!("--gains={}", gains.join(",")))
+            .output()
+            .unwrap();
+        (output.status.code(), serde_json::from_slice::<Value>(&output.stdout).ok(), String::from_utf8_lossy(&output.stderr).to_string())
+    };
+    let (code, all, stderr) = scenarios("none");
+    assert_eq!(code, Some(0), "{stderr}");
+    let all = all.unwrap();
+    for x in test["scenarios"].as_array().unwrap() {
+        assert_eq!(Some(x), all["scenarios"].as_array().unwrap().iter().find(|y| y["scenario"] == x["scenario"]));
+    }
+    // Asking for a spread on the twin is a mistake, named.
+    let (code, _, stderr) = scenarios("public");
+    assert_eq!(code, Some(2));
+    assert!(stderr.contains("--plant twin"), "{stderr}");
+    // The same controllers in Table II's scenarios.
+    let retest = tmp.0.join("table-two");
+    let output = furuta().args(["experiment", "retest", "--scenarios", "hardware"]).arg(&out).arg("--out").arg(&retest).output().unwrap();
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let table = json(&retest.join("table.json"));
+    assert_eq!(table["scenarios"], serde_json::json!(["mass_5g", "mass_9g", "mass_10g_long", "mass_5g+motor_noise+encoder_noise"]));
+    assert_eq!(json(&retest.join("runs/scalar-bo-seed0/test.json"))["candidate_id"], test["candidate_id"]);
 }

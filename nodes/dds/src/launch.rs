@@ -234,24 +234,33 @@ fn parse_bool(value: &str) -> Option<bool> {
     }
 }
 
+/// Which ROS parameters may change while a node runs, and why the others may not; `None`: it
+/// declares none.
+type ParameterRule = Option<(fn(&str) -> bool, &'static str)>;
+
 /// A node kind: everything the launcher knows of it, in one row of [`KINDS`]. **Adding a node kind
 /// is one row there** (and its functions).
 struct NodeKind {
     name: &'static str,
     /// The node and its readiness rules.
-    build: fn(&Configs, &NodeOptions) -> Result<(Box<dyn Node>, Vec<Ready>), LaunchError>,
+    build: fn(&Configs, &NodeOptions) -> Built,
     /// What [`check`] does for it: everything `build` checks, without creating anything on disk or
     /// binding a port (the kinds whose building creates nothing are built and dropped).
     check: fn(&Configs, &NodeOptions) -> Result<(), LaunchError>,
     /// Its ROS parameters: which may change while it runs and why the others may not; `None`: it
     /// declares none (module [`crate::params`]).
-    parameters: fn(&NodeOptions) -> Option<(fn(&str) -> bool, &'static str)>,
+    parameters: fn(&NodeOptions) -> ParameterRule,
 }
 
 /// The nodes `furuta node` can start, in the order usage messages name them.
 const KINDS: &[NodeKind] = &[
     NodeKind { name: "plant", build: build_plant, check: check_plant, parameters: plant_parameters },
-    NodeKind { name: "controller", build: build_controller, check: |c, o| build_controller(c, o).map(drop), parameters: controller_parameters },
+    NodeKind {
+        name: "controller",
+        build: build_controller,
+        check: |c, o| build_controller(c, o).map(drop),
+        parameters: controller_parameters,
+    },
     NodeKind { name: "evaluator", build: build_evaluator, check: |c, o| build_evaluator(c, o).map(drop), parameters: run_fixed_parameters },
     NodeKind { name: "optimizer", build: build_optimizer, check: check_optimizer, parameters: run_fixed_parameters },
     NodeKind { name: "recorder", build: build_recorder, check: check_recorder, parameters: |_| None },
@@ -271,11 +280,12 @@ fn kind_of(kind: &str) -> Result<&'static NodeKind, LaunchError> {
 }
 
 /// One node of a kind, with its readiness rule (the kind's row of [`KINDS`]).
-pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Result<(Box<dyn Node>, Vec<Ready>), LaunchError> {
+pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Built {
     (kind_of(kind)?.build)(configs, options)
 }
 
-type Built = Result<(Box<dyn Node>, Vec<Ready>), LaunchError>;
+/// A built node and its readiness rules.
+pub type Built = Result<(Box<dyn Node>, Vec<Ready>), LaunchError>;
 
 fn build_plant(configs: &Configs, options: &NodeOptions) -> Built {
     if options.profile == "qube" || options.realtime {
@@ -311,8 +321,7 @@ fn build_plant(configs: &Configs, options: &NodeOptions) -> Built {
     if options.reset_swing_up {
         return Err(LaunchError::Usage("-p reset:=swing_up: needs -p timing:=realtime (the reset runs in real time)".into()));
     }
-    let plant =
-        PlantNode::new("plant", configs.plant.clone(), &options.profile, options.joint_state_every).map_err(GraphError::from)?;
+    let plant = PlantNode::new("plant", configs.plant.clone(), &options.profile, options.joint_state_every).map_err(GraphError::from)?;
     Ok((Box::new(plant), vec![]))
 }
 
@@ -439,7 +448,7 @@ fn declare_parameters(kind: &str, options: &NodeOptions, shared: &Arc<Mutex<Para
 
 const FIXED_RATE: &str = "one clock drives plant, controller and evaluator: set it at start (-p or a parameter file)";
 
-fn plant_parameters(options: &NodeOptions) -> Option<(fn(&str) -> bool, &'static str)> {
+fn plant_parameters(options: &NodeOptions) -> ParameterRule {
     if options.profile == "qube" || options.realtime {
         Some((|_| false, "the Qube bridge takes its settings at start: restart it with -p or a parameter file"))
     } else {
@@ -447,16 +456,16 @@ fn plant_parameters(options: &NodeOptions) -> Option<(fn(&str) -> bool, &'static
     }
 }
 
-fn controller_parameters(_options: &NodeOptions) -> Option<(fn(&str) -> bool, &'static str)> {
+fn controller_parameters(_options: &NodeOptions) -> ParameterRule {
     Some((|name| name != "sample_rate_hz", FIXED_RATE))
 }
 
-fn viewer_parameters(_options: &NodeOptions) -> Option<(fn(&str) -> bool, &'static str)> {
+fn viewer_parameters(_options: &NodeOptions) -> ParameterRule {
     Some((|_| false, "the viewer serves the address and port it started on: restart it with -p"))
 }
 
 /// The evaluator's and the optimizer's.
-fn run_fixed_parameters(_options: &NodeOptions) -> Option<(fn(&str) -> bool, &'static str)> {
+fn run_fixed_parameters(_options: &NodeOptions) -> ParameterRule {
     Some((|_| false, "fixed for a training run (its checkpoint and bag record it): set it at start (-p or a parameter file)"))
 }
 

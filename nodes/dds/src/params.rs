@@ -363,7 +363,10 @@ mod tests {
                 let dotted = other.contains('.') && same_node;
                 assert!(!(dotted && named(other)), "{what} names {other}");
                 assert!(!named(&format!("{other_kind}.{other}")), "{what} names {other_kind}.{other}");
-                assert!(!same_node || other_leaf == leaf || !d.description.contains(&format!("{other_leaf}: ")), "{what} holds `{other_leaf}:`");
+                assert!(
+                    !same_node || other_leaf == leaf || !d.description.contains(&format!("{other_leaf}: ")),
+                    "{what} holds `{other_leaf}:`"
+                );
             }
         }
         // The cases, spelled out.

@@ -368,12 +368,15 @@ fn ros2_param_list_with_prefixes_and_depths_answers_as_jazzy_rclcpp() {
     let domain = 200;
     let dir = scratch("cyclone-param-list");
     let mut plant = NodeProcess::start_with_env(&dir, "plant", &[], domain, &[("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp")]);
-    let cases: Vec<(Vec<&str>, u64)> = [vec![], vec!["model"], vec!["scenarios"], vec!["twin", "model"], vec!["scenarios.mass_5g"], vec!["mod"]]
-        .into_iter()
-        .flat_map(|prefixes| [0, 1, 2].map(|depth| (prefixes.clone(), depth)))
+    let cases: Vec<(Vec<&str>, u64)> =
+        [vec![], vec!["model"], vec!["scenarios"], vec!["twin", "model"], vec!["scenarios.mass_5g"], vec!["mod"]]
+            .into_iter()
+            .flat_map(|prefixes| [0, 1, 2].map(|depth| (prefixes.clone(), depth)))
+            .collect();
+    let calls: Vec<Value> = cases
+        .iter()
+        .map(|(prefixes, depth)| serde_json::json!({"node": "plant", "call": "list", "prefixes": prefixes, "depth": depth}))
         .collect();
-    let calls: Vec<Value> =
-        cases.iter().map(|(prefixes, depth)| serde_json::json!({"node": "plant", "call": "list", "prefixes": prefixes, "depth": depth})).collect();
     let mut script_args = vec![domain.to_string(), "60".into()];
     script_args.extend(calls.iter().map(|c| c.to_string()));
     let mut client = Killed(script("cyclone_params.py", &script_args));
@@ -409,7 +412,10 @@ fn ros2_param_list_with_prefixes_and_depths_answers_as_jazzy_rclcpp() {
     assert_eq!(answer(&["scenarios.mass_5g"], 1).0, ["scenarios.mass_5g.added_mass"]);
     assert!(answer(&["mod"], 0).0.is_empty(), "a prefix is a whole namespace");
     let top = answer(&[], 1).0;
-    assert!(top.contains(&"substeps".to_string()) && top.contains(&"use_sim_time".to_string()) && top.iter().all(|n| !n.contains('.')), "{top:?}");
+    assert!(
+        top.contains(&"substeps".to_string()) && top.contains(&"use_sim_time".to_string()) && top.iter().all(|n| !n.contains('.')),
+        "{top:?}"
+    );
     assert_eq!(answer(&["twin", "model"], 1).0.len(), 10 + 7, "both prefixes' keys");
     plant.terminate();
 }

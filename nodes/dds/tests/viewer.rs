@@ -15,8 +15,8 @@ use std::collections::HashMap;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::mpsc;
 use std::rc::Rc;
+use std::sync::mpsc;
 use std::time::Duration;
 
 use furuta_dds::{DdsOptions, Ready, run_nodes};
@@ -29,7 +29,11 @@ use support::*;
 fn client_script() -> PathBuf {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/js/foxglove_client.mjs");
     let installed = script.parent().unwrap().join("node_modules/@foxglove/ws-protocol");
-    assert!(installed.is_dir(), "{} missing: run the README's test command (tests/run.sh runs npm ci --prefix tests/js)", installed.display());
+    assert!(
+        installed.is_dir(),
+        "{} missing: run the README's test command (tests/run.sh runs npm ci --prefix tests/js)",
+        installed.display()
+    );
     script
 }
 

@@ -253,7 +253,12 @@ impl Table {
         let _ = writeln!(s, "| methods | {} |", plan.methods.join(", "));
         let _ = writeln!(s, "| seeds | {:?} |", plan.seeds);
         let spread = plan.spread.as_ref().map(|n| format!(" (each episode drawn from spread `{n}`)")).unwrap_or_default();
-        let _ = writeln!(s, "| training | {} plant{spread}, 10 Sobol + {} model-based evaluations each |", kind.train_profile(), plan.iterations);
+        let _ = writeln!(
+            s,
+            "| training | {} plant{spread}, 10 Sobol + {} model-based evaluations each |",
+            kind.train_profile(),
+            plan.iterations
+        );
         let _ = writeln!(
             s,
             "| test | {} plant, {} runs per scenario, controller: elbow of the front (scalar BO: best performance) |",

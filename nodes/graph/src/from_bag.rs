@@ -119,7 +119,12 @@ impl RecordedRun {
             optimizer.observe(&c.gains, &y).map_err(opt_err)?;
             observations.push(Observation { candidate_id: c.candidate_id, gains: c.gains, objectives: y, evaluation: e.clone() });
         }
-        Ok(Checkpoint { optimizer: optimizer.state().clone(), observations, method_name: self.method.name().to_string(), abandoned: Vec::new() })
+        Ok(Checkpoint {
+            optimizer: optimizer.state().clone(),
+            observations,
+            method_name: self.method.name().to_string(),
+            abandoned: Vec::new(),
+        })
     }
 
     /// The recording's evaluator config with a parameter file on top (e.g. another stability box).

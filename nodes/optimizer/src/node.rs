@@ -244,7 +244,10 @@ impl OptimizerNode {
         let attempts = self.observations.len() + self.abandoned.len();
         let share = self.abandoned.len() as f64 / attempts as f64;
         let stop = if self.abandoned_in_a_row >= policy.max_in_a_row {
-            Some(format!("{} evaluations in a row were abandoned (abandoned.max_in_a_row = {})", self.abandoned_in_a_row, policy.max_in_a_row))
+            Some(format!(
+                "{} evaluations in a row were abandoned (abandoned.max_in_a_row = {})",
+                self.abandoned_in_a_row, policy.max_in_a_row
+            ))
         } else if attempts >= policy.min_attempts && share > policy.max_fraction {
             Some(format!(
                 "{} of {attempts} evaluation attempts were abandoned ({:.0} % > abandoned.max_fraction = {:.0} %)",

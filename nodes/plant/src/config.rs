@@ -279,6 +279,33 @@ mod tests {
     }
 
     #[test]
+    fn every_spread_range_has_its_source_and_the_docs_give_the_same_range() {
+        // docs/experiments.md's spread table names each parameter's range and its public source; the
+        // config's ranges must be those, each with a short source of its own.
+        let docs = include_str!("../../../docs/experiments.md");
+        let cfg = PlantConfig::from_ros_yaml(YAML, "plant").unwrap();
+        let public = &cfg.spreads["public"];
+        let row_of = |param: &str| match param {
+            "dr" => "| dr (",
+            "dp" => "| dp (",
+            "coulomb_friction" => "| Coulomb friction",
+            "rm" | "km" | "mr" | "lr" | "mp" | "lp" => "| rm, km (kt = km), mr, lr, mp, lp |",
+            "extra_arm_inertia" => "| extra arm inertia",
+            "latency_samples" => "| I/O latency",
+            "encoder_offset_counts" => "| encoder zero offsets",
+            other => panic!("no docs row for spread parameter {other}"),
+        };
+        for (param, range, _) in public.ranges() {
+            assert!(range.source.len() > 20, "{param}: source {:?}", range.source);
+            let row = docs.lines().find(|l| l.starts_with(row_of(param))).unwrap_or_else(|| panic!("{param}: no row in docs"));
+            let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+            let numbers: Vec<f64> = cells[2].split([' ', '…', '×']).filter_map(|w| w.replace('−', "-").parse().ok()).collect();
+            assert_eq!(numbers, range.range.to_vec(), "{param}: docs say {:?}", cells[2]);
+            assert!(cells[4].len() > 40, "{param}: the docs' source is {:?}", cells[4]);
+        }
+    }
+
+    #[test]
     fn missing_node_section_is_reported() {
         let err = PlantConfig::from_ros_yaml(YAML, "controller").unwrap_err().to_string();
         assert!(err.contains("controller"), "{err}");

@@ -360,8 +360,7 @@ mod tests {
 
     #[test]
     fn an_unknown_spread_is_named() {
-        let mut cfg = PlantConfig::default();
-        cfg.spread = "pubilc".into();
+        let cfg = PlantConfig { spread: "pubilc".into(), ..PlantConfig::default() };
         let err = Plant::new(&cfg, "nominal", "standard", 0, [0.0; 4]).unwrap_err().to_string();
         assert!(err.contains("pubilc") && err.contains("public"), "{err}");
     }
