@@ -12,7 +12,15 @@
 //! - `missed_samples_after=S` — the task's buffer loses 3 samples once, at the first sample S s after
 //!   the task started that falls in an episode (the bridge's LED green);
 //! - `stop_reloading_after=S` — `hil_watchdog_reload` stops reaching the card S s after the
-//!   watchdog started (a process that stops reloading), so the watchdog expires.
+//!   watchdog started (a process that stops reloading), so the watchdog expires;
+//! - `task_read_zero_after=N` — `hil_task_read` returns 0 (no sample read, as a task that stopped)
+//!   from its (N+1)-th call on;
+//! - `write_failure_after=N` — `hil_write` fails (nothing reaches the card) from its (N+1)-th call
+//!   on; with `write_failures=K`, only K calls fail, then writes reach the card again;
+//! - `reload_expired_after=N` — the watchdog expires at the (N+1)-th `hil_watchdog_reload` (the card
+//!   sets 0 V and the amplifier LOW), which returns 0 (expired).
+//!
+//! The counts make these faults land at the same call however loaded the machine is.
 //!
 //! What the device does is written to `FAKE_HIL_STATE` (see the device's docs).
 #![allow(unsafe_code)] // a C ABI library: the exported functions take raw pointers from the caller
@@ -34,6 +42,8 @@ const QERR_BUFFER_OVERFLOW: c_int = 111;
 const QERR_BOARD_ALREADY_OPEN: c_int = 1073;
 /// Any code the fake uses for "the device process is gone".
 const QERR_DEVICE_GONE: c_int = 1203;
+/// The fake's code for an injected write failure (`write_failure_after`).
+const QERR_INJECTED_WRITE_FAILURE: c_int = 1204;
 
 const CARD: Handle = 0x0c4d as Handle;
 const TASK: Handle = 0x7a5c as Handle;
@@ -63,6 +73,10 @@ struct Fake {
     watchdog_started: Option<Instant>,
     stop_reloading_after: Option<f64>,
     reloads_stopped_logged: bool,
+    /// Calls so far, for the counted faults.
+    task_reads: u64,
+    writes: u64,
+    reloads: u64,
 }
 
 static FAKE: Mutex<Option<Fake>> = Mutex::new(None);
@@ -220,6 +234,9 @@ pub unsafe extern "C" fn hil_open(card_type: *const c_char, card_identifier: *co
         watchdog_started: None,
         stop_reloading_after: fault_value("stop_reloading_after"),
         reloads_stopped_logged: false,
+        task_reads: 0,
+        writes: 0,
+        reloads: 0,
     };
     if send(&mut fake, "open") < 0 {
         return -QERR_BOARD_NOT_FOUND;
@@ -355,7 +372,18 @@ pub unsafe extern "C" fn hil_write(
         };
         c.iter().copied().zip(v.iter().map(|b| *b != 0)).collect()
     };
-    with_fake(|f| outputs(&analog, &digital, &other, f))
+    with_fake(|f| {
+        f.writes += 1;
+        // The (N+1)-th write on fails, K of them if `write_failures=K` says so.
+        if let Some(after) = fault_value("write_failure_after")
+            && f.writes as f64 > after
+            && fault_value("write_failures").is_none_or(|k| (f.writes as f64) <= after + k)
+        {
+            eprintln!("fake libhil: fault write_failure: hil_write call {} fails", f.writes);
+            return -QERR_INJECTED_WRITE_FAILURE;
+        }
+        outputs(&analog, &digital, &other, f)
+    })
 }
 
 /// `t_error hil_read(t_card card, analog, encoder, digital, other channels and buffers)`
@@ -536,8 +564,12 @@ pub unsafe extern "C" fn hil_task_read(
         return -QERR_INVALID_ARGUMENT;
     }
     let buffer = {
-        let guard = FAKE.lock().unwrap_or_else(|p| p.into_inner());
-        let Some(fake) = guard.as_ref() else { return -QERR_INVALID_ARGUMENT };
+        let mut guard = FAKE.lock().unwrap_or_else(|p| p.into_inner());
+        let Some(fake) = guard.as_mut() else { return -QERR_INVALID_ARGUMENT };
+        fake.task_reads += 1;
+        if fault_value("task_read_zero_after").is_some_and(|after| fake.task_reads as f64 > after) {
+            return 0; // no sample read: the buffers are left as they were
+        }
         fake.buffer.clone()
     };
     let channels = TASK_CHANNELS.lock().unwrap_or_else(|p| p.into_inner());
@@ -662,6 +694,16 @@ pub extern "C" fn hil_watchdog_reload(card: Handle) -> c_int {
         return -QERR_INVALID_ARGUMENT;
     }
     with_fake(|f| {
+        f.reloads += 1;
+        if fault_value("reload_expired_after").is_some_and(|after| f.reloads as f64 > after) {
+            let mut b = f.buffer.0.lock().unwrap_or_else(|p| p.into_inner());
+            if !b.expired {
+                b.expired = true;
+                drop(b);
+                let _ = send(f, "wd_expire");
+            }
+            return 0;
+        }
         if f.buffer.0.lock().unwrap_or_else(|p| p.into_inner()).expired {
             return 0;
         }
@@ -725,6 +767,7 @@ pub unsafe extern "C" fn msg_get_error_messageA(_locale: *const c_char, error_co
         c if c == -QERR_BUFFER_OVERFLOW => "The task's buffer overflowed: samples were read slower than the clock (fake libhil).",
         c if c == -QERR_INVALID_ARGUMENT => "An invalid argument was passed (fake libhil).",
         c if c == -QERR_DEVICE_GONE => "The fake Qube device process is gone (fake libhil).",
+        c if c == -QERR_INJECTED_WRITE_FAILURE => "The write did not reach the card (fake libhil, injected fault write_failure_after).",
         _ => "Unknown error (fake libhil).",
     };
     let bytes = text.as_bytes();

@@ -168,9 +168,10 @@ fn main() {
                     let led = [r.parse().unwrap_or(0.0), g.parse().unwrap_or(0.0), b.parse().unwrap_or(0.0)];
                     if amp != dev.amp {
                         log.event(&format!(
-                            "amplifier {} watchdog_running={}",
+                            "amplifier {} watchdog_running={} volts={:.3}",
                             if amp { "enabled" } else { "disabled" },
-                            dev.wd_timeout.is_some()
+                            dev.wd_timeout.is_some(),
+                            dev.volts
                         ));
                         dev.amp_since = if amp { Some(Instant::now()) } else { None };
                     }
@@ -191,6 +192,16 @@ fn main() {
                     log.event(&format!("watchdog_started timeout_s={t}"));
                 }
                 ["r"] => dev.wd_last = Instant::now(),
+                // The library's `reload_expired_after` fault: the watchdog expires now.
+                ["wd_expire"] if !dev.expired => {
+                    dev.expired = true;
+                    dev.volts = 0.0;
+                    dev.amp = false;
+                    dev.amp_since = None;
+                    log.event("watchdog_expired forced=1 volts=0.000 amp=0");
+                    let _ = writeln!(out, "x");
+                }
+                ["wd_expire"] => {}
                 ["wd_stop"] => {
                     dev.wd_timeout = None;
                     log.event("watchdog_stopped");
