@@ -157,12 +157,11 @@ struct Fns {
     msg_get_error_message: MsgGetErrorMessageA,
 }
 
-/// The loaded SDK.
+/// The loaded SDK. Its libraries are never unloaded (see [`open_library`]), so the function
+/// pointers stay valid for the process's life.
 pub struct Hil {
     path: PathBuf,
     fns: Fns,
-    // The libraries stay loaded as long as any function pointer above may be called.
-    _libs: Vec<Library>,
 }
 
 impl std::fmt::Debug for Hil {
@@ -171,18 +170,36 @@ impl std::fmt::Debug for Hil {
     }
 }
 
-fn open_library(path: &Path) -> Result<Library, String> {
+/// Load a library for the rest of the process: it is leaked, never unloaded. The SDK runs threads
+/// of its own (USB transfers, the card's driver) that may still be running after `hil_close`, and
+/// unloading their code under them would crash the process; a lab process loads it once or twice.
+fn open_library(path: &Path) -> Result<&'static Library, String> {
     // SAFETY: loading a shared library runs its initialisers; we load only the library the user
     // named (hil_library, QUANSER_HIL_LIBRARY) or the SDK's own install locations, which is the
     // documented way to use the SDK. Nothing else is loaded.
-    unsafe { Library::new(path) }.map_err(|e| e.to_string())
+    let lib = unsafe { Library::new(path) }.map_err(|e| e.to_string())?;
+    Ok(Box::leak(Box::new(lib)))
 }
 
-fn symbol<T: Copy>(libs: &[Library], path: &Path, name: &'static str) -> Result<T, HilError> {
+/// The first of `candidates` that loads; else every path tried with its own error.
+fn load_first(candidates: &[PathBuf]) -> Result<(PathBuf, &'static Library), HilError> {
+    let mut tried = Vec::new();
+    for path in candidates {
+        match open_library(path) {
+            Ok(lib) => return Ok((path.clone(), lib)),
+            // dlerror's text usually starts with the path; name it where it does not.
+            Err(e) if e.contains(&*path.to_string_lossy()) => tried.push(e),
+            Err(e) => tried.push(format!("{}: {e}", path.display())),
+        }
+    }
+    Err(HilError::Library { tried: tried.join("; ") })
+}
+
+fn symbol<T: Copy>(libs: &[&'static Library], path: &Path, name: &'static str) -> Result<T, HilError> {
     for lib in libs {
         // SAFETY: `T` is the function type `hil.h` / `quanser_messages.h` declare for `name` (the
-        // type aliases above, checked against the headers); the pointer is copied out and used only
-        // while `Hil` keeps the library loaded.
+        // type aliases above, checked against the headers); the pointer is copied out, and the
+        // library is never unloaded (`open_library`).
         if let Ok(sym) = unsafe { lib.get::<T>(name.as_bytes()) } {
             return Ok(*sym);
         }
@@ -198,20 +215,7 @@ impl Hil {
             (None, Some(p)) if !p.is_empty() => vec![PathBuf::from(p)],
             _ => SDK_LOCATIONS.iter().map(PathBuf::from).collect(),
         };
-        let mut tried = Vec::new();
-        let mut loaded = None;
-        for path in &candidates {
-            match open_library(path) {
-                Ok(lib) => {
-                    loaded = Some((path.clone(), lib));
-                    break;
-                }
-                Err(e) => tried.push(if candidates.len() == 1 { e } else { path.display().to_string() }),
-            }
-        }
-        let Some((path, lib)) = loaded else {
-            return Err(HilError::Library { tried: tried.join(", ") });
-        };
+        let (path, lib) = load_first(&candidates)?;
         let mut libs = vec![lib];
         // msg_get_error_messageA is declared in quanser_messages.h; the SDK's examples link
         // libquanser_common next to libhil, so look there too.
@@ -246,7 +250,7 @@ impl Hil {
             watchdog_clear: symbol(&libs, &path, "hil_watchdog_clear")?,
             msg_get_error_message: symbol(&libs, &path, "msg_get_error_messageA")?,
         };
-        Ok(Arc::new(Hil { path, fns, _libs: libs }))
+        Ok(Arc::new(Hil { path, fns }))
     }
 
     /// The library that was loaded.
@@ -558,6 +562,21 @@ impl Drop for Card {
         if !self.handle.is_null() {
             // SAFETY: the handle came from hil_open and was not closed (close() nulls it).
             unsafe { (self.hil.fns.close)(self.handle) };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_failed_load_names_every_path_tried_with_its_own_error() {
+        let candidates = [PathBuf::from("/nonexistent/a/libhil.so"), PathBuf::from("/nonexistent/b/libhil.so")];
+        let e = load_first(&candidates).unwrap_err().to_string();
+        for path in &candidates {
+            let at = e.find(&*path.to_string_lossy()).unwrap_or_else(|| panic!("{path:?} missing from {e}"));
+            assert!(e[at..].split(';').next().unwrap().contains("No such file"), "{path:?} without its error: {e}");
         }
     }
 }
