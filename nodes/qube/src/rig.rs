@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use furuta_plant::{Plant, PlantConfig};
-use tracing::{info, warn};
+use tracing::{error, info, warn};
 
 use crate::bridge::{Inputs, Led, Outputs};
 use crate::config::BridgeConfig;
@@ -64,6 +64,90 @@ pub fn open_error_line(card: &str, id: &str, e: &HilError) -> String {
         )
     } else {
         format!("cannot open {card} #{id}: {e}")
+    }
+}
+
+/// Times the safe state is written before giving up on writes and waiting for the watchdog.
+const SAFE_WRITE_ATTEMPTS: u32 = 3;
+/// How much longer than its timeout the watchdog is given to report its expiry.
+const WATCHDOG_MARGIN_S: f64 = 1.0;
+
+fn write_safe_state(card: &mut Card) -> Result<(), HilError> {
+    let red = Led::Faulted.rgb();
+    card.write(&[(MOTOR_CHANNEL, 0.0)], &[(ENABLE_LINE, false)], &[(LED_CHANNELS[0], red[0]), (LED_CHANNELS[1], red[1]), (LED_CHANNELS[2], red[2])])
+}
+
+/// Make the card safe and close it: 0 V, amplifier off, LED red (tried up to
+/// [`SAFE_WRITE_ATTEMPTS`] times), task stopped and deleted, the watchdog stopped and cleared and the
+/// safe state written again (an expired watchdog blocks writes until cleared), card closed.
+/// `watchdog`: the armed watchdog's timeout. If no safe write gets through, the card is closed only
+/// once the watchdog has taken over (0 V, amplifier LOW): closing at once could leave the motor
+/// driven at its last voltage.
+pub(crate) fn close_safely(mut card: Card, watchdog: Option<f64>, id: &str) {
+    let mut safe = write_safe_state(&mut card);
+    for attempt in 2..=SAFE_WRITE_ATTEMPTS {
+        let Err(e) = &safe else { break };
+        warn!("{id}: writing the safe state (0 V, amplifier off) failed: {e}; attempt {attempt} of {SAFE_WRITE_ATTEMPTS}");
+        std::thread::sleep(Duration::from_millis(5));
+        safe = write_safe_state(&mut card);
+    }
+    match (&safe, watchdog) {
+        (Ok(()), _) => {}
+        (Err(e), Some(timeout)) => {
+            error!(
+                "{id}: the safe state (0 V, amplifier off) could not be written in {SAFE_WRITE_ATTEMPTS} attempts ({e}): the motor may \
+                 still be driven. Not reloading the watchdog and waiting for it ({timeout} s) to set 0 V and the amplifier LOW before \
+                 closing the card"
+            );
+            if wait_for_watchdog(&mut card, timeout) {
+                error!("{id}: the watchdog expired: the card set 0 V and the amplifier LOW");
+            } else {
+                error!("{id}: the watchdog did not report its expiry within {:.1} s; closing the card anyway", timeout + WATCHDOG_MARGIN_S);
+            }
+        }
+        (Err(e), None) => error!("{id}: the safe state (0 V, amplifier off) could not be written ({e}) and no watchdog is armed"),
+    }
+    if let Err(e) = card.stop_task() {
+        warn!("{id}: stopping the task: {e}");
+    }
+    if watchdog.is_some() {
+        // If that fails too, the card keeps the watchdog's 0 V / LOW.
+        let expired = card.watchdog_is_expired().unwrap_or(true);
+        if safe.is_ok() || expired {
+            match card.watchdog_stop() {
+                Ok(()) => {
+                    if let Err(e) = write_safe_state(&mut card) {
+                        warn!("{id}: writing the safe state after the watchdog: {e}");
+                    }
+                }
+                Err(e) => warn!("{id}: stopping the watchdog: {e}"),
+            }
+        }
+    }
+    match card.close() {
+        Ok(()) => info!(id, "card closed: 0 V, amplifier off, LED red"),
+        Err(e) => warn!("{id}: closing the card: {e}"),
+    }
+}
+
+/// Poll the watchdog's state (nothing reloads it now) until it reports its expiry, for at most its
+/// timeout plus a margin; whether it did. A card that cannot say is given the whole time.
+fn wait_for_watchdog(card: &mut Card, timeout: f64) -> bool {
+    let deadline = Instant::now() + Duration::from_secs_f64(timeout + WATCHDOG_MARGIN_S);
+    loop {
+        match card.watchdog_is_expired() {
+            Ok(true) => return true,
+            Ok(false) => {}
+            Err(e) => {
+                warn!("hil_watchdog_is_expired: {e}; waiting the watchdog's timeout out");
+                std::thread::sleep(deadline.saturating_duration_since(Instant::now()));
+                return false;
+            }
+        }
+        if Instant::now() >= deadline {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(5));
     }
 }
 
@@ -158,33 +242,8 @@ impl Rig for HilRig {
     }
 
     fn shut_down(&mut self) {
-        let Some(mut card) = self.card.take() else { return };
-        let red = Led::Faulted.rgb();
-        let safe = card.write(&[(MOTOR_CHANNEL, 0.0)], &[(ENABLE_LINE, false)], &[(11000, red[0]), (11001, red[1]), (11002, red[2])]);
-        if let Err(e) = &safe {
-            warn!("writing the safe state failed ({e}); the watchdog will set it when it expires");
-        }
-        if let Err(e) = card.stop_task() {
-            warn!("stopping the task: {e}");
-        }
-        // An expired watchdog blocks writes until cleared: stop and clear it, then write the safe
-        // state again (the LED red). If that fails the card keeps the watchdog's 0 V / LOW.
-        let expired = card.watchdog_is_expired().unwrap_or(true);
-        if safe.is_ok() || expired {
-            match card.watchdog_stop() {
-                Ok(()) => {
-                    if let Err(e) =
-                        card.write(&[(MOTOR_CHANNEL, 0.0)], &[(ENABLE_LINE, false)], &[(11000, red[0]), (11001, red[1]), (11002, red[2])])
-                    {
-                        warn!("writing the safe state after the watchdog: {e}");
-                    }
-                }
-                Err(e) => warn!("stopping the watchdog: {e}"),
-            }
-        }
-        match card.close() {
-            Ok(()) => info!(id = %self.id, "card closed: 0 V, amplifier off, LED red"),
-            Err(e) => warn!("closing the card: {e}"),
+        if let Some(card) = self.card.take() {
+            close_safely(card, Some(self.watchdog_timeout), &self.id);
         }
     }
 
