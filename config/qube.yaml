@@ -29,4 +29,4 @@ qube:
       velocity_window: 25          # samples: velocities for the box checks are differences over this window (50 ms)
       attempt_timeout: 40.0        # s: a reset attempt that has not reached the box by then failed
       max_failed_attempts: 3       # failed attempts in a row stop the run
-      idle_timeout: 30.0           # s held upright with no episode requested: motor off until the next request
+      idle_timeout: 30.0           # s the reset may drive the motor with no episode request pending (after an episode, a controller or evaluator gone silent), in any phase: then 0 V, amplifier off, and no reset until the next request

@@ -17,6 +17,13 @@
 //!
 //! Between episodes the reset brings the pendulum upright into the initial-state box; episodes
 //! start at step 0 from there.
+//!
+//! The reset moves the motor on behalf of an episode request. When an episode ends, the reset
+//! begins at once (it catches a pendulum that ended upright, and the next request usually follows);
+//! but with no request pending it may drive the motor for at most `reset.idle_timeout` s, in any of
+//! its phases. Then (a lost controller or evaluator, requests gone silent) it is aborted: 0 V, the
+//! amplifier off, LED yellow, named on /diagnostics; and no reset motion starts again until a new
+//! episode request arrives. A failed attempt with no request pending is not retried either.
 
 use furuta_msgs::{DiagnosticArray, DiagnosticStatus, EpisodeRequest, Header, KeyValue, Message, QubeCommand, QubeState, Time};
 use furuta_plant::node::{episode_samples, sample_status};
@@ -136,8 +143,8 @@ pub struct Bridge {
     /// The voltage applied over the previous sample (reported with the next state).
     applied: f64,
     failed_resets: u32,
-    /// Samples since the reset reached the box with no episode asked for.
-    idle_ready: u64,
+    /// Samples the reset has driven the motor with no episode request pending (module docs).
+    unrequested: u64,
     /// Why the bridge stopped, once it has.
     stop_reason: Option<String>,
     /// Whole arm turns subtracted from α: set when a reset begins, so that an arm that spun during a
@@ -205,7 +212,7 @@ impl Bridge {
             pending: None,
             applied: 0.0,
             failed_resets: 0,
-            idle_ready: 0,
+            unrequested: 0,
             stop_reason: None,
             arm_turns: 0,
             missed_total: 0,
@@ -299,6 +306,7 @@ impl Bridge {
     /// A reset attempt; α is taken relative to the arm's nearest whole turn from now on.
     fn new_reset(&mut self, alpha_raw: f64) -> Reset {
         self.arm_turns = (alpha_raw / (2.0 * std::f64::consts::PI)).round() as i32;
+        self.unrequested = 0;
         self.filter.reset();
         self.window.clear();
         Reset::new(&self.cfg.reset, self.ts, &self.coefficients, self.ready_box)
@@ -358,6 +366,21 @@ impl Bridge {
                 }
             }
             Mode::Resetting(mut reset) => {
+                self.unrequested = if self.pending.is_some() { 0 } else { self.unrequested + 1 };
+                if self.unrequested as f64 * self.ts > self.cfg.reset.idle_timeout {
+                    // Nobody asks for an episode: the motor goes off until someone does.
+                    let message = format!(
+                        "no episode requested for {:.1} s (idle_timeout): reset aborted in phase {}, 0 V, amplifier off until the next request",
+                        self.cfg.reset.idle_timeout,
+                        reset.phase().name()
+                    );
+                    out.push((
+                        topics::DIAGNOSTICS,
+                        self.diagnostic(DiagnosticStatus::WARN, "reset", &message, vec![("outcome", "idle".into())], now_ns).into(),
+                    ));
+                    self.applied = 0.0;
+                    return Outputs { volts: 0.0, enable: false, led: Led::Stopped };
+                }
                 volts = reset.step(&x);
                 led = Led::Resetting;
                 if arm_over && reset.phase() != Phase::Drop {
@@ -387,6 +410,11 @@ impl Bridge {
                         self.applied = 0.0;
                         return Outputs::SAFE;
                     }
+                    if self.pending.is_none() {
+                        // No request to reset for: motor off until one comes (module docs).
+                        self.applied = 0.0;
+                        return Outputs { volts: 0.0, enable: false, led: Led::Stopped };
+                    }
                     self.mode = Mode::Resetting(self.new_reset(alpha_raw));
                     volts = 0.0;
                 } else if reset.phase() == Phase::Ready {
@@ -410,16 +438,7 @@ impl Bridge {
                             )
                             .into(),
                         ));
-                        self.idle_ready = 0;
                         return self.start_episode(request, now_ns, (alpha, beta), out);
-                    }
-                    self.idle_ready += 1;
-                    if self.idle_ready as f64 * self.ts > self.cfg.reset.idle_timeout {
-                        // Nobody asks for an episode: do not hold the pendulum up forever.
-                        self.idle_ready = 0;
-                        self.mode = Mode::Idle;
-                        self.applied = 0.0;
-                        return Outputs { volts: 0.0, enable: false, led: Led::Stopped };
                     }
                 }
                 if !matches!(self.mode, Mode::Resetting(_)) {
@@ -745,6 +764,53 @@ mod tests {
         assert!(b.stop_reason().is_none(), "a failed candidate, not a stopped bridge");
         let diag = out.iter().rev().find_map(|(_, m)| if let Message::DiagnosticArray(d) = m { Some(d.clone()) } else { None }).unwrap();
         assert!(diag.status[0].message.contains("arm angle limit"), "{:?}", diag.status[0].message);
+    }
+
+    /// Run request `id`'s episode with no command (a lost controller) until it ends.
+    fn run_an_episode_to_its_fault(b: &mut Bridge, id: u32, out: &mut Vec<(&'static str, Message)>) {
+        b.request(request(id));
+        for _ in 0..10_000 {
+            b.sample(&UP, 0, out);
+            if states(out).last().is_some_and(|s| s.episode_id == id && s.status != QubeState::STATUS_RUNNING) {
+                assert_eq!(states(out).last().unwrap().status, QubeState::STATUS_COMM_FAULT);
+                return;
+            }
+        }
+        panic!("episode {id} never ended");
+    }
+
+    #[test]
+    fn with_no_request_the_reset_drives_for_idle_timeout_at_most_then_waits_for_a_request() {
+        let mut b = bridge(true);
+        b.cfg.reset.idle_timeout = 0.1;
+        let mut out = Vec::new();
+        run_an_episode_to_its_fault(&mut b, 1, &mut out);
+        // The reset catches the pendulum for idle_timeout (50 samples), then the motor goes off.
+        let enabled: Vec<bool> = (0..2000).map(|_| b.sample(&UP, 0, &mut out).enable).collect();
+        let on = enabled.iter().take_while(|e| **e).count();
+        assert!((on as f64 * b.ts - 0.1).abs() <= b.ts, "the reset drove {on} samples with no request");
+        assert!(enabled[on..].iter().all(|e| !e), "no reset motion again without a request");
+        let diag = out.iter().rev().find_map(|(_, m)| if let Message::DiagnosticArray(d) = m { Some(d.clone()) } else { None }).unwrap();
+        assert!(diag.status[0].message.contains("no episode requested for 0.1 s"), "{:?}", diag.status[0].message);
+        assert!(b.stop_reason().is_none(), "waiting, not stopped");
+        // A request: the reset drives again, and its episode runs.
+        run_an_episode_to_its_fault(&mut b, 2, &mut out);
+    }
+
+    #[test]
+    fn a_failed_reset_attempt_with_no_request_is_not_retried() {
+        let mut b = bridge(true);
+        // An upright pendulum settles at once; a swinging one fails the attempt in 5 samples.
+        (b.cfg.reset.attempt_timeout, b.cfg.reset.settle_time, b.cfg.reset.still_timeout) = (0.01, 0.0, 100.0);
+        let mut out = Vec::new();
+        run_an_episode_to_its_fault(&mut b, 1, &mut out);
+        // Swinging, never still: the attempt times out, and the motor stays off after it.
+        let enabled: Vec<bool> = (0..1000)
+            .map(|k| b.sample(&Inputs { counts: [0, ((f64::from(k) * 0.05).sin() * 300.0) as i32], ..UP }, 0, &mut out).enable)
+            .collect();
+        let on = enabled.iter().take_while(|e| **e).count();
+        assert!(on < 10 && enabled[on..].iter().all(|e| !e), "{on} samples on: {enabled:?}");
+        assert!(b.stop_reason().is_none(), "one failed attempt, not retried: {:?}", b.stop_reason());
     }
 
     #[test]

@@ -47,6 +47,8 @@ pub struct ResetConfig {
     pub velocity_window: u32,
     pub attempt_timeout: f64,
     pub max_failed_attempts: u32,
+    /// Seconds the reset may drive the motor with no episode request pending; then 0 V, amplifier
+    /// off, and no reset until the next request (bridge.rs's module docs).
     pub idle_timeout: f64,
 }
 
