@@ -417,29 +417,29 @@ impl Bridge {
                     }
                     self.mode = Mode::Resetting(self.new_reset(alpha_raw));
                     volts = 0.0;
-                } else if reset.phase() == Phase::Ready {
-                    if let Some(request) = self.pending.take() {
-                        self.failed_resets = 0;
-                        out.push((
-                            topics::DIAGNOSTICS,
-                            self.diagnostic(
-                                DiagnosticStatus::OK,
-                                "reset",
-                                "reset done: handing over at step 0",
-                                vec![
-                                    ("outcome", "ready".into()),
-                                    ("episode_id", request.episode_id.to_string()),
-                                    ("seconds", format!("{:.2}", reset.elapsed())),
-                                    ("drop_s", format!("{:.2}", reset.phase_samples[0] as f64 * self.ts)),
-                                    ("swing_up_s", format!("{:.2}", reset.phase_samples[1] as f64 * self.ts)),
-                                    ("balance_s", format!("{:.2}", (reset.phase_samples[2] + reset.phase_samples[3]) as f64 * self.ts)),
-                                ],
-                                now_ns,
-                            )
-                            .into(),
-                        ));
-                        return self.start_episode(request, now_ns, (alpha, beta), out);
-                    }
+                } else if reset.phase() == Phase::Ready
+                    && let Some(request) = self.pending.take()
+                {
+                    self.failed_resets = 0;
+                    out.push((
+                        topics::DIAGNOSTICS,
+                        self.diagnostic(
+                            DiagnosticStatus::OK,
+                            "reset",
+                            "reset done: handing over at step 0",
+                            vec![
+                                ("outcome", "ready".into()),
+                                ("episode_id", request.episode_id.to_string()),
+                                ("seconds", format!("{:.2}", reset.elapsed())),
+                                ("drop_s", format!("{:.2}", reset.phase_samples[0] as f64 * self.ts)),
+                                ("swing_up_s", format!("{:.2}", reset.phase_samples[1] as f64 * self.ts)),
+                                ("balance_s", format!("{:.2}", (reset.phase_samples[2] + reset.phase_samples[3]) as f64 * self.ts)),
+                            ],
+                            now_ns,
+                        )
+                        .into(),
+                    ));
+                    return self.start_episode(request, now_ns, (alpha, beta), out);
                 }
                 if !matches!(self.mode, Mode::Resetting(_)) {
                     self.mode = Mode::Resetting(reset);
