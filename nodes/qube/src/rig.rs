@@ -74,7 +74,11 @@ const WATCHDOG_MARGIN_S: f64 = 1.0;
 
 fn write_safe_state(card: &mut Card) -> Result<(), HilError> {
     let red = Led::Faulted.rgb();
-    card.write(&[(MOTOR_CHANNEL, 0.0)], &[(ENABLE_LINE, false)], &[(LED_CHANNELS[0], red[0]), (LED_CHANNELS[1], red[1]), (LED_CHANNELS[2], red[2])])
+    card.write(
+        &[(MOTOR_CHANNEL, 0.0)],
+        &[(ENABLE_LINE, false)],
+        &[(LED_CHANNELS[0], red[0]), (LED_CHANNELS[1], red[1]), (LED_CHANNELS[2], red[2])],
+    )
 }
 
 /// Make the card safe and close it: 0 V, amplifier off, LED red (tried up to
