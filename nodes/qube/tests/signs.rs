@@ -1,11 +1,9 @@
 //! Zero and sign conventions end to end: the bridge's view of the fake Qube (HIL calls → counts →
 //! angles) against the simulated plant driven by the same voltage from the same hanging start.
 //! The fake library (furuta-fake-hil) simulates the hardware twin behind `libhil.so`; built by
-//! tests/run.sh, else here.
+//! tests/run.sh, else by `crate::fake_library`.
 
 use std::f64::consts::PI;
-use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use furuta_plant::{Plant, PlantConfig};
 use furuta_qube::bridge::{Led, Outputs};
@@ -15,29 +13,12 @@ use furuta_qube::ffi::Hil;
 use furuta_qube::reset::wrap;
 use furuta_qube::rig::{HilRig, Rig};
 
-fn fake_library() -> PathBuf {
-    // target/<profile>/deps/<test> → target/<profile>/libhil.so
-    let dir = std::env::current_exe().unwrap().parent().unwrap().parent().unwrap().to_path_buf();
-    let lib = dir.join("libhil.so");
-    if !lib.exists() || !dir.join("fake-qube-device").exists() {
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let release = dir.file_name().is_some_and(|n| n == "release");
-        let mut c = Command::new(cargo);
-        c.args(["build", "--locked", "-p", "furuta-fake-hil"]).current_dir(Path::new(env!("CARGO_MANIFEST_DIR")));
-        if release {
-            c.arg("--release");
-        }
-        assert!(c.status().unwrap().success(), "building the fake HIL library");
-    }
-    lib
-}
-
 /// Drive `volts` for `samples` samples from hanging at rest; (α, β − π) at the end as the bridge
 /// sees them through the card, and as the simulated plant measures them.
 fn drive(volts: f64, samples: usize) -> ([f64; 2], [f64; 2]) {
     let cfg = BridgeConfig::default();
     let plant_cfg = PlantConfig::default();
-    let hil = Hil::load(Some(&fake_library())).unwrap();
+    let hil = Hil::load(Some(&crate::fake_library())).unwrap();
     let mut rig = HilRig::open(&hil, "qube_servo2_usb", "0", &cfg, plant_cfg.sample_rate_hz).unwrap();
     let conv = Conversion::new(&cfg, plant_cfg.encoder_counts_per_rev);
     let mut seen = [0.0; 2];
