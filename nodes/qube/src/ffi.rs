@@ -125,6 +125,8 @@ pub enum HilError {
     Symbol { path: String, symbol: &'static str },
     #[error("{call}: {text} (HIL error -{code})")]
     Call { call: &'static str, code: i32, text: String },
+    #[error("hil_task_read: returned {0} samples, not 1 (the task stopped or finished): no fresh sample, motor stopped")]
+    TaskRead(i32),
 }
 
 impl HilError {
@@ -515,11 +517,7 @@ impl Card {
         // It returns the number of samples read: 0 means the task stopped or finished and the
         // buffers hold nothing new, so the loop must not run on the last sample's angles.
         if self.check("hil_task_read", r)? != 1 {
-            return Err(HilError::Call {
-                call: "hil_task_read",
-                code: 0,
-                text: format!("returned {r} samples, not 1 (the task stopped or finished): no fresh sample, motor stopped"),
-            });
+            return Err(HilError::TaskRead(r));
         }
         out.digital.clear();
         out.digital.extend(digital[..ch.digital.len()].iter().map(|d| *d != 0));
