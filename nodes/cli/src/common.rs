@@ -52,7 +52,7 @@ pub enum Profile {
     Nominal,
     /// The hardware twin: identified damping, friction, latency, encoder offset (sim-to-real tests).
     Twin,
-    /// The Qube Servo 2 through the Quanser HIL SDK (`furuta train` only: realtime over DDS).
+    /// The Qube Servo 2 through the Quanser HIL SDK (`train`, `evaluate`, `episode`, `scenarios`).
     Qube,
 }
 
@@ -68,11 +68,11 @@ impl Profile {
 
 impl SimArgs {
     /// The simulated profile of a command that runs the simulation itself; `--plant qube` is an
-    /// input error there (the hardware runs only in realtime over DDS).
+    /// input error there (the commands that run on the Qube check for it first).
     pub fn simulated(&self) -> anyhow::Result<&'static str> {
         match self.plant {
             Profile::Qube => Err(input_error(
-                "--plant qube: this command runs the simulation; on the Qube use `furuta train --plant qube` or `furuta launch launch_scripts/qube.launch.xml`",
+                "--plant qube: this command runs the simulation; on the Qube use `furuta train|evaluate|episode|scenarios --plant qube` or `furuta launch launch_scripts/qube.launch.xml`",
             )),
             p => Ok(p.as_str()),
         }

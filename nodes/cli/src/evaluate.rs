@@ -1,10 +1,11 @@
 //! `furuta evaluate`: one controller through the evaluator, over the composed node graph (default)
-//! or the direct runner.
+//! or the direct runner; or on the Qube (`--plant qube`), the evaluator beside the bridge.
 
 use clap::{Args, ValueEnum};
 use furuta_graph::{DirectRunner, evaluate_composed_from};
 
-use crate::common::{GainsArg, Robustness, SimArgs, fmt_gains};
+use crate::common::{GainsArg, Profile, Robustness, SimArgs, fmt_gains};
+use crate::on_qube::{QubeArgs, run_beside_the_qube};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Executor {
@@ -26,6 +27,8 @@ pub struct EvaluateArgs {
     scenario: String,
     #[command(flatten)]
     sim: SimArgs,
+    #[command(flatten)]
+    qube: QubeArgs,
     /// The candidate id, which seeds the episodes (initial states, noise, spread draws): a
     /// training's candidate N is reproduced with `--candidate N`.
     #[arg(long, default_value_t = 0)]
@@ -42,9 +45,12 @@ pub fn run(args: &EvaluateArgs) -> anyhow::Result<()> {
     let configs = args.sim.configs()?;
     let gains = args.gains.resolve(&configs)?;
     let kind = args.robustness.into();
-    let profile = args.sim.simulated()?;
+    let on_qube = args.sim.plant == Profile::Qube;
+    let plant = if on_qube { args.qube.card_name() } else { args.sim.simulated()?.to_string() };
+    let profile = plant.as_str();
     let started = std::time::Instant::now();
     let report = match args.executor {
+        _ if on_qube => on_the_qube(&configs, &args.qube, args.candidate, gains, kind, &args.scenario)?,
         Executor::Direct => DirectRunner::new(configs.clone(), profile)?.evaluate(args.candidate, gains, kind, &args.scenario)?,
         Executor::Composed => {
             let mut run = evaluate_composed_from(args.candidate, &configs, profile, &[gains], kind, &args.scenario, Vec::new())?;
@@ -92,6 +98,39 @@ pub fn run(args: &EvaluateArgs) -> anyhow::Result<()> {
         if report.stable_nominal { "yes" } else { "no" },
         if report.outlier { "yes" } else { "no" }
     );
-    println!("time         {elapsed:.3} s ({:?} executor)", args.executor);
+    if on_qube {
+        println!("time         {elapsed:.1} s on the Qube, resets included");
+    } else {
+        println!("time         {elapsed:.3} s ({:?} executor)", args.executor);
+    }
     Ok(())
+}
+
+/// The evaluator beside the Qube bridge: the same evaluation, episode for episode, as on the
+/// simulated plant (its seeds and initial states), with a reset before each episode.
+fn on_the_qube(
+    configs: &furuta_graph::Configs,
+    qube: &QubeArgs,
+    candidate: u32,
+    gains: [f64; 4],
+    kind: furuta_evaluator::RobustnessKind,
+    scenario: &str,
+) -> anyhow::Result<furuta_evaluator::EvaluationReport> {
+    use std::{cell::RefCell, rc::Rc};
+    configs.plant.scenario(scenario).map_err(|e| crate::common::input_error(e.to_string()))?;
+    if let Some(what) = crate::on_qube::hardware_change(configs, scenario)? {
+        crate::on_qube::Operator::new(qube)?.ask(&what)?;
+    }
+    let source = Rc::new(RefCell::new(furuta_graph::CandidateSource::new(&[gains], "manual").numbered_from(candidate)));
+    let evaluator =
+        Rc::new(RefCell::new(furuta_evaluator::node::EvaluatorNode::new("evaluator", configs.evaluator.clone(), kind, scenario)?));
+    run_beside_the_qube(configs, qube, vec![furuta_graph::Shared::boxed(&evaluator), furuta_graph::Shared::boxed(&source)])?;
+    let evaluation = source.borrow().evaluations.first().cloned();
+    match evaluation {
+        Some(e) if e.robustness_kind == "failed" || e.robustness_kind == "rejected" => {
+            anyhow::bail!("the evaluation was {} (episodes kept faulting: see the log); no result", e.robustness_kind)
+        }
+        Some(_) => evaluator.borrow_mut().reports.pop().ok_or_else(|| anyhow::anyhow!("the evaluator produced no report")),
+        None => anyhow::bail!("the run stopped before the evaluation finished"),
+    }
 }

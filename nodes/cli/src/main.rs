@@ -17,6 +17,7 @@ mod launch;
 mod lqr;
 mod margins;
 mod node_cmd;
+mod on_qube;
 mod qube_cmd;
 mod report;
 mod scenarios;

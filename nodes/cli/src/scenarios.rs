@@ -1,10 +1,18 @@
-//! `furuta scenarios`: a controller in every test scenario (the paper's test protocol).
+//! `furuta scenarios`: a controller in every test scenario (the paper's test protocol), on the
+//! simulated plant or on the Qube (`--plant qube`: the operator is asked to tape each scenario's
+//! mass on, the bridge injects its noise).
+
+use std::cell::RefCell;
+use std::rc::Rc;
 
 use clap::Args;
-use furuta_graph::DirectRunner;
-use furuta_graph::scenarios::{TEST_SCENARIOS, scenario_markdown, scenario_table};
+use furuta_evaluator::AngleUnit;
+use furuta_evaluator::node::EpisodeListNode;
+use furuta_graph::scenarios::{ScenarioRow, TEST_SCENARIOS, scenario_markdown, scenario_rows, scenario_specs, scenario_table};
+use furuta_graph::{Configs, DirectRunner, Shared};
 
-use crate::common::{GainsArg, SimArgs, fmt_gains};
+use crate::common::{GainsArg, Profile, SimArgs, fmt_gains, input_error};
+use crate::on_qube::{Operator, QubeArgs, operator_steps, run_beside_the_qube};
 
 #[derive(Debug, Args)]
 pub struct ScenariosArgs {
@@ -13,8 +21,13 @@ pub struct ScenariosArgs {
     /// Runs per scenario.
     #[arg(long, default_value_t = 5)]
     runs: u32,
+    /// Only these scenarios, comma separated (default: the paper's eight).
+    #[arg(long, value_delimiter = ',')]
+    scenarios: Vec<String>,
     #[command(flatten)]
     sim: SimArgs,
+    #[command(flatten)]
+    qube: QubeArgs,
     /// Print JSON.
     #[arg(long)]
     json: bool,
@@ -24,13 +37,55 @@ pub fn run(args: &ScenariosArgs) -> anyhow::Result<()> {
     let configs = args.sim.configs()?;
     let gains = args.gains.resolve(&configs)?;
     let seed = configs.evaluator.seed;
-    let runner = DirectRunner::new(configs, args.sim.simulated()?)?;
-    let rows = scenario_table(&runner, gains, TEST_SCENARIOS, args.runs, seed)?;
-    if args.json {
-        println!("{}", serde_json::json!({"gains": gains, "plant": args.sim.simulated()?, "seed": seed, "scenarios": rows}));
+    let names: Vec<&str> =
+        if args.scenarios.is_empty() { TEST_SCENARIOS.to_vec() } else { args.scenarios.iter().map(String::as_str).collect() };
+    for name in &names {
+        configs.plant.scenario(name).map_err(|e| input_error(e.to_string()))?;
+    }
+    let (rows, plant) = if args.sim.plant == Profile::Qube {
+        (on_the_qube(&configs, &args.qube, gains, &names, args.runs)?, args.qube.card_name())
     } else {
-        println!("controller theta = {} on the {} plant, seed {seed}\n", fmt_gains(&gains), args.sim.simulated()?);
+        let runner = DirectRunner::new(configs, args.sim.simulated()?)?;
+        (scenario_table(&runner, gains, &names, args.runs, seed)?, args.sim.plant.as_str().to_string())
+    };
+    if args.json {
+        println!("{}", serde_json::json!({"gains": gains, "plant": plant, "seed": seed, "scenarios": rows}));
+    } else {
+        println!("controller theta = {} on the {plant} plant, seed {seed}\n", fmt_gains(&gains));
         print!("{}", scenario_markdown(&rows));
     }
     Ok(())
+}
+
+/// The same episodes as on the simulated plant (initial states and noise seeds), scenario by
+/// scenario, each after the operator has changed the hardware it needs (with the card closed, so
+/// the motor is off); the same judgement and table.
+pub fn on_the_qube(configs: &Configs, qube: &QubeArgs, gains: [f64; 4], names: &[&str], runs: u32) -> anyhow::Result<Vec<ScenarioRow>> {
+    let mut operator = Operator::new(qube)?;
+    let mut ev = configs.evaluator.clone();
+    ev.angle_unit = AngleUnit::Rad;
+    let specs = scenario_specs(&ev, gains, names, runs, ev.seed);
+    let mut outcomes = Vec::new();
+    let (steps, end) = operator_steps(configs, names)?;
+    for (i, (name, step)) in names.iter().zip(&steps).enumerate() {
+        if let Some(what) = step {
+            operator.ask(what)?;
+        }
+        let chunk = specs[i * runs as usize..(i + 1) * runs as usize].to_vec();
+        let list = Rc::new(RefCell::new(EpisodeListNode::new("episodes", ev.clone(), chunk)?));
+        eprintln!("scenario {name}: {runs} runs on the Qube");
+        run_beside_the_qube(configs, qube, vec![Shared::boxed(&list)])?;
+        let list = list.borrow();
+        if let Some(failure) = &list.failure {
+            anyhow::bail!("scenario {name}: {failure}");
+        }
+        if list.outcomes.len() != runs as usize {
+            anyhow::bail!("scenario {name}: the run stopped after {} of {runs} episodes", list.outcomes.len());
+        }
+        outcomes.extend(list.outcomes.iter().cloned());
+    }
+    if let Some(what) = end {
+        operator.ask(&what)?;
+    }
+    Ok(scenario_rows(names, runs, &outcomes))
 }

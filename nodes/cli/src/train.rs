@@ -164,7 +164,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         [("command_line".to_string(), std::env::args().collect::<Vec<_>>().join(" "))].into_iter().collect();
     if qube {
         // Trained on the hardware; the summary's scenario table runs on the simulated twin.
-        metadata.insert("plant_hardware".into(), "qube_servo2_usb (Quanser HIL SDK)".into());
+        metadata.insert("plant_hardware".into(), "qube_servo2_usb card 0 (Quanser HIL SDK)".into());
     }
     let options = TrainOptions {
         method,

@@ -175,7 +175,9 @@ fn the_binary_links_no_quanser_library_and_bad_installs_are_one_line_exit_2() {
             "no symbol `hil_open`",
         ),
         (vec!["qube", "check", "--hil-library", "/nonexistent/libhil.so"], "cannot load the Quanser HIL library"),
-        (vec!["evaluate", "--gains", "lqr", "--plant", "qube"], "--plant qube"),
+        (vec!["evaluate", "--gains", "lqr", "--plant", "qube", "--hil-library", "/nonexistent/libhil.so"], "/nonexistent/libhil.so"),
+        (vec!["scenarios", "--gains", "lqr", "--plant", "qube", "--spread", "public"], "--plant qube"),
+        (vec!["episode", "--gains", "lqr", "--plant", "qube", "--scenario", "mass_3g", "--csv", "/dev/null"], "mass_3g"),
         (vec!["node", "plant", "--ros-args", "-p", "profile:=twin", "-p", "reset:=swing_up"], "timing:=realtime"),
     ] {
         let o = rig.furuta("").args(&args).output().unwrap();
@@ -283,6 +285,12 @@ fn a_training_over_the_bridge_resets_the_pendulum_before_every_episode() {
     assert!(first_reset_ms > 1000, "the swing-up from hanging took {first_reset_ms} ms");
     assert!(lines.last().unwrap().contains("closed volts=0.000 amp=0 led=1,0,0 task_running=false"), "{}", rig.state());
     assert!(!rig.state().contains("watchdog_expired"), "{}", rig.state());
+    // The report names the card, and says how to evaluate its controller there again.
+    let summary = std::fs::read_to_string(rig.dir.join("run/summary.md")).unwrap();
+    assert!(summary.contains("| plant, scenario | qube_servo2_usb card 0 (Quanser HIL SDK)"), "{summary}");
+    assert!(summary.contains(" --plant qube`"), "{summary}");
+    let front: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(rig.dir.join("run/pareto_front.json")).unwrap()).unwrap();
+    assert_eq!(front["plant"], "qube_servo2_usb card 0 (Quanser HIL SDK)");
     println!("training over the fake Qube: 3 evaluations in {seconds:.1} s; first reset {first_reset_ms} ms");
 }
 
@@ -456,7 +464,10 @@ fn a_default_protocol_evaluation_on_the_card_completes_and_is_used_as_data() {
         .filter(|(_, l)| l.contains("led 0,1,0"))
         .map(|(i, l)| {
             let start: u64 = l.split_whitespace().next().unwrap().parse().unwrap();
-            let end: u64 = lines[i + 1..].iter().find(|n| n.contains(" led ")).map_or(start, |n| n.split_whitespace().next().unwrap().parse().unwrap());
+            let end: u64 = lines[i + 1..]
+                .iter()
+                .find(|n| n.contains(" led "))
+                .map_or(start, |n| n.split_whitespace().next().unwrap().parse().unwrap());
             end - start
         })
         .collect();
@@ -471,3 +482,88 @@ fn a_default_protocol_evaluation_on_the_card_completes_and_is_used_as_data() {
     assert!(lines.last().unwrap().contains("closed volts=0.000 amp=0 led=1,0,0 task_running=false"), "{}", rig.state());
 }
 
+/// `furuta scenarios --plant qube` at the protocol's length (5 s episodes): each scenario's episode
+/// on the card after a reset, the card closed between scenarios (the motor off while the operator
+/// would change the rig), the bridge injecting the noise scenarios' noise, the paper's table at the
+/// end. (Masses: the operator's prompts are unit-tested; the automatic reset does not bring the
+/// pendulum up with a mass taped on, README "On the lab PC".)
+#[test]
+fn scenarios_on_the_card_run_each_scenario_after_a_reset_and_give_the_table() {
+    let _serial = one_at_a_time();
+    let rig = Rig::new("scenarios");
+    let o = rig
+        .furuta("")
+        .args(["scenarios", "--plant", "qube", "--gains", "lqr", "--runs", "1", "--json", "--domain-id", "202"])
+        .args(["--scenarios", "standard,motor_noise,encoder_noise"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}\n{}", stderr(&o), rig.state());
+    let table: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(table["plant"], "qube_servo2_usb card 0");
+    let rows = table["scenarios"].as_array().unwrap();
+    assert_eq!(rows.iter().map(|r| r["scenario"].as_str().unwrap()).collect::<Vec<_>>(), ["standard", "motor_noise", "encoder_noise"]);
+    assert!(rows.iter().all(|r| r["runs"] == 1 && r["failure_rate"] == 0.0), "the LQR holds the fake twin: {rows:?}");
+    // Motor noise and encoder noise each cost reward the standard run does not pay.
+    let er = |i: usize| rows[i]["expected_return"].as_f64().unwrap();
+    assert!(er(1) < er(0) && er(2) < er(0), "E[R] standard {} motor noise {} encoder noise {}", er(0), er(1), er(2));
+    // One card session per scenario, each closed at 0 V, each with one episode (LED green once).
+    let lines = rig.lines();
+    assert_eq!(lines.iter().filter(|l| l.contains("closed volts=0.000 amp=0")).count(), 3, "{}", rig.state());
+    assert_eq!(lines.iter().filter(|l| l.contains("led 0,1,0")).count(), 3, "{}", rig.state());
+}
+
+/// The fake card's "taped mass": the device reads the scenario in FAKE_HIL_MASS_FILE when opened.
+#[test]
+fn the_fake_card_takes_the_taped_mass_from_its_file() {
+    let rig = Rig::new("mass");
+    let file = rig.dir.join("taped");
+    std::fs::write(&file, "mass_5g").unwrap();
+    let o = rig.furuta("").env("FAKE_HIL_MASS_FILE", &file).args(["qube", "check", "--seconds", "0.3"]).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(rig.state().contains("mass scenario=mass_5g"), "{}", rig.state());
+}
+
+/// `furuta evaluate --plant qube --json` gives the simulation's JSON, judged on the card, and
+/// `furuta episode --plant qube` the measured trajectory of one 5 s episode.
+#[test]
+fn evaluate_and_episode_run_on_the_card_with_the_simulations_outputs() {
+    let _serial = one_at_a_time();
+    let rig = Rig::new("evaluate");
+    let fast = rig.dir.join("fast.yaml");
+    let sim = Command::new(env!("CARGO_BIN_EXE_furuta"))
+        .args(["evaluate", "--gains", "lqr", "--robustness", "none", "--json", "--config"])
+        .arg(&fast)
+        .output()
+        .unwrap();
+    // Performance only: a margin search on a rig is many episodes, each with its reset (the
+    // default protocol on the card: `a_default_protocol_evaluation_on_the_card_…`).
+    let o = rig
+        .furuta("")
+        .args(["evaluate", "--gains", "lqr", "--robustness", "none", "--plant", "qube", "--json", "--domain-id", "203", "--config"])
+        .arg(&fast)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}\n{}", stderr(&o), rig.state());
+    let (hw, sim): (serde_json::Value, serde_json::Value) =
+        (serde_json::from_slice(&o.stdout).unwrap(), serde_json::from_slice(&sim.stdout).unwrap());
+    let keys = |v: &serde_json::Value| v.as_object().unwrap().keys().cloned().collect::<Vec<_>>();
+    assert_eq!(keys(&hw), keys(&sim), "the same JSON as in simulation");
+    assert_eq!(hw["plant"], "qube_servo2_usb card 0");
+    assert_eq!((hw["robustness_kind"].as_str(), hw["episodes"].as_u64()), (Some("none"), Some(1)), "{hw}");
+    assert!(hw["performance_raw"].as_f64().unwrap() < 0.0, "{hw}");
+    assert!(rig.lines().last().unwrap().contains("closed volts=0.000 amp=0"), "{}", rig.state());
+
+    let csv = rig.dir.join("episode.csv");
+    let o =
+        rig.furuta("").args(["episode", "--gains", "lqr", "--plant", "qube", "--domain-id", "203", "--csv"]).arg(&csv).output().unwrap();
+    assert!(o.status.success(), "{}\n{}", stderr(&o), rig.state());
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!(text.lines().next(), Some("t,alpha_measured,beta_measured,u"));
+    assert_eq!(rows.len(), 2501, "states 0 … 2500 of a 5 s episode");
+    assert!(rows[..2500].iter().all(|r| r[3].parse::<f64>().is_ok()), "every judged state has its command");
+    assert_eq!(rows[2500][3], "", "the closing sample is not answered");
+    let beta_max = rows.iter().map(|r| r[2].parse::<f64>().unwrap().abs()).fold(0.0, f64::max);
+    assert!(beta_max < 20f64.to_radians(), "the LQR holds the fake twin: |beta| max {beta_max}");
+    assert!(String::from_utf8_lossy(&o.stdout).contains("failed false"), "{}", String::from_utf8_lossy(&o.stdout));
+}

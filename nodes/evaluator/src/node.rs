@@ -195,6 +195,177 @@ impl EvaluatorNode {
     }
 }
 
+/// One sample of a traced episode: the state as measured and the command that answered it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TraceRow {
+    pub step: u32,
+    pub alpha: f64,
+    pub beta: f64,
+    /// The commanded voltage answering this state (NaN if none arrived).
+    pub voltage: f64,
+}
+
+/// Runs a fixed list of episodes one after the other and judges each as the evaluator does: a
+/// faulted episode (a lost sample, a stalled loop) is re-run with the same spec under a new id, up
+/// to `max_fault_retries` times, and never counted as data. The test scenarios and single episodes of
+/// `furuta scenarios|episode --plant qube`, where the plant is a rig and not a function call.
+pub struct EpisodeListNode {
+    name: String,
+    cfg: EvaluatorConfig,
+    specs: Vec<EpisodeSpec>,
+    attempts: u32,
+    next_id: u32,
+    current: Option<EpisodeTracker>,
+    /// The outcome of every spec run so far, in order.
+    pub outcomes: Vec<crate::EpisodeOutcome>,
+    /// Faulted attempts, re-run.
+    pub faults: u32,
+    /// Why the list stopped before its end (an episode that kept faulting).
+    pub failure: Option<String>,
+    /// With [`Self::traced`]: the samples of the last episode run.
+    pub trace: Option<Vec<TraceRow>>,
+}
+
+impl std::fmt::Debug for EpisodeListNode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("EpisodeListNode")
+            .field("name", &self.name)
+            .field("specs", &self.specs.len())
+            .field("done", &self.outcomes.len())
+            .finish()
+    }
+}
+
+impl EpisodeListNode {
+    pub fn new(name: &str, cfg: EvaluatorConfig, specs: Vec<EpisodeSpec>) -> Result<Self, crate::EvaluatorError> {
+        cfg.validate()?;
+        let next_id = specs.iter().map(|s| s.episode_id.wrapping_add(1)).max().unwrap_or(0);
+        Ok(Self {
+            name: name.to_string(),
+            cfg,
+            specs,
+            attempts: 0,
+            next_id,
+            current: None,
+            outcomes: Vec::new(),
+            faults: 0,
+            failure: None,
+            trace: None,
+        })
+    }
+
+    /// Keep every sample of the episodes run (the last one's), for a trajectory file.
+    pub fn traced(mut self) -> Self {
+        self.trace = Some(Vec::new());
+        self
+    }
+
+    /// Request the next spec (or the current one again), or stop when the list is done.
+    fn issue(&mut self, ctx: &mut dyn Context, spec: EpisodeSpec) {
+        match EpisodeTracker::new(&self.cfg, &spec) {
+            Ok(tracker) => {
+                if let Some(trace) = &mut self.trace {
+                    trace.clear();
+                }
+                ctx.publish(topics::EPISODE_REQUEST, request_message(&spec).into());
+                self.current = Some(tracker);
+            }
+            Err(e) => {
+                self.failure = Some(format!("cannot judge episode {}: {e}", spec.episode_id));
+                ctx.request_shutdown();
+            }
+        }
+    }
+
+    fn next_spec(&mut self, ctx: &mut dyn Context) {
+        match self.specs.get(self.outcomes.len()).cloned() {
+            Some(spec) => {
+                self.attempts = 1;
+                self.issue(ctx, spec);
+            }
+            None => ctx.request_shutdown(),
+        }
+    }
+
+    fn finish(&mut self, ctx: &mut dyn Context) {
+        let Some(episode) = self.current.take() else { return };
+        let (outcome, result) = episode.result();
+        ctx.publish(topics::EPISODE_RESULT, result.into());
+        if !outcome.fault {
+            self.outcomes.push(outcome);
+            return self.next_spec(ctx);
+        }
+        self.faults += 1;
+        if self.attempts > self.cfg.max_fault_retries {
+            self.failure = Some(format!(
+                "episode {} faulted {} times in a row (max_fault_retries {}): see /diagnostics for the cause",
+                episode.spec().episode_id,
+                self.attempts,
+                self.cfg.max_fault_retries
+            ));
+            return ctx.request_shutdown();
+        }
+        error!(node = %self.name, "episode {} faulted; re-run", episode.spec().episode_id);
+        self.attempts += 1;
+        let spec = EpisodeSpec { episode_id: self.next_id, ..episode.spec().clone() };
+        self.next_id = self.next_id.wrapping_add(1);
+        self.issue(ctx, spec);
+    }
+}
+
+impl Node for EpisodeListNode {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn interface(&self) -> Interface {
+        Interface {
+            publishes: vec![
+                TopicSpec::new(topics::EPISODE_REQUEST, "furuta_msgs/msg/EpisodeRequest", topics::EPISODE),
+                TopicSpec::new(topics::EPISODE_RESULT, "furuta_msgs/msg/EpisodeResult", topics::EPISODE),
+            ],
+            subscribes: vec![
+                TopicSpec::new(topics::STATE, "furuta_msgs/msg/QubeState", topics::LOOP),
+                TopicSpec::new(topics::COMMAND, "furuta_msgs/msg/QubeCommand", topics::LOOP),
+            ],
+        }
+    }
+
+    fn on_start(&mut self, ctx: &mut dyn Context) -> Result<(), NodeError> {
+        self.next_spec(ctx);
+        Ok(())
+    }
+
+    fn on_message(&mut self, _topic: &str, message: &Message, ctx: &mut dyn Context) -> Result<(), NodeError> {
+        let Some(episode) = self.current.as_mut() else { return Ok(()) };
+        let id = episode.spec().episode_id;
+        let done = match message {
+            Message::QubeState(state) => {
+                if let Some(trace) = self.trace.as_mut().filter(|_| state.episode_id == id) {
+                    trace.push(TraceRow { step: state.step, alpha: state.alpha, beta: state.beta, voltage: f64::NAN });
+                }
+                episode.on_state(state)
+            }
+            Message::QubeCommand(command) => {
+                if let Some(row) = self
+                    .trace
+                    .as_mut()
+                    .filter(|_| command.episode_id == id)
+                    .and_then(|t| t.iter_mut().rev().find(|r| r.step == command.step))
+                {
+                    row.voltage = command.voltage;
+                }
+                episode.on_command(command)
+            }
+            other => return Err(NodeError::new(&self.name, format!("unexpected {}", other.type_name()))),
+        };
+        if done.map_err(|e| NodeError::new(&self.name, e.to_string()))? {
+            self.finish(ctx);
+        }
+        Ok(())
+    }
+}
+
 fn rejected(candidate: &Candidate) -> Evaluation {
     Evaluation { candidate_id: candidate.candidate_id, gains: candidate.gains, robustness_kind: "rejected".into(), ..Default::default() }
 }

@@ -167,6 +167,7 @@ fn result_of(run: &RecordedRun, checkpoint: Checkpoint, configs: &Configs) -> Re
         scenario: run.scenario.clone(),
         profile: run.profile.clone(),
         spread: configs.plant.spread.clone(),
+        hardware: run.run.get("plant_hardware").cloned(),
         elbow_tests,
     })
 }

@@ -86,7 +86,7 @@ pub fn write_run_dir(dir: &Path, result: &TrainResult) -> Result<RunFiles, Graph
         "method": result.method.name(),
         "seed": result.seed,
         "scenario": result.scenario,
-        "plant": result.profile,
+        "plant": result.hardware.as_deref().unwrap_or(&result.profile),
         "spread": result.spread_in_use(),
         "evaluations": observations.len(),
         "hypervolume": result.front.hypervolume,
@@ -207,9 +207,10 @@ fn summary(result: &TrainResult, elbow: Option<&Observation>, files: &RunFiles) 
     let _ = writeln!(s, "| method | {} (evaluator robustness: {}) |", result.method.name(), result.method.robustness().as_str());
     let _ = writeln!(s, "| evaluations | {n} ({} Sobol + {} model-based) |", cfg.n_init, n.saturating_sub(cfg.n_init));
     let _ = writeln!(s, "| seed | {} |", result.seed);
-    let plant = match result.spread_in_use() {
-        Some(spread) => format!("{} (each episode drawn from spread `{spread}`)", result.profile),
-        None => result.profile.clone(),
+    let plant = match (&result.hardware, result.spread_in_use()) {
+        (Some(hardware), _) => format!("{hardware} (the test scenarios below: on the simulated {})", result.profile),
+        (None, Some(spread)) => format!("{} (each episode drawn from spread `{spread}`)", result.profile),
+        (None, None) => result.profile.clone(),
     };
     let _ = writeln!(s, "| plant, scenario | {plant}, {} |", result.scenario);
     let _ = writeln!(s, "| gain box | {:?} |", cfg.bounds);
@@ -261,7 +262,12 @@ fn summary(result: &TrainResult, elbow: Option<&Observation>, files: &RunFiles) 
                 if e.evaluation.robustness_kind == "none" { "none" } else { e.evaluation.robustness_kind.as_str() },
                 result.seed,
                 e.candidate_id,
-                result.spread_in_use().map(|n| format!(" --spread {n}")).unwrap_or_default()
+                match (&result.hardware, result.spread_in_use()) {
+                    (Some(_), _) => " --plant qube".to_string(),
+                    (None, Some(n)) => format!(" --spread {n}"),
+                    (None, None) if result.profile != "nominal" => format!(" --plant {}", result.profile),
+                    (None, None) => String::new(),
+                }
             );
         }
         None => {

@@ -2,7 +2,7 @@
 //! reporting E[R] (with the reward's angles in radians, as the paper's tables), the failure rate
 //! (|β| > the failure angle) and the mean failure time over the failed runs.
 
-use furuta_evaluator::{AngleUnit, EpisodeSpec, SplitMix64, mix};
+use furuta_evaluator::{AngleUnit, EpisodeOutcome, EpisodeSpec, EvaluatorConfig, SplitMix64, mix};
 use serde::{Deserialize, Serialize};
 
 use crate::{DirectRunner, GraphError};
@@ -39,35 +39,47 @@ pub fn scenario_table(
 ) -> Result<Vec<ScenarioRow>, GraphError> {
     let mut runner = runner.clone();
     runner.configs.evaluator.angle_unit = AngleUnit::Rad;
-    let mut rows = Vec::new();
+    let specs = scenario_specs(&runner.configs.evaluator, gains, scenarios, runs, seed);
+    let outcomes = specs.iter().map(|spec| runner.run_episode(spec, None)).collect::<Result<Vec<_>, _>>()?;
+    Ok(scenario_rows(scenarios, runs, &outcomes))
+}
+
+/// The episodes of the test protocol, scenario by scenario, `runs` each; judge them with the
+/// reward's angles in radians (`AngleUnit::Rad`), as the paper's tables are.
+pub fn scenario_specs(ev: &EvaluatorConfig, gains: [f64; 4], scenarios: &[&str], runs: u32, seed: u64) -> Vec<EpisodeSpec> {
+    let mut specs = Vec::new();
     for (s, scenario) in scenarios.iter().enumerate() {
-        let mut returns = Vec::new();
-        let mut fail_times = Vec::new();
-        let mut stable_runs = 0;
         for run in 0..runs {
-            let spec = test_spec(&runner, gains, scenario, s, run, seed);
-            let outcome = runner.run_episode(&spec, None)?;
-            returns.push(outcome.mean_reward);
-            if outcome.failed {
-                fail_times.push(outcome.fail_time);
-            }
-            stable_runs += u32::from(outcome.stable);
+            // Distinct ids, so that a rig's late samples of one run are never taken for the next.
+            let spec = test_spec(ev, gains, scenario, s, run, seed);
+            specs.push(EpisodeSpec { episode_id: (s as u32) * runs + run, ..spec });
         }
-        rows.push(ScenarioRow {
-            scenario: scenario.to_string(),
-            runs,
-            expected_return: returns.iter().sum::<f64>() / runs.max(1) as f64,
-            failure_rate: fail_times.len() as f64 / runs.max(1) as f64,
-            mean_failure_time: (!fail_times.is_empty()).then(|| fail_times.iter().sum::<f64>() / fail_times.len() as f64),
-            stable_runs,
-        });
     }
-    Ok(rows)
+    specs
+}
+
+/// The table of the outcomes of [`scenario_specs`], in its order.
+pub fn scenario_rows(scenarios: &[&str], runs: u32, outcomes: &[EpisodeOutcome]) -> Vec<ScenarioRow> {
+    scenarios
+        .iter()
+        .zip(outcomes.chunks(runs.max(1) as usize))
+        .map(|(scenario, outcomes)| {
+            let returns: Vec<f64> = outcomes.iter().map(|o| o.mean_reward).collect();
+            let fail_times: Vec<f64> = outcomes.iter().filter(|o| o.failed).map(|o| o.fail_time).collect();
+            ScenarioRow {
+                scenario: scenario.to_string(),
+                runs,
+                expected_return: returns.iter().sum::<f64>() / runs.max(1) as f64,
+                failure_rate: fail_times.len() as f64 / runs.max(1) as f64,
+                mean_failure_time: (!fail_times.is_empty()).then(|| fail_times.iter().sum::<f64>() / fail_times.len() as f64),
+                stable_runs: outcomes.iter().filter(|o| o.stable).count() as u32,
+            }
+        })
+        .collect()
 }
 
 /// Run `run` of scenario number `index`: initial state and plant seed from (seed, index, run).
-fn test_spec(runner: &DirectRunner, gains: [f64; 4], scenario: &str, index: usize, run: u32, seed: u64) -> EpisodeSpec {
-    let ev = &runner.configs.evaluator;
+fn test_spec(ev: &EvaluatorConfig, gains: [f64; 4], scenario: &str, index: usize, run: u32, seed: u64) -> EpisodeSpec {
     let range = ev.initial_state_range_deg;
     let key = mix(mix(seed, index as u64), run as u64);
     let mut rng = SplitMix64::new(key);
@@ -120,7 +132,7 @@ mod tests {
         let mut sum = 0.0;
         for run in 0..5 {
             let mut trace = Vec::new();
-            rad.run_episode(&test_spec(&rad, lqr, "motor_noise", 1, run, 1), Some(&mut trace)).unwrap();
+            rad.run_episode(&test_spec(&rad.configs.evaluator, lqr, "motor_noise", 1, run, 1), Some(&mut trace)).unwrap();
             let steps = &trace[..trace.len() - 1]; // the closing sample is not judged
             sum += steps.iter().map(|r| -(r.alpha_measured.powi(2) + 10.0 * r.beta_measured.powi(2) + 8.0 * r.u.powi(2))).sum::<f64>()
                 / steps.len() as f64;
@@ -131,6 +143,36 @@ mod tests {
         let t = falling[0].mean_failure_time.unwrap();
         // From ≤ 2° the upright pendulum (unstable pole 10.55 rad/s) falls past 20° in well under 1 s.
         assert!(t > 0.05 && t < 1.0, "failure time {t}");
+    }
+
+    #[test]
+    fn the_episode_list_node_over_the_graph_judges_as_the_direct_runner() {
+        // The hardware path of `furuta scenarios --plant qube` (specs as messages, the judgement from
+        // the loop's streams) against the direct loop, on the simulated plant: the same rows.
+        use furuta_controller::node::ControllerNode;
+        use furuta_evaluator::node::EpisodeListNode;
+        use furuta_plant::node::PlantNode;
+        use furuta_runtime::ComposedExecutor;
+        use std::collections::HashMap;
+        let configs = Configs::load(&[]).unwrap();
+        let runner = DirectRunner::new(configs.clone(), "twin").unwrap();
+        let lqr = [0.3458, -19.6811, 0.7866, -1.2414];
+        let scenarios = ["standard", "motor_noise", "mass_10g_long"];
+        let expected = scenario_table(&runner, lqr, &scenarios, 3, 4).unwrap();
+        let mut ev = configs.evaluator.clone();
+        ev.angle_unit = AngleUnit::Rad;
+        let specs = scenario_specs(&ev, lqr, &scenarios, 3, 4);
+        let list = std::rc::Rc::new(std::cell::RefCell::new(EpisodeListNode::new("episodes", ev, specs).unwrap()));
+        let mut exec = ComposedExecutor::new();
+        let none = HashMap::new();
+        exec.add(crate::Shared::boxed(&list), &none).unwrap();
+        exec.add(Box::new(ControllerNode::new("controller", configs.controller.clone()).unwrap()), &none).unwrap();
+        exec.add(Box::new(PlantNode::new("plant", configs.plant.clone(), "twin", 0).unwrap()), &none).unwrap();
+        exec.run(None);
+        let list = list.borrow();
+        assert_eq!((list.failure.as_deref(), list.faults), (None, 0));
+        assert_eq!(scenario_rows(&scenarios, 3, &list.outcomes), expected);
+        assert!(expected[2].failure_rate > 0.0 && expected[0].failure_rate == 0.0, "the table tells scenarios apart: {expected:?}");
     }
 
     #[test]
@@ -147,7 +189,7 @@ mod tests {
         let runner = DirectRunner::new(Configs::from_params(params).unwrap(), "twin").unwrap();
         let lqr = [0.3458, -19.6811, 0.7866, -1.2414];
         let trace = |scenario: &str| {
-            let mut spec = test_spec(&runner, lqr, scenario, 7, 0, 3);
+            let mut spec = test_spec(&runner.configs.evaluator, lqr, scenario, 7, 0, 3);
             spec.scenario = scenario.to_string();
             let mut rows = Vec::new();
             runner.run_episode(&spec, Some(&mut rows)).unwrap();

@@ -225,6 +225,8 @@ pub struct TrainResult {
     pub profile: String,
     /// The parameter spread the nominal plant drew its episodes from (empty: none).
     pub spread: String,
+    /// The hardware the training ran on (the run's `plant_hardware` metadata), if not simulated.
+    pub hardware: Option<String>,
     /// The elbow controller in every test scenario, 5 runs each (the paper's protocol).
     pub elbow_tests: Vec<crate::scenarios::ScenarioRow>,
 }
@@ -523,6 +525,7 @@ impl Training {
             scenario: self.scenario.clone(),
             profile: self.profile.clone(),
             spread: self.configs.plant.spread.clone(),
+            hardware: self.metadata.get("plant_hardware").cloned(),
             elbow_tests,
         })
     }
@@ -584,6 +587,7 @@ pub fn load_result(dir: &Path, profile: &str, scenario: &str) -> Result<TrainRes
         scenario: scenario.to_string(),
         profile: profile.to_string(),
         spread: configs.plant.spread.clone(),
+        hardware: None,
         elbow_tests,
     })
 }

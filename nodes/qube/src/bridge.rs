@@ -24,12 +24,22 @@
 //! its phases. Then (a lost controller or evaluator, requests gone silent) it is aborted: 0 V, the
 //! amplifier off, LED yellow, named on /diagnostics; and no reset motion starts again until a new
 //! episode request arrives. A failed attempt with no request pending is not retried either.
+//!
+//! On the hardware ([`Bridge::with_scenario_noise`]) the bridge injects what a request's scenario
+//! asks of the software, as the paper does on its Qube: N(0, σ) added to the voltage written, and
+//! the encoder-noise counts added to what the encoders read, drawn from the request's seed as the
+//! simulated plant draws them. A scenario's added mass is the operator's to tape on.
 
 use furuta_msgs::{DiagnosticArray, DiagnosticStatus, EpisodeRequest, Header, KeyValue, Message, QubeCommand, QubeState, Time};
 use furuta_plant::node::{episode_samples, sample_status};
 use furuta_runtime::topics;
 
 use furuta_controller::{Controller, ControllerConfig, VelocityEstimator};
+
+use furuta_plant::sensors::encoder_noise_counts;
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use rand_pcg::Pcg64Mcg;
 
 use crate::config::BridgeConfig;
 use crate::convert::{Conversion, VelocityWindow};
@@ -110,6 +120,43 @@ struct Episode {
     /// How late each sample was handled (µs); reserved for the whole episode at its start, so the
     /// loop does not allocate per sample.
     lateness_us: Vec<f32>,
+    /// The scenario's software perturbations, on the hardware.
+    noise: Option<ScenarioNoise>,
+}
+
+/// Motor and encoder noise of a scenario, with the streams the simulated plant uses for the same
+/// seed (motor: the seed; encoder: the seed xor a constant).
+struct ScenarioNoise {
+    motor_std: f64,
+    encoder: bool,
+    motor_rng: Pcg64Mcg,
+    encoder_rng: Pcg64Mcg,
+}
+
+impl ScenarioNoise {
+    fn of(scenario: &furuta_plant::Scenario, seed: u64) -> Option<Self> {
+        (scenario.motor_noise_std > 0.0 || scenario.encoder_noise).then(|| ScenarioNoise {
+            motor_std: scenario.motor_noise_std,
+            encoder: scenario.encoder_noise,
+            motor_rng: Pcg64Mcg::seed_from_u64(seed),
+            encoder_rng: Pcg64Mcg::seed_from_u64(seed ^ 0x9E37_79B9_7F4A_7C15),
+        })
+    }
+
+    fn counts(&mut self, counts: [i32; 2]) -> [i32; 2] {
+        if !self.encoder {
+            return counts;
+        }
+        counts.map(|c| c + encoder_noise_counts(&mut self.encoder_rng) as i32)
+    }
+
+    fn voltage(&mut self, volts: f64) -> f64 {
+        if self.motor_std == 0.0 {
+            return volts;
+        }
+        let z: f64 = StandardNormal.sample(&mut self.motor_rng);
+        volts + self.motor_std * z
+    }
 }
 
 enum Mode {
@@ -153,6 +200,8 @@ pub struct Bridge {
     /// Samples lost over the whole run.
     pub missed_total: u64,
     pub samples: u64,
+    /// On the hardware: the scenarios whose software perturbations the bridge injects.
+    scenarios: Option<furuta_plant::PlantConfig>,
 }
 
 impl std::fmt::Debug for Bridge {
@@ -217,7 +266,15 @@ impl Bridge {
             arm_turns: 0,
             missed_total: 0,
             samples: 0,
+            scenarios: None,
         }
+    }
+
+    /// On the hardware: inject each request's scenario noise (module docs), from `plant`'s
+    /// scenarios. A simulated rig's plant draws it itself.
+    pub fn with_scenario_noise(mut self, plant: &furuta_plant::PlantConfig) -> Self {
+        self.scenarios = Some(plant.clone());
+        self
     }
 
     /// Run the controller's law inside the bridge (module docs); the default is a remote loop.
@@ -315,7 +372,11 @@ impl Bridge {
     /// One sample: the outputs to write now, and messages (topic, message) appended to `out`.
     pub fn sample(&mut self, inputs: &Inputs, now_ns: u64, out: &mut Vec<(&'static str, Message)>) -> Outputs {
         self.samples += 1;
-        let (alpha_raw, beta_cont) = self.conv.angles(inputs.counts);
+        let counts = match &mut self.mode {
+            Mode::Episode(Episode { noise: Some(noise), .. }) => noise.counts(inputs.counts),
+            _ => inputs.counts,
+        };
+        let (alpha_raw, beta_cont) = self.conv.angles(counts);
         // Whole turns of the arm taken off when a reset begins (see `arm_turns`).
         let alpha = alpha_raw - 2.0 * std::f64::consts::PI * f64::from(self.arm_turns);
         let beta = wrap(beta_cont);
@@ -471,7 +532,8 @@ impl Bridge {
                     step: ep.step,
                     alpha,
                     beta,
-                    voltage: ep.held,
+                    // Applied over [k−1, k], after saturation (and the scenario's motor noise).
+                    voltage: self.applied,
                     status,
                 };
                 out.push((topics::STATE, state.into()));
@@ -484,7 +546,7 @@ impl Bridge {
                     if !ep.held.is_finite() {
                         ep.held = 0.0;
                     }
-                    volts = ep.held;
+                    volts = ep.noise.as_mut().map_or(ep.held, |n| n.voltage(ep.held));
                     led = Led::Running;
                     self.mode = Mode::Episode(ep);
                 } else {
@@ -549,6 +611,17 @@ impl Bridge {
         out: &mut Vec<(&'static str, Message)>,
     ) -> Outputs {
         let samples = episode_samples(request.duration, 1.0 / self.ts);
+        // The scenario's noise on the hardware (step 0 is read before it starts). An unknown
+        // scenario stops the bridge with its name: every request of the run would carry it.
+        let noise = match self.scenarios.as_ref().map(|p| p.scenario(&request.scenario)) {
+            None => None,
+            Some(Ok(scenario)) => ScenarioNoise::of(&scenario, request.seed),
+            Some(Err(e)) => {
+                self.stop(format!("episode {}: {e}", request.episode_id), now_ns, out);
+                self.applied = 0.0;
+                return Outputs::SAFE;
+            }
+        };
         if let Some((cfg, law)) = &mut self.local {
             // A request the law refuses (a NaN gain, a delay past max_delay_steps) drives 0 V for
             // the whole episode, named on /diagnostics: nothing unchecked reaches the motor.
@@ -577,6 +650,7 @@ impl Bridge {
             missed: 0,
             arm_limit: false,
             lateness_us: Vec::with_capacity(samples as usize + 1),
+            noise,
         };
         // Local: state 0 is answered now. Remote: 0 V until the first command has arrived, as the
         // simulated plant holds.
@@ -584,7 +658,7 @@ impl Bridge {
             ep.latest = Some((0, v));
             ep.held = if v.is_finite() { v.clamp(-self.voltage_limit, self.voltage_limit) } else { 0.0 };
         }
-        let volts = ep.held;
+        let volts = ep.noise.as_mut().map_or(ep.held, |n| n.voltage(ep.held)).clamp(-self.voltage_limit, self.voltage_limit);
         self.mode = Mode::Episode(ep);
         self.applied = volts;
         Outputs { volts, enable: true, led: Led::Running }
@@ -631,6 +705,63 @@ mod tests {
     /// Upright, still: counts of β = 0.
     const UP: Inputs =
         Inputs { counts: [0, 1024], amplifier_fault: false, stall_detected: false, stall_error: false, missed: 0, late_ns: 0 };
+
+    /// A local-loop bridge that injects the scenarios' noise, with a law that commands 0 V: what it
+    /// writes is the noise alone.
+    fn noisy(scenario: &str, seed: u64, samples: u32) -> (Vec<f64>, Vec<QubeState>, Bridge) {
+        let plant = furuta_plant::PlantConfig::default();
+        let mut b = bridge(false).with_inner_loop(InnerLoop::Local(ControllerConfig::default())).with_scenario_noise(&plant);
+        let duration = f64::from(samples) * 0.002;
+        b.request(EpisodeRequest { gains: [0.0; 4], kappa: 1.0, seed, scenario: scenario.into(), duration, ..request(1) });
+        let mut out = Vec::new();
+        let volts = (0..=samples).map(|k| b.sample(&UP, u64::from(k), &mut out).volts).collect();
+        (volts, states(&out), b)
+    }
+
+    #[test]
+    fn on_the_hardware_a_scenarios_motor_noise_is_the_simulated_plants_for_the_same_seed() {
+        // The simulated plant commanded 0 V applies its motor noise alone: the same draws.
+        let cfg = furuta_plant::PlantConfig::default();
+        let mut plant = furuta_plant::Plant::new(&cfg, "nominal", "motor_noise", 77, [0.0, std::f64::consts::PI, 0.0, 0.0]).unwrap();
+        let expected: Vec<f64> = (0..200)
+            .map(|_| {
+                plant.step(0.0).unwrap();
+                plant.applied_voltage()
+            })
+            .collect();
+        let (volts, s, _) = noisy("motor_noise", 77, 200);
+        assert_eq!(volts[..200], expected[..], "written voltages");
+        // Monte Carlo: the configured 0.5 V std within 5 standard errors (n = 200: se ≈ 0.025).
+        let std = (expected.iter().map(|v| v * v).sum::<f64>() / 200.0).sqrt();
+        assert!((std - 0.5).abs() < 0.125, "std {std}");
+        // The state reports the voltage applied, noise included.
+        assert_eq!(s[5].voltage, volts[4]);
+        // Without the scenario, or on a simulated rig (no injection): no noise.
+        assert!(noisy("standard", 77, 50).0.iter().all(|&v| v == 0.0));
+        let mut sim = bridge(false).with_inner_loop(InnerLoop::Local(ControllerConfig::default()));
+        sim.request(EpisodeRequest { gains: [0.0; 4], kappa: 1.0, seed: 77, scenario: "motor_noise".into(), ..request(1) });
+        let mut out = Vec::new();
+        assert!((0..5).all(|k| sim.sample(&UP, k, &mut out).volts == 0.0));
+    }
+
+    #[test]
+    fn on_the_hardware_a_scenarios_encoder_noise_moves_the_readings_by_whole_counts() {
+        let (_, s, _) = noisy("encoder_noise", 5, 2000);
+        let count = 2.0 * std::f64::consts::PI / 2048.0;
+        let offsets: Vec<f64> = s[1..].iter().map(|s| s.beta / count).collect();
+        assert!(offsets.iter().all(|k| (k - k.round()).abs() < 1e-9 && k.abs() <= 4.0 + 1e-9), "whole counts within ±4");
+        // p(0) = 0.6: within 5 standard errors over 2000 samples (se ≈ 0.011).
+        let zeros = offsets.iter().filter(|k| k.abs() < 0.5).count() as f64 / offsets.len() as f64;
+        assert!((zeros - 0.6).abs() < 0.055, "share of unperturbed readings {zeros}");
+    }
+
+    #[test]
+    fn on_the_hardware_an_unknown_scenario_stops_the_bridge_by_name() {
+        let (volts, _, b) = noisy("mass_3g", 1, 10);
+        assert!(volts.iter().all(|&v| v == 0.0));
+        let reason = b.stop_reason().expect("stopped");
+        assert!(reason.contains("mass_3g"), "{reason}");
+    }
 
     #[test]
     fn an_episode_holds_commands_and_ends_done_like_the_simulated_plant() {

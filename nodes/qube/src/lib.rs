@@ -79,7 +79,9 @@ pub fn qube_node(
     let hil = check_library(options)?;
     let rig = rig::HilRig::open(&hil, &options.card, &options.card_id, &cfg, plant.sample_rate_hz).map_err(QubeError::Open)?;
     let id = rig::Rig::hardware_id(&rig);
-    let bridge = Bridge::new("plant", cfg, RigSpec::of(plant), ready_box_deg, hold_limit, true, &id).with_inner_loop(inner);
+    let bridge = Bridge::new("plant", cfg, RigSpec::of(plant), ready_box_deg, hold_limit, true, &id)
+        .with_inner_loop(inner)
+        .with_scenario_noise(plant);
     Ok(QubePlantNode::new("plant", Box::new(rig), bridge, furuta_plant::robot::RobotModel::of(&plant.model)))
 }
 

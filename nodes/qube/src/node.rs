@@ -452,7 +452,8 @@ mod tests {
         let plant = furuta_plant::PlantConfig::default();
         let bridge = Bridge::new("plant", BridgeConfig::default(), RigSpec::of(&plant), [2.0, 2.0, 5.0, 5.0], 5, false, "at rest")
             .with_inner_loop(crate::InnerLoop::Local(furuta_controller::ControllerConfig::default()));
-        let mut node = QubePlantNode::with_capacity("plant", Box::new(AtRest { pace: Duration::ZERO }), bridge, RobotModel::of(&plant.model), 64);
+        let mut node =
+            QubePlantNode::with_capacity("plant", Box::new(AtRest { pace: Duration::ZERO }), bridge, RobotModel::of(&plant.model), 64);
         let mut probe = furuta_runtime::Probe::default();
         // An episode far longer than the channel holds, and an executor that takes nothing.
         let request = furuta_msgs::EpisodeRequest { episode_id: 1, duration: 100.0, ..Default::default() };
@@ -465,7 +466,11 @@ mod tests {
             }
         }
         node.on_tick(furuta_runtime::Tick::default(), &mut probe);
-        let stop = probe.out.iter().rev().find_map(|(_, m)| if let Message::DiagnosticArray(d) = m { Some(d.status[0].message.clone()) } else { None });
+        let stop = probe
+            .out
+            .iter()
+            .rev()
+            .find_map(|(_, m)| if let Message::DiagnosticArray(d) = m { Some(d.status[0].message.clone()) } else { None });
         assert!(stop.as_deref().is_some_and(|m| m.contains("fell 64 messages behind")), "{stop:?}");
         // Every state handed over arrived, in order, the last one the fault the evaluator hears.
         let states: Vec<furuta_msgs::QubeState> =

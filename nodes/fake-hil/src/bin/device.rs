@@ -6,6 +6,11 @@
 //!
 //! Protocol on stdin (one command a line) / stdout (`ok`, `err N`, `v …` replies and `s …` samples);
 //! see the library's `lib.rs`.
+//!
+//! What is taped to the pendulum: `FAKE_HIL_MASS_FILE` names a file holding a scenario of the plant
+//! config (`mass_5g`, `mass_10g_long`; empty or absent: nothing). The device reads it every 100 ms
+//! and, when it changes, goes on with the same state under the new mass, logging `mass scenario=…`:
+//! the operator's hand in a test of the guided hardware experiment.
 
 use std::f64::consts::PI;
 use std::io::{BufRead, Write};
@@ -117,6 +122,9 @@ fn main() {
     });
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
+    let mass_file = std::env::var_os("FAKE_HIL_MASS_FILE").map(std::path::PathBuf::from);
+    let mut taped = String::new();
+    let mut mass_checked = Instant::now() - Duration::from_secs(1);
     let mut next_sample: Option<Instant> = None;
     let mut k: u64 = 0;
     let mut client_gone = false;
@@ -262,6 +270,22 @@ fn main() {
         if client_gone && (dev.wd_timeout.is_none() || dev.expired) {
             log.event(&format!("device_exit volts={:.3} amp={}", dev.volts, u8::from(dev.amp)));
             return; // the lock file stays, as the SDK's stale lock does
+        }
+
+        if let Some(path) = mass_file.as_ref().filter(|_| mass_checked.elapsed() >= Duration::from_millis(100)) {
+            mass_checked = Instant::now();
+            let now = std::fs::read_to_string(path).unwrap_or_default().trim().to_string();
+            if now != taped {
+                let scenario = if now.is_empty() { "standard" } else { now.as_str() };
+                match Plant::new(&cfg, "twin", scenario, 0, dev.plant.state()) {
+                    Ok(plant) => {
+                        dev.plant = plant;
+                        log.event(&format!("mass scenario={scenario}"));
+                    }
+                    Err(e) => log.event(&format!("mass refused scenario={scenario}: {e}")),
+                }
+                taped = now;
+            }
         }
 
         // The physics runs in real time whether or not a task samples it (500 Hz steps, the
