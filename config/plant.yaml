@@ -59,16 +59,40 @@ plant:
     # encoder_offset_counts a whole count, uniform, per encoder. Sources in full: docs/experiments.md.
     spread: ""
     spreads:
-      public:
-        dr: {range: [5.0e-6, 1.5e-3], source: "quanser_robots/SimuRLacra identified 5e-6 ... Quanser courseware 1.5e-3"}
-        dp: {range: [1.0e-6, 5.0e-4], source: "quanser_robots/SimuRLacra identified 1e-6 ... Quanser courseware 5e-4"}
-        coulomb_friction: {range: [5.5e-5, 1.1e-3], source: "QuanserInterface.jl estimate_friction.jl: breakaway 0.11 V = 0.55 mN m; x0.1 (frictionless models) ... x2"}
-        rm: {range: [0.8, 1.2], source: "SimuRLacra default randomiser: std = nominal/5"}
-        km: {range: [0.8, 1.2], source: "SimuRLacra default randomiser: std = nominal/5"}
-        mr: {range: [0.8, 1.2], source: "SimuRLacra default randomiser: std = nominal/5"}
-        lr: {range: [0.8, 1.2], source: "SimuRLacra default randomiser: std = nominal/5"}
-        mp: {range: [0.8, 1.2], source: "SimuRLacra default randomiser: std = nominal/5"}
-        lp: {range: [0.8, 1.2], source: "SimuRLacra default randomiser: std = nominal/5"}
-        extra_arm_inertia: {range: [0.0, 4.6e-6], source: "courseware omits it ... Qube-Servo 2 manual rotor 4.0e-6 + hub 0.6e-6"}
-        latency_samples: {range: [0.0, 1.0], source: "read, compute, write within one 2 ms sample (HIL task): 0 ... 1 sample"}
-        encoder_offset_counts: {range: [-1, 1], source: "pendulum zeroed hanging at card open: within one count (2048/rev)"}
+      public:                      # the public spread of the Qube Servo 2 (docs/experiments.md)
+        dr:
+          range: [5.0e-6, 1.5e-3]           # arm damping (N m s/rad), drawn log-uniformly
+          source: "quanser_robots/SimuRLacra identified 5e-6 ... Quanser courseware 1.5e-3"  # its public source, in short
+        dp:
+          range: [1.0e-6, 5.0e-4]           # pendulum damping (N m s/rad), drawn log-uniformly
+          source: "quanser_robots/SimuRLacra identified 1e-6 ... Quanser courseware 5e-4"  # its public source, in short
+        coulomb_friction:
+          range: [5.5e-5, 1.1e-3]           # Coulomb friction level on the arm (N m), drawn log-uniformly
+          source: "QuanserInterface.jl estimate_friction.jl: breakaway 0.11 V = 0.55 mN m; x0.1 (frictionless models) ... x2"  # its public source, in short
+        rm:
+          range: [0.8, 1.2]                 # factor on the armature resistance, uniform
+          source: "SimuRLacra default randomiser: std = nominal/5"  # its public source, in short
+        km:
+          range: [0.8, 1.2]                 # factor on the back-EMF constant (the torque constant follows), uniform
+          source: "SimuRLacra default randomiser: std = nominal/5"  # its public source, in short
+        mr:
+          range: [0.8, 1.2]                 # factor on the arm mass, uniform
+          source: "SimuRLacra default randomiser: std = nominal/5"  # its public source, in short
+        lr:
+          range: [0.8, 1.2]                 # factor on the arm length, uniform
+          source: "SimuRLacra default randomiser: std = nominal/5"  # its public source, in short
+        mp:
+          range: [0.8, 1.2]                 # factor on the pendulum mass, uniform
+          source: "SimuRLacra default randomiser: std = nominal/5"  # its public source, in short
+        lp:
+          range: [0.8, 1.2]                 # factor on the pendulum length, uniform
+          source: "SimuRLacra default randomiser: std = nominal/5"  # its public source, in short
+        extra_arm_inertia:
+          range: [0.0, 4.6e-6]              # rotor and hub inertia added to the arm (kg m^2), uniform
+          source: "courseware omits it ... Qube-Servo 2 manual rotor 4.0e-6 + hub 0.6e-6"  # its public source, in short
+        latency_samples:
+          range: [0.0, 1.0]                 # I/O latency in samples (a real number), uniform
+          source: "read, compute, write within one 2 ms sample (HIL task): 0 ... 1 sample"  # its public source, in short
+        encoder_offset_counts:
+          range: [-1, 1]                    # zero offset of each encoder (whole counts), uniform
+          source: "pendulum zeroed hanging at card open: within one count (2048/rev)"  # its public source, in short

@@ -100,7 +100,7 @@ fn bridge_node(cfg: BridgeConfig) -> QubePlantNode {
 }
 
 fn request(node: &mut QubePlantNode, probe: &mut Probe, episode_id: u32, duration: f64) {
-    let r = EpisodeRequest { episode_id, duration, failure_angle: 0.35, ..Default::default() };
+    let r = EpisodeRequest { episode_id, duration, failure_angle: 0.35, scenario: "standard".into(), ..Default::default() };
     node.on_message(topics::EPISODE_REQUEST, &r.into(), probe).unwrap();
 }
 
