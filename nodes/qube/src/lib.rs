@@ -102,6 +102,12 @@ pub fn simulated_node(
     cfg.validate()?;
     let rig = rig::SimRig::new(plant, profile, &cfg, seed).map_err(|e| QubeError::Config(e.to_string()))?;
     let id = format!("simulated {profile} plant");
-    let bridge = Bridge::new("plant", cfg, RigSpec::of(plant), ready_box_deg, hold_limit, reset, &id).with_inner_loop(inner);
+    let mut bridge = Bridge::new("plant", cfg, RigSpec::of(plant), ready_box_deg, hold_limit, reset, &id).with_inner_loop(inner);
+    // With a reset the twin runs one plant across episodes, as hardware does: the rig tapes each
+    // scenario's mass on and the bridge injects its noise. Without, each episode's plant is built
+    // with its scenario (`Rig::place`).
+    if reset {
+        bridge = bridge.with_scenario_noise(plant);
+    }
     Ok(QubePlantNode::new("plant", Box::new(rig), bridge, furuta_plant::robot::RobotModel::of(&plant.model)))
 }

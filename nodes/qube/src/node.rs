@@ -205,6 +205,7 @@ fn io_loop(mut rig: Box<dyn Rig>, mut bridge: Bridge, ends: LoopEnds) {
             break Some(e.to_string());
         }
         while let Ok(r) = requests.try_recv() {
+            rig.prepare(&r);
             bridge.request(r);
         }
         while let Ok(c) = commands.try_recv() {

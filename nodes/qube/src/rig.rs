@@ -47,6 +47,10 @@ pub trait Rig: Send {
     fn shut_down(&mut self);
     /// For /diagnostics.
     fn hardware_id(&self) -> String;
+    /// An episode has been asked for: a simulated rig with a reset tapes the request's scenario mass
+    /// on, as the operator would have on hardware (the bridge injects the scenario's noise). Hardware
+    /// does nothing.
+    fn prepare(&mut self, _request: &furuta_msgs::EpisodeRequest) {}
     /// A simulated rig without a reset starts an episode where its request says (state, scenario,
     /// seed) and returns the sample measured there; hardware cannot, and returns None.
     fn place(&mut self, _request: &furuta_msgs::EpisodeRequest) -> Option<Inputs> {
@@ -276,7 +280,12 @@ pub struct SimRig {
     k: u64,
     /// Samples late before a card's buffer would lose them.
     buffer: u32,
+    /// The scenario mass on the pendulum (kg, m beyond the tip), with a reset (`prepare`).
+    taped: (f64, f64),
 }
+
+/// The plant config's name for the mass `SimRig::prepare` tapes on.
+const TAPED: &str = "taped mass";
 
 impl std::fmt::Debug for SimRig {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -297,6 +306,7 @@ impl SimRig {
             period: Duration::from_secs_f64(plant_cfg.sample_time()),
             k: 0,
             buffer: cfg.task_buffer_samples,
+            taped: (0.0, 0.0),
         })
     }
 }
@@ -347,6 +357,26 @@ impl Rig for SimRig {
         "simulated twin".into()
     }
 
+    fn prepare(&mut self, request: &furuta_msgs::EpisodeRequest) {
+        let Ok(scenario) = self.plant_cfg.scenario(&request.scenario) else { return };
+        let mass = (scenario.added_mass, scenario.added_mass_beyond_tip);
+        if mass == self.taped {
+            return;
+        }
+        // The same plant, state and all, with only the scenario's mass: its noise is the bridge's.
+        // (This allocates, in the loop thread, only when the mass changes: between episodes.)
+        let mut cfg = self.plant_cfg.clone();
+        let taped = furuta_plant::Scenario { added_mass: mass.0, added_mass_beyond_tip: mass.1, ..Default::default() };
+        cfg.scenarios.insert(TAPED.into(), taped);
+        match Plant::new(&cfg, &self.profile, TAPED, 0, self.plant.state()) {
+            Ok(plant) => {
+                self.plant = plant;
+                self.taped = mass;
+            }
+            Err(e) => warn!("simulated twin: the mass of scenario {} not taped on: {e}", request.scenario),
+        }
+    }
+
     fn place(&mut self, request: &furuta_msgs::EpisodeRequest) -> Option<Inputs> {
         // The request was checked by the evaluator; one the model refuses keeps the old state (the
         // episode then runs from there, as on hardware) and says why.
@@ -364,4 +394,27 @@ impl Rig for SimRig {
 /// install locations.
 pub fn load_hil(explicit: Option<&Path>) -> Result<Arc<Hil>, HilError> {
     Hil::load(explicit)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_simulated_rig_with_a_reset_tapes_on_the_requested_mass_and_keeps_its_state() {
+        let plant_cfg = PlantConfig::default();
+        let mut rig = SimRig::new(&plant_cfg, "twin", &BridgeConfig::default(), 3).unwrap();
+        let request = |scenario: &str| furuta_msgs::EpisodeRequest { scenario: scenario.into(), ..Default::default() };
+        let hanging = rig.plant.state();
+        rig.prepare(&request("mass_5g+motor_noise"));
+        let expected = Plant::new(&plant_cfg, "twin", "mass_5g", 0, hanging).unwrap();
+        assert_eq!(rig.plant.coefficients(), expected.coefficients(), "the 5 g are on");
+        assert_eq!(rig.plant.state(), hanging);
+        // The noise is not the plant's here (the bridge injects it): 0 V stays 0 V.
+        rig.plant.step(0.0).unwrap();
+        assert_eq!(rig.plant.applied_voltage(), 0.0);
+        rig.prepare(&request("standard"));
+        let bare = Plant::new(&plant_cfg, "twin", "standard", 0, hanging).unwrap();
+        assert_eq!(rig.plant.coefficients(), bare.coefficients(), "taken off again");
+    }
 }
