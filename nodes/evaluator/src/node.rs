@@ -319,16 +319,7 @@ impl Node for EpisodeListNode {
     }
 
     fn interface(&self) -> Interface {
-        Interface {
-            publishes: vec![
-                TopicSpec::new(topics::EPISODE_REQUEST, "furuta_msgs/msg/EpisodeRequest", topics::EPISODE),
-                TopicSpec::new(topics::EPISODE_RESULT, "furuta_msgs/msg/EpisodeResult", topics::EPISODE),
-            ],
-            subscribes: vec![
-                TopicSpec::new(topics::STATE, "furuta_msgs/msg/QubeState", topics::LOOP),
-                TopicSpec::new(topics::COMMAND, "furuta_msgs/msg/QubeCommand", topics::LOOP),
-            ],
-        }
+        Interface { publishes: episode_topics().to_vec(), subscribes: loop_topics().to_vec() }
     }
 
     fn on_start(&mut self, ctx: &mut dyn Context) -> Result<(), NodeError> {
@@ -366,6 +357,22 @@ impl Node for EpisodeListNode {
     }
 }
 
+/// What a node that requests and judges episodes publishes.
+fn episode_topics() -> [TopicSpec; 2] {
+    [
+        TopicSpec::new(topics::EPISODE_REQUEST, "furuta_msgs/msg/EpisodeRequest", topics::EPISODE),
+        TopicSpec::new(topics::EPISODE_RESULT, "furuta_msgs/msg/EpisodeResult", topics::EPISODE),
+    ]
+}
+
+/// The loop's streams it judges them from.
+fn loop_topics() -> [TopicSpec; 2] {
+    [
+        TopicSpec::new(topics::STATE, "furuta_msgs/msg/QubeState", topics::LOOP),
+        TopicSpec::new(topics::COMMAND, "furuta_msgs/msg/QubeCommand", topics::LOOP),
+    ]
+}
+
 fn rejected(candidate: &Candidate) -> Evaluation {
     Evaluation { candidate_id: candidate.candidate_id, gains: candidate.gains, robustness_kind: "rejected".into(), ..Default::default() }
 }
@@ -377,17 +384,16 @@ impl Node for EvaluatorNode {
 
     fn interface(&self) -> Interface {
         Interface {
-            publishes: vec![
-                TopicSpec::new(topics::EPISODE_REQUEST, "furuta_msgs/msg/EpisodeRequest", topics::EPISODE),
-                TopicSpec::new(topics::EPISODE_RESULT, "furuta_msgs/msg/EpisodeResult", topics::EPISODE),
-                TopicSpec::new(topics::EVALUATION, "furuta_msgs/msg/Evaluation", topics::OPTIMIZATION),
-                TopicSpec::new(topics::DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", topics::DEFAULT),
-            ],
-            subscribes: vec![
-                TopicSpec::new(topics::CANDIDATE, "furuta_msgs/msg/Candidate", topics::OPTIMIZATION),
-                TopicSpec::new(topics::STATE, "furuta_msgs/msg/QubeState", topics::LOOP),
-                TopicSpec::new(topics::COMMAND, "furuta_msgs/msg/QubeCommand", topics::LOOP),
-            ],
+            publishes: [
+                episode_topics().as_slice(),
+                &[
+                    TopicSpec::new(topics::EVALUATION, "furuta_msgs/msg/Evaluation", topics::OPTIMIZATION),
+                    TopicSpec::new(topics::DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", topics::DEFAULT),
+                ],
+            ]
+            .concat(),
+            subscribes: [&[TopicSpec::new(topics::CANDIDATE, "furuta_msgs/msg/Candidate", topics::OPTIMIZATION)], loop_topics().as_slice()]
+                .concat(),
         }
     }
 

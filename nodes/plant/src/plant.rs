@@ -2,11 +2,7 @@
 
 use std::collections::VecDeque;
 
-use rand::SeedableRng;
-use rand_distr::{Distribution, StandardNormal};
-use rand_pcg::Pcg64Mcg;
-
-use crate::sensors::{Encoder, encoder_noise_counts};
+use crate::sensors::{Encoder, ScenarioNoise};
 use crate::{Coefficients, Fault, PlantConfig, PlantError};
 
 /// Angles as the encoders report them (rad).
@@ -28,17 +24,13 @@ pub struct Plant {
     max_arm_speed: f64,
     max_pendulum_speed: f64,
     encoders: [Encoder; 2],
-    encoder_noise: bool,
-    motor_noise_std: f64,
     /// Commands not yet applied (the whole samples of the I/O latency); empty without latency.
     pending: VecDeque<f64>,
     /// The rest of the latency (0 ≤ f < 1 samples): over the first f·Ts of a sample the motor still
     /// sees the previous sample's voltage.
     latency_fraction: f64,
     applied: f64,
-    /// Two streams, so that how often `measure` is called does not change the motor noise.
-    motor_rng: Pcg64Mcg,
-    encoder_rng: Pcg64Mcg,
+    noise: ScenarioNoise,
     steps: u64,
     non_finite_commands: u64,
     fault: Option<(u64, Fault)>,
@@ -92,14 +84,11 @@ impl Plant {
                 Encoder::new(cfg.encoder_counts_per_rev, i64::from(offsets[0])),
                 Encoder::new(cfg.encoder_counts_per_rev, i64::from(offsets[1])),
             ],
-            encoder_noise: sc.encoder_noise,
-            motor_noise_std: sc.motor_noise_std,
             // Capacity latency: `step` pops before it pushes, so it never reallocates.
             pending: std::iter::repeat_n(0.0, whole_latency).collect(),
             latency_fraction,
             applied: 0.0,
-            motor_rng: Pcg64Mcg::seed_from_u64(seed),
-            encoder_rng: Pcg64Mcg::seed_from_u64(seed ^ 0x9E37_79B9_7F4A_7C15),
+            noise: ScenarioNoise::new(sc, seed),
             steps: 0,
             non_finite_commands: 0,
             fault: None,
@@ -118,10 +107,7 @@ impl Plant {
             return m;
         }
         let mut read = |i: usize, angle: f64| {
-            let mut counts = self.encoders[i].counts(angle);
-            if self.encoder_noise {
-                counts += encoder_noise_counts(&mut self.encoder_rng);
-            }
+            let counts = self.encoders[i].counts(angle) + self.noise.encoder_counts();
             self.encoders[i].angle(counts)
         };
         let m = Measurement { alpha: read(0, self.state[0]), beta: read(1, self.state[1]) };
@@ -150,13 +136,7 @@ impl Plant {
             }
             None => command,
         };
-        let noise = if self.motor_noise_std > 0.0 {
-            let z: f64 = StandardNormal.sample(&mut self.motor_rng);
-            self.motor_noise_std * z
-        } else {
-            0.0
-        };
-        let v = (delayed + noise).clamp(-self.voltage_limit, self.voltage_limit);
+        let v = self.noise.voltage(delayed).clamp(-self.voltage_limit, self.voltage_limit);
         let previous = self.applied;
         self.applied = v;
 

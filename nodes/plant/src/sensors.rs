@@ -1,6 +1,50 @@
-//! Encoders: quantisation, zero offset, optional count noise.
+//! Encoders: quantisation, zero offset, optional count noise; and a scenario's noise streams.
 
-use rand::Rng;
+use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, StandardNormal};
+use rand_pcg::Pcg64Mcg;
+
+/// A scenario's noise: N(0, σ) on the applied voltage and the encoder-noise counts on each reading,
+/// from two streams of one seed (motor: the seed; encoders: the seed xor a constant), so that how
+/// often the encoders are read does not change the motor noise. The simulated plant draws it, and
+/// the Qube bridge injects the same draws on the hardware.
+#[derive(Debug, Clone)]
+pub struct ScenarioNoise {
+    motor_std: f64,
+    encoder: bool,
+    motor_rng: Pcg64Mcg,
+    encoder_rng: Pcg64Mcg,
+}
+
+impl ScenarioNoise {
+    pub fn new(scenario: &crate::Scenario, seed: u64) -> Self {
+        ScenarioNoise {
+            motor_std: scenario.motor_noise_std,
+            encoder: scenario.encoder_noise,
+            motor_rng: Pcg64Mcg::seed_from_u64(seed),
+            encoder_rng: Pcg64Mcg::seed_from_u64(seed ^ 0x9E37_79B9_7F4A_7C15),
+        }
+    }
+
+    /// Neither noise is on.
+    pub fn is_silent(&self) -> bool {
+        self.motor_std == 0.0 && !self.encoder
+    }
+
+    /// The voltage with the motor noise added (no draw without it).
+    pub fn voltage(&mut self, volts: f64) -> f64 {
+        if self.motor_std == 0.0 {
+            return volts;
+        }
+        let z: f64 = StandardNormal.sample(&mut self.motor_rng);
+        volts + self.motor_std * z
+    }
+
+    /// The counts to add to one encoder reading (0, and no draw, without encoder noise).
+    pub fn encoder_counts(&mut self) -> i64 {
+        if self.encoder { encoder_noise_counts(&mut self.encoder_rng) } else { 0 }
+    }
+}
 
 /// One incremental encoder as the plant reads it.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -81,6 +81,9 @@ pub struct DrawnPlant {
     pub encoder_offset_counts: [i32; 2],
 }
 
+/// The source of the relative ranges (masses, lengths, motor constants).
+const SIMURLACRA: &str = "SimuRLacra default randomiser: std = nominal/5";
+
 /// Mixed into the episode seed so that the spread's stream differs from the noise streams.
 const SPREAD_STREAM: u64 = 0xD1B5_4A32_D192_ED03;
 
@@ -95,12 +98,12 @@ impl Spread {
                 1.1e-3,
                 "QuanserInterface.jl estimate_friction.jl: breakaway 0.11 V = 0.55 mN m; x0.1 (frictionless models) ... x2",
             ),
-            rm: Range::new(0.8, 1.2, "SimuRLacra default randomiser: std = nominal/5"),
-            km: Range::new(0.8, 1.2, "SimuRLacra default randomiser: std = nominal/5"),
-            mr: Range::new(0.8, 1.2, "SimuRLacra default randomiser: std = nominal/5"),
-            lr: Range::new(0.8, 1.2, "SimuRLacra default randomiser: std = nominal/5"),
-            mp: Range::new(0.8, 1.2, "SimuRLacra default randomiser: std = nominal/5"),
-            lp: Range::new(0.8, 1.2, "SimuRLacra default randomiser: std = nominal/5"),
+            rm: Range::new(0.8, 1.2, SIMURLACRA),
+            km: Range::new(0.8, 1.2, SIMURLACRA),
+            mr: Range::new(0.8, 1.2, SIMURLACRA),
+            lr: Range::new(0.8, 1.2, SIMURLACRA),
+            mp: Range::new(0.8, 1.2, SIMURLACRA),
+            lp: Range::new(0.8, 1.2, SIMURLACRA),
             extra_arm_inertia: Range::new(0.0, 4.6e-6, "courseware omits it ... Qube-Servo 2 manual rotor 4.0e-6 + hub 0.6e-6"),
             latency_samples: Range::new(0.0, 1.0, "read, compute, write within one 2 ms sample (HIL task): 0 ... 1 sample"),
             encoder_offset_counts: Range::new(-1.0, 1.0, "pendulum zeroed hanging at card open: within one count (2048/rev)"),

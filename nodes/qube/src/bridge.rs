@@ -36,10 +36,7 @@ use furuta_runtime::topics;
 
 use furuta_controller::{Controller, ControllerConfig, VelocityEstimator};
 
-use furuta_plant::sensors::encoder_noise_counts;
-use rand::SeedableRng;
-use rand_distr::{Distribution, StandardNormal};
-use rand_pcg::Pcg64Mcg;
+use furuta_plant::sensors::ScenarioNoise;
 
 use crate::config::BridgeConfig;
 use crate::convert::{Conversion, VelocityWindow};
@@ -122,41 +119,6 @@ struct Episode {
     lateness_us: Vec<f32>,
     /// The scenario's software perturbations, on the hardware.
     noise: Option<ScenarioNoise>,
-}
-
-/// Motor and encoder noise of a scenario, with the streams the simulated plant uses for the same
-/// seed (motor: the seed; encoder: the seed xor a constant).
-struct ScenarioNoise {
-    motor_std: f64,
-    encoder: bool,
-    motor_rng: Pcg64Mcg,
-    encoder_rng: Pcg64Mcg,
-}
-
-impl ScenarioNoise {
-    fn of(scenario: &furuta_plant::Scenario, seed: u64) -> Option<Self> {
-        (scenario.motor_noise_std > 0.0 || scenario.encoder_noise).then(|| ScenarioNoise {
-            motor_std: scenario.motor_noise_std,
-            encoder: scenario.encoder_noise,
-            motor_rng: Pcg64Mcg::seed_from_u64(seed),
-            encoder_rng: Pcg64Mcg::seed_from_u64(seed ^ 0x9E37_79B9_7F4A_7C15),
-        })
-    }
-
-    fn counts(&mut self, counts: [i32; 2]) -> [i32; 2] {
-        if !self.encoder {
-            return counts;
-        }
-        counts.map(|c| c + encoder_noise_counts(&mut self.encoder_rng) as i32)
-    }
-
-    fn voltage(&mut self, volts: f64) -> f64 {
-        if self.motor_std == 0.0 {
-            return volts;
-        }
-        let z: f64 = StandardNormal.sample(&mut self.motor_rng);
-        volts + self.motor_std * z
-    }
 }
 
 enum Mode {
@@ -373,7 +335,7 @@ impl Bridge {
     pub fn sample(&mut self, inputs: &Inputs, now_ns: u64, out: &mut Vec<(&'static str, Message)>) -> Outputs {
         self.samples += 1;
         let counts = match &mut self.mode {
-            Mode::Episode(Episode { noise: Some(noise), .. }) => noise.counts(inputs.counts),
+            Mode::Episode(Episode { noise: Some(noise), .. }) => inputs.counts.map(|c| c + noise.encoder_counts() as i32),
             _ => inputs.counts,
         };
         let (alpha_raw, beta_cont) = self.conv.angles(counts);
@@ -615,7 +577,7 @@ impl Bridge {
         // scenario stops the bridge with its name: every request of the run would carry it.
         let noise = match self.scenarios.as_ref().map(|p| p.scenario(&request.scenario)) {
             None => None,
-            Some(Ok(scenario)) => ScenarioNoise::of(&scenario, request.seed),
+            Some(Ok(scenario)) => Some(ScenarioNoise::new(&scenario, request.seed)).filter(|n| !n.is_silent()),
             Some(Err(e)) => {
                 self.stop(format!("episode {}: {e}", request.episode_id), now_ns, out);
                 self.applied = 0.0;
