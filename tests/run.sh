@@ -3,8 +3,9 @@
 # (the independent Python implementations they compare against, in .venv), then runs every test.
 # Extra arguments go to `cargo test` (e.g. `tests/run.sh -p furuta-msgs`).
 #
-# Every test binary runs even when one fails (--no-fail-fast), and the last line counts what
-# passed and failed in all of them. Then it checks that the tests left nothing behind: no file in
+# The tests run under cargo-nextest (.config/nextest.toml): every test in its own process, the
+# tests of all binaries scheduled together, every test run even when one fails, and the last line
+# counts what passed and failed in all of them. Then it checks that the tests left nothing behind: no file in
 # the run's own temporary directory, no process they started. Exit status: non-zero if a build or
 # a test failed or something was left behind.
 set -euo pipefail
@@ -20,6 +21,11 @@ export FURUTA_PYTHON="$PWD/.venv/bin/python"
 if ! cmp -s tests/js/package-lock.json tests/js/node_modules/.furuta-installed-lock; then
     npm ci --prefix tests/js --no-audit --no-fund --silent
     cp tests/js/package-lock.json tests/js/node_modules/.furuta-installed-lock
+fi
+
+# cargo-nextest comes with this machine's toolchain; where it does not, it is installed once.
+if ! cargo nextest --version >/dev/null 2>&1; then
+    cargo install --locked cargo-nextest
 fi
 
 # The fake Quanser HIL library (libhil.so + its device process) that the Qube bridge's tests load at
@@ -51,32 +57,36 @@ leftover_processes() {
     done
 }
 
-# Release profile: the numerics tests run thousands of simulated episodes.
+# Release profile: the numerics tests run thousands of simulated episodes. No doc tests: the
+# crates have none (nextest does not run them).
 start=$(date +%s)
 set +e
-TMPDIR="$run_tmp" FURUTA_TEST_RUN="$run_id" cargo test --release --workspace --locked --no-fail-fast "$@" 2>&1 | tee "$log"
+TMPDIR="$run_tmp" FURUTA_TEST_RUN="$run_id" cargo nextest run --release --workspace --locked --no-fail-fast "$@" 2>&1 | tee "$log"
 status=${PIPESTATUS[0]}
 set -e
 elapsed=$(( $(date +%s) - start ))
 
-# One line for the whole run, from libtest's `test result:` lines and cargo's `Running` /
-# `Doc-tests` headers. The failed binaries are the ones cargo lists at the end (that list also
-# has a binary that died without a result line: a crash, a signal).
+# One line for the whole run, from nextest's `Starting N tests across B binaries (S skipped)` and
+# `Summary [...] N tests run: P passed, F failed, ...` lines; the failed tests are the ones it
+# lists after the summary (FAIL, TIMEOUT, a signal, a leak that fails).
 summary=$(awk -v elapsed="$elapsed" '
-    /^ *(Running|Doc-tests) / { binaries++; current = $0; sub(/^ *(Running|Doc-tests) /, "", current); sub(/ \(.*$/, "", current) }
-    /^test result: / {
-        for (i = 1; i <= NF; i++) {
-            if ($(i + 1) ~ /^passed/) passed += $i
-            if ($(i + 1) ~ /^failed/) { failed += $i; if ($i > 0) bad = bad (bad ? ", " : "") current }
-            if ($(i + 1) ~ /^ignored/) ignored += $i
-        }
+    /^ *Starting [0-9]+ tests? across [0-9]+ binar/ { binaries = $5; started = 1 }
+    /^ *Summary \[/ {
+        summarised = 1
+        line = $0
+        if (match(line, /[0-9]+ passed/)) passed = substr(line, RSTART, RLENGTH) + 0
+        if (match(line, /[0-9]+ failed/)) failed += substr(line, RSTART, RLENGTH) + 0
+        if (match(line, /[0-9]+ timed out/)) failed += substr(line, RSTART, RLENGTH) + 0
+        if (match(line, /[0-9]+ skipped/)) ignored = substr(line, RSTART, RLENGTH) + 0
+        next
     }
-    /^error: [0-9]+ targets? failed:/ { listing = 1; next }
-    listing && /^ +`.*`$/ { gsub(/^ +`|`$/, ""); crashed = crashed (crashed ? ", " : "") $0; next }
-    { listing = 0 }
+    summarised && /^ +(FAIL|TIMEOUT|LEAK-FAIL|ABORT|SIG[A-Z]+) +\[/ {
+        name = $0; sub(/^ +[^]]*\] +/, "", name); sub(/^\( *[0-9]+\/[0-9]+\) +/, "", name)
+        bad = bad (bad ? ", " : "") name
+    }
     END {
-        if (!binaries) exit 1
-        printf "tests: %d passed, %d failed, %d ignored in %d binaries; failed binaries: %s; %d min %d s\n", passed, failed, ignored, binaries, (crashed ? crashed : (bad ? bad : "none")), elapsed / 60, elapsed % 60
+        if (!started || !summarised) exit 1
+        printf "tests: %d passed, %d failed, %d ignored in %d binaries; failed tests: %s; %d min %d s\n", passed, failed, ignored, binaries, (bad ? bad : "none"), elapsed / 60, elapsed % 60
     }' "$log") || summary=""
 rm -f "$log"
 

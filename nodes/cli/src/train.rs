@@ -286,7 +286,8 @@ fn train_distributed(
     let plan = simulation_processes(&training, args, dds.domain_id);
     let exe = std::env::current_exe()?;
     let mut supervisor = Supervisor::start(&plan, |_| exe.clone())?;
-    // A node process that dies stops the run (its evaluation cannot finish), rather than a hang.
+    // A node process that ends, cleanly or not, stops the run (its evaluation cannot finish),
+    // rather than a hang.
     let stop = exec.stop_handle();
     let done = Arc::new(AtomicBool::new(false));
     let watcher = {
@@ -295,7 +296,7 @@ fn train_distributed(
             let mut failure = None;
             while !done.load(Ordering::Relaxed) {
                 if failure.is_none()
-                    && let Some(f) = supervisor.failed()
+                    && let Some(f) = supervisor.ended()
                 {
                     failure = Some(f);
                     stop.stop();
@@ -310,7 +311,7 @@ fn train_distributed(
     let (code, failure) = watcher.join().map_err(|_| anyhow::anyhow!("the process watcher panicked"))?;
     let stats = run?;
     if let Some(failure) = failure {
-        anyhow::bail!("a node process failed: {failure}; the run can be continued with --resume {}", training.out().display());
+        anyhow::bail!("a node process ended before the training: {failure}; the run can be continued with --resume {}", training.out().display());
     }
     if code != 0 {
         tracing::warn!(code, "a node process did not stop cleanly");

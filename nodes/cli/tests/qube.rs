@@ -324,11 +324,13 @@ fn the_same_reset_runs_on_the_simulated_twin_in_realtime() {
     assert!(rig.state().is_empty(), "no HIL library involved");
 }
 
-/// Start a training, wait for the first episode, signal the bridge; the state file afterwards.
-fn signal_the_bridge(name: &str, domain: u16, sig: &str) -> (Rig, Option<std::process::ExitStatus>) {
+/// Start a training, wait for the first episode, signal the bridge; the state file afterwards, and
+/// the training's exit status (None: still running after a minute) and its stderr.
+fn signal_the_bridge(name: &str, domain: u16, sig: &str) -> (Rig, Option<std::process::ExitStatus>, String) {
     let _serial = one_at_a_time();
     let rig = Rig::new(name);
-    let child = rig.train("", domain, 5).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let err_file = std::fs::File::create(rig.dir.join("train.err")).unwrap();
+    let child = rig.train("", domain, 5).stdout(Stdio::null()).stderr(err_file).spawn().unwrap();
     let mut reaper = Reaper(Some(child));
     assert!(rig.wait_for("led 0,1,0", Duration::from_secs(120)), "no episode began:\n{}", rig.state());
     std::thread::sleep(Duration::from_millis(200));
@@ -340,13 +342,19 @@ fn signal_the_bridge(name: &str, domain: u16, sig: &str) -> (Rig, Option<std::pr
     assert!(rig.wait_for(done, Duration::from_secs(60)), "{sig}: no {done:?}:\n{}", rig.state());
     let train = reaper.0.as_mut().unwrap();
     let status = wait(train, Duration::from_secs(60));
-    (rig, status)
+    let err = std::fs::read_to_string(rig.dir.join("train.err")).unwrap();
+    (rig, status, err)
 }
 
 #[test]
 fn sigint_and_sigterm_of_the_bridge_leave_zero_volts_the_amplifier_off_and_the_card_closed() {
     for (name, domain, signal) in [("sigint", 191, "-INT"), ("sigterm", 197, "-TERM")] {
-        let (rig, train) = signal_the_bridge(name, domain, signal);
+        let (rig, train, err) = signal_the_bridge(name, domain, signal);
+        // The training cannot go on without its rig: it stops at once, with the cause, and can be
+        // resumed (it does not wait for an evaluation that will never come).
+        assert!(train.is_some_and(|s| s.code() == Some(1)), "{name}: the training {train:?}\n{err}");
+        assert!(err.contains("a node process ended before the training: plant"), "{name}:\n{err}");
+        assert!(err.contains("--resume"), "{name}:\n{err}");
         let lines = rig.lines();
         let closed = lines.iter().find(|l| l.contains(" closed ")).unwrap_or_else(|| panic!("{name}: not closed:\n{}", rig.state()));
         assert!(closed.contains("volts=0.000 amp=0 led=1,0,0 task_running=false"), "{name}: {closed}");
@@ -354,13 +362,14 @@ fn sigint_and_sigterm_of_the_bridge_leave_zero_volts_the_amplifier_off_and_the_c
         assert!(stopped < deleted && deleted < position(&lines, " closed ").unwrap(), "{name}");
         assert!(!rig.state().contains("watchdog_expired"), "{name}: a clean stop needs no watchdog:\n{}", rig.state());
         assert!(!rig.dir.join("qube.lock").exists(), "{name}: the card was released");
-        let _ = train;
     }
 }
 
 #[test]
 fn sigkill_of_the_bridge_is_caught_by_the_watchdog_within_its_timeout() {
-    let (rig, _) = signal_the_bridge("sigkill", 192, "-KILL");
+    let (rig, train, err) = signal_the_bridge("sigkill", 192, "-KILL");
+    assert!(train.is_some_and(|s| s.code() == Some(1)), "the training {train:?}\n{err}");
+    assert!(err.contains("a node process ended before the training: plant") && err.contains("SIGKILL"), "{err}");
     let lines = rig.lines();
     let expired = lines.iter().find(|l| l.contains("watchdog_expired")).unwrap_or_else(|| panic!("no expiry:\n{}", rig.state()));
     assert!(expired.contains("volts=0.000 amp=0"), "{expired}");
@@ -393,7 +402,7 @@ fn an_amplifier_fault_and_a_process_that_stops_reloading_stop_the_bridge_by_name
         let err = stderr(&o);
         assert!(status.is_some_and(|s| s.code() == Some(1)), "{faults}: {status:?}\n{err}");
         assert!(err.contains(&format!("the Qube bridge stopped the run: {words}")), "{faults}:\n{err}");
-        assert!(err.contains("a node process failed: plant"), "{faults}:\n{err}");
+        assert!(err.contains("a node process ended before the training: plant"), "{faults}:\n{err}");
         let lines = rig.lines();
         let closed = lines.iter().find(|l| l.contains(" closed ")).unwrap_or_else(|| panic!("{faults}: not closed:\n{}", rig.state()));
         assert!(closed.contains("volts=0.000 amp=0 led=1,0,0 task_running=false"), "{faults}: {closed}");

@@ -74,10 +74,12 @@ impl Supervisor {
         Ok(supervisor)
     }
 
-    /// The first node that has ended with a failure, if any (without waiting).
-    pub fn failed(&mut self) -> Option<String> {
+    /// The first node that has ended, however it ended, if any (without waiting): a run that needs
+    /// every node to its end (a training) cannot go on without it, even after a clean exit (an
+    /// operator's Ctrl-C to the Qube bridge).
+    pub fn ended(&mut self) -> Option<String> {
         self.children.iter_mut().find_map(|(name, child, _)| match child.try_wait() {
-            Ok(Some(status)) if !status.success() => Some(format!("{name} exited with {status}")),
+            Ok(Some(status)) => Some(format!("{name} exited ({status})")),
             _ => None,
         })
     }
@@ -269,7 +271,7 @@ mod tests {
         let plan = plan(vec![("env", &script, false)]);
         let mut supervisor = Supervisor::start(&plan, |_| "sh".into()).unwrap();
         wait_ready(&ready); // past the test of the variable
-        assert_eq!(supervisor.failed(), None, "the variable was not set");
+        assert_eq!(supervisor.ended(), None, "the variable was not set");
         // stop() ends the node either way: on SIGINT its trap exits 0; but a shell that inherited
         // SIGINT as ignored (a test command started in the background of a script, as `cmd &`
         // does) cannot trap it (POSIX), and is killed after the grace period (code 1). The furuta
