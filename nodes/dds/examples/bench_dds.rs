@@ -3,9 +3,9 @@
 //! `cargo build --release -p furuta-dds --bins --examples && target/release/examples/bench_dds [round_trips] [episodes]`.
 
 fn main() {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
+    use tracing_subscriber::prelude::*;
+    tracing_subscriber::registry()
+        .with(tracing_subscriber::fmt::layer().with_writer(std::io::stderr).with_filter(furuta_dds::rosout::stderr_filter()))
         .init();
     let exe = std::env::current_exe().expect("own path");
     let node = exe.parent().and_then(|p| p.parent()).expect("target dir").join("furuta-dds-node");

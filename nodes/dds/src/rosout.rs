@@ -50,6 +50,31 @@ where
     RosoutLayer.with_filter(Targets::new().with_target("furuta", Level::INFO))
 }
 
+/// The stderr filter from `RUST_LOG`: comma-separated `target=level` directives and a bare default
+/// level (`warn`, `furuta_dds=debug,info`), the directives ROS 2 users set; default warnings. (A
+/// `tracing_subscriber::filter::Targets`, not `EnvFilter`: span and field filters are not taken,
+/// and the regex DFA builder that `EnvFilter` brings is not built.) A value it cannot read is
+/// named on stderr, then the default applies.
+pub fn stderr_filter() -> Targets {
+    let (filter, problem) = log_filter(std::env::var("RUST_LOG").ok().as_deref());
+    if let Some(problem) = problem {
+        eprintln!("warning: {problem}");
+    }
+    filter
+}
+
+/// The filter a `RUST_LOG` value gives, and what was wrong with it (the default then applies).
+fn log_filter(value: Option<&str>) -> (Targets, Option<String>) {
+    let default = Targets::new().with_default(Level::WARN);
+    match value.map(str::trim) {
+        Some(v) if !v.is_empty() => match v.parse() {
+            Ok(filter) => (filter, None),
+            Err(e) => (default, Some(format!("RUST_LOG={v:?} not read ({e}): logging warnings and errors"))),
+        },
+        _ => (default, None),
+    }
+}
+
 /// Publishes our crates' events on `/rosout`; see the module docs.
 #[derive(Debug, Clone, Copy)]
 pub struct RosoutLayer;
@@ -189,5 +214,23 @@ mod tests {
         assert_eq!(rosout_level(&Level::INFO) as u8, 20);
         assert_eq!(rosout_level(&Level::DEBUG) as u8, 10);
         assert_eq!(rosout_level(&Level::TRACE) as u8, 10);
+    }
+
+    /// RUST_LOG as users write it: a bare level, per-target levels with a default, nothing; and a
+    /// value it cannot read named, with warnings kept.
+    #[test]
+    fn rust_log_sets_the_stderr_levels_and_a_bad_value_is_named() {
+        let enabled = |value: Option<&str>, target: &str, level: Level| log_filter(value).0.would_enable(target, &level);
+        assert!(enabled(None, "furuta_dds::executor", Level::WARN) && !enabled(None, "furuta_dds", Level::INFO));
+        assert!(enabled(Some(" "), "rustdds", Level::WARN) && !enabled(Some(""), "rustdds", Level::INFO));
+        assert!(enabled(Some("info"), "rustdds::discovery", Level::INFO) && !enabled(Some("info"), "rustdds", Level::DEBUG));
+        let per_target = Some("furuta_dds=debug,error");
+        assert!(enabled(per_target, "furuta_dds::executor", Level::DEBUG), "a target's directive covers its modules");
+        assert!(!enabled(per_target, "furuta_graph", Level::WARN) && enabled(per_target, "furuta_graph", Level::ERROR));
+        assert!(!enabled(Some("furuta_dds=debug"), "rustdds", Level::ERROR), "no default given: other targets are off");
+        let (filter, problem) = log_filter(Some("furuta_dds=loud"));
+        assert!(problem.as_deref().is_some_and(|p| p.contains("RUST_LOG=\"furuta_dds=loud\" not read")), "{problem:?}");
+        assert!(filter.would_enable("x", &Level::WARN) && !filter.would_enable("x", &Level::INFO));
+        assert_eq!(log_filter(Some("warn")).1, None);
     }
 }

@@ -7,9 +7,8 @@ use std::process::ExitCode;
 fn main() -> ExitCode {
     // stderr as RUST_LOG says (default: warnings), and /rosout from the DDS nodes (INFO and up).
     use tracing_subscriber::prelude::*;
-    let stderr = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into());
     tracing_subscriber::registry()
-        .with(tracing_subscriber::fmt::layer().with_writer(std::io::stderr).with_filter(stderr))
+        .with(tracing_subscriber::fmt::layer().with_writer(std::io::stderr).with_filter(furuta_dds::rosout::stderr_filter()))
         .with(furuta_dds::rosout::layer())
         .init();
     let args: Vec<String> = std::env::args().skip(1).collect();

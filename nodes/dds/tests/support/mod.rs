@@ -23,9 +23,9 @@ pub const FAST_YAML: &str = "evaluator:
 ";
 
 pub fn init_logs() {
-    let _ = tracing_subscriber::fmt()
-        .with_test_writer()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
+    use tracing_subscriber::prelude::*;
+    let _ = tracing_subscriber::registry()
+        .with(tracing_subscriber::fmt::layer().with_test_writer().with_filter(furuta_dds::rosout::stderr_filter()))
         .try_init();
 }
 
