@@ -1,14 +1,15 @@
 //! `furuta bag play` heard over DDS by other processes:
 //! - a Cyclone DDS subscriber (tests/python/cyclone_play_subscriber.py; the middleware of
 //!   rmw_cyclonedds, an independent implementation) receives every message of the chosen topics,
-//!   in order, with the recorded values, at the chosen rate, under the remapped name, and `/clock`
-//!   following the bag;
+//!   in order, with the recorded values, under the remapped name, and `/clock` following the bag;
 //! - `furuta node recorder` (its own participant, its own bag) holds every message byte for byte;
 //!   a paused playback publishes nothing until stepped, one message per step, the rest once
 //!   resumed; a recorder run with `use_sim_time:=true` stamps what it hears with the player's `/clock`.
 //!
 //! Loopback only (the default discovery range; Cyclone through tests/python/cyclone_loopback.xml),
-//! domains 181–184. Needs FURUTA_PYTHON (the README's test command sets it).
+//! domains 181–184. Needs FURUTA_PYTHON (the README's test command sets it). When each message goes
+//! out (the rate, pause and step, `/clock`'s ticks) is the player's unit test, on tokio's paused
+//! clock; nothing here asserts when another process hears it, which a loaded machine decides.
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -141,7 +142,7 @@ fn unix_ns() -> u64 {
 }
 
 #[test]
-fn another_process_hears_every_chosen_message_in_order_at_the_rate() {
+fn another_process_hears_every_chosen_message_in_order() {
     let domain = 181;
     let mut scene = Scene::new(domain, &[]);
     let source_arg = scene.source.clone();
@@ -157,9 +158,8 @@ fn another_process_hears_every_chosen_message_in_order_at_the_rate() {
         assert_eq!(per_topic(&got, topic), per_topic(&scene.sent, topic), "{topic}: every message, in order, byte for byte");
     }
     assert!(BagReader::open(&scene.heard_dir).unwrap().channels().all(|c| c.topic != topics::DIAGNOSTICS), "/diagnostics was not played");
-    // Received at rate 0.5: the 0.598 s of the bag take 1.196 s (1× would take 0.6 s, 0.25× 2.4 s).
-    let span = (got.last().unwrap().1 - got.first().unwrap().1) as f64 / 1e9;
-    assert!((0.95..1.6).contains(&span), "span {span:.3} s at rate 0.5, expected about 1.196 s");
+    // When each message goes out at rate 0.5 is the pacing's unit test (furuta-dds player, on a
+    // paused clock): when another process hears it depends on the machine's load.
 }
 
 #[test]
@@ -187,8 +187,9 @@ fn a_paused_playback_waits_steps_one_message_and_resumes() {
     assert!(play.0.wait().unwrap().success());
     let got = scene.heard();
     assert_eq!(per_topic(&got, topics::STATE), per_topic(&scene.sent, topics::STATE), "every state, in order");
+    // What holds however late a message is heard: nothing before the step, and one message for it
+    // (the second only after the resume). That the step's goes out at once is the pacing's unit test.
     assert!(got[0].1 >= stepped, "nothing before the step (first at {}, step at {stepped})", got[0].1);
-    assert!(got[0].1 < resumed, "the step published one message at once");
     assert!(got[1].1 >= resumed, "one message per step (second at {}, resumed at {resumed})", got[1].1);
 }
 
@@ -207,9 +208,10 @@ fn a_use_sim_time_node_follows_the_players_clock() {
     // The recorder's clock is the player's /clock (200 Hz of wall time at rate 1: 5 ms of bag
     // time), not the wall clock (which is ~1.8e18 ns, far outside the bag's 1,000 s).
     let end = START_NS + (STEPS as u64 - 1) * PERIOD_NS;
-    for ((_, heard_at, _), (_, sent_at, _)) in got.iter().zip(scene.sent.iter().filter(|(t, _, _)| t == topics::STATE)) {
-        assert!(*heard_at <= end + 50_000_000, "stamped {heard_at}, after the bag's end {end}");
-        assert!(heard_at.abs_diff(*sent_at) < 50_000_000, "stamped {heard_at} for a message of bag time {sent_at}");
+    // (How close a stamp comes to its message's bag time is the load's; the clock's pacing is the
+    // player's unit test.)
+    for (_, heard_at, _) in &got {
+        assert!((START_NS..=end + 50_000_000).contains(heard_at), "stamped {heard_at}, outside the bag's time {START_NS}…{end}");
     }
     assert!(got.windows(2).all(|w| w[0].1 <= w[1].1), "sim time never goes back");
 }
@@ -235,7 +237,7 @@ fn cyclone(domain: u16, state_topic: &str) -> (Killed, std::io::Lines<BufReader<
 }
 
 #[test]
-fn cyclone_hears_every_chosen_message_in_order_at_the_rate_with_clock_and_remap() {
+fn cyclone_hears_every_chosen_message_in_order_with_clock_and_remap() {
     let tmp = tempfile::Builder::new().prefix("furuta-bag-play-").tempdir().unwrap();
     let (source, _) = write_bag(tmp.path());
     let domain = 184;
@@ -257,11 +259,8 @@ fn cyclone_hears_every_chosen_message_in_order_at_the_rate_with_clock_and_remap(
         let k = v["step"].as_f64().unwrap();
         assert_eq!((v["episode_id"].as_u64(), v["alpha"].as_f64(), v["beta"].as_f64()), (Some(7), Some(0.001 * k), Some(-0.002 * k)));
     }
-    // At rate 0.5 the 0.598 s of the bag take 1.196 s (1× would take 0.6 s, 0.25× 2.4 s).
-    let times: Vec<f64> = got.iter().filter(|v| v["kind"] != "clock").map(|v| v["t"].as_f64().unwrap()).collect();
-    let span = times.last().unwrap() - times.first().unwrap();
-    assert!((0.95..1.6).contains(&span), "span {span:.3} s at rate 0.5, expected about 1.196 s");
-    // /clock: the bag's time, never backwards, inside the bag's range, ~100 Hz of wall time.
+    // (When each message goes out at the rate is the pacing's unit test; the load decides when it
+    // is heard.) /clock: the bag's time, never backwards, inside the bag's range.
     let clock: Vec<u64> =
         of("clock").iter().map(|v| v["clock"]["sec"].as_u64().unwrap() * 1_000_000_000 + v["clock"]["nanosec"].as_u64().unwrap()).collect();
     assert!(clock.len() >= 60, "{} /clock messages in about 1.2 s at 100 Hz", clock.len());

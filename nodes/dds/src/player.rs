@@ -161,7 +161,8 @@ pub fn play(bag: &Path, opts: &PlayOptions) -> Result<PlayReport, DdsError> {
     std::thread::sleep(opts.delay);
     let runtime =
         tokio::runtime::Builder::new_current_thread().enable_time().build().map_err(|e| DdsError::Setup(format!("tokio runtime: {e}")))?;
-    let result = runtime.block_on(pace(&played, clock.as_ref(), opts, start_ns, &mut queue, Controls { keys, stop: &stop }, &mut report));
+    let mut sink = DdsSink { played: &played, clock: clock.as_ref(), report: &mut report };
+    let result = runtime.block_on(pace(&mut sink, opts, start_ns, &mut queue, Controls { keys, stop: &stop }));
     if let Some(saved) = terminal {
         stty(&[&saved]);
     }
@@ -296,6 +297,53 @@ impl BagClock {
     }
 }
 
+/// Where the pacing puts what is due: the DDS writers in a playback, a log in the tests (which run
+/// the pacing on tokio's paused clock, so they say exactly when each message goes out).
+trait Sink {
+    /// Publish the message of played topic `topic`, recorded at `log_time`, now.
+    fn message(&mut self, topic: usize, log_time: u64, data: &[u8]) -> Result<(), DdsError>;
+    /// Publish `/clock` at bag time `t` now, when playing with a clock; whether it does.
+    fn clock(&mut self, t: u64) -> Result<bool, DdsError>;
+    fn end_of_pass(&mut self);
+}
+
+/// The playback's sink: the played topics' writers, `/clock`'s, and the report.
+struct DdsSink<'a> {
+    played: &'a [Played],
+    clock: Option<&'a Writer>,
+    report: &'a mut PlayReport,
+}
+
+impl Sink for DdsSink<'_> {
+    fn message(&mut self, topic: usize, log_time: u64, data: &[u8]) -> Result<(), DdsError> {
+        let p = &self.played[topic];
+        let message = match Message::from_cdr(p.writer.type_name(), data) {
+            Ok(m) => m,
+            Err(e) => {
+                warn!(topic = %p.topic, log_time, "not published: {e}");
+                return Ok(());
+            }
+        };
+        p.writer.publish(&message).map_err(|e| DdsError::Setup(format!("publish on {}: {e}", p.topic)))?;
+        if let Some(n) = self.report.published.get_mut(&p.topic) {
+            *n += 1; // every played topic is in the report from the start
+        }
+        Ok(())
+    }
+
+    fn clock(&mut self, t: u64) -> Result<bool, DdsError> {
+        let Some(writer) = self.clock else { return Ok(false) };
+        let message = Message::Clock(Clock { clock: Time { sec: (t / 1_000_000_000) as i32, nanosec: (t % 1_000_000_000) as u32 } });
+        writer.publish(&message).map_err(|e| DdsError::Setup(format!("publish /clock: {e}")))?;
+        self.report.clock_messages += 1;
+        Ok(true)
+    }
+
+    fn end_of_pass(&mut self) {
+        self.report.passes += 1;
+    }
+}
+
 /// What can interrupt the pacing: keys and signals.
 struct Controls<'a> {
     keys: mpsc::UnboundedReceiver<Key>,
@@ -303,13 +351,11 @@ struct Controls<'a> {
 }
 
 async fn pace(
-    played: &[Played],
-    clock: Option<&Writer>,
+    sink: &mut impl Sink,
     opts: &PlayOptions,
     start_ns: u64,
     queue: &mut mpsc::Receiver<Result<Item, String>>,
     controls: Controls<'_>,
-    report: &mut PlayReport,
 ) -> Result<(), DdsError> {
     let Controls { mut keys, stop } = controls;
     let mut bag = BagClock { rate: opts.rate, anchor_wall: Instant::now(), anchor_bag: start_ns, paused: opts.start_paused };
@@ -317,9 +363,8 @@ async fn pace(
         info!("paused: space resumes, s steps");
     }
     let clock_period = opts.clock_hz.map(|hz| Duration::from_secs_f64(1.0 / hz));
-    if clock.is_some() {
-        // The start time first, so use_sim_time nodes have a clock before the first message.
-        publish_clock(clock, start_ns, report)?;
+    // The start time first, so use_sim_time nodes have a clock before the first message.
+    if sink.clock(start_ns)? {
         tokio::time::sleep(Duration::from_millis(100)).await;
         if !bag.paused {
             bag.set(start_ns);
@@ -331,7 +376,7 @@ async fn pace(
         let (topic, log_time, data) = match item.map_err(DdsError::Usage)? {
             Item::Message { topic, log_time, data } => (topic, log_time, data),
             Item::EndOfPass => {
-                report.passes += 1;
+                sink.end_of_pass();
                 bag.set(start_ns);
                 continue;
             }
@@ -354,7 +399,7 @@ async fn pace(
             tokio::select! {
                 _ = sleep_until(due), if due.is_some() => break,
                 _ = sleep_until(clock_due), if clock_due.is_some() => {
-                    publish_clock(clock, bag.now(), report)?;
+                    sink.clock(bag.now())?;
                     next_clock += clock_period.unwrap_or_default();
                 }
                 key = keys.recv(), if keys_open => match key {
@@ -368,18 +413,7 @@ async fn pace(
                 _ = tokio::time::sleep(Duration::from_millis(50)) => {}
             }
         }
-        let p = &played[topic];
-        let message = match Message::from_cdr(p.writer.type_name(), &data) {
-            Ok(m) => m,
-            Err(e) => {
-                warn!(topic = %p.topic, log_time, "not published: {e}");
-                continue;
-            }
-        };
-        p.writer.publish(&message).map_err(|e| DdsError::Setup(format!("publish on {}: {e}", p.topic)))?;
-        if let Some(n) = report.published.get_mut(&p.topic) {
-            *n += 1; // every played topic is in the report from the start
-        }
+        sink.message(topic, log_time, &data)?;
     }
     Ok(())
 }
@@ -391,34 +425,137 @@ async fn sleep_until(at: Option<Instant>) {
     }
 }
 
-fn publish_clock(clock: Option<&Writer>, t: u64, report: &mut PlayReport) -> Result<(), DdsError> {
-    if let Some(writer) = clock {
-        let message = Message::Clock(Clock { clock: Time { sec: (t / 1_000_000_000) as i32, nanosec: (t % 1_000_000_000) as u32 } });
-        writer.publish(&message).map_err(|e| DdsError::Setup(format!("publish /clock: {e}")))?;
-        report.clock_messages += 1;
-    }
-    Ok(())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// The bag clock: rate-scaled while playing, frozen while paused, resumed where it stopped.
+    /// What the pacing put out, each with the (paused, virtual) time since it started, in ms.
+    #[derive(Default)]
+    struct Log {
+        t0: Option<Instant>,
+        with_clock: bool,
+        messages: Vec<(f64, usize, u64)>,
+        clocks: Vec<(f64, u64)>,
+        passes: u32,
+    }
+
+    impl Log {
+        fn ms(&self) -> f64 {
+            self.t0.expect("started").elapsed().as_secs_f64() * 1e3
+        }
+    }
+
+    impl Sink for Log {
+        fn message(&mut self, topic: usize, log_time: u64, _: &[u8]) -> Result<(), DdsError> {
+            let at = self.ms();
+            self.messages.push((at, topic, log_time));
+            Ok(())
+        }
+        fn clock(&mut self, t: u64) -> Result<bool, DdsError> {
+            if self.with_clock {
+                let at = self.ms();
+                self.clocks.push((at, t));
+            }
+            Ok(self.with_clock)
+        }
+        fn end_of_pass(&mut self) {
+            self.passes += 1;
+        }
+    }
+
+    const START: u64 = 1_000_000_000_000;
+    const PERIOD: u64 = 2_000_000; // 500 Hz, 2 ms
+
+    fn options(rate: f64, clock_hz: Option<f64>, start_paused: bool) -> PlayOptions {
+        PlayOptions {
+            dds: DdsOptions::localhost(0),
+            rate,
+            repeat: false,
+            filter: TopicFilter::default(),
+            start_offset: Duration::ZERO,
+            clock_hz,
+            start_paused,
+            delay: Duration::ZERO,
+            keys: true,
+        }
+    }
+
+    /// Runs the pacing over `n` messages 2 ms apart (two topics, alternating) on tokio's paused
+    /// clock, with `keys` sent at their virtual times (ms after the start).
+    fn run(opts: &PlayOptions, n: u64, keys: Vec<(u64, Key)>) -> Log {
+        let runtime = tokio::runtime::Builder::new_current_thread().enable_time().start_paused(true).build().unwrap();
+        runtime.block_on(async {
+            let (items, mut queue) = mpsc::channel(4096);
+            for k in 0..n {
+                items.send(Ok(Item::Message { topic: (k % 2) as usize, log_time: START + k * PERIOD, data: vec![] })).await.unwrap();
+            }
+            items.send(Ok(Item::EndOfPass)).await.unwrap();
+            drop(items);
+            let (key_tx, key_rx) = mpsc::unbounded_channel();
+            tokio::spawn(async move {
+                let t0 = Instant::now();
+                for (at, key) in keys {
+                    tokio::time::sleep_until(t0 + Duration::from_millis(at)).await;
+                    key_tx.send(key).unwrap();
+                }
+                // The sender stays open until the end: a closed keyboard stops a paused playback.
+                std::future::pending::<()>().await;
+            });
+            let stop = AtomicBool::new(false);
+            let mut log = Log { t0: Some(Instant::now()), with_clock: opts.clock_hz.is_some(), ..Log::default() };
+            pace(&mut log, opts, START, &mut queue, Controls { keys: key_rx, stop: &stop }).await.unwrap();
+            log
+        })
+    }
+
+    /// At rate 0.5 the 2 ms between recorded messages become 4 ms: message k goes out at 4k ms,
+    /// every message once, in order (what a loaded machine cannot show end to end).
     #[test]
-    fn bag_clock_scales_freezes_and_resumes() {
-        let mut c = BagClock { rate: 2.0, anchor_wall: Instant::now(), anchor_bag: 1_000, paused: false };
-        // Two seconds of bag time come after one second of wall time.
-        let at = c.wall_at(1_000 + 2_000_000_000);
-        let dt = at.duration_since(c.anchor_wall).as_secs_f64();
-        assert!((dt - 1.0).abs() < 1e-9, "{dt}");
-        c.pause();
-        let frozen = c.now();
-        std::thread::sleep(Duration::from_millis(20));
-        assert_eq!(c.now(), frozen, "paused time stands still");
-        c.resume();
-        assert!(c.now() >= frozen && c.now() < frozen + 200_000_000, "resumes where it paused");
-        c.set(5);
-        assert!(c.now() < 5 + 200_000_000);
+    fn messages_go_out_at_their_recorded_times_scaled_by_the_rate() {
+        for rate in [0.5, 1.0, 4.0] {
+            let log = run(&options(rate, None, false), 300, vec![]);
+            assert_eq!(log.messages.len(), 300);
+            for (k, &(at, topic, log_time)) in log.messages.iter().enumerate() {
+                assert_eq!((topic, log_time), (k % 2, START + k as u64 * PERIOD), "in order");
+                let due = k as f64 * 2.0 / rate;
+                assert!((at - due).abs() <= 1.0, "rate {rate}: message {k} at {at} ms, due at {due} ms");
+            }
+            assert_eq!(log.passes, 1);
+            assert!(log.clocks.is_empty());
+        }
+    }
+
+    /// Started paused: nothing until a step, which publishes the next message at once and stays
+    /// paused; space resumes from there at the recorded spacing.
+    #[test]
+    fn a_paused_playback_waits_steps_one_message_and_resumes() {
+        let keys = vec![(3_000, Key::Step), (4_500, Key::TogglePause), (4_520, Key::TogglePause), (5_000, Key::TogglePause)];
+        let log = run(&options(1.0, None, true), 20, keys);
+        let at: Vec<f64> = log.messages.iter().map(|m| m.0).collect();
+        assert_eq!(at.len(), 20);
+        assert!((at[0] - 3_000.0).abs() <= 1.0, "the step's message at once: {at:?}");
+        // Resumed at 4.5 s: messages 1…10 at 4502…4520 ms (2 ms apart); paused at 4.52 s, so the
+        // rest wait for the resume at 5 s.
+        for k in 1..=10 {
+            assert!((at[k] - (4_500.0 + 2.0 * k as f64)).abs() <= 1.0, "message {k}: {at:?}");
+        }
+        assert!(at[11] >= 5_000.0 && (at[11] - 5_002.0).abs() <= 1.0, "paused until 5 s: {at:?}");
+    }
+
+    /// `/clock` with the start time first, then at its rate with the bag's time (which stands 100 ms
+    /// at the start, for use_sim_time nodes to hear it), scaled by the rate.
+    #[test]
+    fn the_clock_publishes_the_bags_time_at_its_rate() {
+        let log = run(&options(0.5, Some(200.0), false), 100, vec![]);
+        assert_eq!(log.clocks.first(), Some(&(0.0, START)), "the start time first");
+        let ticks = &log.clocks[1..];
+        // 100 messages 2 ms apart at rate 0.5: 396 ms after the 100 ms wait, a tick every 5 ms.
+        assert!((75..=82).contains(&ticks.len()), "{} ticks", ticks.len());
+        for &(at, t) in ticks {
+            let bag_ms = (t - START) as f64 / 1e6;
+            assert!((bag_ms - (at - 100.0) * 0.5).abs() <= 0.5, "at {at} ms the clock said {bag_ms} ms of bag time");
+        }
+        assert!(log.clocks.windows(2).all(|w| w[0].1 <= w[1].1 && w[1].0 - w[0].0 <= 5.0 + 1e-6 || w[0].0 == 0.0));
+        assert!((log.messages[0].0 - 100.0).abs() <= 1.0, "the first message after the start time's 100 ms");
     }
 }
