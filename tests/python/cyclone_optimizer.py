@@ -8,7 +8,7 @@ import json
 import sys
 import time
 
-from cyclone_types import Candidate, Evaluation, as_json, check_loopback_only, qos
+from cyclone_types import Candidate, Evaluation, as_json, check_loopback_only, qos, take_data
 
 
 def main():
@@ -34,7 +34,7 @@ def main():
     writer.write(Candidate(candidate_id=cid, gains=gains, method="cyclone"))
     print("SENT", file=sys.stderr, flush=True)
     while time.monotonic() < end:
-        for e in evaluations.take(N=16):
+        for e in take_data(evaluations, 16):
             if e.candidate_id == cid:
                 print(json.dumps(as_json(e)), flush=True)
                 return 0

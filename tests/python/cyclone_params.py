@@ -23,7 +23,7 @@ from cyclonedds.idl import IdlStruct
 import cyclonedds.idl.annotations as annotate
 import cyclonedds.idl.types as t
 
-from cyclone_types import check_loopback_only, qos
+from cyclone_types import check_loopback_only, qos, take_data
 
 CLIENT_ID = 0x0123456789ABCDEF
 
@@ -218,8 +218,6 @@ class Client:
         self.seq = 0
 
     def call(self, deadline, **fields):
-        from cyclonedds.sub import InvalidSample
-
         # As rmw_cyclonedds' service_is_available: both directions matched before the request.
         while not (self.writer.get_matched_subscriptions() and self.reader.get_matched_publications()):
             if time.monotonic() > deadline:
@@ -233,8 +231,8 @@ class Client:
             self.writer.write(self.request_type(client=CLIENT_ID, seq=self.seq, **fields))
             retry_at = time.monotonic() + 1.0
             while time.monotonic() < min(retry_at, deadline):
-                for s in self.reader.take(N=16):
-                    if not isinstance(s, InvalidSample) and s.client == CLIENT_ID and s.seq == self.seq:
+                for s in take_data(self.reader, 16):
+                    if s.client == CLIENT_ID and s.seq == self.seq:
                         return s
                 time.sleep(0.005)
             print(f"no reply to request {self.seq} within 1 s: sending it again", file=sys.stderr)

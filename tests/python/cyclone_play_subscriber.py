@@ -11,7 +11,7 @@ import time
 
 from cyclonedds.core import Policy, Qos
 
-from cyclone_types import Clock, QubeCommand, QubeState, as_json, check_loopback_only, qos
+from cyclone_types import Clock, QubeCommand, QubeState, as_json, check_loopback_only, qos, take_data
 
 
 def main():
@@ -19,7 +19,7 @@ def main():
     domain, state_topic, command_topic = int(sys.argv[1]), sys.argv[2], sys.argv[3]
     quiet, timeout = float(sys.argv[4]), float(sys.argv[5])
     from cyclonedds.domain import DomainParticipant
-    from cyclonedds.sub import DataReader, InvalidSample
+    from cyclonedds.sub import DataReader
     from cyclonedds.topic import Topic
 
     dp = DomainParticipant(domain)
@@ -45,10 +45,8 @@ def main():
             return 1
         busy = False
         for name, reader in readers:
-            for s in reader.take(N=256):
+            for s in take_data(reader, 256):
                 arrived = time.monotonic()
-                if isinstance(s, InvalidSample):
-                    continue  # an instance-state change (the player's writers went away), no data
                 out.write(json.dumps({"kind": name, "t": arrived, **as_json(s)}) + "\n")
                 last = arrived
                 busy = True

@@ -14,7 +14,7 @@ from cyclonedds.core import Policy, Qos
 from cyclonedds.idl import IdlStruct
 from cyclonedds.util import duration
 
-from cyclone_types import check_loopback_only
+from cyclone_types import check_loopback_only, take_data
 
 
 @dataclass
@@ -28,7 +28,7 @@ def main():
     check_loopback_only()
     domain, timeout = int(sys.argv[1]), float(sys.argv[2])
     from cyclonedds.domain import DomainParticipant
-    from cyclonedds.sub import DataReader, InvalidSample
+    from cyclonedds.sub import DataReader
     from cyclonedds.topic import Topic
 
     dp = DomainParticipant(domain)
@@ -42,9 +42,7 @@ def main():
     print("READY", flush=True)
     end = time.monotonic() + timeout
     while time.monotonic() < end:
-        for s in reader.take(N=4):
-            if isinstance(s, InvalidSample):
-                continue
+        for s in take_data(reader, 4):
             print(json.dumps({"data": s.data}), flush=True)
             return 0
         time.sleep(0.01)

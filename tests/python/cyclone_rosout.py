@@ -12,14 +12,14 @@ import time
 from cyclonedds.core import Policy, Qos
 from cyclonedds.util import duration
 
-from cyclone_types import Log, check_loopback_only
+from cyclone_types import Log, check_loopback_only, take_data
 
 
 def main():
     check_loopback_only()
     domain, timeout, needles = int(sys.argv[1]), float(sys.argv[2]), sys.argv[3:]
     from cyclonedds.domain import DomainParticipant
-    from cyclonedds.sub import DataReader, InvalidSample
+    from cyclonedds.sub import DataReader
     from cyclonedds.topic import Topic
 
     dp = DomainParticipant(domain)
@@ -36,9 +36,7 @@ def main():
     missing = set(needles)
     end = time.monotonic() + timeout
     while time.monotonic() < end:
-        for s in reader.take(N=64):
-            if isinstance(s, InvalidSample):
-                continue
+        for s in take_data(reader, 64):
             print(json.dumps({"name": s.name, "level": s.level, "msg": s.msg, "function": s.function}), flush=True)
             missing = {n for n in missing if n not in s.msg}
         if not missing:

@@ -8,7 +8,7 @@ import json
 import sys
 import time
 
-from cyclone_types import Evaluation, QubeState, as_json, check_loopback_only, qos
+from cyclone_types import Evaluation, QubeState, as_json, check_loopback_only, qos, take_data
 
 
 def main():
@@ -27,10 +27,10 @@ def main():
     out = sys.stdout
     while time.monotonic() < end:
         busy = False
-        for s in states.take(N=512):
+        for s in take_data(states, 512):
             out.write(json.dumps({"topic": "/qube/state", **as_json(s)}) + "\n")
             busy = True
-        for e in evaluations.take(N=16):
+        for e in take_data(evaluations, 16):
             out.write(json.dumps({"topic": "/evaluator/evaluation", **as_json(e)}) + "\n")
             got += 1
             busy = True
@@ -38,7 +38,7 @@ def main():
             # Drain what is still queued (the states precede the evaluation), then stop.
             quiet_until = time.monotonic() + 0.5
             while time.monotonic() < quiet_until:
-                batch = states.take(N=512)
+                batch = take_data(states, 512)
                 for s in batch:
                     out.write(json.dumps({"topic": "/qube/state", **as_json(s)}) + "\n")
                 if batch:

@@ -108,6 +108,14 @@ def check_loopback_only():
         raise SystemExit("CYCLONEDDS_URI must point at tests/python/cyclone_loopback.xml (loopback only)")
 
 
+def take_data(reader, n):
+    """Up to `n` samples that carry data: a writer that goes away (or unregisters) queues an
+    InvalidSample, an instance-state change with no data, which a slow reader takes after the data."""
+    from cyclonedds.sub import InvalidSample
+
+    return [s for s in reader.take(N=n) if not isinstance(s, InvalidSample)]
+
+
 def as_json(sample):
     """A sample as a JSON-ready dict (floats keep their exact value through repr)."""
     out = {}
