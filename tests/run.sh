@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # The test command of furuta-mobo (see README): installs what the tests need on a fresh machine
 # (the independent Python implementations they compare against, in .venv), then runs every test.
-# Extra arguments go to `cargo test` (e.g. `tests/run.sh -p furuta-msgs`).
+# Extra arguments go to `cargo nextest run` (e.g. `tests/run.sh -p furuta-msgs`).
 #
 # The tests run under cargo-nextest (.config/nextest.toml): every test in its own process, the
 # tests of all binaries scheduled together, every test run even when one fails, and the last line
-# counts what passed and failed in all of them. Then it checks that the tests left nothing behind: no file in
-# the run's own temporary directory, no process they started. Exit status: non-zero if a build or
-# a test failed or something was left behind.
+# counts what passed and failed in all of them. Then it checks that the tests left nothing behind:
+# no file in the run's own temporary directory, no process they started. Exit status: non-zero if a
+# build or a test failed or something was left behind.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
