@@ -29,8 +29,10 @@ fn fake_library() -> &'static Path {
     })
 }
 
-/// The trainings run one at a time: each is four processes with 500 Hz loops, and two cores shared
-/// by four of them would turn scheduling delays into comm faults.
+/// Under a plain `cargo test` (this binary's tests in one process) the rig tests run one at a time:
+/// several 500 Hz rigs on two cores beside the numerics turn scheduling delays into realtime faults
+/// (re-run, but slow). The README's test command runs each test in a process of its own, where
+/// nextest's `fake-card` group allows two at a time (.config/nextest.toml).
 fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
     LOCK.lock().unwrap_or_else(|p| p.into_inner())

@@ -302,7 +302,8 @@ impl BagClock {
 trait Sink {
     /// Publish the message of played topic `topic`, recorded at `log_time`, now.
     fn message(&mut self, topic: usize, log_time: u64, data: &[u8]) -> Result<(), DdsError>;
-    /// Publish `/clock` at bag time `t` now, when playing with a clock; whether it does.
+    /// Publish `/clock` at bag time `t` now (asked only when playing with a clock); whether it
+    /// has a `/clock` writer.
     fn clock(&mut self, t: u64) -> Result<bool, DdsError>;
     fn end_of_pass(&mut self);
 }
@@ -362,14 +363,18 @@ async fn pace(
     if opts.start_paused {
         info!("paused: space resumes, s steps");
     }
-    let clock_period = opts.clock_hz.map(|hz| Duration::from_secs_f64(1.0 / hz));
-    // The start time first, so use_sim_time nodes have a clock before the first message.
-    if sink.clock(start_ns)? {
-        tokio::time::sleep(Duration::from_millis(100)).await;
-        if !bag.paused {
-            bag.set(start_ns);
+    // The start time first, so use_sim_time nodes have a clock before the first message; the
+    // sink says whether it plays one, and only then does the clock tick.
+    let clock_period = match opts.clock_hz {
+        Some(hz) if sink.clock(start_ns)? => {
+            tokio::time::sleep(Duration::from_millis(100)).await;
+            if !bag.paused {
+                bag.set(start_ns);
+            }
+            Some(Duration::from_secs_f64(1.0 / hz))
         }
-    }
+        _ => None,
+    };
     let mut next_clock = Instant::now();
     let mut keys_open = opts.keys;
     'items: while let Some(item) = queue.recv().await {
@@ -433,7 +438,6 @@ mod tests {
     #[derive(Default)]
     struct Log {
         t0: Option<Instant>,
-        with_clock: bool,
         messages: Vec<(f64, usize, u64)>,
         clocks: Vec<(f64, u64)>,
         passes: u32,
@@ -452,11 +456,9 @@ mod tests {
             Ok(())
         }
         fn clock(&mut self, t: u64) -> Result<bool, DdsError> {
-            if self.with_clock {
-                let at = self.ms();
-                self.clocks.push((at, t));
-            }
-            Ok(self.with_clock)
+            let at = self.ms();
+            self.clocks.push((at, t));
+            Ok(true)
         }
         fn end_of_pass(&mut self) {
             self.passes += 1;
@@ -502,7 +504,7 @@ mod tests {
                 std::future::pending::<()>().await;
             });
             let stop = AtomicBool::new(false);
-            let mut log = Log { t0: Some(Instant::now()), with_clock: opts.clock_hz.is_some(), ..Log::default() };
+            let mut log = Log { t0: Some(Instant::now()), ..Log::default() };
             pace(&mut log, opts, START, &mut queue, Controls { keys: key_rx, stop: &stop }).await.unwrap();
             log
         })
