@@ -6,7 +6,7 @@ use std::process::Command;
 
 use furuta_graph::report::write_run_dir;
 use furuta_graph::{Configs, TrainMethod, TrainOptions, TrainResult, train};
-use furuta_msgs::{EpisodeRequest, Evaluation, RosMessage};
+use furuta_msgs::{EpisodeRequest, EpisodeResult, Evaluation, RosMessage};
 
 /// Few, short episodes and a small optimiser budget, so a run takes about a second.
 const SMALL: &str = include_str!("fixtures/small.yaml");
@@ -78,6 +78,7 @@ fn a_run_writes_its_directory_and_a_bag_that_holds_every_evaluation() {
     let bag = furuta_recorder::BagReader::open(&result.bag_dir).unwrap();
     let mut evaluations = Vec::new();
     let mut requests = 0u32;
+    let mut samples = 0u64;
     for message in bag.messages().unwrap() {
         let message = message.unwrap();
         match message.channel.topic.as_str() {
@@ -86,9 +87,25 @@ fn a_run_writes_its_directory_and_a_bag_that_holds_every_evaluation() {
                 EpisodeRequest::from_cdr(&message.data).unwrap();
                 requests += 1;
             }
+            "/episode/result" => samples += u64::from(EpisodeResult::from_cdr(&message.data).unwrap().steps),
             _ => {}
         }
     }
+    // Rig time: every episode's steps as the bag's results give them, no resets in lockstep; the
+    // composed evaluator is the one rig.
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&files.summary_json).unwrap()).unwrap();
+    let ts = 1.0 / small_configs().evaluator.sample_rate_hz;
+    let close = |key: &str, expected: f64| {
+        let got = summary[key].as_f64().unwrap_or_else(|| panic!("{key} in {summary}"));
+        assert!((got - expected).abs() < 1e-6, "{key}: {got} against {expected}");
+    };
+    close("episode_s", samples as f64 * ts);
+    close("reset_s", 0.0);
+    close("rig_s", samples as f64 * ts);
+    assert!(summary["wall_s"].as_f64().unwrap() > 0.0);
+    assert_eq!(summary["evaluations"], 6);
+    let rigs = summary["rigs"].as_array().unwrap();
+    assert_eq!((rigs.len(), rigs[0]["rig"].as_str(), rigs[0]["evaluations"].as_u64()), (1, Some("evaluator"), Some(6)), "{summary}");
     assert_eq!(evaluations.len(), observations.len());
     for (e, o) in evaluations.iter().zip(observations) {
         assert_eq!(

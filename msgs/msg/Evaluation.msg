@@ -11,3 +11,6 @@ bool stable_nominal             # kappa = 1, d = 0 was stable in every run
 bool outlier                    # the long re-check contradicted the margin
 float64[] margins_raw           # every margin of robustness_kind in its order (robustness_raw is the first)
 float64[] margins               # the same, normalised (robustness is the first)
+float64 episode_time            # rig-seconds in this evaluation's episodes (faulted ones included), on the rig's clock
+float64 reset_time              # rig-seconds in the automatic resets before them (0 without a reset)
+string rig                      # the evaluator that ran it (its node name, with namespace): which rig

@@ -3,6 +3,7 @@
 //! records), and their MCAP `ros2msg` schema texts.
 
 pub mod definition;
+pub mod rig_time;
 mod types;
 
 use byteorder::LittleEndian;

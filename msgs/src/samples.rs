@@ -58,6 +58,9 @@ pub fn all() -> Vec<Message> {
             outlier: false,
             margins_raw: vec![0.31, 0.024],
             margins: vec![0.69, 0.2],
+            episode_time: 182.25,
+            reset_time: 96.5,
+            rig: "/rig2/evaluator".into(),
         }
         .into(),
         ParetoFront {

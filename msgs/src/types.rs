@@ -244,6 +244,14 @@ pub struct Evaluation {
     pub margins_raw: Vec<f64>,
     #[serde(default)]
     pub margins: Vec<f64>,
+    /// Rig-seconds in episodes and in resets, and which rig: 0, 0, "" in checkpoints written
+    /// before these fields existed.
+    #[serde(default)]
+    pub episode_time: f64,
+    #[serde(default)]
+    pub reset_time: f64,
+    #[serde(default)]
+    pub rig: String,
 }
 
 /// `furuta_msgs/msg/ParetoPoint`.

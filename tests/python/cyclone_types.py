@@ -75,6 +75,9 @@ class Evaluation(IdlStruct, typename="furuta_msgs::msg::dds_::Evaluation_"):
     outlier: bool
     margins_raw: t.sequence[t.float64]
     margins: t.sequence[t.float64]
+    episode_time: t.float64
+    reset_time: t.float64
+    rig: str
 
 
 @dataclass

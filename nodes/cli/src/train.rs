@@ -311,7 +311,10 @@ fn train_distributed(
     let (code, failure) = watcher.join().map_err(|_| anyhow::anyhow!("the process watcher panicked"))?;
     let stats = run?;
     if let Some(failure) = failure {
-        anyhow::bail!("a node process ended before the training: {failure}; the run can be continued with --resume {}", training.out().display());
+        anyhow::bail!(
+            "a node process ended before the training: {failure}; the run can be continued with --resume {}",
+            training.out().display()
+        );
     }
     if code != 0 {
         tracing::warn!(code, "a node process did not stop cleanly");

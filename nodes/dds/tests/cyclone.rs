@@ -76,6 +76,9 @@ fn evaluation_from_json(v: &Value) -> Evaluation {
         outlier: v["outlier"].as_bool().unwrap(),
         margins_raw: floats(v, "margins_raw"),
         margins: floats(v, "margins"),
+        episode_time: f(v, "episode_time"),
+        reset_time: f(v, "reset_time"),
+        rig: v["rig"].as_str().unwrap().to_string(),
     }
 }
 

@@ -64,6 +64,11 @@ pub struct EvaluationReport {
     pub stable_nominal: bool,
     /// The long re-check contradicted the margin (which is kept as found).
     pub outlier: bool,
+    /// Rig-seconds in the episodes (steps × Ts, faulted ones included).
+    pub episode_time: f64,
+    /// Rig-seconds in the automatic resets before them, as the rig reported them (0 without a
+    /// reset; the caller that hears the rig fills it in).
+    pub reset_time: f64,
     /// Every episode of the evaluation (left out of the JSON when empty, as in [`Self::without_records`]).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub records: Vec<EpisodeRecord>,
@@ -203,6 +208,16 @@ impl CandidateEvaluator {
     /// when the evaluation fails: the episodes were run all the same).
     pub fn episodes_run(&self) -> (u32, u32) {
         (self.records.len() as u32, self.faults)
+    }
+
+    /// Rig-seconds in the episodes run so far (steps × Ts, faulted ones included).
+    pub fn episode_time(&self) -> f64 {
+        self.records.iter().map(|r| f64::from(r.outcome.steps)).sum::<f64>() * self.cfg.sample_period()
+    }
+
+    /// The ids of the episodes run so far, faulted ones included.
+    pub fn episode_ids(&self) -> impl Iterator<Item = u32> + '_ {
+        self.records.iter().map(|r| r.spec.episode_id)
     }
 
     /// The next episode to run (the same one again until its outcome is reported), or the report.
@@ -366,6 +381,8 @@ impl CandidateEvaluator {
             margin_level,
             episodes: self.records.len() as u32,
             faults: self.faults,
+            episode_time: self.episode_time(),
+            reset_time: 0.0,
             stable_nominal,
             outlier: self.outlier,
             records: self.records.clone(),

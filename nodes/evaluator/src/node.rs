@@ -2,8 +2,9 @@
 //! candidate (in arrival order), requests each episode, pairs every `/qube/state` sample with the
 //! `/qube/command` that answers it, judges the episode and publishes its result.
 
-use std::collections::VecDeque;
+use std::collections::{BTreeMap, VecDeque};
 
+use furuta_msgs::rig_time::RigTime;
 use furuta_msgs::{Candidate, DiagnosticArray, DiagnosticStatus, EpisodeRequest, Evaluation, Header, KeyValue, Message, Time};
 use furuta_runtime::{Context, Interface, Node, NodeError, TopicSpec, topics};
 use tracing::error;
@@ -25,6 +26,9 @@ pub fn evaluation_message(report: &EvaluationReport) -> Evaluation {
         outlier: report.outlier,
         margins_raw: report.margins_raw.clone(),
         margins: report.margins.clone(),
+        episode_time: report.episode_time,
+        reset_time: report.reset_time,
+        rig: String::new(),
     }
 }
 
@@ -74,6 +78,9 @@ pub struct EvaluatorNode {
     queue: VecDeque<Candidate>,
     current: Option<Current>,
     next_episode_id: u32,
+    /// The resets the rig reported (its `rig time` diagnostics), by (candidate, episode), until the
+    /// candidate's evaluation is published.
+    resets: BTreeMap<(u32, u32), f64>,
     /// Reports of every candidate evaluated, for callers that run the node in-process.
     pub reports: Vec<EvaluationReport>,
 }
@@ -95,6 +102,7 @@ impl EvaluatorNode {
             queue: VecDeque::new(),
             current: None,
             next_episode_id: 0,
+            resets: BTreeMap::new(),
             reports: Vec::new(),
         })
     }
@@ -136,8 +144,10 @@ impl EvaluatorNode {
                     current.episode = Some(tracker);
                     return;
                 }
-                Next::Done(report) => {
-                    ctx.publish(topics::EVALUATION, evaluation_message(&report).into());
+                Next::Done(mut report) => {
+                    report.reset_time = take_resets(&mut self.resets, &current.evaluator);
+                    let message = Evaluation { rig: self.name.clone(), ..evaluation_message(&report) };
+                    ctx.publish(topics::EVALUATION, message.into());
                     self.reports.push(report);
                     self.next_episode_id = self.next_episode_id.max(current.evaluator.next_episode_id());
                     self.current = None;
@@ -149,9 +159,18 @@ impl EvaluatorNode {
                     let candidate = Candidate { candidate_id: current.evaluator.candidate_id(), gains, method: String::new() };
                     // With the episodes it did run, so the bag and observations count every episode.
                     let (episodes, _) = current.evaluator.episodes_run();
+                    let (episode_time, reset_time) = (current.evaluator.episode_time(), take_resets(&mut self.resets, &current.evaluator));
                     ctx.publish(
                         topics::EVALUATION,
-                        Evaluation { robustness_kind: "failed".into(), episodes, ..rejected(&candidate) }.into(),
+                        Evaluation {
+                            robustness_kind: "failed".into(),
+                            episodes,
+                            episode_time,
+                            reset_time,
+                            rig: self.name.clone(),
+                            ..rejected(&candidate)
+                        }
+                        .into(),
                     );
                     self.next_episode_id = self.next_episode_id.max(current.evaluator.next_episode_id());
                     self.current = None;
@@ -373,6 +392,15 @@ fn loop_topics() -> [TopicSpec; 2] {
     ]
 }
 
+/// The rig-seconds of the resets before the evaluation's episodes, as the rig reported them;
+/// forgets that candidate's records.
+fn take_resets(resets: &mut BTreeMap<(u32, u32), f64>, evaluator: &CandidateEvaluator) -> f64 {
+    let candidate = evaluator.candidate_id();
+    let total = evaluator.episode_ids().filter_map(|id| resets.get(&(candidate, id))).sum();
+    resets.retain(|&(c, _), _| c != candidate);
+    total
+}
+
 fn rejected(candidate: &Candidate) -> Evaluation {
     Evaluation { candidate_id: candidate.candidate_id, gains: candidate.gains, robustness_kind: "rejected".into(), ..Default::default() }
 }
@@ -392,8 +420,15 @@ impl Node for EvaluatorNode {
                 ],
             ]
             .concat(),
-            subscribes: [&[TopicSpec::new(topics::CANDIDATE, "furuta_msgs/msg/Candidate", topics::OPTIMIZATION)], loop_topics().as_slice()]
-                .concat(),
+            subscribes: [
+                &[
+                    TopicSpec::new(topics::CANDIDATE, "furuta_msgs/msg/Candidate", topics::OPTIMIZATION),
+                    // The rig's `rig time` records (its resets); every other status is ignored.
+                    TopicSpec::new(topics::DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", topics::DEFAULT),
+                ],
+                loop_topics().as_slice(),
+            ]
+            .concat(),
         }
     }
 
@@ -415,6 +450,16 @@ impl Node for EvaluatorNode {
                     self.finish(ctx);
                 }
             }
+            Message::DiagnosticArray(array) => {
+                for record in array.status.iter().filter_map(RigTime::parse) {
+                    // Only for candidates this node has (a record of another rig's is not ours).
+                    let ours = self.current.as_ref().is_some_and(|c| c.evaluator.candidate_id() == record.candidate_id)
+                        || self.queue.iter().any(|c| c.candidate_id == record.candidate_id);
+                    if ours {
+                        *self.resets.entry((record.candidate_id, record.episode_id)).or_default() += record.reset_s;
+                    }
+                }
+            }
             other => return Err(NodeError::new(&self.name, format!("unexpected {}", other.type_name()))),
         }
         Ok(())
@@ -424,8 +469,53 @@ impl Node for EvaluatorNode {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use furuta_msgs::QubeState;
+    use furuta_msgs::{QubeCommand, QubeState};
     use furuta_runtime::Probe;
+
+    /// The evaluation's rig time: its episodes' samples, and the resets its rig reported for them.
+    #[test]
+    fn an_evaluation_counts_its_episode_samples_and_the_resets_its_rig_reported() {
+        let cfg = EvaluatorConfig { performance_episodes: 3, episode_duration: 0.02, ..EvaluatorConfig::default() };
+        let ts = cfg.sample_period();
+        let mut node = EvaluatorNode::new("/rig1/evaluator", cfg, RobustnessKind::None, "standard").unwrap();
+        let mut probe = Probe::default();
+        let candidate = Candidate { candidate_id: 7, gains: [0.35, -19.7, 0.79, -1.24], method: "mobo".into() };
+        node.on_message("", &candidate.into(), &mut probe).unwrap();
+        let rig_time = |candidate_id, episode_id, reset_s| -> Message {
+            let record = RigTime { candidate_id, episode_id, reset_s, ..Default::default() };
+            DiagnosticArray { header: Header::default(), status: vec![record.status("/rig1/plant", "twin")] }.into()
+        };
+        let mut fed = 0;
+        for (k, reset_s) in [1.25, 0.5, 2.0].into_iter().enumerate() {
+            let request = probe.messages().rev().find_map(|m| if let Message::EpisodeRequest(r) = m { Some(r.clone()) } else { None });
+            let id = request.expect("a request").episode_id;
+            node.on_message("", &rig_time(7, id, reset_s), &mut probe).unwrap();
+            // Another candidate's record (another rig's) is not this evaluation's.
+            node.on_message("", &rig_time(8, id, 100.0), &mut probe).unwrap();
+            // The first episode fails at step 4; the others run their 10 samples.
+            let last = if k == 0 { 4 } else { 10 };
+            for step in 0..=last {
+                let status = match (k, step) {
+                    (0, 4) => QubeState::STATUS_FAILED,
+                    (_, 10) => QubeState::STATUS_DONE,
+                    _ => QubeState::STATUS_RUNNING,
+                };
+                let beta = if status == QubeState::STATUS_FAILED { 1.0 } else { 0.0 };
+                node.on_message("", &QubeState { episode_id: id, step, beta, status, ..Default::default() }.into(), &mut probe).unwrap();
+                if status == QubeState::STATUS_RUNNING {
+                    fed += 1;
+                    node.on_message("", &QubeCommand { episode_id: id, step, ..Default::default() }.into(), &mut probe).unwrap();
+                }
+            }
+        }
+        let evaluation = probe.messages().find_map(|m| if let Message::Evaluation(e) = m { Some(e.clone()) } else { None });
+        let evaluation = evaluation.expect("the evaluation");
+        assert_eq!(fed, 4 + 10 + 10);
+        assert!((evaluation.reset_time - 3.75).abs() < 1e-12, "{evaluation:?}");
+        // Steps run: the failed episode's 5 (its failing sample included), then 10 and 10.
+        assert!((evaluation.episode_time - 25.0 * ts).abs() < 1e-12, "{evaluation:?}");
+        assert_eq!(evaluation.rig, "/rig1/evaluator");
+    }
 
     #[test]
     fn an_evaluation_abandoned_after_too_many_faults_still_counts_its_episodes() {

@@ -16,6 +16,8 @@ pub struct RunFiles {
     pub front_json: PathBuf,
     pub plot_svg: PathBuf,
     pub summary_md: PathBuf,
+    /// The run's figures for tools: rig time, wall time, evaluations.
+    pub summary_json: PathBuf,
 }
 
 fn csv_header(objective_names: &[String]) -> String {
@@ -24,7 +26,7 @@ fn csv_header(objective_names: &[String]) -> String {
         h.push(',');
         h.push_str(name);
     }
-    h.push_str(",performance_raw,robustness_raw,robustness_kind,episodes,stable_nominal,outlier,on_front,used,not_used_because\n");
+    h.push_str(",performance_raw,robustness_raw,robustness_kind,episodes,stable_nominal,outlier,on_front,used,not_used_because,rig,episode_s,reset_s\n");
     h
 }
 
@@ -33,7 +35,16 @@ fn csv_header(objective_names: &[String]) -> String {
 fn abandoned_row(a: &furuta_optimizer::node::AbandonedAttempt, objectives: usize) -> String {
     let mut row = format!("{},{},{},{},{}", a.candidate_id, a.gains[0], a.gains[1], a.gains[2], a.gains[3]);
     row.push_str(&",".repeat(objectives));
-    let _ = writeln!(row, ",,,{},{},,,false,false,\"{}\"", furuta_optimizer::node::ABANDONED_KIND, a.episodes, a.reason.replace('"', "'"));
+    let _ = writeln!(
+        row,
+        ",,,{},{},,,false,false,\"{}\",{},{},{}",
+        furuta_optimizer::node::ABANDONED_KIND,
+        a.episodes,
+        a.reason.replace('"', "'"),
+        a.rig,
+        a.episode_time,
+        a.reset_time
+    );
     row
 }
 
@@ -45,8 +56,17 @@ fn csv_row(o: &Observation, on_front: bool) -> String {
     let e = &o.evaluation;
     let _ = writeln!(
         row,
-        ",{},{},{},{},{},{},{},true,",
-        e.performance_raw, e.robustness_raw, e.robustness_kind, e.episodes, e.stable_nominal, e.outlier, on_front
+        ",{},{},{},{},{},{},{},true,,{},{},{}",
+        e.performance_raw,
+        e.robustness_raw,
+        e.robustness_kind,
+        e.episodes,
+        e.stable_nominal,
+        e.outlier,
+        on_front,
+        e.rig,
+        e.episode_time,
+        e.reset_time
     );
     row
 }
@@ -59,6 +79,7 @@ pub fn write_run_dir(dir: &Path, result: &TrainResult) -> Result<RunFiles, Graph
         front_json: dir.join("pareto_front.json"),
         plot_svg: dir.join("pareto_front.svg"),
         summary_md: dir.join("summary.md"),
+        summary_json: dir.join("summary.json"),
     };
     let write = |path: &Path, text: String| {
         std::fs::write(path, text).map_err(|e| GraphError::Run(format!("cannot write {}: {e}", path.display())))
@@ -99,6 +120,7 @@ pub fn write_run_dir(dir: &Path, result: &TrainResult) -> Result<RunFiles, Graph
     write(&files.front_json, serde_json::to_string_pretty(&json).unwrap_or_default())?;
     write(&files.plot_svg, front_svg(observations, &on_front, elbow.map(|e| e.candidate_id), names))?;
     write(&files.summary_md, summary(result, elbow, &files))?;
+    write(&files.summary_json, serde_json::to_string_pretty(&summary_json(result)).unwrap_or_default())?;
     Ok(files)
 }
 
@@ -198,6 +220,26 @@ pub fn front_svg(observations: &[Observation], on_front: &[bool], elbow: Option<
     s
 }
 
+/// `summary.json`: the training's time on the rigs and on the wall clock. Rig-seconds are on the
+/// rigs' clocks (simulated seconds on a simulated rig); `wall_s` is this session's (from its start
+/// or its resume to the end of the training), 0 for a report made from a run directory afterwards.
+pub fn summary_json(result: &TrainResult) -> serde_json::Value {
+    let (total, rigs) = result.checkpoint.rig_time();
+    serde_json::json!({
+        "method": result.method.name(),
+        "seed": result.seed,
+        "wall_s": result.elapsed_s,
+        "rig_s": total.rig_s,
+        "episode_s": total.episode_s,
+        "reset_s": total.reset_s,
+        "evaluations": total.evaluations,
+        "abandoned": total.abandoned,
+        "rig_s_per_evaluation": if total.evaluations > 0 { total.rig_s / total.evaluations as f64 } else { 0.0 },
+        "hypervolume": result.front.hypervolume,
+        "rigs": rigs,
+    })
+}
+
 fn summary(result: &TrainResult, elbow: Option<&Observation>, files: &RunFiles) -> String {
     let mut s = String::new();
     let n = result.checkpoint.observations.len();
@@ -219,7 +261,23 @@ fn summary(result: &TrainResult, elbow: Option<&Observation>, files: &RunFiles) 
         let _ = writeln!(s, "| wall time | {:.1} s |", result.elapsed_s);
     }
     let episodes: u32 = result.checkpoint.observations.iter().map(|o| o.evaluation.episodes).sum();
-    let _ = writeln!(s, "| episodes simulated | {episodes} |");
+    let _ = writeln!(s, "| episodes run | {episodes} |");
+    let (total, rigs) = result.checkpoint.rig_time();
+    let per_evaluation = if total.evaluations > 0 { total.rig_s / total.evaluations as f64 } else { 0.0 };
+    let _ = writeln!(
+        s,
+        "| rig time | {:.1} rig-s: {:.1} s in episodes, {:.1} s in resets; {per_evaluation:.1} rig-s per evaluation (`summary.json`) |",
+        total.rig_s, total.episode_s, total.reset_s
+    );
+    if rigs.len() > 1 {
+        for r in &rigs {
+            let _ = writeln!(
+                s,
+                "| rig `{}` | {} evaluations, {:.1} rig-s ({:.1} episodes, {:.1} resets) |",
+                r.rig, r.evaluations, r.rig_s, r.episode_s, r.reset_s
+            );
+        }
+    }
     let abandoned = &result.checkpoint.abandoned;
     if !abandoned.is_empty() {
         let wasted: u32 = abandoned.iter().map(|a| a.episodes).sum();

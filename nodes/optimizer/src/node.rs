@@ -6,7 +6,7 @@
 
 use std::path::PathBuf;
 
-use furuta_msgs::{Candidate, Evaluation, Message, ParetoFront, ParetoPoint};
+use furuta_msgs::{Candidate, DiagnosticArray, DiagnosticStatus, Evaluation, Header, KeyValue, Message, ParetoFront, ParetoPoint, Time};
 use furuta_runtime::{Context, Interface, Node, NodeError, TopicSpec, topics};
 use serde::{Deserialize, Serialize};
 use tracing::{error, info, warn};
@@ -33,6 +33,68 @@ pub struct AbandonedAttempt {
     /// Observations made before it (where it falls in the run).
     pub after_observations: usize,
     pub reason: String,
+    /// Rig-seconds it used all the same, and on which rig (0, 0, "" in older checkpoints).
+    #[serde(default)]
+    pub episode_time: f64,
+    #[serde(default)]
+    pub reset_time: f64,
+    #[serde(default)]
+    pub rig: String,
+}
+
+/// Rig time of one rig, or of them all: rig-seconds on the rigs' own clocks (simulated seconds on
+/// a simulated rig), abandoned attempts included (they used the rig all the same).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct RigTimeRow {
+    /// The evaluator's node name ("" for the total, or for checkpoints written before rigs were named).
+    pub rig: String,
+    pub episode_s: f64,
+    pub reset_s: f64,
+    pub rig_s: f64,
+    /// Observations (abandoned attempts not counted).
+    pub evaluations: usize,
+    pub abandoned: usize,
+}
+
+impl RigTimeRow {
+    fn add(&mut self, episode_s: f64, reset_s: f64, observation: bool) {
+        self.episode_s += episode_s;
+        self.reset_s += reset_s;
+        self.rig_s = self.episode_s + self.reset_s;
+        if observation {
+            self.evaluations += 1;
+        } else {
+            self.abandoned += 1;
+        }
+    }
+}
+
+impl Checkpoint {
+    /// The total rig time and each rig's, rigs in the order they first answered.
+    pub fn rig_time(&self) -> (RigTimeRow, Vec<RigTimeRow>) {
+        rig_time(&self.observations, &self.abandoned)
+    }
+}
+
+fn rig_time(observations: &[Observation], abandoned: &[AbandonedAttempt]) -> (RigTimeRow, Vec<RigTimeRow>) {
+    let mut total = RigTimeRow::default();
+    let mut rigs: Vec<RigTimeRow> = Vec::new();
+    let entries = observations
+        .iter()
+        .map(|o| (&o.evaluation.rig, o.evaluation.episode_time, o.evaluation.reset_time, true))
+        .chain(abandoned.iter().map(|a| (&a.rig, a.episode_time, a.reset_time, false)));
+    for (rig, episode_s, reset_s, observation) in entries {
+        total.add(episode_s, reset_s, observation);
+        let row = match rigs.iter().position(|r| &r.rig == rig) {
+            Some(i) => &mut rigs[i],
+            None => {
+                rigs.push(RigTimeRow { rig: rig.clone(), ..Default::default() });
+                rigs.last_mut().expect("just pushed")
+            }
+        };
+        row.add(episode_s, reset_s, observation);
+    }
+    (total, rigs)
 }
 
 /// The node's checkpoint: the optimiser state plus the observation records.
@@ -238,7 +300,11 @@ impl OptimizerNode {
             episodes: evaluation.episodes,
             after_observations: self.observations.len(),
             reason,
+            episode_time: evaluation.episode_time,
+            reset_time: evaluation.reset_time,
+            rig: evaluation.rig.clone(),
         });
+        self.publish_rig_time(ctx);
         self.save_checkpoint();
         let policy = &self.optimizer.config().abandoned;
         let attempts = self.observations.len() + self.abandoned.len();
@@ -273,6 +339,29 @@ impl OptimizerNode {
         Ok(())
     }
 
+    /// The training's rig time so far on /diagnostics: the total, then one status per rig.
+    fn publish_rig_time(&self, ctx: &mut dyn Context) {
+        let (total, rigs) = rig_time(&self.observations, &self.abandoned);
+        let kv = |key: &str, value: String| KeyValue { key: key.into(), value };
+        let status = |name: String, row: &RigTimeRow| DiagnosticStatus {
+            level: DiagnosticStatus::OK,
+            name,
+            message: format!("{:.1} rig-s over {} evaluations ({} abandoned)", row.rig_s, row.evaluations, row.abandoned),
+            hardware_id: String::new(),
+            values: vec![
+                kv("rig_s", format!("{:.3}", row.rig_s)),
+                kv("episode_s", format!("{:.3}", row.episode_s)),
+                kv("reset_s", format!("{:.3}", row.reset_s)),
+                kv("evaluations", row.evaluations.to_string()),
+                kv("abandoned", row.abandoned.to_string()),
+            ],
+        };
+        let mut statuses = vec![status(format!("{}: training rig time", self.name), &total)];
+        statuses.extend(rigs.iter().map(|r| status(format!("{}: rig time of {}", self.name, r.rig), r)));
+        let header = Header { stamp: Time::from_nanos(ctx.now_ns()), frame_id: String::new() };
+        ctx.publish(topics::DIAGNOSTICS, DiagnosticArray { header, status: statuses }.into());
+    }
+
     fn save_checkpoint(&self) {
         let Some(path) = &self.checkpoint else { return };
         let text = match serde_json::to_string(&self.checkpoint_data()) {
@@ -297,6 +386,7 @@ impl Node for OptimizerNode {
             publishes: vec![
                 TopicSpec::new(topics::CANDIDATE, "furuta_msgs/msg/Candidate", topics::OPTIMIZATION),
                 TopicSpec::new(topics::PARETO_FRONT, "furuta_msgs/msg/ParetoFront", topics::LATCHED),
+                TopicSpec::new(topics::DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", topics::DEFAULT),
             ],
             subscribes: vec![TopicSpec::new(topics::EVALUATION, "furuta_msgs/msg/Evaluation", topics::OPTIMIZATION)],
         }
@@ -348,6 +438,7 @@ impl Node for OptimizerNode {
             });
         }
         ctx.publish(topics::PARETO_FRONT, front.into());
+        self.publish_rig_time(ctx);
         self.suggest_next(ctx)
     }
 }

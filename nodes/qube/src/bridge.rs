@@ -30,6 +30,7 @@
 //! the encoder-noise counts added to what the encoders read, drawn from the request's seed as the
 //! simulated plant draws them. A scenario's added mass is the operator's to tape on.
 
+use furuta_msgs::rig_time::RigTime;
 use furuta_msgs::{DiagnosticArray, DiagnosticStatus, EpisodeRequest, Header, KeyValue, Message, QubeCommand, QubeState, Time};
 use furuta_plant::node::{episode_samples, sample_status};
 use furuta_runtime::topics;
@@ -162,6 +163,8 @@ pub struct Bridge {
     /// Samples lost over the whole run.
     pub missed_total: u64,
     pub samples: u64,
+    /// Rig time in samples, by what the sample was spent on (the `rig time` diagnostic).
+    rig_samples: RigSamples,
     /// On the hardware: the scenarios whose software perturbations the bridge injects.
     scenarios: Option<furuta_plant::PlantConfig>,
 }
@@ -228,6 +231,7 @@ impl Bridge {
             arm_turns: 0,
             missed_total: 0,
             samples: 0,
+            rig_samples: RigSamples::default(),
             scenarios: None,
         }
     }
@@ -333,6 +337,12 @@ impl Bridge {
 
     /// One sample: the outputs to write now, and messages (topic, message) appended to `out`.
     pub fn sample(&mut self, inputs: &Inputs, now_ns: u64, out: &mut Vec<(&'static str, Message)>) -> Outputs {
+        let outputs = self.sample_inner(inputs, now_ns, out);
+        self.rig_samples.count(outputs.led);
+        outputs
+    }
+
+    fn sample_inner(&mut self, inputs: &Inputs, now_ns: u64, out: &mut Vec<(&'static str, Message)>) -> Outputs {
         self.samples += 1;
         let counts = match &mut self.mode {
             Mode::Episode(Episode { noise: Some(noise), .. }) => inputs.counts.map(|c| c + noise.encoder_counts() as i32),
@@ -593,6 +603,12 @@ impl Bridge {
                 out.push((topics::DIAGNOSTICS, self.diagnostic(DiagnosticStatus::ERROR, "controller", &message, vec![], now_ns).into()));
             }
         }
+        let rig_time = self.rig_samples.episode_starts(&request, self.ts);
+        let status = rig_time.status(&self.name, &self.hardware_id);
+        out.push((
+            topics::DIAGNOSTICS,
+            DiagnosticArray { header: Header { stamp: Time::from_nanos(now_ns), frame_id: String::new() }, status: vec![status] }.into(),
+        ));
         let state = QubeState {
             stamp: Time::from_nanos(now_ns),
             episode_id: request.episode_id,
@@ -634,6 +650,45 @@ impl Bridge {
         let command = QubeCommand { stamp: Time::from_nanos(now_ns), episode_id: ep.request.episode_id, step: ep.step, voltage };
         out.push((topics::COMMAND, command.into()));
         Some(voltage)
+    }
+}
+
+/// The rig's samples by what they were spent on, as the LED shows it (green: episode, blue: reset,
+/// red: motor off): rig time on the rig's own clock (samples × Ts), so a simulated rig counts
+/// simulated seconds at any time scale.
+#[derive(Debug, Clone, Copy, Default)]
+struct RigSamples {
+    episode: u64,
+    reset: u64,
+    idle: u64,
+    /// Reset samples since the last episode ended: the next episode's reset.
+    reset_since_episode: u64,
+}
+
+impl RigSamples {
+    /// One sample, by the LED it set.
+    fn count(&mut self, led: Led) {
+        match led {
+            Led::Running => self.episode += 1,
+            Led::Resetting => {
+                self.reset += 1;
+                self.reset_since_episode += 1;
+            }
+            Led::Stopped | Led::Faulted => self.idle += 1,
+        }
+    }
+
+    /// The record of an episode starting now; its reset is counted to it and starts over.
+    fn episode_starts(&mut self, request: &EpisodeRequest, ts: f64) -> RigTime {
+        let reset = std::mem::take(&mut self.reset_since_episode);
+        RigTime {
+            candidate_id: request.candidate_id,
+            episode_id: request.episode_id,
+            reset_s: reset as f64 * ts,
+            episode_s_total: self.episode as f64 * ts,
+            reset_s_total: self.reset as f64 * ts,
+            idle_s_total: self.idle as f64 * ts,
+        }
     }
 }
 
@@ -791,6 +846,52 @@ mod tests {
         assert!(diag.status[0].message.contains("not finite") && diag.status[0].message.contains("0 V"), "{:?}", diag.status[0]);
     }
 
+    /// The rig-time records of two episodes with resets, against the LED the test saw each sample.
+    #[test]
+    fn the_rig_time_record_counts_samples_by_their_led_and_gives_each_episode_its_reset() {
+        let mut b = bridge(true);
+        let ts = b.sample_time();
+        let mut out = Vec::new();
+        let mut leds = Vec::new();
+        let mut records = Vec::new();
+        b.request(EpisodeRequest { duration: 0.1, ..request(1) });
+        for _ in 0..5_000 {
+            let led = b.sample(&UP, 0, &mut out).led;
+            leds.push(led);
+            for (_, m) in out.drain(..) {
+                match m {
+                    // A controller answering every state (the remote loop).
+                    Message::QubeState(s) if s.status == QubeState::STATUS_RUNNING => {
+                        b.command(&QubeCommand { episode_id: s.episode_id, step: s.step, voltage: 0.0, ..Default::default() })
+                    }
+                    Message::QubeState(s) if s.episode_id == 1 => b.request(EpisodeRequest { duration: 0.1, ..request(2) }),
+                    Message::DiagnosticArray(d) => records.extend(d.status.iter().filter_map(RigTime::parse)),
+                    _ => {}
+                }
+            }
+            if records.len() == 2 {
+                break;
+            }
+        }
+        assert_eq!(records.iter().map(|r| r.episode_id).collect::<Vec<_>>(), [1, 2], "{records:?}");
+        // Runs of one colour in the LED sequence, in order.
+        let mut runs: Vec<(Led, usize)> = Vec::new();
+        for led in &leds {
+            match runs.last_mut() {
+                Some((l, n)) if l == led => *n += 1,
+                _ => runs.push((*led, 1)),
+            }
+        }
+        // Blue (reset), green (episode 1), blue (reset), green: the step-0 sample of episode 2.
+        assert_eq!(runs.iter().map(|r| r.0).collect::<Vec<_>>(), [Led::Resetting, Led::Running, Led::Resetting, Led::Running], "{runs:?}");
+        assert_eq!(runs[1].1, 50, "a 0.1 s episode is 50 samples at 500 Hz");
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-9;
+        assert!(close(records[0].reset_s, runs[0].1 as f64 * ts), "{records:?} {runs:?}");
+        assert!(close(records[1].reset_s, runs[2].1 as f64 * ts), "{records:?} {runs:?}");
+        assert!(close(records[1].episode_s_total, 50.0 * ts) && close(records[1].reset_s_total, (runs[0].1 + runs[2].1) as f64 * ts));
+        assert!(records[0].reset_s >= BridgeConfig::default().reset.settle_time, "the reset held the box for its settle time first");
+    }
+
     #[test]
     fn stale_commands_and_missed_samples_are_comm_faults() {
         let mut b = bridge(false);
@@ -816,8 +917,14 @@ mod tests {
         let last = *states(&out).last().unwrap();
         assert_eq!((last.step, last.status), (1, QubeState::STATUS_COMM_FAULT));
         assert_eq!(b.missed_total, 2);
-        let diag = out.iter().find_map(|(_, m)| if let Message::DiagnosticArray(d) = m { Some(d.clone()) } else { None }).unwrap();
-        assert!(diag.status[0].message.contains("2 samples missed"), "{:?}", diag.status[0].message);
+        let episode_end = out
+            .iter()
+            .find_map(|(_, m)| match m {
+                Message::DiagnosticArray(d) if d.status[0].name.ends_with(": episode") => Some(d.status[0].clone()),
+                _ => None,
+            })
+            .unwrap();
+        assert!(episode_end.message.contains("2 samples missed"), "{:?}", episode_end.message);
     }
 
     #[test]
