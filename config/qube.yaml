@@ -15,6 +15,8 @@ qube:
       still_speed_deg_s: 15.0      # ... and |alpha_dot|, |beta_dot| (windowed) below this ...
       still_time: 0.5              # ... for this long (s), motor off
       still_timeout: 30.0          # s: swing up anyway if the pendulum has not come to rest by then
+      drop_damping_gain: 3000.0    # mu_d of the drop's brake, a = -sat(mu_d (E - E_b) sign(beta_dot cos beta)), E_b = -2 gS hanging (rad/s^2 per J); 0 and drop_arm_gains 0: motor off until still
+      drop_arm_gains: [15.0, 3.0]  # PD of the drop's brake bringing the arm to rest at its nearest whole turn [1/s^2, 1/s]
       swing_up_gain: 3000.0        # mu in a = sat(mu (E_r - E) sign(beta_dot cos beta)) (rad/s^2 per J), E_r = 0 upright
       swing_up_energy: 2.0         # E_r as a multiple of gS above upright (0 = the workbook's E_r): the arm takes energy back as the pendulum rises
       swing_up_acceleration: 50.0  # sat: the arm acceleration asked for (rad/s^2); the motor model gives the voltage
@@ -24,6 +26,7 @@ qube:
       lose_angle_deg: 35.0         # ... and gives up beyond this (motor off, start again)
       balance_gains: [6.8271, -46.9111, 2.5836, -3.3159]   # u = theta x: discrete LQR of Q = diag(50,50,0,0), R = 1 (`furuta lqr --q 50,50,0,0 --r 1 --discrete`); stiffer on the arm than the training LQR, which Coulomb friction leaves off centre
       balance_arm_integral: 3.0    # V/(rad s) on the integral of alpha (clamped at 1 rad s): recentres the arm against Coulomb friction
+      balance_arm_error_limit_deg: 20.0 # cap of the arm's error in the balance law (deg): a pendulum caught with the arm far out is walked back, not thrown past the arm limit
       balance_voltage: 10.0        # cap of the balance voltage (V)
       settle_time: 0.5             # s inside the evaluator's initial-state box before the hand-over
       velocity_window: 25          # samples: velocities for the box checks are differences over this window (50 ms)

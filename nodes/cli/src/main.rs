@@ -7,6 +7,7 @@ mod bench_bag;
 mod bench_dds;
 mod bench_mobo;
 mod bench_realtime;
+mod bench_rigtime;
 mod bench_sim;
 mod bench_viewer;
 mod common;
@@ -83,6 +84,8 @@ enum BenchCommand {
     Dds(bench_dds::BenchDdsArgs),
     /// The realtime loop over DDS: state-to-command latency and the plant's tick jitter.
     Realtime(bench_realtime::BenchRealtimeArgs),
+    /// Where an evaluation's rig time goes (episodes by phase, resets), on the unpaced twin.
+    Rigtime(bench_rigtime::BenchRigtimeArgs),
     /// The optimiser on the standard multi-objective test problems (BoTorch's definitions).
     Mobo(bench_mobo::BenchMoboArgs),
     /// What the viewer node (Foxglove WebSocket) costs the graph, without and with a client.
@@ -118,6 +121,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Mobo(args)) => bench_mobo::run(args),
         Command::Bench(BenchCommand::Dds(args)) => bench_dds::run(args),
         Command::Bench(BenchCommand::Realtime(args)) => bench_realtime::run(args),
+        Command::Bench(BenchCommand::Rigtime(args)) => bench_rigtime::run(args),
         Command::Bench(BenchCommand::Viewer(args)) => bench_viewer::run(args),
     };
     match result {

@@ -70,6 +70,11 @@ pub struct TrainArgs {
     /// swing-up, balance, settle) brings it upright before every episode, as on the Qube.
     #[arg(long, requires = "realtime")]
     swing_up_reset: bool,
+    /// With --realtime: run the simulated twin S ≥ 1 times faster than real (its 500 Hz loop at
+    /// S × 500 Hz of wall time), to test and benchmark realtime scheduling in minutes. Rig time is
+    /// counted in the twin's seconds. Refused for --plant qube.
+    #[arg(long, value_name = "S", requires = "realtime", default_value_t = 1.0)]
+    time_scale: f64,
     /// Serve the run live to Foxglove on this port (its WebSocket protocol, 127.0.0.1 only; `furuta
     /// node viewer -p address:=0.0.0.0` serves a lab network): every topic, CDR with ros2msg schemas.
     #[arg(long, value_name = "PORT")]
@@ -160,6 +165,13 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     if args.dds_loop && !(args.realtime || qube) {
         return Err(input_error("--dds-loop: needs --distributed --realtime or --plant qube (a lockstep loop is closed over DDS anyway)"));
     }
+    if args.time_scale != 1.0 && (qube || args.dds_loop || !(args.time_scale.is_finite() && args.time_scale >= 1.0)) {
+        return Err(input_error(format!(
+            "--time-scale {}: a number ≥ 1, for the simulated twin with its local loop only (a Qube runs in real time, and a \
+             loop over DDS keeps the network's real latency)",
+            args.time_scale
+        )));
+    }
     let mut metadata: std::collections::BTreeMap<String, String> =
         [("command_line".to_string(), std::env::args().collect::<Vec<_>>().join(" "))].into_iter().collect();
     if qube {
@@ -218,6 +230,9 @@ fn simulation_processes(training: &Training, args: &TrainArgs, domain: u16) -> L
     }
     if args.swing_up_reset {
         plant.push("reset:=swing_up".into());
+    }
+    if args.time_scale != 1.0 {
+        plant.push(format!("time_scale:={}", args.time_scale));
     }
     let mut env = vec![("ROS_DOMAIN_ID".into(), domain.to_string())];
     if let Some(lib) = &args.hil_library {

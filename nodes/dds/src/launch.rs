@@ -17,6 +17,9 @@
 //!   `card_id:=0` and `hil_library:=PATH` (else QUANSER_HIL_LIBRARY, else the SDK's locations);
 //! - `reset:=none|swing_up` — with `timing:=realtime` on the simulation: the simulated twin starts
 //!   hanging and the bridge's reset brings it upright before every episode, as on the Qube;
+//! - `time_scale:=S` — with `timing:=realtime` on the simulation (local loop): the twin runs S ≥ 1
+//!   times faster than real, its loop at S × 500 Hz of wall time; rig time, lateness and the
+//!   limits in seconds are the twin's. Refused for a Qube;
 //! - `joint_state_every:=N` — the plant publishes `/qube/joint_states` and `/tf` every N samples
 //!   (default 0, off); `/robot_description` is published once at start either way;
 //! - `scenario:=NAME` — the perturbation scenario of the evaluator's episodes (default standard);
@@ -138,6 +141,8 @@ pub struct NodeOptions {
     pub reset_swing_up: bool,
     /// Where the realtime plant's commands come from (`loop:=local|dds`).
     pub inner_loop: InnerLoopOption,
+    /// Rig seconds per wall second of a simulated realtime plant (`time_scale:=S`, S ≥ 1).
+    pub time_scale: f64,
 }
 
 /// `-p loop:=local|dds`: where time is real, the controller's law runs in the plant's own loop
@@ -169,6 +174,7 @@ impl Default for NodeOptions {
             card: furuta_qube::CardOptions::default(),
             reset_swing_up: false,
             inner_loop: InnerLoopOption::Local,
+            time_scale: 1.0,
         }
     }
 }
@@ -220,6 +226,10 @@ impl NodeOptions {
                 self.method = value.into();
             }
             "iterations" => self.iterations = Some(value.parse().map_err(|_| bad("expected a count"))?),
+            "time_scale" => {
+                self.time_scale =
+                    value.parse().ok().filter(|s: &f64| s.is_finite() && *s >= 1.0).ok_or_else(|| bad("expected a number ≥ 1"))?
+            }
             _ => return Ok(false),
         }
         Ok(true)
@@ -288,6 +298,16 @@ pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Built
 pub type Built = Result<(Box<dyn Node>, Vec<Ready>), LaunchError>;
 
 fn build_plant(configs: &Configs, options: &NodeOptions) -> Built {
+    if options.time_scale != 1.0 {
+        if options.profile == "qube" {
+            return Err(LaunchError::Usage("-p time_scale: simulation only; a Qube runs in real time (its card's clock)".into()));
+        }
+        if !options.realtime || options.inner_loop == InnerLoopOption::Dds {
+            return Err(LaunchError::Usage(
+                "-p time_scale: needs -p timing:=realtime with the local loop (a lockstep plant runs as fast as it can already)".into(),
+            ));
+        }
+    }
     if options.profile == "qube" || options.realtime {
         let cfg = bridge_config(configs)?;
         let ready_box = configs.evaluator.initial_state_range_deg;
@@ -314,6 +334,7 @@ fn build_plant(configs: &Configs, options: &NodeOptions) -> Built {
                 configs.evaluator.seed,
                 options.reset_swing_up,
                 inner,
+                options.time_scale,
             )
         };
         return Ok((Box::new(node.map_err(qube_error)?.with_joint_states(options.joint_state_every)), vec![]));
@@ -509,6 +530,9 @@ fn check_viewer(configs: &Configs, _options: &NodeOptions) -> Result<(), LaunchE
 /// The Qube: the settings and the SDK's symbols, without opening the card; any other plant is built.
 fn check_plant(configs: &Configs, node_options: &NodeOptions) -> Result<(), LaunchError> {
     if node_options.profile == "qube" {
+        if node_options.time_scale != 1.0 {
+            return Err(LaunchError::Usage("-p time_scale: simulation only; a Qube runs in real time (its card's clock)".into()));
+        }
         bridge_config(configs)?;
         furuta_qube::check_library(&node_options.card).map_err(qube_error)?;
         return Ok(());
@@ -706,6 +730,11 @@ mod tests {
             ("viewer", &["--ros-args", "-p", "port:=70000"], "port"),
             ("viewer", &["--ros-args", "-p", "address:=localhost:1"], "not an IP address"),
             ("viewer", &["--ros-args", "-p", "portt:=1"], "portt"),
+            ("plant", &["--ros-args", "-p", "time_scale:=0.5"], "number ≥ 1"),
+            ("plant", &["--ros-args", "-p", "time_scale:=inf"], "number ≥ 1"),
+            ("plant", &["--ros-args", "-p", "time_scale:=10"], "needs -p timing:=realtime"),
+            ("plant", &["--ros-args", "-p", "time_scale:=10", "-p", "timing:=realtime", "-p", "loop:=dds"], "local loop"),
+            ("plant", &["--ros-args", "-p", "time_scale:=10", "-p", "profile:=qube"], "a Qube runs in real time"),
         ];
         for (spec, args, needle) in cases {
             let err = prep(spec, args).unwrap_err();

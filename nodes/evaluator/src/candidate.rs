@@ -212,7 +212,7 @@ impl CandidateEvaluator {
 
     /// Rig-seconds in the episodes run so far (steps × Ts, faulted ones included).
     pub fn episode_time(&self) -> f64 {
-        self.records.iter().map(|r| f64::from(r.outcome.steps)).sum::<f64>() * self.cfg.sample_period()
+        self.records.iter().map(|r| f64::from(r.outcome.steps)).fold(0.0, |a, b| a + b) * self.cfg.sample_period()
     }
 
     /// The ids of the episodes run so far, faulted ones included.

@@ -396,7 +396,8 @@ fn loop_topics() -> [TopicSpec; 2] {
 /// forgets that candidate's records.
 fn take_resets(resets: &mut BTreeMap<(u32, u32), f64>, evaluator: &CandidateEvaluator) -> f64 {
     let candidate = evaluator.candidate_id();
-    let total = evaluator.episode_ids().filter_map(|id| resets.get(&(candidate, id))).sum();
+    // fold from +0.0: a float `sum` of nothing is −0.0, which the JSON would show.
+    let total = evaluator.episode_ids().filter_map(|id| resets.get(&(candidate, id))).fold(0.0, |a, b| a + b);
     resets.retain(|&(c, _), _| c != candidate);
     total
 }

@@ -355,8 +355,9 @@ impl Bridge {
         let arm_over = alpha.abs() > self.cfg.arm_limit_deg * DEG;
         let arm_reason =
             || format!("arm angle limit: |alpha| = {:.1} deg > arm_limit_deg {:.1}: motor off", alpha.abs() / DEG, self.cfg.arm_limit_deg);
-        let v = self.filter.update([alpha, beta_cont]);
-        let w = self.window.update([alpha, beta_cont]);
+        // Velocities from the raw angle: the same whatever whole turns are taken off α.
+        let v = self.filter.update([alpha_raw, beta_cont]);
+        let w = self.window.update([alpha_raw, beta_cont]);
         let x = ResetInput { alpha, beta, alpha_dot: v[0], beta_dot: v[1], alpha_dot_window: w[0], beta_dot_window: w[1] };
         self.missed_total += u64::from(inputs.missed);
 
@@ -414,10 +415,15 @@ impl Bridge {
                     self.applied = 0.0;
                     return Outputs { volts: 0.0, enable: false, led: Led::Stopped };
                 }
+                let braking = reset.phase() == Phase::Drop;
                 volts = reset.step(&x);
+                if braking && reset.phase() != Phase::Drop {
+                    // The drop braked the arm to rest near a whole turn: α is taken from that turn.
+                    self.arm_turns = (alpha_raw / (2.0 * std::f64::consts::PI)).round() as i32;
+                }
                 led = Led::Resetting;
                 if arm_over && reset.phase() != Phase::Drop {
-                    reset.fail(arm_reason());
+                    reset.fail(format!("{} (reset phase {})", arm_reason(), reset.phase().name()));
                     volts = 0.0;
                 }
                 if let Some(reason) = reset.failed().map(str::to_string) {

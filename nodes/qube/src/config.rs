@@ -33,6 +33,11 @@ pub struct ResetConfig {
     pub still_speed_deg_s: f64,
     pub still_time: f64,
     pub still_timeout: f64,
+    /// μ_d of the drop's brake on the pendulum's energy (rad/s² per J); 0 with `drop_arm_gains`
+    /// 0: motor off in the drop.
+    pub drop_damping_gain: f64,
+    /// PD of the drop's brake on the arm, toward its nearest whole turn [1/s², 1/s].
+    pub drop_arm_gains: [f64; 2],
     pub swing_up_gain: f64,
     pub swing_up_energy: f64,
     pub swing_up_acceleration: f64,
@@ -42,6 +47,8 @@ pub struct ResetConfig {
     pub lose_angle_deg: f64,
     pub balance_gains: [f64; 4],
     pub balance_arm_integral: f64,
+    /// The balance law's arm error is capped at this (deg): recentring from far out goes at its pace.
+    pub balance_arm_error_limit_deg: f64,
     pub balance_voltage: f64,
     pub settle_time: f64,
     pub velocity_window: u32,
@@ -66,6 +73,8 @@ impl Default for BridgeConfig {
                 still_speed_deg_s: 15.0,
                 still_time: 0.5,
                 still_timeout: 30.0,
+                drop_damping_gain: 3000.0,
+                drop_arm_gains: [15.0, 3.0],
                 swing_up_gain: 3000.0,
                 swing_up_energy: 2.0,
                 swing_up_acceleration: 50.0,
@@ -75,6 +84,7 @@ impl Default for BridgeConfig {
                 lose_angle_deg: 35.0,
                 balance_gains: [6.8271, -46.9111, 2.5836, -3.3159],
                 balance_arm_integral: 3.0,
+                balance_arm_error_limit_deg: 20.0,
                 balance_voltage: 10.0,
                 settle_time: 0.5,
                 velocity_window: 25,

@@ -19,6 +19,7 @@ pub mod ffi;
 pub mod node;
 pub mod reset;
 pub mod rig;
+pub mod unpaced;
 
 use std::path::PathBuf;
 
@@ -88,6 +89,7 @@ pub fn qube_node(
 /// The plant node on the simulated plant in real time, through the bridge's loop: with `reset`,
 /// the twin starts hanging and is swung up before every episode (`-p reset:=swing_up`), as on the
 /// Qube; without, each episode starts where its request says, as in the lockstep simulation.
+/// `time_scale` S ≥ 1 runs the twin S times faster than real (rig time is counted in its seconds).
 #[allow(clippy::too_many_arguments)]
 pub fn simulated_node(
     plant: &furuta_plant::PlantConfig,
@@ -98,9 +100,13 @@ pub fn simulated_node(
     seed: u64,
     reset: bool,
     inner: InnerLoop,
+    time_scale: f64,
 ) -> Result<QubePlantNode, QubeError> {
     cfg.validate()?;
-    let rig = rig::SimRig::new(plant, profile, &cfg, seed).map_err(|e| QubeError::Config(e.to_string()))?;
+    if !(time_scale.is_finite() && time_scale >= 1.0) {
+        return Err(QubeError::Config(format!("time_scale {time_scale}: must be a finite number ≥ 1 (rig seconds per wall second)")));
+    }
+    let rig = rig::SimRig::new(plant, profile, &cfg, seed, time_scale).map_err(|e| QubeError::Config(e.to_string()))?;
     let id = format!("simulated {profile} plant");
     let mut bridge = Bridge::new("plant", cfg, RigSpec::of(plant), ready_box_deg, hold_limit, reset, &id).with_inner_loop(inner);
     // With a reset the twin runs one plant across episodes, as hardware does: the rig tapes each

@@ -186,7 +186,10 @@ impl Lateness {
 fn io_loop(mut rig: Box<dyn Rig>, mut bridge: Bridge, ends: LoopEnds) {
     let LoopEnds { requests, commands, telemetry, capacity, signals } = ends;
     furuta_runtime::ticker::prepare_loop_thread();
-    let period = Duration::from_secs_f64(bridge.sample_time());
+    // The loop's period on the wall clock; lateness is handed to the bridge in rig time (a simulated
+    // rig run S times faster than real is late by S times what the wall clock shows).
+    let scale = rig.time_scale();
+    let period = Duration::from_secs_f64(bridge.sample_time() / scale);
     // Room for the most a sample publishes (state, command, a diagnostic or two), kept across samples.
     let mut out: Vec<(&'static str, Message)> = Vec::with_capacity(16);
     let mut lateness = Lateness::new(period);
@@ -200,7 +203,7 @@ fn io_loop(mut rig: Box<dyn Rig>, mut bridge: Bridge, ends: LoopEnds) {
             Ok(i) => i,
             Err(e) => break Some(format!("reading the card: {e}")),
         };
-        inputs.late_ns = lateness.sample(Instant::now(), inputs.missed);
+        inputs.late_ns = (lateness.sample(Instant::now(), inputs.missed) as f64 * scale) as u64;
         if let Err(e) = rig.reload() {
             break Some(e.to_string());
         }

@@ -172,8 +172,9 @@ impl Reset {
                 self.held = if still { self.held + 1 } else { 0 };
                 if self.held as f64 * self.ts >= c.still_time || self.elapsed() >= c.still_timeout {
                     self.enter(Phase::SwingUp);
+                    return 0.0;
                 }
-                0.0
+                self.brake(x)
             }
             Phase::SwingUp => {
                 if upright {
@@ -216,13 +217,41 @@ impl Reset {
         volts.clamp(-c.swing_up_voltage, c.swing_up_voltage)
     }
 
+    /// The drop's brake: the energy law run backwards toward hanging at rest (E_b = −2 gS),
+    /// a = −sat(μ_d (E − E_b) sign(β̇ cos β)), with a PD bringing the arm to rest at its nearest
+    /// whole turn; the voltage from the motor model as in the swing-up. Gains of 0 leave the
+    /// motor off, and the pendulum comes to rest by its own friction (`config/ablations/`).
+    fn brake(&self, x: &ResetInput) -> f64 {
+        let c = &self.cfg;
+        if c.drop_damping_gain == 0.0 && c.drop_arm_gains == [0.0, 0.0] {
+            return 0.0;
+        }
+        let arm = wrap(x.alpha);
+        // The pendulum's energy is braked once the arm is near its turn and slow; until then the
+        // arm alone (a spinning arm is stopped first, and never pushed on).
+        let damp = if arm.abs() < 45.0 * DEG && x.alpha_dot.abs() < 2.0 {
+            let excess = self.energy(x.beta, x.beta_dot) + 2.0 * self.gs;
+            let direction = (x.beta_dot * x.beta.cos()).signum();
+            (-c.drop_damping_gain * excess * direction).clamp(-c.swing_up_acceleration, c.swing_up_acceleration)
+        } else {
+            0.0
+        };
+        let a = damp - c.drop_arm_gains[0] * arm - c.drop_arm_gains[1] * x.alpha_dot;
+        let volts = (self.j0 * a + self.back_emf_damping * x.alpha_dot) / self.torque_per_volt;
+        volts.clamp(-c.swing_up_voltage, c.swing_up_voltage)
+    }
+
     /// The balance controller u = θ·x plus integral action on α (Coulomb friction would otherwise
     /// leave the arm off centre).
     fn balance(&mut self, x: &ResetInput) -> f64 {
         let c = &self.cfg;
-        self.integral = (self.integral + x.alpha * self.ts).clamp(-1.0, 1.0);
+        // The arm's error is capped: a pendulum caught with the arm far out is walked back to the
+        // centre at the cap's pace instead of being thrown there (and past the arm limit).
+        let cap = c.balance_arm_error_limit_deg * DEG;
+        let alpha = x.alpha.clamp(-cap, cap);
+        self.integral = (self.integral + alpha * self.ts).clamp(-1.0, 1.0);
         let g = c.balance_gains;
-        let u = g[0] * x.alpha + g[1] * x.beta + g[2] * x.alpha_dot + g[3] * x.beta_dot + c.balance_arm_integral * self.integral;
+        let u = g[0] * alpha + g[1] * x.beta + g[2] * x.alpha_dot + g[3] * x.beta_dot + c.balance_arm_integral * self.integral;
         u.clamp(-c.balance_voltage, c.balance_voltage)
     }
 }

@@ -34,6 +34,8 @@ pub enum RigError {
     Hil(#[from] HilError),
     #[error("the card's watchdog expired (no reload within {0} s): the card set 0 V and the amplifier LOW")]
     WatchdogExpired(f64),
+    #[error("the simulated twin failed: {0}")]
+    Twin(String),
 }
 
 /// A rig the bridge can drive.
@@ -55,6 +57,11 @@ pub trait Rig: Send {
     /// seed) and returns the sample measured there; hardware cannot, and returns None.
     fn place(&mut self, _request: &furuta_msgs::EpisodeRequest) -> Option<Inputs> {
         None
+    }
+    /// Rig seconds per wall second: 1 on hardware; S ≥ 1 for a simulated rig run faster than real
+    /// (`-p time_scale:=S`), whose sample period on the wall clock is then Ts / S.
+    fn time_scale(&self) -> f64 {
+        1.0
     }
 }
 
@@ -282,6 +289,8 @@ pub struct SimRig {
     buffer: u32,
     /// The scenario mass on the pendulum (kg, m beyond the tip), with a reset (`prepare`).
     taped: (f64, f64),
+    /// Rig seconds per wall second (`Rig::time_scale`).
+    time_scale: f64,
 }
 
 /// The plant config's name for the mass `SimRig::prepare` tapes on.
@@ -294,7 +303,14 @@ impl std::fmt::Debug for SimRig {
 }
 
 impl SimRig {
-    pub fn new(plant_cfg: &PlantConfig, profile: &str, cfg: &BridgeConfig, seed: u64) -> Result<Self, furuta_plant::PlantError> {
+    /// `time_scale` S ≥ 1 (checked by the caller): one sample every Ts / S of wall time.
+    pub fn new(
+        plant_cfg: &PlantConfig,
+        profile: &str,
+        cfg: &BridgeConfig,
+        seed: u64,
+        time_scale: f64,
+    ) -> Result<Self, furuta_plant::PlantError> {
         let plant = Plant::new(plant_cfg, profile, "standard", seed, [0.0, std::f64::consts::PI, 0.0, 0.0])?;
         Ok(Self {
             plant,
@@ -303,10 +319,11 @@ impl SimRig {
             conv: Conversion::new(cfg, plant_cfg.encoder_counts_per_rev),
             volts: 0.0,
             start: Instant::now(),
-            period: Duration::from_secs_f64(plant_cfg.sample_time()),
+            period: Duration::from_secs_f64(plant_cfg.sample_time() / time_scale),
             k: 0,
             buffer: cfg.task_buffer_samples,
             taped: (0.0, 0.0),
+            time_scale,
         })
     }
 }
@@ -315,13 +332,19 @@ impl Rig for SimRig {
     fn read(&mut self) -> Result<Inputs, RigError> {
         if self.k == 0 {
             self.start = Instant::now();
-            furuta_runtime::ticker::raise_priority();
-        } else {
-            if let Err(e) = self.plant.step(self.volts) {
-                warn!("simulated twin: {e}");
+            if !self.period.is_zero() {
+                furuta_runtime::ticker::raise_priority();
             }
+        } else {
+            // A twin that diverged cannot step again: the rig has failed, as a card that errs.
+            self.plant.step(self.volts).map_err(|e| RigError::Twin(e.to_string()))?;
         }
         self.k += 1;
+        if self.period.is_zero() {
+            // Unpaced (an infinite time scale: `unpaced.rs`): no clock to wait for, nothing late.
+            let m = self.plant.measure();
+            return Ok(Inputs { counts: self.conv.counts_of(m.alpha, m.beta), ..Inputs::default() });
+        }
         let deadline = self.start + self.period * self.k as u32;
         let mut missed = 0;
         let now = Instant::now();
@@ -355,6 +378,10 @@ impl Rig for SimRig {
 
     fn hardware_id(&self) -> String {
         "simulated twin".into()
+    }
+
+    fn time_scale(&self) -> f64 {
+        self.time_scale
     }
 
     fn prepare(&mut self, request: &furuta_msgs::EpisodeRequest) {
@@ -403,7 +430,7 @@ mod tests {
     #[test]
     fn a_simulated_rig_with_a_reset_tapes_on_the_requested_mass_and_keeps_its_state() {
         let plant_cfg = PlantConfig::default();
-        let mut rig = SimRig::new(&plant_cfg, "twin", &BridgeConfig::default(), 3).unwrap();
+        let mut rig = SimRig::new(&plant_cfg, "twin", &BridgeConfig::default(), 3, 1.0).unwrap();
         let request = |scenario: &str| furuta_msgs::EpisodeRequest { scenario: scenario.into(), ..Default::default() };
         let hanging = rig.plant.state();
         rig.prepare(&request("mass_5g+motor_noise"));
