@@ -124,7 +124,8 @@ pub fn run(args: &BenchRigtimeArgs) -> anyhow::Result<()> {
             "rig_time": b,
         }));
     }
-    let n = gains.len().max(1) as f64;
+    // Per completed evaluation (a stopped one's episodes are not in the totals).
+    let n = (gains.len() - stopped).max(1) as f64;
     resets.sort_by(f64::total_cmp);
     let pct = |p: f64| if resets.is_empty() { 0.0 } else { furuta_runtime::ticker::percentile(&mut resets.clone(), p) };
     let cpu_s = started.elapsed().as_secs_f64();
@@ -142,7 +143,12 @@ pub fn run(args: &BenchRigtimeArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
     }
-    println!("rig time of {} evaluations (robustness {}) on the unpaced {profile} with resets:", gains.len(), kind.as_str());
+    println!(
+        "rig time of {} completed evaluations of {} (robustness {}) on the unpaced {profile} with resets:",
+        gains.len() - stopped,
+        gains.len(),
+        kind.as_str()
+    );
     let row = |name: &str, s: f64| {
         println!("  {name:<28} {:>9.1} rig-s  {:>7.1} per evaluation  {:>5.1} %", s, s / n, 100.0 * s / total.rig_s.max(1e-12))
     };

@@ -161,7 +161,8 @@ mod tests {
         let defaults = Configs::load(&[]).unwrap();
         let typed = |c: &Configs| {
             let optimizer = crate::train::optimizer_config(c).unwrap();
-            (c.plant.clone(), c.controller.clone(), c.evaluator.clone(), optimizer)
+            // The bridge's section as merged (its typed config is furuta-qube's, which checks its keys).
+            (c.plant.clone(), c.controller.clone(), c.evaluator.clone(), optimizer, c.params.section("qube"))
         };
         let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
         files.sort();

@@ -335,7 +335,13 @@ pub fn rejudge(bag: &Path, evaluator: Option<EvaluatorConfig>) -> Result<Rejudge
     for c in &candidates {
         let episodes = by_candidate.get(&c.candidate_id).cloned().unwrap_or_default();
         let recorded = recorded_evaluations.get(&c.candidate_id).cloned();
-        let (evaluation, missing) = rebuild(&cfg, kind, &run.scenario, c, &episodes, own_config, &mut mismatches)?;
+        let (mut evaluation, missing) = rebuild(&cfg, kind, &run.scenario, c, &episodes, own_config, &mut mismatches)?;
+        // Which rig ran it and how long its resets took are the rig's measurements, not the
+        // judge's: they carry over from the recording (the episodes' time is judged again).
+        if let (Some(r), Some(e)) = (&recorded, &mut evaluation) {
+            e.rig.clone_from(&r.rig);
+            e.reset_time = r.reset_time;
+        }
         if own_config
             && let (Some(r), Some(e)) = (&recorded, &evaluation)
             && r != e
