@@ -85,6 +85,7 @@ pub fn run(args: &BenchRigtimeArgs) -> anyhow::Result<()> {
         Some(dir) => furuta_graph::train::load_checkpoint(dir)?.observations.iter().map(|o| o.gains).collect(),
         None => {
             let bounds = furuta_graph::train::optimizer_config(&configs)?.bounds;
+            // A stream of its own (not the evaluator's initial states), fixed by the seed.
             let mut rng = SplitMix64::new(configs.evaluator.seed ^ 0x5eed_0f_c4);
             (0..args.candidates).map(|_| std::array::from_fn(|i| bounds[i][0] + (bounds[i][1] - bounds[i][0]) * rng.next_f64())).collect()
         }
@@ -126,8 +127,12 @@ pub fn run(args: &BenchRigtimeArgs) -> anyhow::Result<()> {
     }
     // Per completed evaluation (a stopped one's episodes are not in the totals).
     let n = (gains.len() - stopped).max(1) as f64;
-    resets.sort_by(f64::total_cmp);
-    let pct = |p: f64| if resets.is_empty() { 0.0 } else { furuta_runtime::ticker::percentile(&mut resets.clone(), p) };
+    // percentile() sorts in place (nearest rank; 0 for none): the 100th is the longest.
+    let (p50, p90, max) = {
+        let mut r = resets.clone();
+        let mut at = |p| furuta_runtime::ticker::percentile(&mut r, p);
+        (at(50.0), at(90.0), at(100.0))
+    };
     let cpu_s = started.elapsed().as_secs_f64();
     if args.json {
         let out = serde_json::json!({
@@ -136,7 +141,7 @@ pub fn run(args: &BenchRigtimeArgs) -> anyhow::Result<()> {
             "robustness": kind.as_str(),
             "total": total,
             "per_evaluation_rig_s": total.rig_s / n,
-            "resets": {"count": resets.len(), "p50_s": pct(50.0), "p90_s": pct(90.0), "max_s": resets.last().copied().unwrap_or(0.0)},
+            "resets": {"count": resets.len(), "p50_s": p50, "p90_s": p90, "max_s": max},
             "wall_s": cpu_s,
             "verdicts": verdicts,
         });
@@ -159,13 +164,7 @@ pub fn run(args: &BenchRigtimeArgs) -> anyhow::Result<()> {
     row("resets", total.reset_s);
     row("total", total.rig_s);
     println!("  episodes: {} ({:.1} per evaluation)", total.episodes, f64::from(total.episodes) / n);
-    println!(
-        "  resets: {} of them, p50 {:.2} s, p90 {:.2} s, max {:.2} s",
-        resets.len(),
-        pct(50.0),
-        pct(90.0),
-        resets.last().copied().unwrap_or(0.0)
-    );
+    println!("  resets: {} of them, p50 {:.2} s, p90 {:.2} s, max {:.2} s", resets.len(), p50, p90, max);
     println!("  evaluations the rig stopped in (failed resets): {stopped}");
     println!("  computed in {cpu_s:.1} s of wall time");
     Ok(())

@@ -484,12 +484,22 @@ fn a_default_protocol_evaluation_on_the_card_completes_and_is_used_as_data() {
         .collect();
     assert_eq!(green.len() as u32, episodes, "{}", rig.state());
     assert!(green.iter().filter(|ms| **ms >= 4_900).count() >= 10, "at least 10 full 5 s episodes: {green:?} ms");
-    // The run's rig time in episodes is what the card's LED shows green (the device's clock, in
-    // ms: a sample or two per episode apart), and its resets took time.
+    // The run's rig time in episodes is the samples the bridge ran them for, as the recorder (in
+    // another process) heard them: every RUNNING state, and the failing sample of a failed
+    // episode. Counted in samples, so no machine load moves it. Its resets took time.
+    let (mut running, mut failed) = (0u64, 0u64);
+    for m in furuta_recorder::BagReader::open(rig.dir.join("run/bag")).unwrap().messages().unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic == "/qube/state" {
+            let state = <furuta_msgs::QubeState as furuta_msgs::RosMessage>::from_cdr(&m.data).unwrap();
+            running += u64::from(state.status == furuta_msgs::QubeState::STATUS_RUNNING);
+            failed += u64::from(state.status == furuta_msgs::QubeState::STATUS_FAILED);
+        }
+    }
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(rig.dir.join("run/summary.json")).unwrap()).unwrap();
-    let led_s = green.iter().sum::<u64>() as f64 / 1e3;
     let episode_s = summary["episode_s"].as_f64().unwrap();
-    assert!((episode_s - led_s).abs() <= 0.01 * green.len() as f64, "{episode_s} rig-s in episodes; the LED was green {led_s} s");
+    let heard_s = (running + failed) as f64 / 500.0;
+    assert!((episode_s - heard_s).abs() < 1e-6, "{episode_s} rig-s in episodes; the bag holds {heard_s} s of episode samples");
     assert!(summary["reset_s"].as_f64().unwrap() > 1.0, "the first reset swings the pendulum up: {summary}");
     // The bag, recorded in another process over DDS, holds every sample: the judge run again on it
     // reproduces every recorded episode result and the evaluation exactly.

@@ -297,17 +297,23 @@ pub fn build_node(kind: &str, configs: &Configs, options: &NodeOptions) -> Built
 /// A built node and its readiness rules.
 pub type Built = Result<(Box<dyn Node>, Vec<Ready>), LaunchError>;
 
-fn build_plant(configs: &Configs, options: &NodeOptions) -> Built {
-    if options.time_scale != 1.0 {
-        if options.profile == "qube" {
-            return Err(LaunchError::Usage("-p time_scale: simulation only; a Qube runs in real time (its card's clock)".into()));
-        }
-        if !options.realtime || options.inner_loop == InnerLoopOption::Dds {
-            return Err(LaunchError::Usage(
-                "-p time_scale: needs -p timing:=realtime with the local loop (a lockstep plant runs as fast as it can already)".into(),
-            ));
-        }
+/// `-p time_scale` other than 1 is for the simulated realtime plant with its local loop only.
+fn check_time_scale(options: &NodeOptions) -> Result<(), LaunchError> {
+    if options.time_scale == 1.0 {
+        return Ok(());
     }
+    let why = if options.profile == "qube" {
+        "simulation only; a Qube runs in real time (its card's clock)"
+    } else if !options.realtime || options.inner_loop == InnerLoopOption::Dds {
+        "needs -p timing:=realtime with the local loop (a lockstep plant runs as fast as it can already)"
+    } else {
+        return Ok(());
+    };
+    Err(LaunchError::Usage(format!("-p time_scale: {why}")))
+}
+
+fn build_plant(configs: &Configs, options: &NodeOptions) -> Built {
+    check_time_scale(options)?;
     if options.profile == "qube" || options.realtime {
         let cfg = bridge_config(configs)?;
         let ready_box = configs.evaluator.initial_state_range_deg;
@@ -530,9 +536,7 @@ fn check_viewer(configs: &Configs, _options: &NodeOptions) -> Result<(), LaunchE
 /// The Qube: the settings and the SDK's symbols, without opening the card; any other plant is built.
 fn check_plant(configs: &Configs, node_options: &NodeOptions) -> Result<(), LaunchError> {
     if node_options.profile == "qube" {
-        if node_options.time_scale != 1.0 {
-            return Err(LaunchError::Usage("-p time_scale: simulation only; a Qube runs in real time (its card's clock)".into()));
-        }
+        check_time_scale(node_options)?;
         bridge_config(configs)?;
         furuta_qube::check_library(&node_options.card).map_err(qube_error)?;
         return Ok(());

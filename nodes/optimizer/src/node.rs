@@ -470,6 +470,39 @@ mod tests {
         OptimizerNode::new("optimizer", Optimizer::new(cfg).unwrap(), "mobo-gm", vec!["performance".into(), "gain_margin".into()])
     }
 
+    /// The training's rig time over two rigs, an abandoned attempt included, summed by hand; and
+    /// the last `/diagnostics` the node published says the same.
+    #[test]
+    fn rig_time_sums_each_rig_and_the_abandoned_attempts_and_goes_on_diagnostics() {
+        let mut n = node(OptimizerConfig { n_init: 4, iterations: 0, ..Default::default() });
+        let mut p = Probe::default();
+        n.on_start(&mut p).unwrap();
+        // (rig, kind, episode s, reset s) of the answers, in order; the abandoned one is tried again.
+        let answers = [
+            ("/rig1/evaluator", "gain", 50.0, 20.0),
+            ("/rig2/evaluator", "gain", 40.0, 30.5),
+            ("/rig1/evaluator", ABANDONED_KIND, 7.5, 2.0),
+            ("/rig1/evaluator", "gain", 10.0, 1.0),
+        ];
+        for (rig, kind, episode_time, reset_time) in answers {
+            let c = candidates(&p).last().unwrap().clone();
+            let Message::Evaluation(e) = evaluation(&c, kind, 0.5) else { unreachable!() };
+            let e = Evaluation { rig: rig.into(), episode_time, reset_time, ..e };
+            n.on_message("", &e.into(), &mut p).unwrap();
+        }
+        let (total, rigs) = n.checkpoint_data().rig_time();
+        assert_eq!((total.episode_s, total.reset_s, total.rig_s), (107.5, 53.5, 161.0));
+        assert_eq!((total.evaluations, total.abandoned), (3, 1));
+        assert_eq!(rigs.iter().map(|r| r.rig.as_str()).collect::<Vec<_>>(), ["/rig1/evaluator", "/rig2/evaluator"]);
+        assert_eq!((rigs[0].rig_s, rigs[0].evaluations, rigs[0].abandoned), (90.5, 2, 1));
+        assert_eq!((rigs[1].rig_s, rigs[1].evaluations, rigs[1].abandoned), (70.5, 1, 0));
+        let last = p.messages().rev().find_map(|m| if let Message::DiagnosticArray(d) = m { Some(d.clone()) } else { None }).unwrap();
+        let value = |i: usize, key: &str| last.status[i].values.iter().find(|kv| kv.key == key).unwrap().value.clone();
+        assert_eq!(last.status.len(), 3, "the total and one status per rig");
+        assert_eq!((value(0, "rig_s"), value(0, "evaluations"), value(0, "abandoned")), ("161.000".into(), "3".into(), "1".into()));
+        assert_eq!(value(2, "rig_s"), "70.500");
+    }
+
     #[test]
     fn an_abandoned_evaluation_is_not_observed_and_its_candidate_is_tried_again() {
         let mut n = node(OptimizerConfig { n_init: 2, iterations: 0, ..Default::default() });

@@ -303,7 +303,8 @@ impl std::fmt::Debug for SimRig {
 }
 
 impl SimRig {
-    /// `time_scale` S ≥ 1 (checked by the caller): one sample every Ts / S of wall time.
+    /// `time_scale` S ≥ 1 (checked by the caller): one sample every Ts / S of wall time; infinite:
+    /// no clock at all, each `read` at once (the unpaced rig, `unpaced.rs`).
     pub fn new(
         plant_cfg: &PlantConfig,
         profile: &str,
@@ -443,5 +444,18 @@ mod tests {
         rig.prepare(&request("standard"));
         let bare = Plant::new(&plant_cfg, "twin", "standard", 0, hanging).unwrap();
         assert_eq!(rig.plant.coefficients(), bare.coefficients(), "taken off again");
+    }
+
+    /// A twin driven until it diverges (its arm past `max_arm_angle`) fails the rig with the
+    /// plant's reason, as a card that errs; it does not go on reading a frozen plant.
+    #[test]
+    fn a_twin_that_diverges_is_a_rig_error_naming_why() {
+        let plant_cfg = PlantConfig::default();
+        let mut rig = SimRig::new(&plant_cfg, "twin", &BridgeConfig::default(), 3, f64::INFINITY).unwrap();
+        let full = Outputs { volts: 10.0, enable: true, led: Led::Running };
+        let error = (0..10_000_000).find_map(|_| rig.write(&full).and_then(|()| rig.read()).err());
+        let error = error.expect("10 V for long enough spins the arm past max_arm_angle").to_string();
+        assert!(error.contains("simulated twin failed") && error.contains("max_arm_angle"), "{error}");
+        assert!(rig.read().is_err(), "and stays failed");
     }
 }

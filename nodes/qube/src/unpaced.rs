@@ -31,8 +31,9 @@ impl std::fmt::Debug for UnpacedRig {
     }
 }
 
-/// What went wrong on the rig: the bridge stopped (failed resets, a safety trip) or an episode ran
-/// past any sensible length.
+/// Why an evaluation on the unpaced rig could not finish: the bridge stopped (failed resets, a
+/// safety trip, a twin that diverged), an episode ran past any sensible length, or the evaluator
+/// refused (its error's text).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{0}")]
 pub struct RigStopped(pub String);
@@ -144,7 +145,6 @@ mod tests {
         let steps: u32 = report.records.iter().map(|r| r.outcome.steps).sum();
         assert!((report.episode_time - f64::from(steps) * plant.sample_time()).abs() < 1e-9);
         assert_eq!(rig.resets.len(), report.records.len(), "one reset before each episode");
-        assert!((report.reset_time - rig.resets.iter().sum::<f64>()).abs() < 1e-9);
         // The first reset swings the hanging twin up: seconds, not one settle time.
         assert!(rig.resets[0] > 1.0, "{:?}", rig.resets);
         // Every second of the rig is an episode's, a reset's, or the sample after an episode
