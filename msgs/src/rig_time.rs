@@ -1,7 +1,9 @@
 //! The rig-time record a plant with an automatic reset puts on `/diagnostics` as each episode
 //! starts: which episode, the rig-seconds its reset took (every attempt), and the rig's running
 //! totals. The evaluator adds the resets to its evaluation's rig time; a viewer sees the totals.
-//! One place builds and reads it, so the two ends cannot drift apart.
+//! And the rig-lost record: whoever sees a rig die (the launcher of its process) says so, and the
+//! optimizer hands that rig's candidate to another. One place builds and reads each, so the two
+//! ends cannot drift apart.
 
 use crate::{DiagnosticStatus, KeyValue};
 
@@ -61,9 +63,47 @@ impl RigTime {
     }
 }
 
+/// The status name of a rig-lost record is `"<rig namespace>: rig lost"`.
+pub const LOST_SUFFIX: &str = ": rig lost";
+
+/// A rig that can no longer evaluate (its process ended, or it stalled): level STALE.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RigLost {
+    /// The rig's namespace (`/rig2`).
+    pub rig: String,
+    pub reason: String,
+}
+
+impl RigLost {
+    pub fn status(&self) -> DiagnosticStatus {
+        DiagnosticStatus {
+            level: DiagnosticStatus::STALE,
+            name: format!("{}{LOST_SUFFIX}", self.rig),
+            message: self.reason.clone(),
+            hardware_id: String::new(),
+            values: Vec::new(),
+        }
+    }
+
+    /// The record of a status, if it is one.
+    pub fn parse(status: &DiagnosticStatus) -> Option<Self> {
+        let rig = status.name.strip_suffix(LOST_SUFFIX)?;
+        (status.level == DiagnosticStatus::STALE).then(|| Self { rig: rig.to_string(), reason: status.message.clone() })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_rig_lost_record_reads_back_and_needs_its_level() {
+        let lost = RigLost { rig: "/rig2".into(), reason: "its process was killed by signal 9".into() };
+        let status = lost.status();
+        assert_eq!(status.name, "/rig2: rig lost");
+        assert_eq!(RigLost::parse(&status), Some(lost));
+        assert_eq!(RigLost::parse(&DiagnosticStatus { level: DiagnosticStatus::OK, ..status }), None);
+    }
 
     #[test]
     fn a_record_reads_back_exactly_and_other_statuses_are_not_records() {

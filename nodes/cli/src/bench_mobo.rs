@@ -28,6 +28,10 @@ pub struct BenchMoboArgs {
     /// icm | independent
     #[arg(long, default_value = "icm", value_parser = ["icm", "independent"])]
     pub model: String,
+    /// Evaluations run at once: the optimiser proposes for a free rig while the others are still
+    /// out (Kriging believer); they come back in the order they were sent.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub rigs: u32,
     /// One JSON object per evaluation instead of text.
     #[arg(long)]
     pub json: bool,
@@ -41,17 +45,19 @@ pub fn run(args: &BenchMoboArgs) -> anyhow::Result<()> {
         seed: args.seed,
         method: args.method.parse::<BenchMethod>()?,
         model: args.model.parse::<ModelKind>()?,
+        rigs: args.rigs as usize,
     };
     let json = args.json;
     if !json {
         println!(
-            "# {} method={} model={} seed={} init={} iters={}",
+            "# {} method={} model={} seed={} init={} iters={} rigs={}",
             opts.problem.name(),
             args.method,
             args.model,
             args.seed,
             args.init,
-            args.iters
+            args.iters,
+            args.rigs
         );
         println!("# eval  hypervolume   fit_s    acq_s");
     }

@@ -75,6 +75,13 @@ pub struct TrainArgs {
     /// counted in the twin's seconds. Refused for --plant qube.
     #[arg(long, value_name = "S", requires = "realtime", default_value_t = 1.0)]
     time_scale: f64,
+    /// Evaluate on N rigs at once, each under its namespace /rig1 … /rigN (its own plant,
+    /// controller and evaluator): the optimiser sends a free rig the next candidate while the
+    /// others are still out (Kriging believer). Composed: N rigs in lockstep in this process,
+    /// deterministic. With --distributed: one process (or three) per rig; a rig whose process ends
+    /// hands its candidate to another. With --plant qube: rig K is the card with id K-1.
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=16))]
+    rigs: u32,
     /// Serve the run live to Foxglove on this port (its WebSocket protocol, 127.0.0.1 only; `furuta
     /// node viewer -p address:=0.0.0.0` serves a lab network): every topic, CDR with ros2msg schemas.
     #[arg(long, value_name = "PORT")]
@@ -192,11 +199,12 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         from_checkpoint,
         progress: Some(progress),
         metadata,
+        rigs: furuta_graph::train::numbered_rigs(args.rigs as usize),
     };
     let viewer = match args.viewer {
         Some(port) => {
             let cfg = furuta_viewer::ViewerConfig { port, ..Default::default() };
-            let node = furuta_viewer::ViewerNode::start("viewer", &cfg, &topics::graph())
+            let node = furuta_viewer::ViewerNode::start("viewer", &cfg, &rig_topics(args.rigs))
                 .map_err(|e| if e.is_input() { input_error(e.to_string()) } else { anyhow::anyhow!(e) })?;
             eprintln!("viewer: Foxglove WebSocket on ws://{}", node.local_addr());
             Some(Box::new(node) as Box<dyn furuta_runtime::Node>)
@@ -214,47 +222,65 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The node processes of a distributed training (plant, controller, evaluator), configured from the
-/// run's own parameters.yaml.
+/// Every topic of a training on `rigs` rigs (each rig's under its namespace).
+fn rig_topics(rigs: u32) -> Vec<furuta_runtime::TopicSpec> {
+    topics::graph_of_rigs(&furuta_graph::train::numbered_rigs(rigs as usize))
+}
+
+/// The node processes of a distributed training (per rig: plant, controller, evaluator, or the
+/// realtime rig's one process), configured from the run's own parameters.yaml. A rig's processes
+/// are named after its namespace (`/rig2/plant+evaluator`).
 fn simulation_processes(training: &Training, args: &TrainArgs, domain: u16) -> LaunchPlan {
     let params = training.out().join(furuta_graph::train::PARAMETERS_FILE).display().to_string();
-    let node = |kind: &str, extra: Vec<String>| {
-        let mut ros_args = vec!["--params-file".to_string(), params.clone()];
-        ros_args.extend(extra.into_iter().flat_map(|p| ["-p".to_string(), p]));
-        NodeProcess::furuta_node(kind, ros_args)
-    };
-    let mut plant = vec![format!("profile:={}", args.sim.plant.as_str()), format!("joint_state_every:={}", args.joint_states_every)];
-    // The Qube is realtime by nature (its card's clock); the simulation when asked.
-    if args.realtime || args.sim.plant == crate::common::Profile::Qube {
-        plant.push("timing:=realtime".into());
-    }
-    if args.swing_up_reset {
-        plant.push("reset:=swing_up".into());
-    }
-    if args.time_scale != 1.0 {
-        plant.push(format!("time_scale:={}", args.time_scale));
+    let mut nodes = Vec::new();
+    for (k, namespace) in training.rig_namespaces().iter().enumerate() {
+        let node = |kind: &str, extra: Vec<String>| {
+            let mut ros_args = vec!["--params-file".to_string(), params.clone()];
+            if !namespace.is_empty() {
+                ros_args.extend(["-r".to_string(), format!("__ns:={namespace}")]);
+            }
+            ros_args.extend(extra.into_iter().flat_map(|p| ["-p".to_string(), p]));
+            let mut process = NodeProcess::furuta_node(kind, ros_args);
+            process.name = format!("{namespace}{}{kind}", if namespace.is_empty() { "" } else { "/" });
+            process
+        };
+        let mut plant =
+            vec![format!("profile:={}", args.sim.plant.as_str()), format!("joint_state_every:={}", args.joint_states_every)];
+        // The Qube is realtime by nature (its card's clock); the simulation when asked.
+        if args.realtime || args.sim.plant == crate::common::Profile::Qube {
+            plant.push("timing:=realtime".into());
+        }
+        if args.sim.plant == crate::common::Profile::Qube && args.rigs > 1 {
+            plant.push(format!("card_id:={k}"));
+        }
+        if args.swing_up_reset {
+            plant.push("reset:=swing_up".into());
+        }
+        if args.time_scale != 1.0 {
+            plant.push(format!("time_scale:={}", args.time_scale));
+        }
+        let mut evaluator =
+            vec![format!("scenario:={}", args.scenario), format!("evaluator:robustness_kind:={}", training.method().robustness().as_str())];
+        let realtime = args.realtime || args.sim.plant == crate::common::Profile::Qube;
+        if realtime && !args.dds_loop {
+            // The rig: plant (with the law in its loop) and evaluator in one process, so the 500 Hz
+            // loop and its judgement never cross a network hop. A recorder here hears every sample.
+            plant.append(&mut evaluator);
+            if args.record != "none" {
+                plant.push("telemetry_listeners:=1".into());
+            }
+            nodes.push(node("plant+evaluator", plant));
+        } else {
+            if args.dds_loop {
+                plant.push("loop:=dds".into());
+            }
+            nodes.extend([node("plant", plant), node("controller", vec![]), node("evaluator", evaluator)]);
+        }
     }
     let mut env = vec![("ROS_DOMAIN_ID".into(), domain.to_string())];
     if let Some(lib) = &args.hil_library {
         env.push((furuta_qube_env().into(), lib.display().to_string()));
     }
-    let mut evaluator =
-        vec![format!("scenario:={}", args.scenario), format!("evaluator:robustness_kind:={}", training.method().robustness().as_str())];
-    let realtime = args.realtime || args.sim.plant == crate::common::Profile::Qube;
-    let nodes = if realtime && !args.dds_loop {
-        // The rig: plant (with the law in its loop) and evaluator in one process, so the 500 Hz
-        // loop and its judgement never cross a network hop. A recorder here hears every sample.
-        plant.append(&mut evaluator);
-        if args.record != "none" {
-            plant.push("telemetry_listeners:=1".into());
-        }
-        vec![node("plant+evaluator", plant)]
-    } else {
-        if args.dds_loop {
-            plant.push("loop:=dds".into());
-        }
-        vec![node("plant", plant), node("controller", vec![]), node("evaluator", evaluator)]
-    };
     LaunchPlan { file: "furuta train --distributed".into(), args: Default::default(), nodes, env }
 }
 
@@ -278,17 +304,24 @@ fn train_distributed(
         dds.domain_id = domain;
     }
     dds.handle_signals = true;
-    // The optimiser speaks first, and the recorder must hear the loop from its first sample.
-    dds.ready = vec![
-        Ready::Subscribers { topic: topics::CANDIDATE.into(), count: 1 },
-        Ready::Publishers { topic: topics::EVALUATION.into(), count: 1 },
-        Ready::Publishers { topic: topics::STATE.into(), count: 1 },
-        Ready::Publishers { topic: topics::COMMAND.into(), count: 1 },
-        Ready::Publishers { topic: topics::EPISODE_REQUEST.into(), count: 1 },
-    ];
-    dds.ready_timeout = std::time::Duration::from_secs(30);
     let mut training = Training::prepare(configs, options)?;
-    let topics = topics::graph();
+    // The optimiser speaks first, and the recorder must hear each rig's loop from its first sample.
+    dds.ready = training
+        .rig_namespaces()
+        .iter()
+        .flat_map(|ns| {
+            let t = |topic: &str| topics::in_namespace(ns, topic);
+            [
+                Ready::Subscribers { topic: t(topics::CANDIDATE), count: 1 },
+                Ready::Publishers { topic: t(topics::EVALUATION), count: 1 },
+                Ready::Publishers { topic: t(topics::STATE), count: 1 },
+                Ready::Publishers { topic: t(topics::COMMAND), count: 1 },
+                Ready::Publishers { topic: t(topics::EPISODE_REQUEST), count: 1 },
+            ]
+        })
+        .collect();
+    dds.ready_timeout = std::time::Duration::from_secs(30);
+    let topics = topics::graph_of_rigs(training.rig_namespaces());
     let mut exec = DdsExecutor::new(dds.clone())?;
     exec.add(training.optimizer_node())?;
     if let Some(recorder) = training.recorder_node(&topics)? {
@@ -297,12 +330,19 @@ fn train_distributed(
     if let Some(viewer) = viewer {
         exec.add(viewer)?;
     }
+    let several = training.rig_namespaces().len() > 1;
+    let (rig_watch, lost_rigs) = furuta_graph::rig_watch::RigWatch::new();
+    if several {
+        exec.add(Box::new(rig_watch))?;
+    }
 
     let plan = simulation_processes(&training, args, dds.domain_id);
     let exe = std::env::current_exe()?;
     let mut supervisor = Supervisor::start(&plan, |_| exe.clone())?;
-    // A node process that ends, cleanly or not, stops the run (its evaluation cannot finish),
-    // rather than a hang.
+    // With one rig, a node process that ends, cleanly or not, stops the run (its evaluation cannot
+    // finish), rather than a hang. With several, the rig it belongs to is reported lost and the
+    // optimizer hands its candidate to another rig; the optimizer stops the run once none is left.
+    let namespaces = training.rig_namespaces().to_vec();
     let stop = exec.stop_handle();
     let done = Arc::new(AtomicBool::new(false));
     let watcher = {
@@ -310,11 +350,19 @@ fn train_distributed(
         std::thread::spawn(move || {
             let mut failure = None;
             while !done.load(Ordering::Relaxed) {
-                if failure.is_none()
-                    && let Some(f) = supervisor.ended()
-                {
-                    failure = Some(f);
-                    stop.stop();
+                for (name, how) in supervisor.newly_ended() {
+                    let rig = namespaces.iter().find(|ns| !ns.is_empty() && name.starts_with(&format!("{ns}/")));
+                    match rig {
+                        Some(rig) if several => {
+                            tracing::warn!("{how}: rig {rig} lost");
+                            lost_rigs.report(furuta_msgs::rig_time::RigLost { rig: rig.clone(), reason: how });
+                        }
+                        _ if failure.is_none() => {
+                            failure = Some(how);
+                            stop.stop();
+                        }
+                        _ => {}
+                    }
                 }
                 std::thread::sleep(std::time::Duration::from_millis(50));
             }

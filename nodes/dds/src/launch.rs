@@ -143,6 +143,10 @@ pub struct NodeOptions {
     pub inner_loop: InnerLoopOption,
     /// Rig seconds per wall second of a simulated realtime plant (`time_scale:=S`, S ≥ 1).
     pub time_scale: f64,
+    /// The process's namespace (`-r __ns:=/rig2`), "" for the root: a rig's evaluations carry it.
+    pub namespace: String,
+    /// The optimizer's rigs (`rigs:=[/rig1, /rig2]`); empty: one rig at the root.
+    pub rigs: Vec<String>,
 }
 
 /// `-p loop:=local|dds`: where time is real, the controller's law runs in the plant's own loop
@@ -175,6 +179,8 @@ impl Default for NodeOptions {
             reset_swing_up: false,
             inner_loop: InnerLoopOption::Local,
             time_scale: 1.0,
+            namespace: String::new(),
+            rigs: Vec::new(),
         }
     }
 }
@@ -226,6 +232,14 @@ impl NodeOptions {
                 self.method = value.into();
             }
             "iterations" => self.iterations = Some(value.parse().map_err(|_| bad("expected a count"))?),
+            "rigs" => {
+                // A ROS string array (`[/rig1, /rig2]`, quoted or not) or a comma-separated list.
+                let list = value.trim_start_matches('[').trim_end_matches(']');
+                self.rigs = list.split(',').map(|r| r.trim().trim_matches(|c| c == '"' || c == '\'').to_string()).filter(|r| !r.is_empty()).collect();
+                for rig in &self.rigs {
+                    furuta_optimizer::node::check_rig_namespace(rig).map_err(|e| bad(&e))?;
+                }
+            }
             "time_scale" => {
                 self.time_scale =
                     value.parse().ok().filter(|s: &f64| s.is_finite() && *s >= 1.0).ok_or_else(|| bad("expected a number ≥ 1"))?
@@ -362,14 +376,21 @@ fn build_optimizer(configs: &Configs, options: &NodeOptions) -> Built {
             resume: options.resume,
             profile: options.profile.clone(),
             scenario: options.scenario.clone(),
+            rigs: options.rigs.clone(),
             ..TrainOptions::new(method, out)
         },
     )?;
-    // It speaks first: wait for an evaluator to hear candidates and answer them.
-    let ready = vec![
-        Ready::Subscribers { topic: topics::CANDIDATE.into(), count: options.listeners },
-        Ready::Publishers { topic: topics::EVALUATION.into(), count: 1 },
-    ];
+    // It speaks first: wait for every rig's evaluator to hear candidates and answer them.
+    let rigs = if options.rigs.is_empty() { vec![String::new()] } else { options.rigs.clone() };
+    let ready = rigs
+        .iter()
+        .flat_map(|ns| {
+            [
+                Ready::Subscribers { topic: format!("{ns}{}", topics::CANDIDATE), count: options.listeners },
+                Ready::Publishers { topic: format!("{ns}{}", topics::EVALUATION), count: 1 },
+            ]
+        })
+        .collect();
     Ok((training.optimizer_node(), ready))
 }
 
@@ -399,6 +420,7 @@ fn build_evaluator(configs: &Configs, options: &NodeOptions) -> Built {
     }
     let node = EvaluatorNode::new("evaluator", configs.evaluator.clone(), configs.evaluator.robustness_kind, &options.scenario)
         .map_err(GraphError::from)?;
+    let node = if options.namespace.is_empty() { node } else { node.with_rig(&format!("{}/evaluator", options.namespace)) };
     let ready = if options.local_loop() { Ready::evaluator_of_local_loop(options.telemetry_listeners) } else { Ready::evaluator() };
     Ok((Box::new(node), ready))
 }
@@ -588,13 +610,27 @@ fn parse<S: AsRef<str>>(spec: &str, args: &[S], base: DdsOptions) -> Result<Pars
     let configs = Configs::from_params(params)?;
 
     let mut options = base;
-    if let Some(ns) = &ros.namespace {
+    options.remap = ros.remap.iter().cloned().collect();
+    if let Some(ns) = ros.namespace.as_deref().filter(|ns| *ns != "/") {
+        options.namespace = ns.to_string();
+        node_options.namespace = ns.to_string();
+        // A rig in a namespace has the graph's topics under it (`/rig2/qube/state`), as ROS 2
+        // puts a node's relative names; `/diagnostics` and `/rosout` stay global. A remap of the
+        // graph's name (or of the namespaced one) still wins.
+        for topic in topics::graph() {
+            let namespaced = topics::in_namespace(ns, &topic.name);
+            if namespaced == topic.name || options.remap.contains_key(&topic.name) {
+                continue;
+            }
+            let target = options.remap.get(&namespaced).cloned().unwrap_or(namespaced);
+            options.remap.insert(topic.name.clone(), target);
+        }
+    } else if let Some(ns) = &ros.namespace {
         options.namespace = ns.clone();
     }
     if let Some(name) = &ros.node_name {
         options.node_names = HashMap::from([(kinds[0].clone(), name.clone())]);
     }
-    options.remap = ros.remap.iter().cloned().collect();
     options.use_sim_time = node_options.use_sim_time;
     Ok(Parsed { kinds, configs, node_options, options })
 }

@@ -83,6 +83,8 @@ pub struct EvaluatorNode {
     resets: BTreeMap<(u32, u32), f64>,
     /// Reports of every candidate evaluated, for callers that run the node in-process.
     pub reports: Vec<EvaluationReport>,
+    /// What its evaluations carry as `rig`.
+    rig: String,
 }
 
 impl std::fmt::Debug for EvaluatorNode {
@@ -104,7 +106,15 @@ impl EvaluatorNode {
             next_episode_id: 0,
             resets: BTreeMap::new(),
             reports: Vec::new(),
+            rig: name.to_string(),
         })
+    }
+
+    /// The rig name its evaluations carry (default: the node's name), e.g. `/rig2/evaluator` for
+    /// the evaluator of a rig in namespace `/rig2`.
+    pub fn with_rig(mut self, rig: &str) -> Self {
+        self.rig = rig.to_string();
+        self
     }
 
     /// Start the next queued candidate if idle, and issue episodes until one is running.
@@ -146,7 +156,7 @@ impl EvaluatorNode {
                 }
                 Next::Done(mut report) => {
                     report.reset_time = take_resets(&mut self.resets, &current.evaluator);
-                    let message = Evaluation { rig: self.name.clone(), ..evaluation_message(&report) };
+                    let message = Evaluation { rig: self.rig.clone(), ..evaluation_message(&report) };
                     ctx.publish(topics::EVALUATION, message.into());
                     self.reports.push(report);
                     self.next_episode_id = self.next_episode_id.max(current.evaluator.next_episode_id());
@@ -167,7 +177,7 @@ impl EvaluatorNode {
                             episodes,
                             episode_time,
                             reset_time,
-                            rig: self.name.clone(),
+                            rig: self.rig.clone(),
                             ..rejected(&candidate)
                         }
                         .into(),

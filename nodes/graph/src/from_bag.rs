@@ -87,18 +87,27 @@ impl RecordedRun {
         let seed: u64 = field("seed")?.parse().map_err(|e| GraphError::Inconsistent(format!("bag {}: seed: {e}", bag.display())))?;
         let (scenario, profile) = (field("scenario")?, field("plant_profile")?);
 
-        let mut pending: Option<Candidate> = None;
+        // Every rig's candidates and evaluations (`/optimizer/candidate`, `/rig2/optimizer/candidate`, …).
+        let rig_of = |topic: &str| {
+            topic.strip_suffix(topics::CANDIDATE).or_else(|| topic.strip_suffix(topics::EVALUATION)).map(str::to_string)
+        };
+        let wanted: Vec<String> = reader.channels().map(|c| c.topic.clone()).filter(|t| rig_of(t).is_some()).collect();
+        let mut pending: HashMap<String, Candidate> = HashMap::new();
         let mut evaluations = Vec::new();
-        for m in reader.read(&ReadFilter::topics([topics::CANDIDATE, topics::EVALUATION])).map_err(&err)? {
+        for m in reader.read(&ReadFilter::topics(wanted)).map_err(&err)? {
             let m = m.map_err(&err)?;
+            let rig = rig_of(&m.channel.topic).unwrap_or_default();
             match decode(bag, &m)? {
-                Message::Candidate(c) => pending = Some(c),
+                Message::Candidate(c) => {
+                    pending.insert(rig, c);
+                }
                 Message::Evaluation(e) => {
-                    // As the optimiser pairs them: the evaluation of the pending candidate.
+                    // As the optimiser pairs them: the evaluation of the rig's pending candidate.
                     // An abandoned one is not data: the optimiser sent its candidate again.
-                    if let Some(c) = pending.take_if(|c| c.candidate_id == e.candidate_id && c.gains == e.gains)
+                    if pending.get(&rig).is_some_and(|c| c.candidate_id == e.candidate_id && c.gains == e.gains)
                         && e.robustness_kind != furuta_optimizer::node::ABANDONED_KIND
                     {
+                        let c = pending.remove(&rig).expect("checked");
                         evaluations.push((c, e));
                     }
                 }
@@ -124,6 +133,7 @@ impl RecordedRun {
             observations,
             method_name: self.method.name().to_string(),
             abandoned: Vec::new(),
+            pending: Vec::new(),
         })
     }
 

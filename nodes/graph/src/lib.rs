@@ -8,6 +8,7 @@ pub mod direct;
 pub mod from_bag;
 pub mod graph;
 pub mod report;
+pub mod rig_watch;
 pub mod scenarios;
 pub mod train;
 

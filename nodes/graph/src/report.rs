@@ -339,14 +339,18 @@ fn summary(result: &TrainResult, elbow: Option<&Observation>, files: &RunFiles) 
     }
     let _ = writeln!(s, "## Pareto front\n");
     let names = &result.front.objective_names;
-    let _ = writeln!(s, "| candidate | θ | {} | outlier |", names.join(" | "));
-    let _ = writeln!(s, "|---|---|{}---|", "---|".repeat(names.len()));
+    // With several rigs, which one evaluated each point.
+    let several_rigs = result.checkpoint.rig_time().1.len() > 1;
+    let (rig_head, rig_rule) = if several_rigs { (" rig |", "---|") } else { ("", "") };
+    let _ = writeln!(s, "| candidate |{rig_head} θ | {} | outlier |", names.join(" | "));
+    let _ = writeln!(s, "|---|{rig_rule}---|{}---|", "---|".repeat(names.len()));
     for (o, p) in result.checkpoint.observations.iter().zip(&result.front.points) {
         if p.on_front {
             let ys: Vec<String> = o.objectives.iter().map(|y| format!("{y:.3}")).collect();
+            let rig = if several_rigs { format!(" `{}` |", o.evaluation.rig) } else { String::new() };
             let _ = writeln!(
                 s,
-                "| {} | [{:.3}, {:.3}, {:.3}, {:.3}] | {} | {} |",
+                "| {} |{rig} [{:.3}, {:.3}, {:.3}, {:.3}] | {} | {} |",
                 o.candidate_id,
                 o.gains[0],
                 o.gains[1],

@@ -15,7 +15,7 @@ use furuta_optimizer::{Method, Optimizer, OptimizerConfig};
 use furuta_plant::node::PlantNode;
 use furuta_recorder::node::RecorderNode;
 use furuta_recorder::{BagInfo, WriterOptions};
-use furuta_runtime::{ComposedExecutor, Node, RunStats, TopicSpec};
+use furuta_runtime::{ComposedExecutor, Node, RunStats, TopicSpec, topics};
 
 use crate::graph::Shared;
 use crate::{Configs, GraphError};
@@ -175,6 +175,9 @@ pub struct TrainOptions {
     pub progress: Option<ProgressFn>,
     /// Extra MCAP metadata (e.g. the command line).
     pub metadata: BTreeMap<String, String>,
+    /// The namespaces of the rigs evaluating at once (`/rig1`, `/rig2`, …: see [`numbered_rigs`]);
+    /// empty: one rig at the graph's root, with the graph's own topic names.
+    pub rigs: Vec<String>,
 }
 
 impl TrainOptions {
@@ -195,6 +198,7 @@ impl TrainOptions {
             from_checkpoint: None,
             progress: None,
             metadata: BTreeMap::new(),
+            rigs: Vec::new(),
         }
     }
 }
@@ -317,6 +321,8 @@ pub struct Training {
     recorder: Option<(Rc<RefCell<RecorderNode>>, PathBuf)>,
     seed: u64,
     started: Instant,
+    /// The rigs' namespaces ("" alone: one rig at the root).
+    rigs: Vec<String>,
 }
 
 impl std::fmt::Debug for Training {
@@ -391,6 +397,11 @@ impl Training {
             OptimizerNode::new("optimizer", optimizer, opts.method.name(), opts.method.objective_names())
         };
         let seed = optimizer.optimizer().config().seed;
+        let (optimizer, rigs) = if opts.rigs.is_empty() {
+            (optimizer, vec![String::new()])
+        } else {
+            (optimizer.with_rigs(&opts.rigs).map_err(|e| GraphError::Inconsistent(format!("rigs: {e}")))?, opts.rigs.clone())
+        };
         let mut optimizer = optimizer.with_checkpoint(checkpoint_path);
         if let Some(progress) = opts.progress.take() {
             optimizer = optimizer.with_progress(progress);
@@ -409,7 +420,13 @@ impl Training {
             recorder: None,
             seed,
             started,
+            rigs,
         })
+    }
+
+    /// The rigs' namespaces: `/rig1`, `/rig2`, …, or "" alone for one rig at the graph's root.
+    pub fn rig_namespaces(&self) -> &[String] {
+        &self.rigs
     }
 
     /// The run's seed (optimiser and evaluator).
@@ -430,14 +447,28 @@ impl Training {
         Shared::boxed(&self.optimizer)
     }
 
-    /// The evaluator, controller and simulated plant of this run.
+    /// The evaluator, controller and simulated plant of this run (of its one rig at the root).
     pub fn simulation_nodes(&self) -> Result<Vec<Box<dyn Node>>, GraphError> {
+        Ok(self.rig_nodes("")?.into_iter().map(|(node, _)| node).collect())
+    }
+
+    /// The evaluator, controller and simulated plant of the rig in `namespace`, each with the
+    /// remap that puts its topics there (the composed executor's `-r`).
+    pub fn rig_nodes(&self, namespace: &str) -> Result<Vec<(Box<dyn Node>, HashMap<String, String>)>, GraphError> {
         let c = &self.configs;
-        Ok(vec![
-            Box::new(EvaluatorNode::new("evaluator", c.evaluator.clone(), self.method.robustness(), &self.scenario)?),
+        let evaluator = EvaluatorNode::new("evaluator", c.evaluator.clone(), self.method.robustness(), &self.scenario)?;
+        let nodes: Vec<Box<dyn Node>> = vec![
+            Box::new(if namespace.is_empty() { evaluator } else { evaluator.with_rig(&format!("{namespace}/evaluator")) }),
             Box::new(ControllerNode::new("controller", c.controller.clone())?),
             Box::new(PlantNode::new("plant", c.plant.clone(), &self.profile, self.joint_state_every)?),
-        ])
+        ];
+        Ok(nodes
+            .into_iter()
+            .map(|node| {
+                let remap = topics::namespace_remap(namespace, &node.interface());
+                (node, remap)
+            })
+            .collect())
     }
 
     /// The recorder of this run, into a new bag directory of the run (`bag`, then `bag_resume_N`,
@@ -465,6 +496,12 @@ impl Training {
             ("evaluator".to_string(), serde_yaml_ng::to_string(&c.evaluator).unwrap_or_default()),
             ("optimizer".to_string(), serde_yaml_ng::to_string(self.optimizer.borrow().optimizer().config()).unwrap_or_default()),
         ]);
+        // Each rig's streams (`/rig2/qube/state`, …).
+        let excluded: Vec<String> = self
+            .rigs
+            .iter()
+            .flat_map(|ns| self.record.excluded_topics().iter().map(|t| topics::in_namespace(ns, t)))
+            .collect();
         let recorder = RecorderNode::create(
             "recorder",
             &bag_dir,
@@ -475,7 +512,7 @@ impl Training {
         )
         .map_err(|e| GraphError::Run(format!("recorder: {e}")))?
         .with_filter(self.bag.filter.clone())
-        .excluding(self.record.excluded_topics());
+        .excluding(&excluded.iter().map(String::as_str).collect::<Vec<_>>());
         let recorder = Rc::new(RefCell::new(recorder));
         let node = Shared::boxed(&recorder);
         self.recorder = Some((recorder, bag_dir));
@@ -531,6 +568,11 @@ impl Training {
     }
 }
 
+/// The namespaces of `n` rigs: none for one (the graph's root), else `/rig1` … `/rigN`.
+pub fn numbered_rigs(n: usize) -> Vec<String> {
+    if n <= 1 { Vec::new() } else { (1..=n).map(topics::rig_namespace).collect() }
+}
+
 /// Run (or resume) a training in `opts.out` over the composed graph.
 pub fn train(configs: &Configs, opts: TrainOptions) -> Result<TrainResult, GraphError> {
     train_with(configs, opts, Vec::new())
@@ -542,8 +584,10 @@ pub fn train_with(configs: &Configs, opts: TrainOptions, extra: Vec<Box<dyn Node
     let mut exec = ComposedExecutor::new();
     let none = HashMap::new();
     exec.add(training.optimizer_node(), &none)?;
-    for node in training.simulation_nodes()? {
-        exec.add(node, &none)?;
+    for namespace in training.rig_namespaces().to_vec() {
+        for (node, remap) in training.rig_nodes(&namespace)? {
+            exec.add(node, &remap)?;
+        }
     }
     if let Some(recorder) = training.recorder_node(&exec.topics())? {
         exec.add(recorder, &none)?;

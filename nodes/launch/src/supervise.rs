@@ -23,6 +23,8 @@ const GRACE: Duration = Duration::from_secs(5);
 pub struct Supervisor {
     children: Vec<(String, Child, bool)>,
     printers: Vec<std::thread::JoinHandle<()>>,
+    /// Which children [`Supervisor::newly_ended`] has reported.
+    reported: Vec<bool>,
 }
 
 fn prefix_lines(name: String, stream: impl Read + Send + 'static, to_stderr: bool) -> std::thread::JoinHandle<()> {
@@ -40,7 +42,7 @@ fn prefix_lines(name: String, stream: impl Read + Send + 'static, to_stderr: boo
 impl Supervisor {
     /// Start every node of `plan`; `resolve(exec)` gives the program for an `exec` attribute.
     pub fn start(plan: &LaunchPlan, resolve: impl Fn(&str) -> PathBuf) -> Result<Self, LaunchError> {
-        let mut supervisor = Supervisor { children: Vec::new(), printers: Vec::new() };
+        let mut supervisor = Supervisor { children: Vec::new(), printers: Vec::new(), reported: Vec::new() };
         for node in &plan.nodes {
             let program = resolve(&node.exec);
             let spawned = Command::new(&program)
@@ -70,6 +72,7 @@ impl Supervisor {
                 supervisor.printers.push(prefix_lines(node.name.clone(), err, true));
             }
             supervisor.children.push((node.name.clone(), child, node.shutdown_on_exit));
+            supervisor.reported.push(false);
         }
         Ok(supervisor)
     }
@@ -82,6 +85,19 @@ impl Supervisor {
             Ok(Some(status)) => Some(format!("{name} exited ({status})")),
             _ => None,
         })
+    }
+
+    /// The nodes that ended since the last call, each once, as (name, how it ended): a training
+    /// with several rigs goes on without a rig whose process ended.
+    pub fn newly_ended(&mut self) -> Vec<(String, String)> {
+        let mut out = Vec::new();
+        for ((name, child, _), reported) in self.children.iter_mut().zip(&mut self.reported) {
+            if !*reported && let Ok(Some(status)) = child.try_wait() {
+                *reported = true;
+                out.push((name.clone(), format!("{name} exited ({status})")));
+            }
+        }
+        out
     }
 
     /// Stop every node (SIGINT, then SIGKILL after the grace period) and return the launch's exit

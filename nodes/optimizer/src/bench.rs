@@ -58,6 +58,10 @@ pub struct BenchOptions {
     pub seed: u64,
     pub method: BenchMethod,
     pub model: ModelKind,
+    /// Evaluations run at once (rigs). With more than 1 the optimiser proposes while the others
+    /// are still out (its Kriging believer); evaluations take equal time, so they come back in
+    /// the order they were sent.
+    pub rigs: usize,
 }
 
 /// One line of output per evaluation.
@@ -128,9 +132,17 @@ pub fn run<F: FnMut(&EvalRecord)>(o: &BenchOptions, mut on_eval: F) -> Result<Be
     let mut neg: Vec<Vec<f64>> = Vec::with_capacity(total);
     let (mut fit_sum, mut acq_sum, mut model_iters) = (0.0, 0.0, 0usize);
     let mut hv = 0.0;
+    // Sent and not yet back, oldest first, with the timing of the suggestion that made each.
+    let mut out: std::collections::VecDeque<(Vec<f64>, crate::IterTiming)> = std::collections::VecDeque::new();
+    let mut sent = 0;
     for k in 0..total {
-        let x = opt.suggest()?;
-        let t = opt.last_timing();
+        while sent < total && out.len() < o.rigs.max(1) {
+            let pending: Vec<Vec<f64>> = out.iter().map(|(x, _)| x.clone()).collect();
+            let x = opt.suggest_with_pending(&pending)?;
+            out.push_back((x, opt.last_timing()));
+            sent += 1;
+        }
+        let (x, t) = out.pop_front().expect("one is out");
         let y = o.problem.evaluate(&x);
         let yn: Vec<f64> = y.iter().map(|v| -v).collect();
         opt.observe(&x, &yn)?;
@@ -172,7 +184,7 @@ mod tests {
     #[test]
     fn records_have_the_promised_keys_and_a_final_marker() {
         let o =
-            BenchOptions { problem: Problem::BraninCurrin, iters: 2, init: 4, seed: 1, method: BenchMethod::Ehi, model: ModelKind::Icm };
+            BenchOptions { problem: Problem::BraninCurrin, iters: 2, init: 4, seed: 1, method: BenchMethod::Ehi, model: ModelKind::Icm, rigs: 1 };
         let mut lines = vec![];
         let s = run(&o, |r| lines.push(serde_json::to_value(r).unwrap())).unwrap();
         assert_eq!(lines.len(), 6);

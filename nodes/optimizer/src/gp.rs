@@ -320,6 +320,32 @@ impl Gp {
         Ok(Self { spec, params, y_mean, y_scale, train, cond })
     }
 
+    /// The same GP, its hyperparameters and its standardisation kept, conditioned on `x`, `y` as
+    /// well (the Kriging believer's beliefs: recomputing the standardisation over them would
+    /// shrink the model's scale in original units, since beliefs sit at the posterior mean).
+    pub fn with_data(&self, x: &[Vec<f64>], y: &[Vec<f64>]) -> Result<Self> {
+        let (n, m) = (self.n(), self.spec.outputs);
+        if y.len() != x.len() {
+            return Err(OptError::Dimension { what: "GP outputs (rows)", expected: x.len(), got: y.len() });
+        }
+        if x.iter().any(|xi| xi.len() != self.spec.dim) || y.iter().any(|yi| yi.len() != m) {
+            return Err(OptError::Dimension { what: "added GP data", expected: self.spec.dim, got: x.first().map_or(0, Vec::len) });
+        }
+        if x.iter().flatten().chain(y.iter().flatten()).any(|v| !v.is_finite()) {
+            return Err(OptError::NonFinite { what: "added GP data" });
+        }
+        let all: Vec<Vec<f64>> = self.train.x.iter().chain(x).cloned().collect();
+        let total = all.len();
+        let ys = DVector::from_fn(m * total, |k, _| {
+            let (a, i) = (k / total, k % total);
+            if i < n { self.train.ys[a * n + i] } else { (y[i - n][a] - self.y_mean[a]) / self.y_scale[a] }
+        });
+        let dist2 = (0..self.spec.dim).map(|k| DMatrix::from_fn(total, total, |i, j| (all[i][k] - all[j][k]).powi(2))).collect();
+        let train = Train { x: all, ys, dist2 };
+        let cond = condition(&self.spec, &train, &self.params)?;
+        Ok(Self { spec: self.spec.clone(), params: self.params.clone(), y_mean: self.y_mean.clone(), y_scale: self.y_scale.clone(), train, cond })
+    }
+
     pub fn spec(&self) -> &GpSpec {
         &self.spec
     }
@@ -832,6 +858,37 @@ mod tests {
             }
             assert!((gp.log_marginal_likelihood(&p).unwrap() - lml).abs() < 1e-8, "lml m={m}");
         }
+    }
+
+    /// Added data is standardised with the first data's mean and scale: the dense posterior of
+    /// all the data in those units, mapped back, is what the GP predicts.
+    #[test]
+    fn added_data_keeps_the_standardisation_of_the_first() {
+        let spec = GpSpec::new(3, 2, 1);
+        let (x, y) = data(14, 3, 2, 6);
+        let (x1, y1, x2, y2) = (x[..10].to_vec(), y[..10].to_vec(), x[10..].to_vec(), y[10..].to_vec());
+        let p = random_params(&spec, 4);
+        let gp = Gp::new(spec.clone(), x1, &y1, p.clone()).unwrap().with_data(&x2, &y2).unwrap();
+        let (mu, sd): (Vec<f64>, Vec<f64>) = (0..2)
+            .map(|j| {
+                let mean = y1.iter().map(|r| r[j]).sum::<f64>() / 10.0;
+                let var = y1.iter().map(|r| (r[j] - mean).powi(2)).sum::<f64>() / 9.0;
+                (mean, var.sqrt())
+            })
+            .unzip();
+        let ys: Vec<Vec<f64>> = y.iter().map(|r| (0..2).map(|j| (r[j] - mu[j]) / sd[j]).collect()).collect();
+        let mut raw = spec.clone();
+        raw.standardize = false;
+        let xs = [0.6, 0.2, 0.9];
+        let (mean, cov, _) = dense_reference(&raw, &p, &x, &ys, &xs);
+        let pr = gp.predict(&xs);
+        for j in 0..2 {
+            assert!((pr.mean[j] - (mu[j] + sd[j] * mean[j])).abs() < 1e-9, "mean {j}");
+            for l in 0..2 {
+                assert!((pr.cov[j * 2 + l] - sd[j] * sd[l] * cov[(j, l)]).abs() < 1e-9, "cov {j},{l}");
+            }
+        }
+        assert!(matches!(gp.with_data(&[vec![0.0; 2]], &[vec![0.0; 2]]), Err(OptError::Dimension { .. })));
     }
 
     #[test]

@@ -82,6 +82,20 @@ impl Surrogate {
         ))
     }
 
+    /// The same model conditioned on more data, hyperparameters and standardisation kept
+    /// ([`Gp::with_data`]).
+    pub fn with_data(&self, x: &[Vec<f64>], y: &[Vec<f64>]) -> Result<Self> {
+        Ok(match self {
+            Surrogate::Icm(g) => Surrogate::Icm(g.with_data(x, y)?),
+            Surrogate::Independent(v) => Surrogate::Independent(
+                v.iter()
+                    .enumerate()
+                    .map(|(j, g)| g.with_data(x, &y.iter().map(|r| vec![r[j]]).collect::<Vec<_>>()))
+                    .collect::<Result<_>>()?,
+            ),
+        })
+    }
+
     pub fn params(&self) -> Vec<GpParams> {
         match self {
             Surrogate::Icm(g) => vec![g.params().clone()],

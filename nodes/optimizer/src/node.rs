@@ -1,11 +1,16 @@
-//! The optimizer node shell: suggests a candidate, waits for its evaluation, observes it, publishes
-//! the Pareto front (all observations, the front among non-outliers, the elbow), and suggests the
-//! next one until the configured budget is spent. After every observation it can checkpoint its
-//! whole state, so a run killed at any point resumes with no evaluation lost or repeated (the
-//! suggestion for n observations is a pure function of the state).
+//! The optimizer node shell: sends a candidate to every free rig, observes each evaluation as it
+//! comes back, publishes the Pareto front (all observations, the front among non-outliers, the
+//! elbow), and sends the freed rig the next candidate, until the configured budget is spent. A
+//! suggestion made while other candidates are out takes them into account (the optimiser's Kriging
+//! believer). After every observation and every dispatch it can checkpoint its whole state, the
+//! candidates still out included, so a run killed at any point resumes with no evaluation lost or
+//! repeated: the candidates out are sent again, and each suggestion is a pure function of the
+//! state. A rig reported lost on `/diagnostics` hands its candidate to another rig.
 
+use std::collections::VecDeque;
 use std::path::PathBuf;
 
+use furuta_msgs::rig_time::RigLost;
 use furuta_msgs::{Candidate, DiagnosticArray, DiagnosticStatus, Evaluation, Header, KeyValue, Message, ParetoFront, ParetoPoint, Time};
 use furuta_runtime::{Context, Interface, Node, NodeError, TopicSpec, topics};
 use serde::{Deserialize, Serialize};
@@ -106,6 +111,57 @@ pub struct Checkpoint {
     /// Attempts that are not data (older checkpoints have none).
     #[serde(default)]
     pub abandoned: Vec<AbandonedAttempt>,
+    /// Candidates sent and not yet evaluated, in the order they were sent: `--resume` sends them
+    /// again before any new one (older checkpoints have none).
+    #[serde(default)]
+    pub pending: Vec<PendingCandidate>,
+}
+
+/// A candidate sent to a rig and not yet evaluated.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PendingCandidate {
+    /// The rig's namespace ("" for the one rig at the graph's root; "" too for one waiting for a
+    /// free rig).
+    pub rig: String,
+    pub candidate: Candidate,
+}
+
+/// One rig as the optimizer sees it.
+#[derive(Debug, Clone)]
+struct RigSlot {
+    /// `/rig1`, or "" for one rig at the graph's root (today's topic names).
+    namespace: String,
+    candidate_topic: String,
+    evaluation_topic: String,
+    /// The candidate it is evaluating.
+    busy: Option<Candidate>,
+    /// Why it was reported lost (it gets no candidate again).
+    lost: Option<String>,
+}
+
+impl RigSlot {
+    fn new(namespace: &str) -> Self {
+        Self {
+            namespace: namespace.to_string(),
+            candidate_topic: format!("{namespace}{}", topics::CANDIDATE),
+            evaluation_topic: format!("{namespace}{}", topics::EVALUATION),
+            busy: None,
+            lost: None,
+        }
+    }
+}
+
+/// A rig namespace as the optimizer takes it: `/name` (ROS name characters), no trailing slash.
+pub fn check_rig_namespace(namespace: &str) -> Result<(), String> {
+    let ok = namespace.len() > 1
+        && namespace.starts_with('/')
+        && !namespace.ends_with('/')
+        && !namespace.contains("//")
+        && namespace[1..].split('/').all(|part| {
+            part.chars().next().is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
+                && part.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+        });
+    if ok { Ok(()) } else { Err(format!("rig namespace `{namespace}`: expected /name, e.g. /rig1")) }
 }
 
 /// The objective vector of an evaluation for the optimiser: normalised performance, then (MOBO)
@@ -142,7 +198,10 @@ pub struct OptimizerNode {
     /// "mobo-gm", "mobo-dm", "scalar-bo", … as published in candidates.
     method_name: String,
     objective_names: Vec<String>,
-    pending: Option<Candidate>,
+    rigs: Vec<RigSlot>,
+    /// Candidates to send before any new one: a lost rig's, and those out when the checkpoint
+    /// this run resumed from was written.
+    waiting: VecDeque<Candidate>,
     checkpoint: Option<PathBuf>,
     /// Called after each observation (progress display), with the node's view.
     progress: Option<ProgressFn>,
@@ -180,7 +239,8 @@ impl OptimizerNode {
             observations: Vec::new(),
             method_name: method_name.to_string(),
             objective_names,
-            pending: None,
+            rigs: vec![RigSlot::new("")],
+            waiting: VecDeque::new(),
             checkpoint: None,
             progress: None,
             abandoned: Vec::new(),
@@ -195,9 +255,25 @@ impl OptimizerNode {
         let mut node = Self::new(name, optimizer, &checkpoint.method_name, objective_names);
         node.observations = checkpoint.observations;
         node.abandoned = checkpoint.abandoned;
+        node.waiting = checkpoint.pending.into_iter().map(|p| p.candidate).collect();
         Ok(node)
     }
 
+    /// Serve these rigs (namespaces `/rig1`, …: candidates on `/rigK/optimizer/candidate`,
+    /// evaluations from `/rigK/evaluator/evaluation`) instead of the one rig at the graph's root.
+    pub fn with_rigs(mut self, namespaces: &[String]) -> Result<Self, crate::OptError> {
+        for (i, ns) in namespaces.iter().enumerate() {
+            check_rig_namespace(ns).map_err(crate::OptError::Config)?;
+            if namespaces[..i].contains(ns) {
+                return Err(crate::OptError::Config(format!("rig namespace `{ns}` given twice")));
+            }
+        }
+        if namespaces.is_empty() {
+            return Err(crate::OptError::Config("no rig to serve".into()));
+        }
+        self.rigs = namespaces.iter().map(|ns| RigSlot::new(ns)).collect();
+        Ok(self)
+    }
     /// Write the checkpoint here (atomically) after every observation.
     pub fn with_checkpoint(mut self, path: PathBuf) -> Self {
         self.checkpoint = Some(path);
@@ -233,7 +309,20 @@ impl OptimizerNode {
             observations: self.observations.clone(),
             method_name: self.method_name.clone(),
             abandoned: self.abandoned.clone(),
+            pending: self.pending().collect(),
         }
+    }
+
+    /// The candidates out (on a rig, or waiting for one), in the order they were sent.
+    fn pending(&self) -> impl Iterator<Item = PendingCandidate> + '_ {
+        let mut out: Vec<PendingCandidate> = self
+            .rigs
+            .iter()
+            .filter_map(|r| r.busy.clone().map(|candidate| PendingCandidate { rig: r.namespace.clone(), candidate }))
+            .chain(self.waiting.iter().map(|c| PendingCandidate { rig: String::new(), candidate: c.clone() }))
+            .collect();
+        out.sort_by_key(|p| p.candidate.candidate_id);
+        out.into_iter()
     }
 
     fn budget(&self) -> usize {
@@ -269,25 +358,75 @@ impl OptimizerNode {
         }
     }
 
-    fn suggest_next(&mut self, ctx: &mut dyn Context) -> Result<(), NodeError> {
+    /// Give every free rig a candidate (a waiting one first, else a new suggestion that takes the
+    /// candidates out into account), stop the run once the budget is observed, and checkpoint.
+    fn dispatch(&mut self, ctx: &mut dyn Context) -> Result<(), NodeError> {
         if self.optimizer.finished() {
             info!(node = %self.name, observed = self.observations.len(), "budget spent");
+            self.save_checkpoint();
             ctx.request_shutdown();
             return Ok(());
         }
-        let theta = self.optimizer.suggest().map_err(|e| NodeError::new(&self.name, format!("suggest: {e}")))?;
-        let gains: [f64; 4] = theta
-            .try_into()
-            .map_err(|t: Vec<f64>| NodeError::new(&self.name, format!("the optimiser has {} inputs, the controller takes 4", t.len())))?;
-        let candidate = Candidate { candidate_id: self.optimizer.n_observations() as u32, gains, method: self.method_name.clone() };
-        ctx.publish(topics::CANDIDATE, candidate.clone().into());
-        self.pending = Some(candidate);
+        for rig in 0..self.rigs.len() {
+            if self.rigs[rig].busy.is_some() || self.rigs[rig].lost.is_some() {
+                continue;
+            }
+            let candidate = match self.waiting.pop_front() {
+                Some(candidate) => candidate,
+                None => {
+                    let out: Vec<Vec<f64>> = self.pending().map(|p| p.candidate.gains.to_vec()).collect();
+                    if self.observations.len() + out.len() >= self.budget() {
+                        break;
+                    }
+                    let theta =
+                        self.optimizer.suggest_with_pending(&out).map_err(|e| NodeError::new(&self.name, format!("suggest: {e}")))?;
+                    let gains: [f64; 4] = theta.try_into().map_err(|t: Vec<f64>| {
+                        NodeError::new(&self.name, format!("the optimiser has {} inputs, the controller takes 4", t.len()))
+                    })?;
+                    // Ids in the order sent: every candidate sent is either observed or out.
+                    let candidate_id = (self.observations.len() + out.len()) as u32;
+                    Candidate { candidate_id, gains, method: self.method_name.clone() }
+                }
+            };
+            ctx.publish(&self.rigs[rig].candidate_topic, candidate.clone().into());
+            self.rigs[rig].busy = Some(candidate);
+        }
+        self.save_checkpoint();
+        if self.rigs.iter().all(|r| r.lost.is_some()) {
+            let reasons: Vec<String> = self.rigs.iter().map(|r| format!("{}: {}", r.namespace, r.lost.as_deref().unwrap_or(""))).collect();
+            self.stop(ctx, format!("training stopped: every rig was lost ({})", reasons.join("; ")));
+        }
         Ok(())
+    }
+
+    /// Stop the run before its budget is spent: the cause is logged, kept, and the exit code's.
+    fn stop(&mut self, ctx: &mut dyn Context, why: String) {
+        error!(node = %self.name, "{why}");
+        let _ = STOPPED.set(why.clone());
+        self.stopped = Some(why);
+        ctx.request_shutdown();
+    }
+
+    /// A rig reported lost: its candidate goes to the next free rig (before any new one), and an
+    /// evaluation it might still send is not taken.
+    fn on_rig_lost(&mut self, lost: &RigLost, ctx: &mut dyn Context) -> Result<(), NodeError> {
+        let Some(rig) = self.rigs.iter().position(|r| r.namespace == lost.rig && r.lost.is_none()) else {
+            return Ok(());
+        };
+        warn!(node = %self.name, rig = %lost.rig, reason = %lost.reason, "rig lost: its candidate goes to another rig");
+        self.rigs[rig].lost = Some(lost.reason.clone());
+        if let Some(candidate) = self.rigs[rig].busy.take() {
+            self.waiting.push_front(candidate);
+        }
+        if self.stopped.is_some() {
+            return Ok(());
+        }
+        self.dispatch(ctx)
     }
 
     /// An abandoned evaluation: recorded, never observed; the same candidate is tried again
     /// unless the policy says the rig is broken, then the run stops with the cause.
-    fn on_abandoned(&mut self, evaluation: &Evaluation, ctx: &mut dyn Context) -> Result<(), NodeError> {
+    fn on_abandoned(&mut self, rig: usize, evaluation: &Evaluation, ctx: &mut dyn Context) -> Result<(), NodeError> {
         self.abandoned_in_a_row += 1;
         let reason = format!(
             "abandoned by the evaluator after {} episodes: its episodes kept faulting past max_fault_retries (a rig or \
@@ -325,17 +464,14 @@ impl OptimizerNode {
             None
         };
         if let Some(why) = stop {
-            let why = format!("training stopped: {why}; the rig's faults are on /diagnostics and in the log");
-            error!(node = %self.name, "{why}");
-            let _ = STOPPED.set(why.clone());
-            self.stopped = Some(why);
-            self.pending = None;
-            ctx.request_shutdown();
+            // The candidate stays out: --resume sends it again.
+            self.stop(ctx, format!("training stopped: {why}; the rig's faults are on /diagnostics and in the log"));
             return Ok(());
         }
         warn!(node = %self.name, candidate = evaluation.candidate_id, "evaluation abandoned: not data; trying the candidate again");
-        let candidate = self.pending.clone().expect("checked by on_message");
-        ctx.publish(topics::CANDIDATE, candidate.into());
+        let slot = &self.rigs[rig];
+        let candidate = slot.busy.clone().expect("checked by on_message");
+        ctx.publish(&slot.candidate_topic, candidate.into());
         Ok(())
     }
 
@@ -382,28 +518,46 @@ impl Node for OptimizerNode {
     }
 
     fn interface(&self) -> Interface {
-        Interface {
-            publishes: vec![
-                TopicSpec::new(topics::CANDIDATE, "furuta_msgs/msg/Candidate", topics::OPTIMIZATION),
-                TopicSpec::new(topics::PARETO_FRONT, "furuta_msgs/msg/ParetoFront", topics::LATCHED),
-                TopicSpec::new(topics::DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", topics::DEFAULT),
-            ],
-            subscribes: vec![TopicSpec::new(topics::EVALUATION, "furuta_msgs/msg/Evaluation", topics::OPTIMIZATION)],
-        }
+        let mut publishes: Vec<TopicSpec> =
+            self.rigs.iter().map(|r| TopicSpec::new(&r.candidate_topic, "furuta_msgs/msg/Candidate", topics::OPTIMIZATION)).collect();
+        publishes.push(TopicSpec::new(topics::PARETO_FRONT, "furuta_msgs/msg/ParetoFront", topics::LATCHED));
+        publishes.push(TopicSpec::new(topics::DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", topics::DEFAULT));
+        let mut subscribes: Vec<TopicSpec> =
+            self.rigs.iter().map(|r| TopicSpec::new(&r.evaluation_topic, "furuta_msgs/msg/Evaluation", topics::OPTIMIZATION)).collect();
+        // Rig-lost records.
+        subscribes.push(TopicSpec::new(topics::DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", topics::DEFAULT));
+        Interface { publishes, subscribes }
     }
 
     fn on_start(&mut self, ctx: &mut dyn Context) -> Result<(), NodeError> {
         if !self.observations.is_empty() {
             ctx.publish(topics::PARETO_FRONT, self.front_message().into());
         }
-        self.suggest_next(ctx)
+        self.dispatch(ctx)
     }
 
-    fn on_message(&mut self, _topic: &str, message: &Message, ctx: &mut dyn Context) -> Result<(), NodeError> {
+    fn on_message(&mut self, topic: &str, message: &Message, ctx: &mut dyn Context) -> Result<(), NodeError> {
+        if let Message::DiagnosticArray(array) = message {
+            for lost in array.status.iter().filter_map(RigLost::parse) {
+                self.on_rig_lost(&lost, ctx)?;
+            }
+            return Ok(());
+        }
         let Message::Evaluation(evaluation) = message else {
             return Err(NodeError::new(&self.name, format!("unexpected {}", message.type_name())));
         };
-        let Some(pending) = &self.pending else {
+        if self.stopped.is_some() {
+            return Ok(());
+        }
+        let Some(rig) = self.rigs.iter().position(|r| r.evaluation_topic == topic) else {
+            return Err(NodeError::new(&self.name, format!("an evaluation on {topic}, which is no rig's")));
+        };
+        let slot = &self.rigs[rig];
+        if slot.lost.is_some() {
+            warn!(node = %self.name, rig = %slot.namespace, candidate = evaluation.candidate_id, "evaluation from a rig reported lost: ignored (its candidate went to another rig)");
+            return Ok(());
+        }
+        let Some(pending) = slot.busy.clone() else {
             warn!(node = %self.name, candidate = evaluation.candidate_id, "evaluation with no candidate pending: ignored");
             return Ok(());
         };
@@ -412,7 +566,7 @@ impl Node for OptimizerNode {
             return Ok(());
         }
         if evaluation.robustness_kind == ABANDONED_KIND {
-            return self.on_abandoned(evaluation, ctx);
+            return self.on_abandoned(rig, evaluation, ctx);
         }
         self.abandoned_in_a_row = 0;
         let y = objectives(evaluation, self.optimizer.config().objectives);
@@ -423,8 +577,7 @@ impl Node for OptimizerNode {
             objectives: y,
             evaluation: evaluation.clone(),
         });
-        self.pending = None;
-        self.save_checkpoint();
+        self.rigs[rig].busy = None;
         let front = self.front_message();
         let budget = self.budget();
         if let Some(progress) = &mut self.progress {
@@ -439,7 +592,8 @@ impl Node for OptimizerNode {
         }
         ctx.publish(topics::PARETO_FRONT, front.into());
         self.publish_rig_time(ctx);
-        self.suggest_next(ctx)
+        // Checkpoints too (the observation and what is out).
+        self.dispatch(ctx)
     }
 }
 
@@ -488,7 +642,7 @@ mod tests {
             let c = candidates(&p).last().unwrap().clone();
             let Message::Evaluation(e) = evaluation(&c, kind, 0.5) else { unreachable!() };
             let e = Evaluation { rig: rig.into(), episode_time, reset_time, ..e };
-            n.on_message("", &e.into(), &mut p).unwrap();
+            n.on_message(topics::EVALUATION, &e.into(), &mut p).unwrap();
         }
         let (total, rigs) = n.checkpoint_data().rig_time();
         assert_eq!((total.episode_s, total.reset_s, total.rig_s), (107.5, 53.5, 161.0));
@@ -503,13 +657,126 @@ mod tests {
         assert_eq!(value(2, "rig_s"), "70.500");
     }
 
+    fn rigs(cfg: OptimizerConfig, names: &[&str]) -> OptimizerNode {
+        node(cfg).with_rigs(&names.iter().map(|n| n.to_string()).collect::<Vec<_>>()).unwrap()
+    }
+
+    /// (topic, candidate) of every candidate published, in order.
+    fn sent(p: &Probe) -> Vec<(String, Candidate)> {
+        p.out.iter().filter_map(|(t, m)| if let Message::Candidate(c) = m { Some((t.clone(), c.clone())) } else { None }).collect()
+    }
+
+    fn answer(n: &mut OptimizerNode, p: &mut Probe, rig: &str, c: &Candidate, performance: f64) {
+        let Message::Evaluation(e) = evaluation(c, "gain", performance) else { unreachable!() };
+        let e = Evaluation { rig: format!("{rig}/evaluator"), ..e };
+        n.on_message(&format!("{rig}{}", topics::EVALUATION), &e.into(), p).unwrap();
+    }
+
+    #[test]
+    fn every_rig_gets_a_candidate_and_a_freed_rig_the_next_with_the_others_still_out() {
+        let mut n = rigs(OptimizerConfig { n_init: 5, iterations: 0, ..Default::default() }, &["/rig1", "/rig2"]);
+        let mut p = Probe::default();
+        n.on_start(&mut p).unwrap();
+        let first = sent(&p);
+        assert_eq!(first.iter().map(|(t, c)| (t.as_str(), c.candidate_id)).collect::<Vec<_>>(), [
+            ("/rig1/optimizer/candidate", 0),
+            ("/rig2/optimizer/candidate", 1)
+        ]);
+        // The design's points in the order sent, whatever order they come back in.
+        let config = n.optimizer().config().clone();
+        let sobol = crate::sobol::Sobol::scrambled(4, config.seed).unwrap();
+        let in_box = |k: u64| -> Vec<f64> { sobol.point(k).iter().zip(&config.bounds).map(|(u, b)| b[0] + u * (b[1] - b[0])).collect() };
+        assert_eq!(first[1].1.gains.to_vec(), in_box(1));
+        answer(&mut n, &mut p, "/rig2", &first[1].1, 0.4);
+        assert_eq!(sent(&p)[2].0, "/rig2/optimizer/candidate", "the freed rig gets the next");
+        assert_eq!(sent(&p)[2].1.candidate_id, 2);
+        assert_eq!(sent(&p)[2].1.gains.to_vec(), in_box(2), "point 2: points 0 (out) and 1 (observed) are taken");
+        // Rig 1's candidate answered on rig 2's topic is not rig 2's: ignored.
+        answer(&mut n, &mut p, "/rig2", &first[0].1, 0.9);
+        assert_eq!(n.observations().len(), 1);
+        answer(&mut n, &mut p, "/rig1", &first[0].1, 0.5);
+        let pending: Vec<(String, u32)> = n.checkpoint_data().pending.iter().map(|q| (q.rig.clone(), q.candidate.candidate_id)).collect();
+        assert_eq!(pending, [("/rig2".to_string(), 2), ("/rig1".to_string(), 3)], "the checkpoint keeps what is out");
+        for (rig, c) in [("/rig2", sent(&p)[2].1.clone()), ("/rig1", sent(&p)[3].1.clone())] {
+            answer(&mut n, &mut p, rig, &c, 0.5);
+        }
+        // Budget 5: the last one goes out, nothing more.
+        assert_eq!(sent(&p).len(), 5);
+        let last = sent(&p)[4].clone();
+        answer(&mut n, &mut p, last.0.trim_end_matches(topics::CANDIDATE), &last.1, 0.5);
+        assert!(n.optimizer().finished());
+        let mut ids: Vec<u32> = n.observations().iter().map(|o| o.candidate_id).collect();
+        ids.sort();
+        assert_eq!(ids, [0, 1, 2, 3, 4], "each candidate observed once");
+        assert!(n.checkpoint_data().pending.is_empty());
+    }
+
+    #[test]
+    fn a_lost_rig_hands_its_candidate_to_the_next_free_rig_and_is_not_heard_again() {
+        let mut n = rigs(OptimizerConfig { n_init: 6, iterations: 0, ..Default::default() }, &["/rig1", "/rig2"]);
+        let mut p = Probe::default();
+        n.on_start(&mut p).unwrap();
+        let (c0, c1) = (sent(&p)[0].1.clone(), sent(&p)[1].1.clone());
+        let lost = RigLost { rig: "/rig1".into(), reason: "/rig1/plant exited (signal: 9)".into() };
+        let diagnostics = |lost: &RigLost| DiagnosticArray { header: Header::default(), status: vec![lost.status()] }.into();
+        n.on_message(topics::DIAGNOSTICS, &diagnostics(&lost), &mut p).unwrap();
+        assert_eq!(sent(&p).len(), 2, "no rig is free: candidate 0 waits");
+        assert_eq!(n.checkpoint_data().pending.len(), 2, "and is still out");
+        answer(&mut n, &mut p, "/rig2", &c1, 0.4);
+        assert_eq!(sent(&p)[2], ("/rig2/optimizer/candidate".to_string(), c0.clone()), "rig 1's candidate, not a new one");
+        // The lost rig's late answer is not taken; rig 2's is.
+        answer(&mut n, &mut p, "/rig1", &c0, 0.9);
+        assert_eq!(n.observations().len(), 1);
+        answer(&mut n, &mut p, "/rig2", &c0, 0.3);
+        assert_eq!(n.observations().iter().map(|o| (o.candidate_id, o.objectives[0])).collect::<Vec<_>>(), [(1, 0.4), (0, 0.3)]);
+        assert_eq!(sent(&p)[3].1.candidate_id, 2);
+        // The last rig lost: the run stops with both causes; candidate 2 stays out for --resume.
+        n.on_message(topics::DIAGNOSTICS, &diagnostics(&RigLost { rig: "/rig2".into(), reason: "stalled".into() }), &mut p).unwrap();
+        let why = n.stopped().expect("no rig left");
+        assert!(why.contains("every rig was lost") && why.contains("/rig1: /rig1/plant exited") && why.contains("/rig2: stalled"), "{why}");
+        assert_eq!(n.checkpoint_data().pending.iter().map(|q| q.candidate.candidate_id).collect::<Vec<_>>(), [2]);
+    }
+
+    #[test]
+    fn a_resumed_run_sends_the_candidates_that_were_out_first() {
+        let cfg = OptimizerConfig { n_init: 6, iterations: 0, ..Default::default() };
+        let mut n = rigs(cfg.clone(), &["/rig1", "/rig2", "/rig3"]);
+        let mut p = Probe::default();
+        n.on_start(&mut p).unwrap();
+        let out = sent(&p);
+        answer(&mut n, &mut p, "/rig2", &out[1].1, 0.4);
+        let checkpoint = n.checkpoint_data();
+        assert_eq!(checkpoint.pending.len(), 3);
+        // Resumed on two rigs: the oldest two go out again first, the third waits for a free rig.
+        let mut resumed = OptimizerNode::resume("optimizer", checkpoint, vec!["performance".into(), "gain_margin".into()])
+            .unwrap()
+            .with_rigs(&["/rig1".to_string(), "/rig2".to_string()])
+            .unwrap();
+        let mut q = Probe::default();
+        resumed.on_start(&mut q).unwrap();
+        let again: Vec<u32> = sent(&q).iter().map(|(_, c)| c.candidate_id).collect();
+        assert_eq!(again, [0, 2]);
+        assert_eq!(sent(&q)[0].1, out[0].1, "the same candidate, gains and all");
+        assert_eq!(resumed.checkpoint_data().pending.iter().map(|q| q.candidate.candidate_id).collect::<Vec<_>>(), [0, 2, 3]);
+    }
+
+    #[test]
+    fn rig_namespaces_are_checked() {
+        for bad in ["", "/", "rig1", "/rig1/", "/1rig", "/rig 1", "//rig"] {
+            assert!(check_rig_namespace(bad).is_err(), "{bad:?}");
+        }
+        assert!(check_rig_namespace("/lab/qube_2").is_ok());
+        let twice = node(OptimizerConfig::default()).with_rigs(&["/a".to_string(), "/a".to_string()]).unwrap_err();
+        assert!(twice.to_string().contains("given twice"), "{twice}");
+    }
+
     #[test]
     fn an_abandoned_evaluation_is_not_observed_and_its_candidate_is_tried_again() {
         let mut n = node(OptimizerConfig { n_init: 2, iterations: 0, ..Default::default() });
         let mut p = Probe::default();
         n.on_start(&mut p).unwrap();
         let first = candidates(&p)[0].clone();
-        n.on_message("", &evaluation(&first, ABANDONED_KIND, 0.0), &mut p).unwrap();
+        n.on_message(topics::EVALUATION, &evaluation(&first, ABANDONED_KIND, 0.0), &mut p).unwrap();
         assert_eq!(n.observations().len(), 0, "an abandoned evaluation is no data point");
         assert_eq!(n.optimizer().n_observations(), 0);
         let again = candidates(&p);
@@ -518,7 +785,7 @@ mod tests {
         assert_eq!(n.abandoned().len(), 1);
         assert!(n.abandoned()[0].reason.contains("7 episodes"), "{:?}", n.abandoned()[0]);
         // Its evaluation on the second try is the data point; then the next candidate.
-        n.on_message("", &evaluation(&first, "gain", 0.6), &mut p).unwrap();
+        n.on_message(topics::EVALUATION, &evaluation(&first, "gain", 0.6), &mut p).unwrap();
         assert_eq!(n.observations().len(), 1);
         assert_eq!(n.observations()[0].objectives, vec![0.6, 0.6]);
         assert_eq!(n.checkpoint_data().abandoned.len(), 1, "the checkpoint keeps every attempt");
@@ -533,7 +800,7 @@ mod tests {
         n.on_start(&mut p).unwrap();
         for _ in 0..3 {
             let c = candidates(&p).last().unwrap().clone();
-            n.on_message("", &evaluation(&c, ABANDONED_KIND, 0.0), &mut p).unwrap();
+            n.on_message(topics::EVALUATION, &evaluation(&c, ABANDONED_KIND, 0.0), &mut p).unwrap();
         }
         let why = n.stopped().expect("3 in a row (the default max_in_a_row) stop the run");
         assert!(why.contains("3 evaluations in a row were abandoned"), "{why}");
@@ -546,12 +813,12 @@ mod tests {
         let mut p = Probe::default();
         n.on_start(&mut p).unwrap();
         let c = candidates(&p)[0].clone();
-        n.on_message("", &evaluation(&c, "gain", 0.5), &mut p).unwrap();
+        n.on_message(topics::EVALUATION, &evaluation(&c, "gain", 0.5), &mut p).unwrap();
         let c = candidates(&p)[1].clone();
-        n.on_message("", &evaluation(&c, "gain", 0.5), &mut p).unwrap();
+        n.on_message(topics::EVALUATION, &evaluation(&c, "gain", 0.5), &mut p).unwrap();
         assert!(n.stopped().is_none());
         let c = candidates(&p)[2].clone();
-        n.on_message("", &evaluation(&c, ABANDONED_KIND, 0.0), &mut p).unwrap();
+        n.on_message(topics::EVALUATION, &evaluation(&c, ABANDONED_KIND, 0.0), &mut p).unwrap();
         let why = n.stopped().expect("1 of 3 attempts > 20 %");
         assert!(why.contains("1 of 3 evaluation attempts were abandoned (33 % > abandoned.max_fraction = 20 %)"), "{why}");
     }

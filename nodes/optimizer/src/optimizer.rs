@@ -126,11 +126,38 @@ impl Optimizer {
 
     /// The next θ to evaluate (in the configured box). Deterministic given the state.
     pub fn suggest(&mut self) -> Result<Vec<f64>> {
+        self.suggest_with_pending(&[])
+    }
+
+    /// The next θ while `pending` (θ in the box) are still being evaluated on other rigs
+    /// (asynchronous batch BO by the Kriging believer, Ginsbourger et al. 2010): each pending point
+    /// is believed to score the model's posterior mean there, the model is conditioned on those
+    /// beliefs with the hyperparameters and the output scaling of the real data, and the
+    /// acquisition (its Pareto front or incumbent included) is optimised over data and beliefs.
+    /// The beliefs shrink the posterior variance and the expected improvement at and around the
+    /// pending points, so the next rig is sent elsewhere. Sobol points are taken in dispatch order
+    /// (the observed plus the pending); past the design, the model takes over once half of the
+    /// design is back. Deterministic given the state and `pending`; with none it is
+    /// [`Self::suggest`]. The choices were measured on the benchmarks (README "Several rigs").
+    pub fn suggest_with_pending(&mut self, pending: &[Vec<f64>]) -> Result<Vec<f64>> {
         let n = self.n_observations();
         let c = self.state.config.clone();
+        if let Some(p) = pending.iter().find(|p| p.len() != c.bounds.len()) {
+            return Err(OptError::Dimension { what: "pending θ", expected: c.bounds.len(), got: p.len() });
+        }
+        if pending.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(OptError::NonFinite { what: "pending θ" });
+        }
+        // Which suggestion this is, in dispatch order: seeds the acquisition's random draws.
+        let step = n + pending.len();
         self.timing = IterTiming::default();
-        if c.method == Method::Sobol || n < c.n_init {
-            return Ok(self.to_box(&self.sobol.point(n as u64)));
+        if c.method == Method::Sobol || step < c.n_init {
+            return Ok(self.to_box(&self.sobol.point(step as u64)));
+        }
+        if n < (c.n_init / 2).max(2) {
+            // Too little data for a model while the design's points are out (less than half of
+            // them back): Sobol goes on. Measured on the benchmarks (README "Several rigs").
+            return Ok(self.to_box(&self.sobol.point(step as u64)));
         }
         let dim = c.bounds.len();
         let mut rng = Pcg64::seed_from_u64(mix(c.seed, n, 1));
@@ -151,10 +178,11 @@ impl Optimizer {
         let model = match self.model.take() {
             Some((k, m)) if k == n && c.scalarization != Scalarization::Chebyshev => m,
             _ if self.state.hyperparameters.is_some()
-                && (self.state.fitted_on == n || !(n - c.n_init).is_multiple_of(c.fit.refit_every)) =>
+                && (self.state.fitted_on == n || (n >= c.n_init && !(n - c.n_init).is_multiple_of(c.fit.refit_every))) =>
             {
                 // Resumed after a fit at this n, or between refits: condition on the stored
-                // optimum. Decided by n alone, so a resumed run takes the same path.
+                // optimum. Decided by n alone, so a resumed run takes the same path. Before the
+                // design is all back (several rigs), every suggestion refits: few points, cheap.
                 condition(&spec, &self.state.x, &targets, self.state.hyperparameters.as_deref().unwrap())?
             }
             _ => {
@@ -165,21 +193,35 @@ impl Optimizer {
                 m
             }
         };
+        // The Kriging believer: the pending points with the posterior mean as their outcome.
+        let believed = if pending.is_empty() {
+            None
+        } else {
+            let xp: Vec<Vec<f64>> = pending.iter().map(|t| self.to_unit(t)).collect();
+            let beliefs: Vec<Vec<f64>> = model.predict_batch(&xp).into_iter().map(|p| p.mean).collect();
+            let conditioned = model.with_data(&xp, &beliefs)?;
+            let y: Vec<Vec<f64>> = targets.iter().chain(&beliefs).cloned().collect();
+            Some((conditioned, y))
+        };
         let fit_s = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
+        let (acq_model, acq_targets) = match &believed {
+            Some((m, y)) => (m, y),
+            None => (&model, &targets),
+        };
         let acq = match c.method {
             Method::Mobo if c.acquisition.correlated => {
-                Acquisition::ehvi_correlated(&self.state.y, &c.reference_point, c.acquisition.qmc_samples, mix(c.seed, n, 2))
+                Acquisition::ehvi_correlated(acq_targets, &c.reference_point, c.acquisition.qmc_samples, mix(c.seed, step, 2))
             }
-            Method::Mobo => Acquisition::ehvi(&self.state.y, &c.reference_point),
-            _ => Acquisition::ei(targets.iter().map(|r| r[0]).fold(f64::NEG_INFINITY, f64::max)),
+            Method::Mobo => Acquisition::ehvi(acq_targets, &c.reference_point),
+            _ => Acquisition::ei(acq_targets.iter().map(|r| r[0]).fold(f64::NEG_INFINITY, f64::max)),
         };
         let aopts = AcqOptOptions {
             raw_samples: c.acquisition.raw_samples,
             num_restarts: c.acquisition.num_restarts,
             max_iters: c.acquisition.max_iters,
         };
-        let (u, _) = optimize_acquisition(&model, &acq, dim, &aopts, mix(c.seed, n, 3));
+        let (u, _) = optimize_acquisition(acq_model, &acq, dim, &aopts, mix(c.seed, step, 3));
         self.timing = IterTiming { fit_s, acq_s: t1.elapsed().as_secs_f64() };
         self.model = Some((n, model));
         Ok(self.to_box(&u))
@@ -307,6 +349,56 @@ mod tests {
         // on the last fit's hyperparameters.
         let want: Vec<(usize, bool, usize)> = (0..7).map(|i| (i, i % 3 == 0, 5 + 3 * (i / 3))).collect();
         assert_eq!(fits, want);
+    }
+
+    /// Asynchronous batch BO: in the design, Sobol points in dispatch order; past it, a point
+    /// that is still out pushes the next suggestion away from it, and the same state and pending
+    /// points give the same suggestion.
+    #[test]
+    fn a_suggestion_with_points_pending_takes_them_into_account() {
+        let c = small_config(Method::Mobo);
+        let s = Sobol::scrambled(2, c.seed).unwrap();
+        let mut o = Optimizer::new(c.clone()).unwrap();
+        let first = o.suggest().unwrap();
+        let pending = vec![first.clone(), o.suggest_with_pending(std::slice::from_ref(&first)).unwrap()];
+        let third = o.suggest_with_pending(&pending).unwrap();
+        let u = s.point(2);
+        assert!((third[0] - (-1.0 + 2.0 * u[0])).abs() < 1e-15 && (third[1] - 2.0 * u[1]).abs() < 1e-15, "Sobol point 2");
+        for t in [first, pending[1].clone(), third] {
+            o.observe(&t, &objective(&t)).unwrap();
+        }
+        // Past the design with less than half of it back (1 of 5 observed, 4 out): Sobol point 5.
+        let mut o1 = Optimizer::new(c.clone()).unwrap();
+        let t0 = o1.suggest().unwrap();
+        o1.observe(&t0, &objective(&t0)).unwrap();
+        let out = vec![vec![0.0, 1.0]; 4];
+        let fifth = o1.suggest_with_pending(&out).unwrap();
+        let u = s.point(5);
+        assert!((fifth[0] - (-1.0 + 2.0 * u[0])).abs() < 1e-15 && (fifth[1] - 2.0 * u[1]).abs() < 1e-15, "Sobol point 5");
+        for k in 3..5 {
+            let u = s.point(k);
+            let t = vec![-1.0 + 2.0 * u[0], 2.0 * u[1]];
+            o.observe(&t, &objective(&t)).unwrap();
+        }
+        // Without the believer every free rig would get the sequential point again; with it, a batch
+        // of four is four distinct points (a unit-box distance of 0.01 is 40 resolution steps of
+        // the acquisition's optimiser away from a duplicate).
+        let sequential = o.suggest().unwrap();
+        assert_eq!(o.suggest().unwrap(), sequential);
+        let mut batch = vec![sequential];
+        for _ in 0..3 {
+            let next = o.suggest_with_pending(&batch).unwrap();
+            batch.push(next);
+        }
+        for i in 0..4 {
+            for j in 0..i {
+                let d = ((batch[i][0] - batch[j][0]) / 2.0).hypot((batch[i][1] - batch[j][1]) / 2.0);
+                assert!(d > 0.01, "points {j} and {i} of the batch coincide: {batch:?}");
+            }
+        }
+        assert_eq!(o.suggest_with_pending(&batch[..2]).unwrap(), batch[2], "deterministic");
+        assert!(matches!(o.suggest_with_pending(&[vec![0.0]]), Err(OptError::Dimension { .. })));
+        assert!(matches!(o.suggest_with_pending(&[vec![f64::NAN, 0.0]]), Err(OptError::NonFinite { .. })));
     }
 
     #[test]

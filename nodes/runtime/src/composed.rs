@@ -186,7 +186,7 @@ impl ComposedExecutor {
         self.topics.iter().map(|t| TopicSpec::new(&t.name, t.type_name, t.qos)).collect()
     }
 
-    /// Sim time: the newest `/clock` routed so far.
+    /// Sim time: the furthest `/clock` (of any rig) routed so far.
     pub fn sim_time_ns(&self) -> u64 {
         self.bus.sim_time_ns
     }
@@ -207,10 +207,12 @@ impl ComposedExecutor {
         let limit = max_messages.map(|m| self.bus.stats.published + m);
         while let Some((topic_index, message)) = self.bus.queue.pop_front() {
             let topic = &self.topics[topic_index];
+            // Each rig's plant has its own clock (`/clock`, `/rig2/clock`): the graph's time is the
+            // furthest of them, so it never goes back.
             if let Message::Clock(Clock { clock }) = &message
-                && topic.name == topics::CLOCK
+                && topic.name.ends_with(topics::CLOCK)
             {
-                self.bus.sim_time_ns = clock.as_nanos().max(0) as u64;
+                self.bus.sim_time_ns = self.bus.sim_time_ns.max(clock.as_nanos().max(0) as u64);
             }
             for (node_index, local) in &topic.subscribers {
                 call(&mut self.slots[*node_index], &self.topics, &mut self.bus, Call::Message(local, &message));

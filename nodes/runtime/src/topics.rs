@@ -52,6 +52,38 @@ pub const ROSOUT_QOS: Qos = Qos { reliability: Reliability::Reliable, durability
 /// `/diagnostics`, as ROS 2 defaults.
 pub const DEFAULT: Qos = Qos { reliability: Reliability::Reliable, durability: Durability::Volatile, depth: 10 };
 
+/// The topics a rig shares with the whole graph, never put under its namespace: every node's status
+/// and log (ROS 2's own convention for `/diagnostics` and `/rosout`).
+pub const GLOBAL: &[&str] = &[DIAGNOSTICS, ROSOUT];
+
+/// A graph topic as a rig in `namespace` (`/rig2`, or "" for the graph's root) has it:
+/// `/rig2/qube/state`; the [`GLOBAL`] ones unchanged.
+pub fn in_namespace(namespace: &str, topic: &str) -> String {
+    if GLOBAL.contains(&topic) { topic.to_string() } else { format!("{namespace}{topic}") }
+}
+
+/// The remap that puts a node's topics under a rig's `namespace` (the composed executor's `-r`).
+pub fn namespace_remap(namespace: &str, interface: &crate::Interface) -> std::collections::HashMap<String, String> {
+    interface.publishes.iter().chain(&interface.subscribes).map(|t| (t.name.clone(), in_namespace(namespace, &t.name))).collect()
+}
+
+/// The namespace of rig `k` (1-based) of a training with several: `/rig1`, `/rig2`, …
+pub fn rig_namespace(k: usize) -> String {
+    format!("/rig{k}")
+}
+
+/// [`graph`] for a training with these rigs: each rig's topics under its namespace, the global
+/// ones once (none, or "" alone, is the one rig at the root: [`graph`]'s topics).
+pub fn graph_of_rigs(namespaces: &[String]) -> Vec<TopicSpec> {
+    let root = [String::new()];
+    let namespaces = if namespaces.is_empty() { &root[..] } else { namespaces };
+    let mut out: Vec<TopicSpec> = graph().into_iter().filter(|t| GLOBAL.contains(&t.name.as_str())).collect();
+    for ns in namespaces {
+        out.extend(graph().into_iter().filter(|t| !GLOBAL.contains(&t.name.as_str())).map(|t| TopicSpec::new(&in_namespace(ns, &t.name), t.type_name, t.qos)));
+    }
+    out
+}
+
 /// Every topic of the training graph with its type and QoS, as the nodes declare them (a test in
 /// furuta-graph keeps the two in step). A recorder that runs apart from the nodes subscribes these:
 /// DDS has no wildcard subscription.
