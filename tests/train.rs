@@ -251,3 +251,107 @@ fn a_training_over_the_spread_is_deterministic_and_each_candidates_plants_are_it
         let _ = std::fs::remove_dir_all(temp_dir(dir));
     }
 }
+
+fn rig_options(out: &Path, rigs: usize, iterations: usize) -> TrainOptions {
+    TrainOptions {
+        iterations: Some(iterations),
+        seed: Some(5),
+        joint_state_every: 50,
+        rigs: furuta_graph::train::numbered_rigs(rigs),
+        ..TrainOptions::new(TrainMethod::MoboGm, out)
+    }
+}
+
+/// The evaluation of one candidate by the one-rig graph at the root, with the run's seed.
+fn evaluated_alone(candidate_id: u32, gains: [f64; 4]) -> Evaluation {
+    let mut configs = small_configs();
+    configs.evaluator.seed = 5;
+    let run = furuta_graph::evaluate_composed_from(
+        candidate_id,
+        &configs,
+        "nominal",
+        &[gains],
+        furuta_evaluator::RobustnessKind::Gain,
+        "standard",
+        Vec::new(),
+    )
+    .unwrap();
+    run.evaluations[0].clone()
+}
+
+/// Several rigs in lockstep: the same seed gives the same run bit for bit, bag included; each
+/// candidate is observed once, and its evaluation is the one the one-rig graph gives it (a rig in
+/// a namespace evaluates as the root rig does); the bag holds each rig's topics under its
+/// namespace, and the bag reader pairs each rig's candidates with its evaluations.
+#[test]
+fn several_composed_rigs_are_deterministic_and_evaluate_as_one_rig_does() {
+    let a = train(&small_configs(), rig_options(&temp_dir("rigs-a"), 3, 4)).unwrap();
+    let b = train(&small_configs(), rig_options(&temp_dir("rigs-b"), 3, 4)).unwrap();
+    assert_eq!(a.checkpoint, b.checkpoint);
+    let messages = bag_messages(&a.bag_dir);
+    assert_eq!(messages, bag_messages(&b.bag_dir), "the two bags differ");
+    let observations = &a.checkpoint.observations;
+    let mut ids: Vec<u32> = observations.iter().map(|o| o.candidate_id).collect();
+    ids.sort();
+    assert_eq!(ids, (0..7).collect::<Vec<u32>>(), "each candidate observed once");
+    assert!(a.checkpoint.pending.is_empty());
+    let (_, per_rig) = a.checkpoint.rig_time();
+    let mut rigs: Vec<&str> = per_rig.iter().map(|r| r.rig.as_str()).collect();
+    rigs.sort();
+    assert_eq!(rigs, ["/rig1/evaluator", "/rig2/evaluator", "/rig3/evaluator"]);
+    for o in observations {
+        let alone = evaluated_alone(o.candidate_id, o.gains);
+        assert_eq!(Evaluation { rig: String::new(), ..o.evaluation.clone() }, Evaluation { rig: String::new(), ..alone }, "{}", o.candidate_id);
+    }
+    for rig in ["/rig1", "/rig2", "/rig3"] {
+        for topic in ["/qube/state", "/optimizer/candidate", "/evaluator/evaluation", "/episode/request"] {
+            assert!(messages.iter().any(|m| m.0 == format!("{rig}{topic}")), "no {rig}{topic} in the bag");
+        }
+    }
+    assert!(!messages.iter().any(|m| m.0 == "/qube/state"), "a rig's stream at the root");
+    let recorded = furuta_graph::from_bag::RecordedRun::load(&a.bag_dir).unwrap();
+    let from_bag = recorded.checkpoint().unwrap();
+    assert_eq!(from_bag.observations, a.checkpoint.observations, "the bag's evaluations, paired per rig");
+}
+
+/// A run stopped while candidates are out (as by a kill) keeps them in its checkpoint; resumed, it
+/// sends them again first: every candidate is observed once, those that were out with the gains
+/// they were sent with and the evaluation they would have had.
+#[test]
+fn a_run_stopped_with_candidates_out_sends_them_again_on_resume() {
+    use furuta_runtime::ComposedExecutor;
+    let out = temp_dir("rigs-stopped");
+    let options = rig_options(&out, 2, 4);
+    let mut training = furuta_graph::train::Training::prepare(&small_configs(), TrainOptions { record: furuta_graph::Record::None, ..options })
+        .unwrap();
+    let mut exec = ComposedExecutor::new();
+    exec.add(training.optimizer_node(), &Default::default()).unwrap();
+    for namespace in training.rig_namespaces().to_vec() {
+        for (node, remap) in training.rig_nodes(&namespace).unwrap() {
+            exec.add(node, &remap).unwrap();
+        }
+    }
+    assert!(training.recorder_node(&exec.topics()).unwrap().is_none());
+    // Stopped mid-run once two evaluations are in (as by a kill: nodes and all dropped without a
+    // shut-down).
+    while furuta_graph::train::read_checkpoint(&out).unwrap().is_none_or(|c| c.observations.len() < 2) {
+        exec.run(Some(5_000));
+    }
+    drop(exec);
+    drop(training);
+    let stopped = furuta_graph::train::load_checkpoint(&out).unwrap();
+    let observed = stopped.observations.len();
+    assert!((1..7).contains(&observed), "{observed} observations when stopped");
+    assert_eq!(stopped.pending.len(), 2, "both rigs were evaluating");
+    let resumed = train(&small_configs(), TrainOptions { resume: true, ..rig_options(&out, 2, 4) }).unwrap();
+    let mut ids: Vec<u32> = resumed.checkpoint.observations.iter().map(|o| o.candidate_id).collect();
+    ids.sort();
+    assert_eq!(ids, (0..7).collect::<Vec<u32>>(), "no evaluation lost or repeated");
+    assert_eq!(resumed.checkpoint.observations[..observed], stopped.observations[..], "what was observed is kept");
+    for pending in &stopped.pending {
+        let o = resumed.checkpoint.observations.iter().find(|o| o.candidate_id == pending.candidate.candidate_id).unwrap();
+        assert_eq!(o.gains, pending.candidate.gains, "candidate {} was sent again as it was", o.candidate_id);
+        let alone = evaluated_alone(o.candidate_id, o.gains);
+        assert_eq!(Evaluation { rig: String::new(), ..o.evaluation.clone() }, Evaluation { rig: String::new(), ..alone });
+    }
+}

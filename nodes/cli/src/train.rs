@@ -322,6 +322,7 @@ fn train_distributed(
         .collect();
     dds.ready_timeout = std::time::Duration::from_secs(30);
     let topics = topics::graph_of_rigs(training.rig_namespaces());
+    dds.wildcard_topics = Some(topics.clone());
     let mut exec = DdsExecutor::new(dds.clone())?;
     exec.add(training.optimizer_node())?;
     if let Some(recorder) = training.recorder_node(&topics)? {

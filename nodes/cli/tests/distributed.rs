@@ -1,7 +1,8 @@
 //! `furuta train --distributed`: plant, controller and evaluator as separate processes over DDS
-//! (loopback, domains 141–142), the optimiser and recorder in the `furuta train` process.
+//! (loopback, domains 141–142 and 205), the optimiser and recorder in the `furuta train` process.
 //! The result equals the composed run's bit for bit; a SIGKILLed run leaves no node process behind
-//! and `--resume` completes it to the same result.
+//! and `--resume` completes it to the same result; with two rigs, one killed mid-evaluation hands
+//! its candidate to the other.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -165,4 +166,70 @@ fn a_killed_distributed_run_leaves_no_node_behind_and_resumes() {
         .unwrap();
     assert!(resumed.status.success(), "{}", String::from_utf8_lossy(&resumed.stderr));
     assert_eq!(observations(&run), expected, "no evaluation lost or repeated");
+}
+
+/// The command line of a process, its arguments joined by spaces.
+fn command_line(pid: u32) -> String {
+    std::fs::read(format!("/proc/{pid}/cmdline")).map(|c| String::from_utf8_lossy(&c).replace('\0', " ")).unwrap_or_default()
+}
+
+/// Two rigs over DDS (a plant, a controller and an evaluator process each, domain 205), one of
+/// them killed mid-evaluation: the optimizer hands its candidate to the other rig, every candidate
+/// is observed once, and the killed rig's last candidate is evaluated by the rig that is left.
+#[test]
+fn two_distributed_rigs_go_on_without_one_that_is_killed() {
+    let config = config();
+    let run = dir("rigs");
+    let log = dir("rigs.log");
+    let tag = format!("FURUTA_TEST_TAG=rigs-{}", std::process::id());
+    let (key, value) = tag.split_once('=').unwrap();
+    let mut child = furuta()
+        .args(train_args(&config, &run, 8))
+        .args(["--distributed", "--rigs", "2", "--domain-id", "205"])
+        .env(key, value)
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .unwrap();
+    let started = Instant::now();
+    while observations(&run).len() < 2 {
+        assert!(started.elapsed() < Duration::from_secs(120), "no progress");
+        assert!(child.try_wait().unwrap().is_none(), "the run ended before a rig could be killed");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let plant = tagged(&tag).into_iter().find(|pid| {
+        let line = command_line(*pid);
+        line.contains("__ns:=/rig2") && line.contains("node plant ")
+    });
+    let plant = plant.expect("rig 2's plant process");
+    assert!(Command::new("kill").args(["-KILL", &plant.to_string()]).status().unwrap().success());
+    let deadline = Instant::now() + Duration::from_secs(300);
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        assert!(Instant::now() < deadline, "the training did not finish without rig 2");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let stderr = std::fs::read_to_string(&log).unwrap();
+    assert!(status.success(), "{stderr}");
+    assert!(stderr.contains("rig /rig2 lost"), "{stderr}");
+    let observed = observations(&run);
+    let mut ids: Vec<u64> = observed.iter().map(|o| o["candidate_id"].as_u64().unwrap()).collect();
+    ids.sort();
+    assert_eq!(ids, (0..11).collect::<Vec<u64>>(), "every candidate observed once");
+    // The candidate rig 2 had when it was killed: the last one sent to it.
+    let reader = furuta_recorder::BagReader::open(run.join("bag")).unwrap();
+    let last_sent = reader
+        .read(&furuta_recorder::ReadFilter::topics(["/rig2/optimizer/candidate"]))
+        .unwrap()
+        .map(|m| <furuta_msgs::Candidate as furuta_msgs::RosMessage>::from_cdr(&m.unwrap().data).unwrap())
+        .last()
+        .expect("rig 2 was sent candidates");
+    let by = observed.iter().find(|o| o["candidate_id"].as_u64() == Some(last_sent.candidate_id as u64)).unwrap();
+    assert_eq!(by["evaluation"]["rig"], "/rig1/evaluator", "candidate {} after rig 2 was lost", last_sent.candidate_id);
+    let deadline = Instant::now() + Duration::from_secs(15);
+    while !tagged(&tag).is_empty() {
+        assert!(Instant::now() < deadline, "node processes outlived the training: {:?}", tagged(&tag));
+        std::thread::sleep(Duration::from_millis(50));
+    }
 }

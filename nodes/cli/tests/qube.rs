@@ -211,6 +211,11 @@ fn the_qube_launch_file_checks_without_opening_the_card() {
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("/nonexistent/libhil.so") && err.trim().lines().count() == 1, "{err}");
+    // The two-Qube lab launch checks too.
+    let rigs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch_scripts/rigs.launch.xml");
+    let o = rig.furuta("").arg("launch").arg(&rigs).arg(format!("out:={}", out.display())).arg("--check").output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(rig.state().is_empty() && !out.exists(), "--check opened a card or made the run directory");
 }
 
 #[test]

@@ -351,9 +351,9 @@ impl DdsExecutor {
         // Wildcard subscribers (and sim time) need readers on topics no local node declares.
         if !self.wildcard.is_empty() {
             let owner = self.wildcard[0];
-            // DDS has no wildcard subscription: read every topic of the graph.
-            for spec in topics::graph() {
-                let t = self.topic("executor", &spec.name, spec.type_name, spec.qos, owner)?;
+            // DDS has no wildcard subscription: read every topic of the graph (of every rig).
+            for spec in self.opts.wildcard_topics.clone().unwrap_or_else(topics::graph) {
+                let t = self.topic("executor", &self.opts.resolve(&spec.name), spec.type_name, spec.qos, owner)?;
                 self.topics[t].subscribe = true;
                 self.topics[t].many_publishers |= spec.many_publishers;
             }

@@ -399,7 +399,8 @@ fn build_recorder(_configs: &Configs, options: &NodeOptions) -> Built {
     if bag.exists() {
         return Err(LaunchError::Usage(format!("-p bag:={}: already exists; a bag is never overwritten", bag.display())));
     }
-    let recorder = RecorderNode::create("recorder", &bag, "bag", WriterOptions::default(), &topics::graph(), &[])
+    // Every rig's topics (`rigs:=[/rig1, /rig2]`), or the one rig's at the root.
+    let recorder = RecorderNode::create("recorder", &bag, "bag", WriterOptions::default(), &topics::graph_of_rigs(&options.rigs), &[])
         .map_err(|e| LaunchError::Usage(format!("recorder: {e}")))?;
     Ok((Box::new(recorder), vec![]))
 }
@@ -482,6 +483,10 @@ pub fn prepare<S: AsRef<str>>(spec: &str, args: &[S], base: DdsOptions) -> Resul
         parameters.push(declare_parameters(kind, &node_options, &shared));
     }
     options.ready = ready;
+    if !node_options.rigs.is_empty() {
+        // A recorder or a viewer of several rigs reads every rig's topics.
+        options.wildcard_topics = Some(topics::graph_of_rigs(&node_options.rigs));
+    }
     Ok(Prepared { nodes, parameters, kinds, options, node_options })
 }
 
@@ -750,6 +755,35 @@ mod tests {
         let p = prep("evaluator", &["--ros-args", "-p", "performance_episodes:=2", "-r", "__node:=eval2"]).unwrap();
         assert_eq!(p.options.ready, Ready::evaluator());
         assert_eq!(p.options.node_names.get("evaluator").map(String::as_str), Some("eval2"));
+    }
+
+    /// A rig's process in a namespace has the graph's topics under it, the global ones and a
+    /// user's remap excepted; its evaluations name the rig; the optimizer waits for every rig.
+    #[test]
+    fn a_namespace_puts_a_rigs_topics_under_it() {
+        let p = prep("plant+evaluator", &["--ros-args", "-r", "__ns:=/rig2", "-r", "/qube/joint_states:=/viewer/joints", "-p", "timing:=realtime"])
+            .unwrap();
+        assert_eq!(p.options.resolve(topics::STATE), "/rig2/qube/state");
+        assert_eq!(p.options.resolve(topics::CANDIDATE), "/rig2/optimizer/candidate");
+        assert_eq!(p.options.resolve(topics::EVALUATION), "/rig2/evaluator/evaluation");
+        assert_eq!(p.options.resolve(topics::CLOCK), "/rig2/clock");
+        assert_eq!(p.options.resolve(topics::DIAGNOSTICS), "/diagnostics");
+        assert_eq!(p.options.resolve(topics::ROSOUT), "/rosout");
+        assert_eq!(p.options.resolve(topics::JOINT_STATES), "/viewer/joints");
+        assert_eq!(p.node_options.namespace, "/rig2");
+        let unprefixed = prep("plant", &["--ros-args", "-r", "__ns:=/"]).unwrap();
+        assert_eq!(unprefixed.options.resolve(topics::STATE), topics::STATE);
+
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("run");
+        let p = prep("optimizer", &["--ros-args", "-p", &format!("out:={}", out.display()), "-p", "rigs:=['/rig1', '/rig2']"]).unwrap();
+        let ready: Vec<String> = p.options.ready.iter().map(|r| r.topic().to_string()).collect();
+        assert_eq!(ready, ["/rig1/optimizer/candidate", "/rig1/evaluator/evaluation", "/rig2/optimizer/candidate", "/rig2/evaluator/evaluation"]);
+        let topics: Vec<String> = p.nodes[0].interface().publishes.iter().map(|t| t.name.clone()).collect();
+        assert!(topics.contains(&"/rig2/optimizer/candidate".to_string()), "{topics:?}");
+        let err = prep("optimizer", &["--ros-args", "-p", &format!("out:={}", out.display()), "-p", "rigs:=[rig1]"]).err().unwrap();
+        assert!(err.to_string().contains("rig namespace `rig1`"), "{err}");
+        assert_eq!(err.exit_code(), 2);
     }
 
     #[test]

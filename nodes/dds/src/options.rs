@@ -68,8 +68,9 @@ pub struct DdsOptions {
     /// DDS domain (`ROS_DOMAIN_ID`).
     pub domain_id: u16,
     pub discovery: DiscoveryRange,
-    /// ROS namespace of every node (`__ns`), `/` for none. The graph's topic names are absolute,
-    /// so the namespace changes node names, not topics.
+    /// ROS namespace of every node (`__ns`), `/` for none. It names the nodes; a node process
+    /// started in a namespace (`furuta node`) also gets `remap` entries that put the graph's topics
+    /// under it, `/diagnostics` and `/rosout` excepted (a rig: `/rig2/qube/state`).
     pub namespace: String,
     /// Node name overrides (`__node`): the node's own name → the name it runs under.
     pub node_names: HashMap<String, String>,
@@ -77,6 +78,10 @@ pub struct DdsOptions {
     pub remap: HashMap<String, String>,
     /// `Context::now_ns` is the newest `/clock` seen instead of the system clock.
     pub use_sim_time: bool,
+    /// The topics a wildcard subscriber (a recorder, a viewer) reads, DDS having no wildcard
+    /// subscription: the graph's ([`furuta_runtime::topics::graph`]) unless set (several rigs:
+    /// [`furuta_runtime::topics::graph_of_rigs`]). Remapped like a node's.
+    pub wildcard_topics: Option<Vec<furuta_runtime::TopicSpec>>,
     /// SIGINT/SIGTERM stop the run (then every node's `on_shutdown`). Off for in-process uses that
     /// handle signals themselves; the `furuta node` command turns it on.
     pub handle_signals: bool,
@@ -111,6 +116,7 @@ impl DdsOptions {
             node_names: HashMap::new(),
             remap: HashMap::new(),
             use_sim_time: false,
+            wildcard_topics: None,
             handle_signals: false,
             ready: Vec::new(),
             ready_timeout: Duration::from_secs(10),

@@ -310,7 +310,8 @@ impl ViewerNode {
         let index = match self.topics.iter().position(|t| t.name == topic) {
             Some(i) => i,
             None => {
-                let latched = topics::graph().iter().any(|t| t.name == topic && t.qos.durability == Durability::TransientLocal);
+                // A rig's latched topics too (`/rig2/robot_description`).
+                let latched = topics::graph().iter().any(|t| topic.ends_with(&t.name) && t.qos.durability == Durability::TransientLocal);
                 self.add_topic(topic, message.type_name(), latched)
             }
         };
