@@ -312,6 +312,8 @@ fn several_composed_rigs_are_deterministic_and_evaluate_as_one_rig_does() {
     let recorded = furuta_graph::from_bag::RecordedRun::load(&a.bag_dir).unwrap();
     let from_bag = recorded.checkpoint().unwrap();
     assert_eq!(from_bag.observations, a.checkpoint.observations, "the bag's evaluations, paired per rig");
+    let refused = furuta_graph::from_bag::rejudge(&a.bag_dir, None).err().unwrap().to_string();
+    assert!(refused.contains("a training on 3 rigs (/rig1, /rig2, /rig3)"), "{refused}");
 }
 
 /// A run stopped while candidates are out (as by a kill) keeps them in its checkpoint; resumed, it

@@ -82,6 +82,12 @@ pub struct TrainArgs {
     /// hands its candidate to another. With --plant qube: rig K is the card with id K-1.
     #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=16))]
     rigs: u32,
+    /// With --distributed and several rigs: a rig that has a candidate and has neither requested
+    /// nor finished an episode for this many seconds (wall time) is taken for stalled, and its
+    /// candidate goes to another rig. The default is well past a reset's worst case (3 attempts of
+    /// 40 s) plus an episode.
+    #[arg(long, value_name = "SECONDS", default_value_t = 300.0)]
+    rig_stall_timeout: f64,
     /// Serve the run live to Foxglove on this port (its WebSocket protocol, 127.0.0.1 only; `furuta
     /// node viewer -p address:=0.0.0.0` serves a lab network): every topic, CDR with ros2msg schemas.
     #[arg(long, value_name = "PORT")]
@@ -305,19 +311,22 @@ fn train_distributed(
     }
     dds.handle_signals = true;
     let mut training = Training::prepare(configs, options)?;
-    // The optimiser speaks first, and the recorder must hear each rig's loop from its first sample.
+    // The optimiser speaks first, and the recorder must hear each rig's loop from its first sample
+    // (with no recorder here, nothing here reads the loop: waiting for its writers would never end).
+    let recording = args.record != "none";
     dds.ready = training
         .rig_namespaces()
         .iter()
         .flat_map(|ns| {
             let t = |topic: &str| topics::in_namespace(ns, topic);
-            [
-                Ready::Subscribers { topic: t(topics::CANDIDATE), count: 1 },
-                Ready::Publishers { topic: t(topics::EVALUATION), count: 1 },
-                Ready::Publishers { topic: t(topics::STATE), count: 1 },
-                Ready::Publishers { topic: t(topics::COMMAND), count: 1 },
-                Ready::Publishers { topic: t(topics::EPISODE_REQUEST), count: 1 },
-            ]
+            let mut rules =
+                vec![Ready::Subscribers { topic: t(topics::CANDIDATE), count: 1 }, Ready::Publishers { topic: t(topics::EVALUATION), count: 1 }];
+            if recording {
+                for stream in [topics::STATE, topics::COMMAND, topics::EPISODE_REQUEST] {
+                    rules.push(Ready::Publishers { topic: t(stream), count: 1 });
+                }
+            }
+            rules
         })
         .collect();
     dds.ready_timeout = std::time::Duration::from_secs(30);
@@ -334,7 +343,11 @@ fn train_distributed(
     let several = training.rig_namespaces().len() > 1;
     let (rig_watch, lost_rigs) = furuta_graph::rig_watch::RigWatch::new();
     if several {
-        exec.add(Box::new(rig_watch))?;
+        if !(args.rig_stall_timeout.is_finite() && args.rig_stall_timeout > 0.0) {
+            return Err(input_error(format!("--rig-stall-timeout {}: a number of seconds > 0", args.rig_stall_timeout)));
+        }
+        let timeout = std::time::Duration::from_secs_f64(args.rig_stall_timeout);
+        exec.add(Box::new(rig_watch.watching(training.rig_namespaces(), timeout)))?;
     }
 
     let plan = simulation_processes(&training, args, dds.domain_id);
@@ -350,7 +363,13 @@ fn train_distributed(
         let done = done.clone();
         std::thread::spawn(move || {
             let mut failure = None;
+            let mut polls = 0u32;
             while !done.load(Ordering::Relaxed) {
+                // About once a second: is a rig stalled?
+                polls += 1;
+                if several && polls.is_multiple_of(20) {
+                    lost_rigs.poll();
+                }
                 for (name, how) in supervisor.newly_ended() {
                     let rig = namespaces.iter().find(|ns| !ns.is_empty() && name.starts_with(&format!("{ns}/")));
                     match rig {

@@ -2,7 +2,7 @@
 //! (loopback, domains 141–142 and 205), the optimiser and recorder in the `furuta train` process.
 //! The result equals the composed run's bit for bit; a SIGKILLed run leaves no node process behind
 //! and `--resume` completes it to the same result; with two rigs, one killed mid-evaluation hands
-//! its candidate to the other.
+//! its candidate to the other, and so does one that stalls (domain 206).
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -178,6 +178,17 @@ fn command_line(pid: u32) -> String {
 /// is observed once, and the killed rig's last candidate is evaluated by the rig that is left.
 #[test]
 fn two_distributed_rigs_go_on_without_one_that_is_killed() {
+    two_rigs_without_one("KILL", "205", "rig /rig2 lost");
+}
+
+/// The same with rig 2's plant stopped (SIGSTOP) instead: after the stall timeout the rig is
+/// taken for lost, stalled, and its candidate goes to rig 1.
+#[test]
+fn two_distributed_rigs_go_on_without_one_that_stalls() {
+    two_rigs_without_one("STOP", "206", "stalled: no episode request or result");
+}
+
+fn two_rigs_without_one(signal: &str, domain: &str, says: &str) {
     let config = config();
     let run = dir("rigs");
     let log = dir("rigs.log");
@@ -185,7 +196,7 @@ fn two_distributed_rigs_go_on_without_one_that_is_killed() {
     let (key, value) = tag.split_once('=').unwrap();
     let mut child = furuta()
         .args(train_args(&config, &run, 8))
-        .args(["--distributed", "--rigs", "2", "--domain-id", "205"])
+        .args(["--distributed", "--rigs", "2", "--rig-stall-timeout", "20", "--domain-id", domain])
         .env(key, value)
         .stderr(std::fs::File::create(&log).unwrap())
         .spawn()
@@ -201,7 +212,7 @@ fn two_distributed_rigs_go_on_without_one_that_is_killed() {
         line.contains("__ns:=/rig2") && line.contains("node plant ")
     });
     let plant = plant.expect("rig 2's plant process");
-    assert!(Command::new("kill").args(["-KILL", &plant.to_string()]).status().unwrap().success());
+    assert!(Command::new("kill").args([&format!("-{signal}"), &plant.to_string()]).status().unwrap().success());
     let deadline = Instant::now() + Duration::from_secs(300);
     let status = loop {
         if let Some(status) = child.try_wait().unwrap() {
@@ -212,7 +223,7 @@ fn two_distributed_rigs_go_on_without_one_that_is_killed() {
     };
     let stderr = std::fs::read_to_string(&log).unwrap();
     assert!(status.success(), "{stderr}");
-    assert!(stderr.contains("rig /rig2 lost"), "{stderr}");
+    assert!(stderr.contains(says), "{stderr}");
     let observed = observations(&run);
     let mut ids: Vec<u64> = observed.iter().map(|o| o["candidate_id"].as_u64().unwrap()).collect();
     ids.sort();

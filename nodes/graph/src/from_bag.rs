@@ -243,6 +243,7 @@ pub fn rejudge(bag: &Path, evaluator: Option<EvaluatorConfig>) -> Result<Rejudge
     check_answerable(&recorded_cfg, &cfg)?;
     let err = bag_error(bag);
     let reader = BagReader::open(bag).map_err(&err)?;
+    one_rig_only(bag, &reader, "re-judging")?;
     let counts: HashMap<String, u64> =
         furuta_recorder::info(bag).map_err(&err)?.topics.into_iter().map(|t| (t.name, t.message_count)).collect();
     if counts.get(topics::STATE).copied().unwrap_or(0) == 0 || counts.get(topics::EPISODE_REQUEST).copied().unwrap_or(0) == 0 {
@@ -467,6 +468,26 @@ impl Rejudge {
     }
 }
 
+/// A bag of several rigs (`/rig1/optimizer/candidate`, …) is refused by the commands that read one
+/// rig's episodes: each rig numbers its episodes from 0, so they would be mixed up.
+fn one_rig_only(bag: &Path, reader: &BagReader, what: &str) -> Result<(), GraphError> {
+    let mut rigs: Vec<String> = reader
+        .channels()
+        .filter_map(|c| c.topic.strip_suffix(topics::CANDIDATE).filter(|ns| !ns.is_empty()).map(str::to_string))
+        .collect();
+    rigs.sort();
+    rigs.dedup();
+    if rigs.is_empty() {
+        return Ok(());
+    }
+    Err(GraphError::Inconsistent(format!(
+        "bag {}: a training on {} rigs ({}); {what} reads one rig's episodes and does not take a bag of several yet",
+        bag.display(),
+        rigs.len(),
+        rigs.join(", ")
+    )))
+}
+
 // ------------------------------------------------------------------ export
 
 /// Per-episode CSVs of a training's bag: `episode_<id>.csv` with t, step, α, β (rad, measured), the
@@ -476,6 +497,7 @@ pub fn export_csv(bag: &Path, dir: &Path) -> Result<usize, GraphError> {
     use std::fmt::Write as _;
     let err = bag_error(bag);
     let reader = BagReader::open(bag).map_err(&err)?;
+    one_rig_only(bag, &reader, "the export")?;
     std::fs::create_dir_all(dir).map_err(|e| GraphError::Run(format!("cannot create {}: {e}", dir.display())))?;
     let io = |p: &Path, e: std::io::Error| GraphError::Run(format!("cannot write {}: {e}", p.display()));
     struct Ep {

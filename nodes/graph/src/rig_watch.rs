@@ -1,12 +1,14 @@
-//! The rig watch: how a launcher's knowledge that a rig's process ended enters the graph. The
-//! launcher reports the rig through a [`RigWatchHandle`] (from any thread); the node puts a
-//! rig-lost record on `/diagnostics`, where the optimizer hears it and hands the rig's candidate to
-//! another rig.
+//! The rig watch: how a launcher's knowledge that a rig's process ended, or that a rig stalled,
+//! enters the graph. The launcher reports an ended rig through a [`RigWatchHandle`] (from any
+//! thread) and polls it; a rig that has a candidate and has not requested or finished an episode
+//! (nor answered) for the stall timeout is reported too. The node puts a rig-lost record on
+//! `/diagnostics`, where the optimizer hears it and hands the rig's candidate to another rig.
 
 use std::sync::{Arc, Mutex};
 
 use furuta_msgs::rig_time::RigLost;
 use furuta_msgs::{DiagnosticArray, Header, Message, Time};
+use furuta_runtime::topics::in_namespace;
 use furuta_runtime::{Context, Interface, Node, NodeError, TickWaker, TopicSpec, topics};
 
 #[derive(Default)]
@@ -33,18 +35,70 @@ impl RigWatchHandle {
             wake();
         }
     }
+
+    /// Let the node look for stalled rigs now (the launcher calls this every second or so).
+    pub fn poll(&self) {
+        if let Some(wake) = &self.0.lock().unwrap_or_else(|p| p.into_inner()).wake {
+            wake();
+        }
+    }
 }
 
-/// The node: publishes each reported rig once, as soon as the executor runs it.
+/// What the watch knows of one rig.
+#[derive(Debug)]
+struct Activity {
+    namespace: String,
+    /// Its candidate, episode request and result, and evaluation topics.
+    topics: [String; 4],
+    /// Sent a candidate it has not answered.
+    busy: bool,
+    /// When it was last heard (the graph's clock), ns.
+    heard_ns: u64,
+    lost: bool,
+}
+
+/// The node: publishes each reported rig once, as soon as the executor runs it, and reports a
+/// busy rig that went silent for longer than the stall timeout.
 #[derive(Debug)]
 pub struct RigWatch {
     handle: RigWatchHandle,
+    rigs: Vec<Activity>,
+    stall_timeout_ns: u64,
 }
 
 impl RigWatch {
     pub fn new() -> (Self, RigWatchHandle) {
         let handle = RigWatchHandle::default();
-        (Self { handle: handle.clone() }, handle)
+        (Self { handle: handle.clone(), rigs: Vec::new(), stall_timeout_ns: u64::MAX }, handle)
+    }
+
+    /// Also report a rig of these that has a candidate and has been silent (no episode request or
+    /// result, no evaluation) for `timeout`: it stalled.
+    pub fn watching(mut self, namespaces: &[String], timeout: std::time::Duration) -> Self {
+        self.rigs = namespaces
+            .iter()
+            .map(|ns| Activity {
+                namespace: ns.clone(),
+                topics: [topics::CANDIDATE, topics::EPISODE_REQUEST, topics::EPISODE_RESULT, topics::EVALUATION].map(|t| in_namespace(ns, t)),
+                busy: false,
+                heard_ns: 0,
+                lost: false,
+            })
+            .collect();
+        self.stall_timeout_ns = timeout.as_nanos().min(u64::MAX as u128) as u64;
+        self
+    }
+
+    fn report_stalled(&mut self, ctx: &mut dyn Context) {
+        let now = ctx.now_ns();
+        let timeout_s = self.stall_timeout_ns as f64 * 1e-9;
+        for rig in self.rigs.iter_mut().filter(|r| r.busy && !r.lost) {
+            if now.saturating_sub(rig.heard_ns) > self.stall_timeout_ns {
+                rig.lost = true;
+                let reason = format!("stalled: no episode request or result, and no evaluation, for {timeout_s:.0} s");
+                self.handle.0.lock().unwrap_or_else(|p| p.into_inner()).lost.push(RigLost { rig: rig.namespace.clone(), reason });
+            }
+        }
     }
 
     fn publish_reported(&mut self, ctx: &mut dyn Context) {
@@ -63,13 +117,27 @@ impl Node for RigWatch {
     }
 
     fn interface(&self) -> Interface {
+        let types = ["furuta_msgs/msg/Candidate", "furuta_msgs/msg/EpisodeRequest", "furuta_msgs/msg/EpisodeResult", "furuta_msgs/msg/Evaluation"];
+        let qos = [topics::OPTIMIZATION, topics::EPISODE, topics::EPISODE, topics::OPTIMIZATION];
         Interface {
             publishes: vec![TopicSpec::new(topics::DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", topics::DEFAULT)],
-            subscribes: Vec::new(),
+            subscribes: self
+                .rigs
+                .iter()
+                .flat_map(|r| (0..4).map(move |i| TopicSpec::new(&r.topics[i], types[i], qos[i])))
+                .collect(),
         }
     }
 
-    fn on_message(&mut self, _topic: &str, _message: &Message, _ctx: &mut dyn Context) -> Result<(), NodeError> {
+    fn on_message(&mut self, topic: &str, message: &Message, ctx: &mut dyn Context) -> Result<(), NodeError> {
+        if let Some(rig) = self.rigs.iter_mut().find(|r| r.topics.iter().any(|t| t == topic)) {
+            rig.heard_ns = ctx.now_ns();
+            match message {
+                Message::Candidate(_) => rig.busy = true,
+                Message::Evaluation(_) => rig.busy = false,
+                _ => {}
+            }
+        }
         Ok(())
     }
 
@@ -85,6 +153,7 @@ impl Node for RigWatch {
     }
 
     fn on_tick(&mut self, _tick: furuta_runtime::Tick, ctx: &mut dyn Context) {
+        self.report_stalled(ctx);
         self.publish_reported(ctx);
     }
 }
@@ -115,5 +184,44 @@ mod tests {
             })
             .collect();
         assert_eq!(statuses, vec![RigLost { rig: "/rig2".into(), reason: "/rig2/plant+evaluator exited (signal: 9)".into() }]);
+    }
+
+    fn lost(probe: &Probe) -> Vec<RigLost> {
+        probe
+            .messages()
+            .flat_map(|m| match m {
+                Message::DiagnosticArray(d) => d.status.iter().filter_map(RigLost::parse).collect(),
+                _ => Vec::new(),
+            })
+            .collect()
+    }
+
+    /// A rig with a candidate that goes silent past the timeout is reported stalled, once; a rig
+    /// that is heard, or has no candidate, is not.
+    #[test]
+    fn a_busy_rig_silent_past_the_timeout_is_reported_stalled_once() {
+        let rigs = ["/rig1".to_string(), "/rig2".to_string(), "/rig3".to_string()];
+        let (node, _handle) = RigWatch::new();
+        let mut node = node.watching(&rigs, std::time::Duration::from_secs(10));
+        let s = 1_000_000_000u64;
+        let mut p = Probe::default();
+        let candidate: Message = furuta_msgs::Candidate::default().into();
+        let request: Message = furuta_msgs::EpisodeRequest::default().into();
+        node.on_message("/rig1/optimizer/candidate", &candidate, &mut p).unwrap();
+        node.on_message("/rig2/optimizer/candidate", &candidate, &mut p).unwrap();
+        p.now = 8 * s;
+        node.on_message("/rig2/episode/request", &request, &mut p).unwrap();
+        p.now = 10 * s;
+        node.on_tick(furuta_runtime::Tick::default(), &mut p);
+        assert!(lost(&p).is_empty(), "10 s is not past the timeout");
+        p.now = 10 * s + 1;
+        node.on_tick(furuta_runtime::Tick::default(), &mut p);
+        p.now = 30 * s;
+        node.on_tick(furuta_runtime::Tick::default(), &mut p);
+        let reported = lost(&p);
+        assert_eq!(reported.iter().map(|l| l.rig.as_str()).collect::<Vec<_>>(), ["/rig1", "/rig2"], "rig 3 has no candidate");
+        assert!(reported[0].reason.starts_with("stalled") && reported[0].reason.contains("10 s"), "{:?}", reported[0]);
+        // Heard at 8 s, rig 2 stalled only past 18 s: it is in the second report.
+        assert_eq!(p.messages().filter(|m| matches!(m, Message::DiagnosticArray(_))).count(), 2);
     }
 }
