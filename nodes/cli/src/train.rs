@@ -189,7 +189,8 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         [("command_line".to_string(), std::env::args().collect::<Vec<_>>().join(" "))].into_iter().collect();
     if qube {
         // Trained on the hardware; the summary's scenario table runs on the simulated twin.
-        metadata.insert("plant_hardware".into(), "qube_servo2_usb card 0 (Quanser HIL SDK)".into());
+        let cards = if args.rigs > 1 { format!("cards 0–{} (/rig1 … /rig{})", args.rigs - 1, args.rigs) } else { "card 0".to_string() };
+        metadata.insert("plant_hardware".into(), format!("qube_servo2_usb {cards} (Quanser HIL SDK)"));
     }
     let options = TrainOptions {
         method,

@@ -193,9 +193,17 @@ fn a_nodes_logs_reach_a_cyclone_reader_of_rosout() {
     let mut lines = BufReader::new(sub.0.stdout.take().unwrap()).lines();
     assert_eq!(lines.next().unwrap().unwrap(), "READY");
     let mut plant = NodeProcess::start(&dir, "plant", &[], domain);
-    std::thread::sleep(Duration::from_secs(3)); // discovery, then the start record
+    // The signal only once the start record is in: a node signalled before it is on the graph
+    // would have nothing to say (the reader's own 60 s timeout bounds the wait).
+    let mut records: Vec<Value> = Vec::new();
+    for line in lines.by_ref() {
+        records.push(serde_json::from_str(&line.unwrap()).unwrap());
+        if records.last().unwrap()["msg"].as_str().unwrap_or("").contains("nodes started") {
+            break;
+        }
+    }
     plant.terminate();
-    let records: Vec<Value> = lines.map(|l| serde_json::from_str(&l.unwrap()).unwrap()).collect();
+    records.extend(lines.map(|l| serde_json::from_str::<Value>(&l.unwrap()).unwrap()));
     assert!(sub.0.wait().unwrap().success(), "both records reached /rosout: {records:?}");
     for needle in ["nodes started", "signal received"] {
         let r = records.iter().find(|r| r["msg"].as_str().unwrap().contains(needle)).unwrap();
