@@ -28,7 +28,7 @@ qube:
       balance_arm_integral: 3.0    # V/(rad s) on the integral of alpha (clamped at 1 rad s): recentres the arm against Coulomb friction
       balance_arm_error_limit_deg: 20.0 # cap of the arm's error in the balance law (deg): a pendulum caught with the arm far out is walked back, not thrown past the arm limit
       balance_voltage: 10.0        # cap of the balance voltage (V)
-      settle_time: 0.5             # s inside the evaluator's initial-state box before the hand-over
+      settle_time: 0.25            # s inside the evaluator's initial-state box before the hand-over; 0.5 s held resets in the box's edge for tens of seconds against the arm's friction, for the same verdicts (README "Rig time"; config/ablations/reset_settle_0.5.yaml)
       velocity_window: 25          # samples: velocities for the box checks are differences over this window (50 ms)
       attempt_timeout: 40.0        # s: a reset attempt that has not reached the box by then failed
       max_failed_attempts: 3       # failed attempts in a row stop the run

@@ -22,6 +22,10 @@ pub struct BenchRigtimeArgs {
     /// Candidates drawn uniformly from the optimiser's gain box (seeded by --seed), unless --from.
     #[arg(long, default_value_t = 20)]
     candidates: u32,
+    /// Draw the candidates with this seed instead of --seed, so that the same candidates can be
+    /// evaluated with other initial states (--seed): the verdicts' own spread.
+    #[arg(long, value_name = "SEED")]
+    candidate_seed: Option<u64>,
     /// Evaluate the observations of this run directory instead (its checkpoint's gains, in order):
     /// the candidates a real training proposed.
     #[arg(long, value_name = "RUN_DIR")]
@@ -86,7 +90,7 @@ pub fn run(args: &BenchRigtimeArgs) -> anyhow::Result<()> {
         None => {
             let bounds = furuta_graph::train::optimizer_config(&configs)?.bounds;
             // A stream of its own (not the evaluator's initial states), fixed by the seed.
-            let mut rng = SplitMix64::new(configs.evaluator.seed ^ 0x5eed_0f_c4);
+            let mut rng = SplitMix64::new(args.candidate_seed.unwrap_or(configs.evaluator.seed) ^ 0x5eed_0f_c4);
             (0..args.candidates).map(|_| std::array::from_fn(|i| bounds[i][0] + (bounds[i][1] - bounds[i][0]) * rng.next_f64())).collect()
         }
     };

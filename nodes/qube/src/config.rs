@@ -86,7 +86,7 @@ impl Default for BridgeConfig {
                 balance_arm_integral: 3.0,
                 balance_arm_error_limit_deg: 20.0,
                 balance_voltage: 10.0,
-                settle_time: 0.5,
+                settle_time: 0.25,
                 velocity_window: 25,
                 attempt_timeout: 40.0,
                 max_failed_attempts: 3,
