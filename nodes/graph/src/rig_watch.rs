@@ -106,6 +106,10 @@ impl RigWatch {
         if lost.is_empty() {
             return;
         }
+        // A rig reported by the launcher is not reported stalled later.
+        for rig in self.rigs.iter_mut().filter(|r| lost.iter().any(|l| l.rig == r.namespace)) {
+            rig.lost = true;
+        }
         let header = Header { stamp: Time::from_nanos(ctx.now_ns()), frame_id: String::new() };
         ctx.publish(topics::DIAGNOSTICS, DiagnosticArray { header, status: lost.iter().map(RigLost::status).collect() }.into());
     }
