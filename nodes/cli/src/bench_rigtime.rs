@@ -23,7 +23,7 @@ pub struct BenchRigtimeArgs {
     #[arg(long, default_value_t = 20)]
     candidates: u32,
     /// Draw the candidates with this seed instead of --seed, so that the same candidates can be
-    /// evaluated with other initial states (--seed): the verdicts' own spread.
+    /// evaluated under another --seed (or config), or another set drawn under the same one.
     #[arg(long, value_name = "SEED")]
     candidate_seed: Option<u64>,
     /// Evaluate the observations of this run directory instead (its checkpoint's gains, in order):
