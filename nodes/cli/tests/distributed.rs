@@ -1,8 +1,8 @@
 //! `furuta train --distributed`: plant, controller and evaluator as separate processes over DDS
-//! (loopback, domains 141–142 and 205), the optimiser and recorder in the `furuta train` process.
+//! (loopback, domains 141–142, 205 and 206), the optimiser and recorder in the `furuta train` process.
 //! The result equals the composed run's bit for bit; a SIGKILLed run leaves no node process behind
 //! and `--resume` completes it to the same result; with two rigs, one killed mid-evaluation hands
-//! its candidate to the other, and so does one that stalls (domain 206).
+//! its candidate to the other, and so does one that stalls.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -56,6 +56,17 @@ fn train_args(config: &Path, out: &Path, iterations: u32) -> Vec<String> {
     ]
     .map(String::from)
     .to_vec()
+}
+
+/// Wait until `run` has `count` observations, the training still running (a guard of 120 s
+/// against no progress at all).
+fn wait_for_observations(run: &Path, count: usize, child: &mut std::process::Child) {
+    let started = Instant::now();
+    while observations(run).len() < count {
+        assert!(started.elapsed() < Duration::from_secs(120), "no progress");
+        assert!(child.try_wait().unwrap().is_none(), "the run ended before its process could be signalled");
+        std::thread::sleep(Duration::from_millis(10));
+    }
 }
 
 /// Processes whose environment carries `tag` (ours and the node processes they started).
@@ -133,12 +144,7 @@ fn a_killed_distributed_run_leaves_no_node_behind_and_resumes() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let started = Instant::now();
-    while observations(&run).len() < 4 {
-        assert!(started.elapsed() < Duration::from_secs(120), "no progress");
-        assert!(child.try_wait().unwrap().is_none(), "the run ended before it could be killed");
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_for_observations(&run, 4, &mut child);
     assert!(tagged(&tag).len() >= 4, "the train process and its three node processes are running");
     child.kill().unwrap(); // SIGKILL: the optimiser and recorder die with it
     child.wait().unwrap();
@@ -182,7 +188,9 @@ fn two_distributed_rigs_go_on_without_one_that_is_killed() {
 }
 
 /// The same with rig 2's plant stopped (SIGSTOP) instead: after the stall timeout the rig is
-/// taken for lost, stalled, and its candidate goes to rig 1.
+/// taken for lost, stalled, and its candidate goes to rig 1. The timeout is 60 s: rig 1, never
+/// silent for more than a fraction of a second here, must not be taken for stalled on a loaded
+/// machine either.
 #[test]
 fn two_distributed_rigs_go_on_without_one_that_stalls() {
     two_rigs_without_one("STOP", "206", "stalled: no episode request or result");
@@ -196,17 +204,12 @@ fn two_rigs_without_one(signal: &str, domain: &str, says: &str) {
     let (key, value) = tag.split_once('=').unwrap();
     let mut child = furuta()
         .args(train_args(&config, &run, 8))
-        .args(["--distributed", "--rigs", "2", "--rig-stall-timeout", "20", "--domain-id", domain])
+        .args(["--distributed", "--rigs", "2", "--rig-stall-timeout", "60", "--domain-id", domain])
         .env(key, value)
         .stderr(std::fs::File::create(&log).unwrap())
         .spawn()
         .unwrap();
-    let started = Instant::now();
-    while observations(&run).len() < 2 {
-        assert!(started.elapsed() < Duration::from_secs(120), "no progress");
-        assert!(child.try_wait().unwrap().is_none(), "the run ended before a rig could be killed");
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_for_observations(&run, 2, &mut child);
     let plant = tagged(&tag).into_iter().find(|pid| {
         let line = command_line(*pid);
         line.contains("__ns:=/rig2") && line.contains("node plant ")

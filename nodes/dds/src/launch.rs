@@ -386,8 +386,8 @@ fn build_optimizer(configs: &Configs, options: &NodeOptions) -> Built {
         .iter()
         .flat_map(|ns| {
             [
-                Ready::Subscribers { topic: format!("{ns}{}", topics::CANDIDATE), count: options.listeners },
-                Ready::Publishers { topic: format!("{ns}{}", topics::EVALUATION), count: 1 },
+                Ready::Subscribers { topic: topics::in_namespace(ns, topics::CANDIDATE), count: options.listeners },
+                Ready::Publishers { topic: topics::in_namespace(ns, topics::EVALUATION), count: 1 },
             ]
         })
         .collect();

@@ -5,6 +5,8 @@
 
 use std::path::PathBuf;
 
+use furuta_runtime::topics::valid_base_name;
+
 use crate::DdsError;
 
 /// Parsed ROS arguments.
@@ -94,11 +96,6 @@ impl RosArgs {
         }
         Ok(())
     }
-}
-
-fn valid_base_name(s: &str) -> bool {
-    let mut chars = s.chars();
-    chars.next().is_some_and(|c| c.is_ascii_alphabetic() || c == '_') && chars.all(|c| c.is_ascii_alphanumeric() || c == '_')
 }
 
 /// A ROS name made absolute: `a/b` in namespace `/ns` is `/ns/a/b`; `/a` stays.

@@ -77,18 +77,10 @@ impl Supervisor {
         Ok(supervisor)
     }
 
-    /// The first node that has ended, however it ended, if any (without waiting): a run that needs
-    /// every node to its end (a training) cannot go on without it, even after a clean exit (an
-    /// operator's Ctrl-C to the Qube bridge).
-    pub fn ended(&mut self) -> Option<String> {
-        self.children.iter_mut().find_map(|(name, child, _)| match child.try_wait() {
-            Ok(Some(status)) => Some(format!("{name} exited ({status})")),
-            _ => None,
-        })
-    }
-
-    /// The nodes that ended since the last call, each once, as (name, how it ended): a training
-    /// with several rigs goes on without a rig whose process ended.
+    /// The nodes that ended since the last call, however they ended, each once, as (name, how it
+    /// ended), without waiting. A training needs every node to its end (even after a clean exit:
+    /// an operator's Ctrl-C to the Qube bridge), except that with several rigs it goes on without
+    /// a rig whose process ended.
     pub fn newly_ended(&mut self) -> Vec<(String, String)> {
         let mut out = Vec::new();
         for ((name, child, _), reported) in self.children.iter_mut().zip(&mut self.reported) {
@@ -287,7 +279,7 @@ mod tests {
         let plan = plan(vec![("env", &script, false)]);
         let mut supervisor = Supervisor::start(&plan, |_| "sh".into()).unwrap();
         wait_ready(&ready); // past the test of the variable
-        assert_eq!(supervisor.ended(), None, "the variable was not set");
+        assert_eq!(supervisor.newly_ended(), [], "the variable was not set");
         // stop() ends the node either way: on SIGINT its trap exits 0; but a shell that inherited
         // SIGINT as ignored (a test command started in the background of a script, as `cmd &`
         // does) cannot trap it (POSIX), and is killed after the grace period (code 1). The furuta

@@ -143,8 +143,8 @@ impl RigSlot {
     fn new(namespace: &str) -> Self {
         Self {
             namespace: namespace.to_string(),
-            candidate_topic: format!("{namespace}{}", topics::CANDIDATE),
-            evaluation_topic: format!("{namespace}{}", topics::EVALUATION),
+            candidate_topic: topics::in_namespace(namespace, topics::CANDIDATE),
+            evaluation_topic: topics::in_namespace(namespace, topics::EVALUATION),
             busy: None,
             lost: None,
         }
@@ -153,14 +153,7 @@ impl RigSlot {
 
 /// A rig namespace as the optimizer takes it: `/name` (ROS name characters), no trailing slash.
 pub fn check_rig_namespace(namespace: &str) -> Result<(), String> {
-    let ok = namespace.len() > 1
-        && namespace.starts_with('/')
-        && !namespace.ends_with('/')
-        && !namespace.contains("//")
-        && namespace[1..].split('/').all(|part| {
-            part.chars().next().is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
-                && part.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
-        });
+    let ok = namespace.strip_prefix('/').is_some_and(|rest| rest.split('/').all(topics::valid_base_name));
     if ok { Ok(()) } else { Err(format!("rig namespace `{namespace}`: expected /name, e.g. /rig1")) }
 }
 

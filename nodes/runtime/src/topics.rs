@@ -67,6 +67,13 @@ pub fn namespace_remap(namespace: &str, interface: &crate::Interface) -> std::co
     interface.publishes.iter().chain(&interface.subscribes).map(|t| (t.name.clone(), in_namespace(namespace, &t.name))).collect()
 }
 
+/// A ROS base name (one part of a node name or namespace): a letter or `_`, then letters, digits
+/// and `_`.
+pub fn valid_base_name(s: &str) -> bool {
+    let mut chars = s.chars();
+    chars.next().is_some_and(|c| c.is_ascii_alphabetic() || c == '_') && chars.all(|c| c.is_ascii_alphanumeric() || c == '_')
+}
+
 /// The namespace of rig `k` (1-based) of a training with several: `/rig1`, `/rig2`, …
 pub fn rig_namespace(k: usize) -> String {
     format!("/rig{k}")
