@@ -42,14 +42,19 @@ pub fn run(args: &ScenariosArgs) -> anyhow::Result<()> {
     for name in &names {
         configs.plant.scenario(name).map_err(|e| input_error(e.to_string()))?;
     }
-    let (rows, plant) = if args.sim.plant == Profile::Qube {
-        (on_the_qube(&configs, &args.qube, gains, &names, args.runs)?, args.qube.card_name())
+    // A simulated plant never faults; on the Qube a faulted episode is run again, never counted.
+    let (rows, faulted_reruns, plant) = if args.sim.plant == Profile::Qube {
+        let (rows, faults) = on_the_qube(&configs, &args.qube, gains, &names, args.runs)?;
+        (rows, faults, args.qube.card_name())
     } else {
         let runner = DirectRunner::new(configs, args.sim.simulated()?)?;
-        (scenario_table(&runner, gains, &names, args.runs, seed)?, args.sim.plant.as_str().to_string())
+        (scenario_table(&runner, gains, &names, args.runs, seed)?, 0, args.sim.plant.as_str().to_string())
     };
     if args.json {
-        println!("{}", serde_json::json!({"gains": gains, "plant": plant, "seed": seed, "scenarios": rows}));
+        println!(
+            "{}",
+            serde_json::json!({"gains": gains, "plant": plant, "seed": seed, "faulted_reruns": faulted_reruns, "scenarios": rows})
+        );
     } else {
         println!("controller theta = {} on the {plant} plant, seed {seed}\n", fmt_gains(&gains));
         print!("{}", scenario_markdown(&rows));
@@ -59,13 +64,20 @@ pub fn run(args: &ScenariosArgs) -> anyhow::Result<()> {
 
 /// The same episodes as on the simulated plant (initial states and noise seeds), scenario by
 /// scenario, each after the operator has changed the hardware it needs (with the card closed, so
-/// the motor is off); the same judgement and table.
-pub fn on_the_qube(configs: &Configs, qube: &QubeArgs, gains: [f64; 4], names: &[&str], runs: u32) -> anyhow::Result<Vec<ScenarioRow>> {
+/// the motor is off); the same judgement and table. Also gives the faulted episodes run again.
+pub fn on_the_qube(
+    configs: &Configs,
+    qube: &QubeArgs,
+    gains: [f64; 4],
+    names: &[&str],
+    runs: u32,
+) -> anyhow::Result<(Vec<ScenarioRow>, u32)> {
     let mut operator = Operator::new(qube)?;
     let mut ev = configs.evaluator.clone();
     ev.angle_unit = AngleUnit::Rad;
     let specs = scenario_specs(&ev, gains, names, runs, ev.seed);
     let mut outcomes = Vec::new();
+    let mut faults = 0;
     let (steps, end) = operator_steps(configs, names)?;
     for (i, (name, step)) in names.iter().zip(&steps).enumerate() {
         if let Some(what) = step {
@@ -82,10 +94,14 @@ pub fn on_the_qube(configs: &Configs, qube: &QubeArgs, gains: [f64; 4], names: &
         if list.outcomes.len() != runs as usize {
             anyhow::bail!("scenario {name}: the run stopped after {} of {runs} episodes", list.outcomes.len());
         }
+        if list.faults > 0 {
+            eprintln!("scenario {name}: {} faulted episode(s) run again, not counted (see /diagnostics for the cause)", list.faults);
+        }
+        faults += list.faults;
         outcomes.extend(list.outcomes.iter().cloned());
     }
     if let Some(what) = end {
         operator.ask(&what)?;
     }
-    Ok(scenario_rows(names, runs, &outcomes))
+    Ok((scenario_rows(names, runs, &outcomes), faults))
 }

@@ -539,10 +539,28 @@ fn scenarios_on_the_card_run_each_scenario_after_a_reset_and_give_the_table() {
     // Motor noise and encoder noise each cost reward the standard run does not pay.
     let er = |i: usize| rows[i]["expected_return"].as_f64().unwrap();
     assert!(er(1) < er(0) && er(2) < er(0), "E[R] standard {} motor noise {} encoder noise {}", er(0), er(1), er(2));
-    // One card session per scenario, each closed at 0 V, each with one episode (LED green once).
+    // One card session per scenario, each closed at 0 V, each with one full 5 s episode (LED green
+    // for 5 s). A loaded machine can fault an episode (a late sample): it runs again, reported, and
+    // is not counted.
     let lines = rig.lines();
-    assert_eq!(lines.iter().filter(|l| l.contains("closed volts=0.000 amp=0")).count(), 3, "{}", rig.state());
-    assert_eq!(lines.iter().filter(|l| l.contains("led 0,1,0")).count(), 3, "{}", rig.state());
+    let sessions: Vec<&[String]> = lines.split(|l| l.contains(" open")).filter(|s| !s.is_empty()).collect();
+    assert_eq!(sessions.len(), 3, "{}", rig.state());
+    let mut greens = 0;
+    for session in &sessions {
+        assert!(session.last().unwrap().contains("closed volts=0.000 amp=0"), "{}", rig.state());
+        let green_ms: Vec<u64> = session
+            .iter()
+            .enumerate()
+            .filter(|(_, l)| l.contains("led 0,1,0"))
+            .map(|(i, l)| {
+                let ms = |l: &str| -> u64 { l.split_whitespace().next().unwrap().parse().unwrap() };
+                session[i + 1..].iter().find(|n| n.contains(" led ")).map_or(0, |n| ms(n) - ms(l))
+            })
+            .collect();
+        assert_eq!(green_ms.iter().filter(|ms| **ms >= 4_900).count(), 1, "one full episode per scenario: {green_ms:?} ms");
+        greens += green_ms.len();
+    }
+    assert_eq!(greens as u64, 3 + table["faulted_reruns"].as_u64().unwrap(), "{}", rig.state());
 }
 
 /// The fake card's "taped mass": the device reads the scenario in FAKE_HIL_MASS_FILE when opened.
