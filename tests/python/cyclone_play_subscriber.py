@@ -35,6 +35,16 @@ def main():
     start = time.monotonic()
     last = None
     while True:
+        busy = False
+        for name, reader in readers:
+            for s in take_data(reader, 256):
+                arrived = time.monotonic()
+                out.write(json.dumps({"kind": name, "t": arrived, **as_json(s)}) + "\n")
+                last = arrived
+                busy = True
+        if busy:
+            continue
+        # Quiet only when a take found nothing: a starved script still takes what is queued.
         now = time.monotonic()
         if last is not None and now - last > quiet:
             out.flush()
@@ -43,15 +53,7 @@ def main():
             out.flush()
             print("timeout", file=sys.stderr)
             return 1
-        busy = False
-        for name, reader in readers:
-            for s in take_data(reader, 256):
-                arrived = time.monotonic()
-                out.write(json.dumps({"kind": name, "t": arrived, **as_json(s)}) + "\n")
-                last = arrived
-                busy = True
-        if not busy:
-            time.sleep(0.001)
+        time.sleep(0.001)
 
 
 if __name__ == "__main__":

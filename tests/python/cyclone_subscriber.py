@@ -1,6 +1,6 @@
 """A Cyclone DDS subscriber of the distributed graph: prints every `/qube/state` and
 `/evaluator/evaluation` sample it receives as JSON lines on stdout ("READY" first, once its
-readers exist), and exits after N evaluations and the states still queued (exit 0) or a timeout (exit 1).
+readers exist and the states reader has matched a writer: the plant is started before it), and exits after N evaluations and the states still queued (exit 0) or a timeout (exit 1).
 
 usage: cyclone_subscriber.py DOMAIN N_EVALUATIONS TIMEOUT_S"""
 
@@ -21,9 +21,16 @@ def main():
     dp = DomainParticipant(domain)
     states = DataReader(dp, Topic(dp, "rt/qube/state", QubeState), qos=qos())
     evaluations = DataReader(dp, Topic(dp, "rt/evaluator/evaluation", Evaluation), qos=qos(100))
+    end = time.monotonic() + timeout
+    # The states come from another process: discovery of its writer is separate from the
+    # evaluation's, and a state sent before it completes is not delivered (volatile).
+    while not states.get_matched_publications():
+        if time.monotonic() > end:
+            print("timeout: no /qube/state writer matched", file=sys.stderr)
+            return 1
+        time.sleep(0.01)
     print("READY", flush=True)
     got = 0
-    end = time.monotonic() + timeout
     out = sys.stdout
     while time.monotonic() < end:
         busy = False

@@ -86,6 +86,14 @@ pub struct PlayArgs {
     /// Seconds to wait after creating the publishers (for subscribers to discover them).
     #[arg(short, long, value_name = "SECONDS", default_value_t = 0.5)]
     delay: f64,
+    /// Then wait until every played topic (and /clock) has N matched subscriptions, up to 60 s
+    /// (an error naming the topics short of them).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    wait_for_subscribers: usize,
+    /// At the end, wait up to this long for every reliable subscriber to acknowledge every
+    /// message.
+    #[arg(long, value_name = "SECONDS", default_value_t = 5.0)]
+    wait_for_all_acked: f64,
     /// Publish a topic under another name: `--remap /qube/state:=/replay/state` (repeatable).
     #[arg(short = 'm', long, value_name = "FROM:=TO")]
     remap: Vec<String>,
@@ -127,6 +135,9 @@ fn play(args: &PlayArgs) -> anyhow::Result<()> {
         clock_hz: args.clock,
         start_paused: args.start_paused,
         delay: seconds("--delay", args.delay)?,
+        wait_for_subscribers: args.wait_for_subscribers,
+        wait_timeout: std::time::Duration::from_secs(60),
+        wait_for_acked: seconds("--wait-for-all-acked", args.wait_for_all_acked)?,
         keys: true,
     };
     let report = furuta_dds::player::play(&args.path, &opts).map_err(|e| match e {

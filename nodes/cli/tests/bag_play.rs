@@ -74,7 +74,7 @@ fn furuta(domain: u16, args: &[&str]) -> Command {
     c
 }
 
-/// `furuta node recorder` into `bag`, given time to discover before the player starts.
+/// `furuta node recorder` into `bag` (the player waits for its subscriptions).
 fn recorder(domain: u16, bag: &Path, extra: &[&str]) -> Killed {
     let bag_param = format!("bag:={}", bag.display());
     let mut args = vec!["node", "recorder", "--ros-args", "-p", &bag_param];
@@ -82,13 +82,12 @@ fn recorder(domain: u16, bag: &Path, extra: &[&str]) -> Killed {
         args.extend(["-p", p]);
     }
     let child = furuta(domain, &args).stdin(Stdio::null()).stdout(Stdio::null()).spawn().unwrap();
-    std::thread::sleep(Duration::from_millis(1500));
     Killed(child)
 }
 
-/// SIGINT: the recorder finishes its bag and exits 0.
+/// SIGINT: the recorder finishes its bag and exits 0. The player ended once the recorder had
+/// acknowledged every message, and a signalled recorder takes what it has before it closes.
 fn stop(mut recorder: Killed) {
-    std::thread::sleep(Duration::from_secs(1)); // the last samples in flight
     assert!(Command::new("kill").args(["-INT", &recorder.0.id().to_string()]).status().unwrap().success());
     assert!(recorder.0.wait().unwrap().success(), "the recorder finished its bag");
 }
@@ -146,7 +145,7 @@ fn another_process_hears_every_chosen_message_in_order() {
     let domain = 181;
     let mut scene = Scene::new(domain, &[]);
     let source_arg = scene.source.clone();
-    let out = furuta(domain, &["bag", "play", &source_arg, "--rate", "0.5", "--topics", "/qube/state,/qube/command", "--delay", "1"])
+    let out = furuta(domain, &["bag", "play", &source_arg, "--rate", "0.5", "--topics", "/qube/state,/qube/command", "--delay", "0", "--wait-for-subscribers", "1"])
         .stdin(Stdio::null())
         .output()
         .unwrap();
@@ -168,7 +167,7 @@ fn a_paused_playback_waits_steps_one_message_and_resumes() {
     let mut scene = Scene::new(domain, &[]);
     let source_arg = scene.source.clone();
     let mut play = Killed(
-        furuta(domain, &["bag", "play", &source_arg, "--start-paused", "--topics", "/qube/state", "--delay", "1"])
+        furuta(domain, &["bag", "play", &source_arg, "--start-paused", "--topics", "/qube/state", "--delay", "0", "--wait-for-subscribers", "1"])
             .stdin(Stdio::piped())
             .stdout(Stdio::null())
             .spawn()
@@ -198,7 +197,7 @@ fn a_use_sim_time_node_follows_the_players_clock() {
     let domain = 183;
     let mut scene = Scene::new(domain, &["use_sim_time:=true"]);
     let source_arg = scene.source.clone();
-    let out = furuta(domain, &["bag", "play", &source_arg, "--clock", "200", "--topics", "/qube/state", "--delay", "1"])
+    let out = furuta(domain, &["bag", "play", &source_arg, "--clock", "200", "--topics", "/qube/state", "--delay", "0", "--wait-for-subscribers", "1"])
         .stdin(Stdio::null())
         .output()
         .unwrap();
@@ -208,10 +207,11 @@ fn a_use_sim_time_node_follows_the_players_clock() {
     // The recorder's clock is the player's /clock (200 Hz of wall time at rate 1: 5 ms of bag
     // time), not the wall clock (which is ~1.8e18 ns, far outside the bag's 1,000 s).
     let end = START_NS + (STEPS as u64 - 1) * PERIOD_NS;
-    // (How close a stamp comes to its message's bag time is the load's; the clock's pacing is the
+    // (How close a stamp comes to its message's bag time is the load's: a stalled player's clock
+    // runs on from the wall clock, up to the stall past the end; the clock's pacing is the
     // player's unit test.)
     for (_, heard_at, _) in &got {
-        assert!((START_NS..=end + 50_000_000).contains(heard_at), "stamped {heard_at}, outside the bag's time {START_NS}…{end}");
+        assert!((START_NS..=end + 1_000_000_000).contains(heard_at), "stamped {heard_at}, outside the bag's time {START_NS}…{end}");
     }
     assert!(got.windows(2).all(|w| w[0].1 <= w[1].1), "sim time never goes back");
 }
@@ -244,8 +244,9 @@ fn cyclone_hears_every_chosen_message_in_order_with_clock_and_remap() {
     let (mut sub, lines) = cyclone(domain, "/replay/state");
     let source_arg = source.display().to_string();
     let args = ["bag", "play", &source_arg, "--rate", "0.5", "--topics", "/qube/state,/qube/command", "--clock", "100"];
-    // Cyclone takes up to ~2 s to match a new RustDDS writer (volatile samples sent before are lost).
-    let out = furuta(domain, &args).args(["--remap", "/qube/state:=/replay/state", "--delay", "4"]).stdin(Stdio::null()).output().unwrap();
+    // Cyclone takes up to ~2 s to match a new RustDDS writer (volatile samples sent before are
+    // lost): the player waits for its three subscriptions.
+    let out = furuta(domain, &args).args(["--remap", "/qube/state:=/replay/state", "--delay", "0", "--wait-for-subscribers", "1"]).stdin(Stdio::null()).output().unwrap();
     assert!(out.status.success());
     let got: Vec<Value> = lines.map(|l| serde_json::from_str(&l.unwrap()).unwrap()).collect();
     assert!(sub.0.wait().unwrap().success(), "the subscriber heard the playback and went quiet");

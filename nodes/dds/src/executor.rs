@@ -572,6 +572,14 @@ impl DdsExecutor {
             }
         }
 
+        // Stopped by a signal or a supervisor: what arrived since the last poll is still taken and
+        // delivered, so a recorder stopped with Ctrl-C keeps every sample it was sent.
+        if started && (stopping || self.stop.flag.load(Ordering::SeqCst)) {
+            for topic in 0..self.topics.len() {
+                self.take(topic, &own_gid_prefix, &mut bus);
+            }
+            self.route(&mut bus);
+        }
         // The clocks stop first, so no tick runs after a node's on_shutdown.
         for mut ticker in tickers {
             ticker.stop();

@@ -16,7 +16,7 @@ use furuta_msgs::{Clock, Message, RosMessage, Time};
 use furuta_recorder::{BagReader, ReadFilter, TopicFilter, qos_from_yaml};
 use furuta_runtime::topics;
 use ros2_client::{Context as RosContext, NodeName, NodeOptions};
-use rustdds::DomainParticipantBuilder;
+use rustdds::{DomainParticipantBuilder, RTPSEntity};
 use tokio::sync::mpsc;
 use tokio::time::Instant;
 use tracing::{info, warn};
@@ -42,6 +42,13 @@ pub struct PlayOptions {
     pub start_paused: bool,
     /// Wait this long after creating the publishers (discovery) before the first message.
     pub delay: Duration,
+    /// Then wait until every played topic has at least this many matched subscriptions (0: no
+    /// wait), for up to `wait_timeout`.
+    pub wait_for_subscribers: usize,
+    pub wait_timeout: Duration,
+    /// At the end, wait up to this long for every reliable subscriber to acknowledge every
+    /// message (as `ros2 bag play --wait-for-all-acked`).
+    pub wait_for_acked: Duration,
     /// Read keys from stdin: space pauses/resumes, `s` (or →) publishes the next message while paused.
     pub keys: bool,
 }
@@ -159,6 +166,11 @@ pub fn play(bag: &Path, opts: &PlayOptions) -> Result<PlayReport, DdsError> {
     }
 
     std::thread::sleep(opts.delay);
+    let mut names: Vec<String> = played.iter().map(|p| opts.dds.resolve(&p.topic)).collect();
+    if clock.is_some() {
+        names.push(opts.dds.resolve(topics::CLOCK));
+    }
+    wait_for_subscribers(&names, &context.domain_participant(), opts)?;
     let runtime =
         tokio::runtime::Builder::new_current_thread().enable_time().build().map_err(|e| DdsError::Setup(format!("tokio runtime: {e}")))?;
     let mut sink = DdsSink { played: &played, clock: clock.as_ref(), report: &mut report };
@@ -169,9 +181,52 @@ pub fn play(bag: &Path, opts: &PlayOptions) -> Result<PlayReport, DdsError> {
     drop(queue); // the reader thread ends at its next send
     let _ = reading.join();
     result?;
-    // Reliable samples still being sent when the writers drop would be lost: let them go out.
+    // Reliable samples still being sent when the writers drop would be lost: let them go out and
+    // be acknowledged (best-effort ones get the linger).
+    let deadline = std::time::Instant::now() + opts.wait_for_acked;
+    for p in &played {
+        if !p.writer.wait_for_acknowledgments(deadline.saturating_duration_since(std::time::Instant::now())) {
+            warn!(topic = %p.topic, "not every subscriber acknowledged every message within {:?}", opts.wait_for_acked);
+        }
+    }
     std::thread::sleep(opts.dds.linger);
     Ok(report)
+}
+
+/// Wait until each of the topics `names` has `opts.wait_for_subscribers` subscriptions of other
+/// participants, as discovery knows them; past `opts.wait_timeout`, an error naming the topics
+/// short of them.
+fn wait_for_subscribers(names: &[String], participant: &rustdds::DomainParticipant, opts: &PlayOptions) -> Result<(), DdsError> {
+    let want = opts.wait_for_subscribers;
+    let own = participant.guid().prefix;
+    let deadline = std::time::Instant::now() + opts.wait_timeout;
+    loop {
+        let readers = participant.discovered_readers();
+        let short: Vec<String> = names
+            .iter()
+            .map(|name| {
+                let dds_name = format!("rt{name}");
+                let n = readers
+                    .iter()
+                    .filter(|r| r.subscription_topic_data.topic_name == dds_name && r.reader_proxy.remote_reader_guid.prefix != own)
+                    .count();
+                (name, n)
+            })
+            .filter(|(_, n)| *n < want)
+            .map(|(name, n)| format!("{name} ({n} of {want})"))
+            .collect();
+        if short.is_empty() {
+            return Ok(());
+        }
+        if std::time::Instant::now() >= deadline {
+            return Err(DdsError::Usage(format!(
+                "--wait-for-subscribers {want}: after {:?}, too few subscriptions on {}",
+                opts.wait_timeout,
+                short.join(", ")
+            )));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
 
 fn read_ahead(
@@ -478,8 +533,26 @@ mod tests {
             clock_hz,
             start_paused,
             delay: Duration::ZERO,
+            wait_for_subscribers: 0,
+            wait_timeout: Duration::ZERO,
+            wait_for_acked: Duration::ZERO,
             keys: true,
         }
+    }
+
+    /// With nobody subscribed, `--wait-for-subscribers` ends in an error naming each topic and
+    /// how many subscriptions it had (a participant alone on a domain of its own, loopback).
+    #[test]
+    fn waiting_for_subscribers_that_never_come_names_the_topics() {
+        let participant = DomainParticipantBuilder::new(207).with_only_networks([Ipv4Addr::LOCALHOST]).build().unwrap();
+        let mut opts = options(1.0, None, false);
+        opts.wait_for_subscribers = 1;
+        opts.wait_timeout = Duration::from_millis(200);
+        let names = ["/qube/state".to_string(), "/clock".to_string()];
+        let e = wait_for_subscribers(&names, &participant, &opts).unwrap_err().to_string();
+        assert!(e.contains("--wait-for-subscribers 1") && e.contains("/qube/state (0 of 1), /clock (0 of 1)"), "{e}");
+        opts.wait_for_subscribers = 0;
+        assert!(wait_for_subscribers(&names, &participant, &opts).is_ok(), "0: no wait");
     }
 
     /// Runs the pacing over `n` messages 2 ms apart (two topics, alternating) on tokio's paused

@@ -60,6 +60,12 @@ macro_rules! endpoints {
             pub(crate) fn type_name(&self) -> &'static str {
                 match self { $(Writer::$variant(_) => <$variant as RosMessage>::TYPE_NAME),* }
             }
+
+            /// Wait until every matched reliable reader has acknowledged all written (false: not
+            /// within `max_wait`).
+            pub(crate) fn wait_for_acknowledgments(&self, max_wait: std::time::Duration) -> bool {
+                match self { $(Writer::$variant(p) => p.wait_for_acknowledgments(max_wait).unwrap_or(false)),* }
+            }
         }
 
         impl Reader {

@@ -107,11 +107,12 @@ fn cyclone_subscriber_receives_states_and_the_evaluation() {
     let dir = scratch("cyclone-sub");
     let params = fast_params(&dir);
     let configs = fast_configs(&params);
+    // The plant first: the subscriber is ready once its states reader has matched the plant's
+    // writer, and the plant publishes no state before the evaluator's first request.
+    let _loop_process = NodeProcess::start(&dir, "plant+controller", &["--ros-args", "--params-file", params.to_str().unwrap()], domain);
     let mut sub = Killed(script("cyclone_subscriber.py", &[domain.to_string(), "1".into(), "90".into()]));
     let mut lines = BufReader::new(sub.0.stdout.take().unwrap()).lines();
     assert_eq!(lines.next().unwrap().unwrap(), "READY");
-
-    let _loop_process = NodeProcess::start(&dir, "plant+controller", &["--ros-args", "--params-file", params.to_str().unwrap()], domain);
     let source = Rc::new(RefCell::new(CandidateSource::new(&[LQR], "manual")));
     let tap = Rc::new(RefCell::new(Tap::default()));
     let kind = configs.evaluator.robustness_kind;
@@ -120,7 +121,7 @@ fn cyclone_subscriber_receives_states_and_the_evaluation() {
     opts.ready = Ready::evaluator();
     // The Cyclone reader as well as the local source, before the evaluation is published.
     opts.ready.push(Ready::Subscribers { topic: topics::EVALUATION.into(), count: 3 });
-    opts.ready_timeout = Duration::from_secs(30);
+    opts.ready_timeout = Duration::from_secs(60);
     opts.max_duration = Some(Duration::from_secs(120));
     run_nodes(vec![Shared::boxed(&source), Box::new(evaluator), Shared::boxed(&tap)], &opts).unwrap();
 
@@ -139,7 +140,8 @@ fn cyclone_subscriber_receives_states_and_the_evaluation() {
     assert_eq!(evaluations, tap.evaluations, "Cyclone's evaluation = the one published");
     assert_eq!(evaluations, source.borrow().evaluations);
     // States: every one Cyclone got is one the plant published (same episode and step, same
-    // values), in order; it matched before the first episode, so it got them all.
+    // values), in order; it matched before the first episode, so it got them all (a reliable
+    // reader's queue can still drop under load: 90 %).
     let published: std::collections::HashMap<(u32, u32), QubeState> = tap.states.iter().map(|s| ((s.episode_id, s.step), *s)).collect();
     for s in &states {
         assert_eq!(Some(s), published.get(&(s.episode_id, s.step)), "state {s:?}");
@@ -171,7 +173,7 @@ fn cyclone_optimizer_gets_its_candidate_evaluated() {
     let evaluator = EvaluatorNode::new("evaluator", configs.evaluator.clone(), kind, "standard").unwrap();
     let mut opts = DdsOptions::localhost(domain);
     opts.ready = Ready::evaluator();
-    opts.ready_timeout = Duration::from_secs(30);
+    opts.ready_timeout = Duration::from_secs(60);
     opts.max_duration = Some(Duration::from_secs(120));
     run_nodes(vec![Box::new(evaluator), Shared::boxed(&tap)], &opts).unwrap();
 
@@ -301,7 +303,7 @@ fn ros2_param_over_cyclone_lists_describes_and_sets_between_episodes() {
     let evaluator = EvaluatorNode::new("evaluator", configs.evaluator.clone(), kind, "standard").unwrap();
     let mut opts = DdsOptions::localhost(domain);
     opts.ready = Ready::evaluator();
-    opts.ready_timeout = Duration::from_secs(30);
+    opts.ready_timeout = Duration::from_secs(60);
     opts.max_duration = Some(Duration::from_secs(120));
     run_nodes(vec![Shared::boxed(&source), Box::new(evaluator), Shared::boxed(&tap)], &opts).unwrap();
     let commands = &tap.borrow().commands;

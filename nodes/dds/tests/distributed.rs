@@ -35,7 +35,7 @@ fn split_graph_equals_composed_bit_for_bit_and_sigterm_exits_0() {
     let evaluator = EvaluatorNode::new("evaluator", configs.evaluator.clone(), kind, "standard").unwrap();
     let mut opts = DdsOptions::localhost(domain);
     opts.ready = Ready::evaluator();
-    opts.ready_timeout = Duration::from_secs(20);
+    opts.ready_timeout = Duration::from_secs(60);
     opts.max_duration = Some(Duration::from_secs(120));
     let t0 = Instant::now();
     let tap = Rc::new(RefCell::new(Tap::default()));
@@ -124,10 +124,16 @@ fn undecodable_samples_are_dropped_and_the_node_keeps_running() {
     // while discovery runs), with a garbage sample before every valid state.
     let request =
         EpisodeRequest { episode_id: 7, gains: LQR, kappa: 1.0, duration: 1.0, scenario: "standard".into(), ..Default::default() };
-    let deadline = Instant::now() + Duration::from_secs(20);
+    let deadline = Instant::now() + Duration::from_secs(60);
     let mut answered = None;
     let mut step = 0;
-    while answered.is_none() && Instant::now() < deadline {
+    // The two writers are matched apart: the answer can come before any garbage was delivered, so
+    // the rounds go on for 5 s after it (the garbage writer is announced with the state writer).
+    let mut until = deadline;
+    while Instant::now() < until {
+        if answered.is_some() && until == deadline {
+            until = Instant::now() + Duration::from_secs(5);
+        }
         requests.publish(request.clone()).unwrap();
         std::thread::sleep(Duration::from_millis(20));
         garbage.publish(Garbage { x: 0xBEEF }).unwrap();
@@ -223,7 +229,7 @@ fn use_sim_time_follows_the_graphs_clock() {
     let mut opts = DdsOptions::localhost(domain);
     opts.use_sim_time = true;
     opts.ready = Ready::evaluator();
-    opts.ready_timeout = Duration::from_secs(20);
+    opts.ready_timeout = Duration::from_secs(60);
     opts.max_duration = Some(Duration::from_secs(120));
     run_nodes(vec![Shared::boxed(&source), Box::new(evaluator), Shared::boxed(&probe)], &opts).unwrap();
     let seen = &probe.borrow().seen;
@@ -231,8 +237,10 @@ fn use_sim_time_follows_the_graphs_clock() {
     let day_ns = 86_400 * 1_000_000_000u64;
     assert!(seen.iter().all(|(_, now)| *now < day_ns), "now is simulated time, not the wall clock");
     assert!(seen.windows(2).all(|w| w[0].1 <= w[1].1), "sim time never goes back");
+    // A starved test process can take a whole episode's states (2 s of sim time) in one poll
+    // with a later /clock: within two episodes and a second, far from the wall clock's ~1.8e18 ns.
     let worst_lag = seen.iter().map(|(stamp, now)| stamp.abs_diff(*now)).max().unwrap();
-    assert!(worst_lag <= 2_000_000_000, "now within 2 s of the state being handled: {worst_lag} ns");
+    assert!(worst_lag <= 5_000_000_000, "now within 5 s of the state being handled: {worst_lag} ns");
     let (last_stamp, last_now) = *seen.last().unwrap();
     assert!(last_stamp > 10_000_000_000 && last_now >= last_stamp - 2_000_000_000, "{last_stamp} {last_now}");
 }

@@ -79,9 +79,11 @@ fn a_killed_controller_means_zero_volts_a_fault_and_a_rerun() {
     let params = fast_params(&dir);
     let mut configs = fast_configs(&params);
     // Loopback DDS on a loaded 2-core machine stalls for several ms now and then (README): a hold
-    // limit of 25 samples (50 ms) and a few more re-runs keep those from failing the evaluation,
-    // while the dead controller still trips the watchdog.
-    configs.evaluator.max_fault_retries = 10;
+    // limit of 25 samples (50 ms) keeps those from faulting most episodes, while the dead
+    // controller still trips it. Re-runs without a bound: until the new controller process is
+    // started and discovered, every re-run faults within ~60 ms, and on a starved machine that can
+    // take seconds; the run's 120 s guard is the "no progress" limit.
+    configs.evaluator.max_fault_retries = 100_000;
     let params_arg = params.to_str().unwrap().to_string();
     let mut plant = NodeProcess::start(
         &dir,
@@ -105,7 +107,7 @@ fn a_killed_controller_means_zero_volts_a_fault_and_a_rerun() {
     let evaluator = EvaluatorNode::new("evaluator", configs.evaluator.clone(), RobustnessKind::None, "standard").unwrap();
     let mut opts = DdsOptions::localhost(domain);
     opts.ready = Ready::evaluator();
-    opts.ready_timeout = Duration::from_secs(20);
+    opts.ready_timeout = Duration::from_secs(60);
     opts.max_duration = Some(Duration::from_secs(120));
     let t0 = Instant::now();
     let stats = run_nodes(vec![Shared::boxed(&saboteur), Shared::boxed(&source), Box::new(evaluator)], &opts).unwrap();

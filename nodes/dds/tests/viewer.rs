@@ -132,7 +132,7 @@ fn foxglove_clients_under_either_protocol_name_see_the_graph_and_decode_the_stat
     let tap = Rc::new(RefCell::new(Tap::default()));
     let mut opts = DdsOptions::localhost(domain);
     opts.ready = Ready::evaluator();
-    opts.ready_timeout = Duration::from_secs(20);
+    opts.ready_timeout = Duration::from_secs(60);
     opts.max_duration = Some(Duration::from_secs(120));
     let stats = run_nodes(vec![Shared::boxed(&source), Box::new(evaluator), Shared::boxed(&tap)], &opts).unwrap();
     assert_eq!(source.borrow().evaluations.len(), 1, "{stats:?}");
