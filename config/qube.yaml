@@ -23,6 +23,7 @@ qube:
       swing_up_voltage: 6.0        # cap of the swing-up voltage (V)
       swing_up_arm_gains: [15.0, 3.0] # PD keeping the arm near 0 during swing-up, on the acceleration [1/s^2, 1/s]
       catch_angle_deg: 20.0        # the balance controller takes over within this of upright
+      catch_at_once_arm_deg: 60.0  # a pendulum the episode left upright is caught at once only with |alpha| below this; further out it is let fall and the arm braked home (caught there, a balance past the arm limit failed every attempt: README "Rig time")
       lose_angle_deg: 35.0         # ... and gives up beyond this (motor off, start again)
       balance_gains: [6.8271, -46.9111, 2.5836, -3.3159]   # u = theta x: discrete LQR of Q = diag(50,50,0,0), R = 1 (`furuta lqr --q 50,50,0,0 --r 1 --discrete`); stiffer on the arm than the training LQR, which Coulomb friction leaves off centre
       balance_arm_integral: 3.0    # V/(rad s) on the integral of alpha (clamped at 1 rad s): recentres the arm against Coulomb friction

@@ -44,6 +44,9 @@ pub struct ResetConfig {
     pub swing_up_voltage: f64,
     pub swing_up_arm_gains: [f64; 2],
     pub catch_angle_deg: f64,
+    /// A pendulum the episode left upright is caught at once only with |α| below this (deg);
+    /// further out it is let fall and the arm braked home first.
+    pub catch_at_once_arm_deg: f64,
     pub lose_angle_deg: f64,
     pub balance_gains: [f64; 4],
     pub balance_arm_integral: f64,
@@ -81,6 +84,7 @@ impl Default for BridgeConfig {
                 swing_up_voltage: 6.0,
                 swing_up_arm_gains: [15.0, 3.0],
                 catch_angle_deg: 20.0,
+                catch_at_once_arm_deg: 60.0,
                 lose_angle_deg: 35.0,
                 balance_gains: [6.8271, -46.9111, 2.5836, -3.3159],
                 balance_arm_integral: 3.0,
@@ -121,6 +125,7 @@ impl BridgeConfig {
             ("reset.still_timeout", r.still_timeout),
             ("reset.swing_up_voltage", r.swing_up_voltage),
             ("reset.catch_angle_deg", r.catch_angle_deg),
+            ("reset.catch_at_once_arm_deg", r.catch_at_once_arm_deg),
             ("reset.balance_voltage", r.balance_voltage),
             ("reset.attempt_timeout", r.attempt_timeout),
             ("reset.idle_timeout", r.idle_timeout),

@@ -161,8 +161,10 @@ impl Reset {
         let upright = x.beta.abs() < c.catch_angle_deg * DEG;
         match self.phase {
             Phase::Drop => {
-                // A pendulum already near upright (the episode ended balanced) is caught at once.
-                if upright && x.beta_dot.abs() < 2.0 {
+                // A pendulum already near upright (the episode ended balanced) is caught at once,
+                // unless the episode left the arm far out: balancing there would take it past the
+                // arm limit (and the next attempt would catch it again, there), so it is let fall.
+                if upright && x.beta_dot.abs() < 2.0 && x.alpha.abs() < c.catch_at_once_arm_deg * DEG {
                     self.enter(Phase::Balance);
                     return self.balance(x);
                 }
@@ -264,17 +266,20 @@ mod tests {
     use furuta_controller::VelocityEstimator;
     use furuta_plant::{Plant, PlantConfig};
 
-    /// The reset on the simulated twin (quantised encoders, friction, latency), from hanging at rest:
-    /// it must reach the box and hold it, within the attempt timeout, with the arm inside its limit.
+    /// The reset on the simulated twin (quantised encoders, friction, latency) from `state`: the
+    /// attempt, its time, and the largest |α| where the bridge checks its arm limit (not in the drop).
     fn run_from(state: [f64; 4], profile: &str) -> (Reset, f64, f64) {
+        run_with(state, profile, &BridgeConfig::default())
+    }
+
+    fn run_with(state: [f64; 4], profile: &str, bcfg: &BridgeConfig) -> (Reset, f64, f64) {
         let pcfg = PlantConfig::default();
-        let bcfg = BridgeConfig::default();
         let ts = pcfg.sample_time();
         let mut plant = Plant::new(&pcfg, profile, "standard", 1, state).unwrap();
         let k = pcfg.model.coefficients();
         let boxed = [2.0 * DEG, 2.0 * DEG, 5.0 * DEG, 5.0 * DEG];
         let mut reset = Reset::new(&bcfg.reset, ts, &k, boxed);
-        let conv = Conversion::new(&bcfg, pcfg.encoder_counts_per_rev);
+        let conv = Conversion::new(bcfg, pcfg.encoder_counts_per_rev);
         let mut filter = VelocityEstimator::new((-50.0 * ts).exp(), ts);
         let mut window = VelocityWindow::new(bcfg.reset.velocity_window as usize, ts);
         let mut max_arm: f64 = 0.0;
@@ -287,7 +292,10 @@ mod tests {
             let w = window.update([alpha, beta_cont]);
             let x =
                 ResetInput { alpha, beta: wrap(beta_cont), alpha_dot: v[0], beta_dot: v[1], alpha_dot_window: w[0], beta_dot_window: w[1] };
-            max_arm = max_arm.max(alpha.abs());
+            // As the bridge checks its arm limit: in every phase but the drop.
+            if reset.phase() != Phase::Drop {
+                max_arm = max_arm.max(alpha.abs());
+            }
             let u = reset.step(&x);
             if reset.phase() == Phase::Ready || reset.failed().is_some() {
                 break;
@@ -312,6 +320,23 @@ mod tests {
         let (reset, t, _) = run_from([0.05, 0.03, 0.0, 0.0], "nominal");
         assert_eq!(reset.phase(), Phase::Ready, "after {t:.1} s");
         assert_eq!(reset.phase_samples[1], 0, "no swing-up needed");
+    }
+
+    /// An episode that ends balanced with the arm far out and running outward (a candidate that
+    /// holds the pendulum but lets the arm drift): caught there, the balance takes the arm past the
+    /// bridge's 120° limit; let fall, the drop brakes the arm home and the reset gets there.
+    #[test]
+    fn a_pendulum_left_upright_with_the_arm_far_out_is_let_fall_not_caught_there() {
+        let far_out = [100.0 * DEG, 0.03, 200.0 * DEG, 0.0];
+        let (reset, t, max_arm) = run_from(far_out, "twin");
+        assert_eq!((reset.phase(), reset.failed()), (Phase::Ready, None), "after {t:.1} s");
+        assert!(reset.phase_samples[0] > 0 && reset.phase_samples[1] > 0, "dropped, then swung up: {:?}", reset.phase_samples);
+        assert!(max_arm < 120.0 * DEG, "arm travelled {:.0} deg", max_arm / DEG);
+        // Caught at once (no gate), the same start takes the arm past the limit.
+        let mut ungated = BridgeConfig::default();
+        ungated.reset.catch_at_once_arm_deg = 1000.0;
+        let (_, _, max_arm) = run_with(far_out, "twin", &ungated);
+        assert!(max_arm > 120.0 * DEG, "arm travelled {:.0} deg", max_arm / DEG);
     }
 
     #[test]
