@@ -353,8 +353,9 @@ impl Bridge {
         let alpha = alpha_raw - 2.0 * std::f64::consts::PI * f64::from(self.arm_turns);
         let beta = wrap(beta_cont);
         let arm_over = alpha.abs() > self.cfg.arm_limit_deg * DEG;
+        let limit_deg = self.cfg.arm_limit_deg;
         let arm_reason =
-            || format!("arm angle limit: |alpha| = {:.1} deg > arm_limit_deg {:.1}: motor off", alpha.abs() / DEG, self.cfg.arm_limit_deg);
+            |alpha: f64| format!("arm angle limit: |alpha| = {:.1} deg > arm_limit_deg {limit_deg:.1}: motor off", alpha.abs() / DEG);
         // Velocities from the raw angle: the same whatever whole turns are taken off α.
         let v = self.filter.update([alpha_raw, beta_cont]);
         let w = self.window.update([alpha_raw, beta_cont]);
@@ -417,13 +418,17 @@ impl Bridge {
                 }
                 let braking = reset.phase() == Phase::Drop;
                 volts = reset.step(&x);
+                let mut alpha = alpha;
                 if braking && reset.phase() != Phase::Drop {
-                    // The drop braked the arm to rest near a whole turn: α is taken from that turn.
+                    // The drop braked the arm to rest near a whole turn: α is taken from that turn,
+                    // from this sample on (the arm may have come to rest a turn away from where the
+                    // reset began: judged from the old turn it would be ~360° out).
                     self.arm_turns = (alpha_raw / (2.0 * std::f64::consts::PI)).round() as i32;
+                    alpha = alpha_raw - 2.0 * std::f64::consts::PI * f64::from(self.arm_turns);
                 }
                 led = Led::Resetting;
-                if arm_over && reset.phase() != Phase::Drop {
-                    reset.fail(format!("{} (reset phase {})", arm_reason(), reset.phase().name()));
+                if alpha.abs() > limit_deg * DEG && reset.phase() != Phase::Drop {
+                    reset.fail(format!("{} (reset phase {})", arm_reason(alpha), reset.phase().name()));
                     volts = 0.0;
                 }
                 if let Some(reason) = reset.failed().map(str::to_string) {
@@ -540,7 +545,7 @@ impl Bridge {
                     } else if forced.is_some() {
                         format!("no fresh command for {age} samples (hold_limit {}): episode aborted at 0 V", self.hold_limit)
                     } else if ep.arm_limit {
-                        arm_reason()
+                        arm_reason(alpha)
                     } else {
                         "episode ended".to_string()
                     };
@@ -1017,6 +1022,41 @@ mod tests {
         let on = enabled.iter().take_while(|e| **e).count();
         assert!(on < 10 && enabled[on..].iter().all(|e| !e), "{on} samples on: {enabled:?}");
         assert!(b.stop_reason().is_none(), "one failed attempt, not retried: {:?}", b.stop_reason());
+    }
+
+    /// The drop may brake the arm to rest a whole turn away from where the reset began (it had
+    /// coasted past half a turn): from the sample the drop ends, α is taken from that turn, and the
+    /// arm limit is judged on it (judged from the old turn, that sample had |α| ≈ 356° and failed
+    /// the attempt).
+    #[test]
+    fn an_arm_braked_to_rest_a_turn_away_is_judged_from_that_turn() {
+        let mut b = bridge(true);
+        let mut out = Vec::new();
+        b.request(request(1));
+        let counts_of_deg = |deg: f64| (deg / 360.0 * 2048.0).round() as i32;
+        let hanging = |arm_deg: f64| Inputs { counts: [counts_of_deg(arm_deg), 0], ..UP };
+        // The reset begins with the arm at 170° (turn 0), then the arm rests at 356°, hanging still.
+        for _ in 0..10 {
+            b.sample(&hanging(170.0), 0, &mut out);
+        }
+        let mut swing_up_at = None;
+        for k in 0..1000 {
+            b.sample(&hanging(356.0), 0, &mut out);
+            if let Mode::Resetting(r) = &b.mode
+                && r.phase() == Phase::SwingUp
+            {
+                swing_up_at = Some(k);
+                break;
+            }
+        }
+        let failed: Vec<String> = out
+            .iter()
+            .filter_map(|(_, m)| if let Message::DiagnosticArray(d) = m { Some(d.status[0].message.clone()) } else { None })
+            .filter(|m| m.contains("reset attempt failed"))
+            .collect();
+        assert!(failed.is_empty(), "{failed:?}");
+        assert!(swing_up_at.is_some(), "the drop ended and the swing-up began");
+        assert_eq!(b.arm_turns, 1, "α is taken from the turn the arm rests at");
     }
 
     #[test]
