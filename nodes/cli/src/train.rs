@@ -185,6 +185,9 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
             args.time_scale
         )));
     }
+    if !(args.rig_stall_timeout.is_finite() && args.rig_stall_timeout > 0.0) {
+        return Err(input_error(format!("--rig-stall-timeout {}: a number of seconds > 0", args.rig_stall_timeout)));
+    }
     let mut metadata: std::collections::BTreeMap<String, String> =
         [("command_line".to_string(), std::env::args().collect::<Vec<_>>().join(" "))].into_iter().collect();
     if qube {
@@ -344,9 +347,6 @@ fn train_distributed(
     let several = training.rig_namespaces().len() > 1;
     let (rig_watch, lost_rigs) = furuta_graph::rig_watch::RigWatch::new();
     if several {
-        if !(args.rig_stall_timeout.is_finite() && args.rig_stall_timeout > 0.0) {
-            return Err(input_error(format!("--rig-stall-timeout {}: a number of seconds > 0", args.rig_stall_timeout)));
-        }
         let timeout = std::time::Duration::from_secs_f64(args.rig_stall_timeout);
         exec.add(Box::new(rig_watch.watching(training.rig_namespaces(), timeout)))?;
     }

@@ -125,7 +125,9 @@ fn bad_input_gets_one_line_and_exit_code_2() {
     std::fs::write(&bad_yaml, "plant:\n  ros__parameters:\n    model:\n      rn: 8.4\n").unwrap();
     let broken_yaml = temp("broken.yaml");
     std::fs::write(&broken_yaml, "plant: [1, 2\n").unwrap();
+    let stall_run = temp("stall-run");
     let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["train", "--rig-stall-timeout", "0", "--out", stall_run.to_str().unwrap()], "--rig-stall-timeout 0: a number of seconds > 0"),
         (vec!["evaluate", "--gains", "1,2,3"], "4 numbers"),
         (vec!["evaluate", "--gains", "1,x,3,4"], "`x` is not a number"),
         (vec!["evaluate", "--gains", "1,NaN,3,4"], "not finite"),

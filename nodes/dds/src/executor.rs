@@ -682,11 +682,7 @@ impl DdsExecutor {
         let writers = participant.discovered_writers();
         for t in &mut self.topics {
             let dds_name = format!("rt{}", t.name);
-            t.remote_readers = readers
-                .iter()
-                .filter(|r| r.subscription_topic_data.topic_name == dds_name && r.reader_proxy.remote_reader_guid.prefix != own.prefix)
-                .map(|r| r.reader_proxy.remote_reader_guid)
-                .collect();
+            t.remote_readers = remote_readers(&readers, &t.name, own).collect();
             t.remote_writers = writers
                 .iter()
                 .filter(|w| w.publication_topic_data.topic_name == dds_name && w.writer_proxy.remote_writer_guid.prefix != own.prefix)
@@ -800,6 +796,20 @@ fn pump(slot: &mut Slot, topics: &[Topic], bus: &mut Bus, sim: bool) {
         p.delivered(&message);
     }
     slot.pairing = Some(p);
+}
+
+/// The readers of other participants (not `own`'s) on the ROS topic `topic`, among `discovered`
+/// (the participant's discovered readers: remote endpoints that leave drop out of it).
+pub(crate) fn remote_readers<'a>(
+    discovered: &'a [rustdds::discovery::DiscoveredReaderData],
+    topic: &str,
+    own: GUID,
+) -> impl Iterator<Item = GUID> + 'a {
+    let dds_name = format!("rt{topic}");
+    discovered
+        .iter()
+        .filter(move |r| r.subscription_topic_data.topic_name == dds_name && r.reader_proxy.remote_reader_guid.prefix != own.prefix)
+        .map(|r| r.reader_proxy.remote_reader_guid)
 }
 
 fn prefix_of(gid: Gid) -> [u8; 12] {

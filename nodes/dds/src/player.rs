@@ -198,20 +198,12 @@ pub fn play(bag: &Path, opts: &PlayOptions) -> Result<PlayReport, DdsError> {
 /// short of them.
 fn wait_for_subscribers(names: &[String], participant: &rustdds::DomainParticipant, opts: &PlayOptions) -> Result<(), DdsError> {
     let want = opts.wait_for_subscribers;
-    let own = participant.guid().prefix;
     let deadline = std::time::Instant::now() + opts.wait_timeout;
     loop {
         let readers = participant.discovered_readers();
         let short: Vec<String> = names
             .iter()
-            .map(|name| {
-                let dds_name = format!("rt{name}");
-                let n = readers
-                    .iter()
-                    .filter(|r| r.subscription_topic_data.topic_name == dds_name && r.reader_proxy.remote_reader_guid.prefix != own)
-                    .count();
-                (name, n)
-            })
+            .map(|name| (name, crate::executor::remote_readers(&readers, name, participant.guid()).count()))
             .filter(|(_, n)| *n < want)
             .map(|(name, n)| format!("{name} ({n} of {want})"))
             .collect();

@@ -237,8 +237,10 @@ fn use_sim_time_follows_the_graphs_clock() {
     let day_ns = 86_400 * 1_000_000_000u64;
     assert!(seen.iter().all(|(_, now)| *now < day_ns), "now is simulated time, not the wall clock");
     assert!(seen.windows(2).all(|w| w[0].1 <= w[1].1), "sim time never goes back");
-    // A starved test process can take a whole episode's states (2 s of sim time) in one poll
-    // with a later /clock: within two episodes and a second, far from the wall clock's ~1.8e18 ns.
+    // Simulated time, bounded by the protocol rather than the machine: the lockstep plant runs an
+    // episode (2 s of its time) only when this process's evaluator requests it, so a starved poll
+    // can take at most one episode's states with that episode's last /clock (a lag of 2 s and a
+    // sample); the bound of 5 s still tells it from the wall clock's ~1.8e18 ns.
     let worst_lag = seen.iter().map(|(stamp, now)| stamp.abs_diff(*now)).max().unwrap();
     assert!(worst_lag <= 5_000_000_000, "now within 5 s of the state being handled: {worst_lag} ns");
     let (last_stamp, last_now) = *seen.last().unwrap();

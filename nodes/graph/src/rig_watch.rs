@@ -44,6 +44,9 @@ impl RigWatchHandle {
     }
 }
 
+/// A rig's topics the watch hears it on: its candidate, episode request and result, evaluation.
+const WATCHED: [&str; 4] = [topics::CANDIDATE, topics::EPISODE_REQUEST, topics::EPISODE_RESULT, topics::EVALUATION];
+
 /// What the watch knows of one rig.
 #[derive(Debug)]
 struct Activity {
@@ -79,7 +82,7 @@ impl RigWatch {
             .iter()
             .map(|ns| Activity {
                 namespace: ns.clone(),
-                topics: [topics::CANDIDATE, topics::EPISODE_REQUEST, topics::EPISODE_RESULT, topics::EVALUATION].map(|t| in_namespace(ns, t)),
+                topics: WATCHED.map(|t| in_namespace(ns, t)),
                 busy: false,
                 heard_ns: 0,
                 lost: false,
@@ -121,14 +124,14 @@ impl Node for RigWatch {
     }
 
     fn interface(&self) -> Interface {
-        let types = ["furuta_msgs/msg/Candidate", "furuta_msgs/msg/EpisodeRequest", "furuta_msgs/msg/EpisodeResult", "furuta_msgs/msg/Evaluation"];
-        let qos = [topics::OPTIMIZATION, topics::EPISODE, topics::EPISODE, topics::OPTIMIZATION];
+        // Each watched topic with the type and QoS the graph gives it, under each rig's namespace.
+        let watched: Vec<TopicSpec> = topics::graph().into_iter().filter(|t| WATCHED.contains(&t.name.as_str())).collect();
         Interface {
             publishes: vec![TopicSpec::new(topics::DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", topics::DEFAULT)],
             subscribes: self
                 .rigs
                 .iter()
-                .flat_map(|r| (0..4).map(move |i| TopicSpec::new(&r.topics[i], types[i], qos[i])))
+                .flat_map(|r| watched.iter().map(|t| TopicSpec::new(&in_namespace(&r.namespace, &t.name), t.type_name, t.qos)))
                 .collect(),
         }
     }
