@@ -1,6 +1,7 @@
 //! The paper's Figs 2–3: for one robust method, every seed's observations in normalised objective
 //! space (performance against each margin), the Pareto front, outliers as grey circles and the
-//! tested controller as a green square. SVG, and PNG rendered from it by resvg.
+//! tested controller as a green square. SVG, and PNG rendered from it by resvg with the labels drawn
+//! as strokes (`stroke_font`).
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -87,15 +88,37 @@ pub fn fronts_svg(out: &Path, method: &str, runs: &[&RunTest]) -> Result<String,
     Ok(s)
 }
 
-/// Render an SVG to a PNG file (text in the system's fonts; none installed draws no text).
+/// Render an SVG to a PNG file, its `<text>` labels drawn as strokes (no fonts needed).
 pub fn svg_to_png(svg: &str, path: &Path) -> Result<(), ExperimentError> {
     use resvg::{tiny_skia, usvg};
-    let mut options = usvg::Options::default();
-    options.fontdb_mut().load_system_fonts();
-    let tree = usvg::Tree::from_str(svg, &options).map_err(|e| ExperimentError::Invalid(format!("figure SVG: {e}")))?;
+    let outlined = crate::stroke_font::outline_text(svg).map_err(ExperimentError::Invalid)?;
+    let tree = usvg::Tree::from_str(&outlined, &usvg::Options::default()).map_err(|e| ExperimentError::Invalid(format!("figure SVG: {e}")))?;
     let size = tree.size().to_int_size();
     let mut pixmap = tiny_skia::Pixmap::new(size.width(), size.height())
         .ok_or_else(|| ExperimentError::Invalid(format!("figure of {}×{} px", size.width(), size.height())))?;
     resvg::render(&tree, tiny_skia::Transform::default(), &mut pixmap.as_mut());
     pixmap.save_png(path).map_err(|e| ExperimentError::Invalid(format!("cannot write {}: {e}", path.display())))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The PNG carries the labels: ink inside each label's box, none beside it.
+    #[test]
+    fn the_png_draws_its_labels_without_any_font() {
+        let svg = r#"<svg xmlns="http://www.w3.org/2000/svg" width="120" height="40" font-size="14"><rect width="120" height="40" fill="white"/><text x="10" y="25">0.25</text><text x="110" y="25" text-anchor="end">seed</text></svg>"#;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("label.png");
+        svg_to_png(svg, &path).unwrap();
+        let png = resvg::tiny_skia::Pixmap::load_png(&path).unwrap();
+        let ink = |x0: u32, x1: u32| {
+            (x0..x1).flat_map(|x| (0..40).map(move |y| (x, y))).filter(|&(x, y)| png.pixel(x, y).unwrap().red() < 128).count()
+        };
+        // "0.25" is 70 units at 14/29 px each: x 10 … 43.8; "seed" ends at 110 and is 72 units (s 17,
+        // e 18, e 18, d 19 by the table's bearings): x 75.2 … 110.
+        assert!(ink(10, 44) > 20, "the digits left no ink");
+        assert!(ink(76, 111) > 20, "the word left no ink");
+        assert_eq!(ink(0, 9) + ink(45, 75) + ink(112, 120), 0, "ink outside the labels");
+    }
 }

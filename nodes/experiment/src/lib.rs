@@ -15,6 +15,7 @@
 
 mod figures;
 mod run;
+mod stroke_font;
 mod table;
 
 use std::path::{Path, PathBuf};
