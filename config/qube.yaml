@@ -19,13 +19,18 @@ qube:
       drop_arm_gains: [15.0, 3.0]  # PD of the drop's brake bringing the arm to rest at its nearest whole turn [1/s^2, 1/s]
       swing_up_gain: 3000.0        # mu in a = sat(mu (E_r - E) sign(beta_dot cos beta)) (rad/s^2 per J), E_r = 0 upright
       swing_up_energy: 2.0         # E_r as a multiple of gS above upright (0 = the workbook's E_r): the arm takes energy back as the pendulum rises
-      swing_up_acceleration: 50.0  # sat: the arm acceleration asked for (rad/s^2); the motor model gives the voltage
+      swing_up_acceleration: 65.0  # sat: the arm acceleration asked for (rad/s^2); the motor model gives the voltage (50 before the reset carried the taped mass: with 9 g the swing-up then left the arm limit; README "The automatic reset with a mass")
       swing_up_voltage: 6.0        # cap of the swing-up voltage (V)
       swing_up_arm_gains: [15.0, 3.0] # PD keeping the arm near 0 during swing-up, on the acceleration [1/s^2, 1/s]
       catch_angle_deg: 20.0        # the balance controller takes over within this of upright
       catch_at_once_arm_deg: 60.0  # a pendulum the episode left upright is caught at once only with |alpha| below this; further out it is let fall and the arm braked home (caught there, a balance past the arm limit failed every attempt: README "Rig time")
       lose_angle_deg: 35.0         # ... and gives up beyond this (motor off, start again)
-      balance_gains: [6.8271, -46.9111, 2.5836, -3.3159]   # u = theta x: discrete LQR of Q = diag(50,50,0,0), R = 1 (`furuta lqr --q 50,50,0,0 --r 1 --discrete`); stiffer on the arm than the training LQR, which Coulomb friction leaves off centre
+      catch_q: [2.0, 50.0, 0.0, 0.0]   # the catch after the swing-up, u = theta x: LQR weights Q (diagonal) ... soft on the arm, so a pendulum arriving fast is held before the arm is brought back (it widened the swing-up accelerations that work, 50 to 80 rad/s^2 on the twin: README "The automatic reset with a mass")
+      catch_r: 1.0                 # ... and R
+      catch_hand_over_deg: 3.0     # the catch hands over to the balance law once |beta| is below this ...
+      catch_hand_over_speed_deg_s: 30.0 # ... and |beta_dot| below this
+      balance_q: [50.0, 50.0, 0.0, 0.0] # the balance law: LQR weights Q (diagonal) ... (bare pendulum: theta = [6.8271, -46.9111, 2.5836, -3.3159], `furuta lqr --q 50,50,0,0 --r 1 --discrete`); stiffer on the arm than the training LQR, which Coulomb friction leaves off centre
+      balance_r: 1.0               # ... and R; both laws are the discrete LQR of the model with the request's scenario mass on the pendulum (its energy for the swing-up too), computed when the mass changes
       balance_arm_integral: 3.0    # V/(rad s) on the integral of alpha (clamped at 1 rad s): recentres the arm against Coulomb friction
       balance_arm_error_limit_deg: 20.0 # cap of the arm's error in the balance law (deg): a pendulum caught with the arm far out is walked back, not thrown past the arm limit
       balance_voltage: 10.0        # cap of the balance voltage (V)

@@ -25,23 +25,30 @@ pub fn default_filter_a(ts: f64) -> f64 {
 /// `discrete`: the ZOH model at `ts` with the per-sample cost Σ xᵀQx + R u² (the episode reward's form);
 /// otherwise the continuous ∫ xᵀQx + R u² (`ts` unused).
 pub fn lqr_gains(model: &QubeModel, q: [f64; 4], r: f64, discrete: bool, ts: f64) -> Result<[f64; 4], AnalysisError> {
+    lqr_gains_of(&model.coefficients(), q, r, discrete.then_some(ts))
+}
+
+/// LQR gains θ = −K as [`lqr_gains`], for the model's coefficients (a model with a mass added,
+/// say); `ts`: the discrete design at that sample time, `None` the continuous one.
+pub fn lqr_gains_of(c: &furuta_plant::Coefficients, q: [f64; 4], r: f64, ts: Option<f64>) -> Result<[f64; 4], AnalysisError> {
     if !(r.is_finite() && r > 0.0) {
         return Err(AnalysisError::InvalidArgument { name: "r", value: r.to_string(), reason: "must be > 0" });
     }
     if q.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
         return Err(AnalysisError::InvalidArgument { name: "q", value: format!("{q:?}"), reason: "must be finite and >= 0" });
     }
-    let lin = linearize(&model.coefficients());
+    let lin = linearize(c);
     let qm = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(&q));
     let rm = DMatrix::from_element(1, 1, r);
-    let k = if discrete {
-        if !(ts.is_finite() && ts > 0.0) {
-            return Err(AnalysisError::InvalidArgument { name: "ts", value: ts.to_string(), reason: "must be > 0" });
+    let k = match ts {
+        Some(ts) => {
+            if !(ts.is_finite() && ts > 0.0) {
+                return Err(AnalysisError::InvalidArgument { name: "ts", value: ts.to_string(), reason: "must be > 0" });
+            }
+            let (ad, bd) = zoh(&lin.a, &lin.b, ts);
+            lqr_discrete(&ad, &bd, &qm, &rm)?
         }
-        let (ad, bd) = zoh(&lin.a, &lin.b, ts);
-        lqr_discrete(&ad, &bd, &qm, &rm)?
-    } else {
-        lqr_continuous(&lin.a, &lin.b, &qm, &rm)?
+        None => lqr_continuous(&lin.a, &lin.b, &qm, &rm)?,
     };
     Ok([-k[0], -k[1], -k[2], -k[3]])
 }

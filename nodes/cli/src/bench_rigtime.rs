@@ -36,6 +36,10 @@ pub struct BenchRigtimeArgs {
     /// The robustness search; default: the config's.
     #[arg(long, value_enum)]
     robustness: Option<Robustness>,
+    /// The scenario every episode runs in; its mass is taped on the twin and the reset's model
+    /// carries it.
+    #[arg(long, default_value = "standard")]
+    scenario: String,
     /// Print one JSON object (totals and every candidate's verdict).
     #[arg(long)]
     json: bool,
@@ -85,12 +89,13 @@ pub fn run(args: &BenchRigtimeArgs) -> anyhow::Result<()> {
     let profile = args.sim.simulated()?;
     let bridge: furuta_qube::BridgeConfig = configs.params.node("qube")?;
     let kind = args.robustness.map_or(configs.evaluator.robustness_kind, Into::into);
+    configs.plant.scenario(&args.scenario).map_err(|e| crate::common::input_error(format!("--scenario: {e}")))?;
     let gains: Vec<[f64; 4]> = match &args.from {
         Some(dir) => furuta_graph::train::load_checkpoint(dir)?.observations.iter().map(|o| o.gains).collect(),
         None => {
             let bounds = furuta_graph::train::optimizer_config(&configs)?.bounds;
             // A stream of its own (not the evaluator's initial states), fixed by the seed.
-            let mut rng = SplitMix64::new(args.candidate_seed.unwrap_or(configs.evaluator.seed) ^ 0x5eed_0f_c4);
+            let mut rng = SplitMix64::new(args.candidate_seed.unwrap_or(configs.evaluator.seed) ^ 0x5eed_0fc4);
             (0..args.candidates).map(|_| std::array::from_fn(|i| bounds[i][0] + (bounds[i][1] - bounds[i][0]) * rng.next_f64())).collect()
         }
     };
@@ -104,7 +109,7 @@ pub fn run(args: &BenchRigtimeArgs) -> anyhow::Result<()> {
     let mut total = Breakdown::default();
     let mut verdicts = Vec::new();
     for (i, g) in gains.iter().enumerate() {
-        let report = match rig.evaluate(&configs.evaluator, i as u32, *g, kind, "standard") {
+        let report = match rig.evaluate(&configs.evaluator, i as u32, *g, kind, &args.scenario) {
             Ok(report) => report,
             Err(e) => {
                 resets.append(&mut rig.resets);
@@ -143,6 +148,7 @@ pub fn run(args: &BenchRigtimeArgs) -> anyhow::Result<()> {
             "candidates": gains.len(),
             "rig_stopped": stopped,
             "robustness": kind.as_str(),
+            "scenario": args.scenario,
             "total": total,
             "per_evaluation_rig_s": total.rig_s / n,
             "resets": {"count": resets.len(), "p50_s": p50, "p90_s": p90, "max_s": max},
@@ -153,10 +159,11 @@ pub fn run(args: &BenchRigtimeArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     println!(
-        "rig time of {} completed evaluations of {} (robustness {}) on the unpaced {profile} with resets:",
+        "rig time of {} completed evaluations of {} (robustness {}, scenario {}) on the unpaced {profile} with resets:",
         gains.len() - stopped,
         gains.len(),
-        kind.as_str()
+        kind.as_str(),
+        args.scenario
     );
     let row = |name: &str, s: f64| {
         println!("  {name:<28} {:>9.1} rig-s  {:>7.1} per evaluation  {:>5.1} %", s, s / n, 100.0 * s / total.rig_s.max(1e-12))

@@ -525,8 +525,7 @@ fn a_default_protocol_evaluation_on_the_card_completes_and_is_used_as_data() {
 /// `furuta scenarios --plant qube` at the protocol's length (5 s episodes): each scenario's episode
 /// on the card after a reset, the card closed between scenarios (the motor off while the operator
 /// would change the rig), the bridge injecting the noise scenarios' noise, the paper's table at the
-/// end. (Masses: the operator's prompts are unit-tested; the automatic reset does not bring the
-/// pendulum up with a mass taped on, README "On the lab PC".)
+/// end. (Masses: the next test.)
 #[test]
 fn scenarios_on_the_card_run_each_scenario_after_a_reset_and_give_the_table() {
     let _serial = one_at_a_time();
@@ -569,6 +568,43 @@ fn scenarios_on_the_card_run_each_scenario_after_a_reset_and_give_the_table() {
         greens += green_ms.len();
     }
     assert_eq!(greens as u64, 3 + table["faulted_reruns"].as_u64().unwrap(), "{}", rig.state());
+}
+
+/// A mass scenario on the card at the protocol's length: the operator is asked to tape the mass
+/// on (answered from a file), the fake card's twin carries it, and the automatic reset, whose model
+/// carries the scenario's mass, brings the pendulum up before a full 5 s episode; the card is
+/// closed at 0 V.
+#[test]
+fn a_mass_scenario_on_the_card_is_reset_with_the_mass_taped_on() {
+    let _serial = one_at_a_time();
+    let rig = Rig::new("mass-reset");
+    let (taped, answers) = (rig.dir.join("taped"), rig.dir.join("answers"));
+    std::fs::write(&taped, "mass_9g").unwrap();
+    std::fs::write(&answers, "\n\n").unwrap(); // tape it on; take it off at the end
+    let o = rig
+        .furuta("")
+        .env("FAKE_HIL_MASS_FILE", &taped)
+        .args(["scenarios", "--plant", "qube", "--gains", "lqr", "--runs", "1", "--json", "--domain-id", "208"])
+        .args(["--scenarios", "mass_9g", "--answers"])
+        .arg(&answers)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}\n{}", stderr(&o), rig.state());
+    assert!(stderr(&o).contains("tape 9 g"), "the operator was asked: {}", stderr(&o));
+    let table: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(table["scenarios"][0]["runs"], 1, "{table}");
+    let state = rig.state();
+    assert!(state.contains("mass scenario=mass_9g"), "{state}");
+    let lines = rig.lines();
+    let ms = |l: &str| -> u64 { l.split_whitespace().next().unwrap().parse().unwrap() };
+    let greens: Vec<u64> = lines
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| l.contains("led 0,1,0"))
+        .map(|(i, l)| lines[i + 1..].iter().find(|n| n.contains(" led ")).map_or(0, |n| ms(n) - ms(l)))
+        .collect();
+    assert!(greens.iter().any(|ms| *ms >= 4_900), "a full episode after the reset: {greens:?} ms\n{state}");
+    assert!(lines.last().unwrap().contains("closed volts=0.000 amp=0"), "{state}");
 }
 
 /// The fake card's "taped mass": the device reads the scenario in FAKE_HIL_MASS_FILE when opened.

@@ -33,7 +33,7 @@ struct Glyph {
 fn parse_glyph(line: &str) -> Result<Glyph, String> {
     let digits = line.find(|c: char| !c.is_ascii_digit()).ok_or("no coordinates")?;
     let count: usize = line[..digits].parse().map_err(|_| "no vertex count")?;
-    let body = line[digits..].as_bytes();
+    let body = &line.as_bytes()[digits..];
     if body.len() != 2 * count {
         return Err(format!("{count} vertices announced, {} characters given", body.len()));
     }

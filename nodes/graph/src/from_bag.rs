@@ -101,15 +101,14 @@ impl RecordedRun {
                 Message::Candidate(c) => {
                     pending.insert(rig, c);
                 }
-                Message::Evaluation(e) => {
-                    // As the optimiser pairs them: the evaluation of the rig's pending candidate.
-                    // An abandoned one is not data: the optimiser sent its candidate again.
+                // As the optimiser pairs them: the evaluation of the rig's pending candidate. An
+                // abandoned one is not data: the optimiser sent its candidate again.
+                Message::Evaluation(e)
                     if pending.get(&rig).is_some_and(|c| c.candidate_id == e.candidate_id && c.gains == e.gains)
-                        && e.robustness_kind != furuta_optimizer::node::ABANDONED_KIND
-                    {
-                        let c = pending.remove(&rig).expect("checked");
-                        evaluations.push((c, e));
-                    }
+                        && e.robustness_kind != furuta_optimizer::node::ABANDONED_KIND =>
+                {
+                    let c = pending.remove(&rig).expect("checked");
+                    evaluations.push((c, e));
                 }
                 _ => {}
             }

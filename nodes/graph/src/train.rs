@@ -331,6 +331,9 @@ impl std::fmt::Debug for Training {
     }
 }
 
+/// One node of a rig and its topic remappings (under the rig's namespace).
+pub type RigNode = (Box<dyn Node>, HashMap<String, String>);
+
 impl Training {
     /// Check everything, create (or reopen) the run directory and build the optimiser node.
     pub fn prepare(configs: &Configs, mut opts: TrainOptions) -> Result<Self, GraphError> {
@@ -454,7 +457,7 @@ impl Training {
 
     /// The evaluator, controller and simulated plant of the rig in `namespace`, each with the
     /// remap that puts its topics there (the composed executor's `-r`).
-    pub fn rig_nodes(&self, namespace: &str) -> Result<Vec<(Box<dyn Node>, HashMap<String, String>)>, GraphError> {
+    pub fn rig_nodes(&self, namespace: &str) -> Result<Vec<RigNode>, GraphError> {
         let c = &self.configs;
         let evaluator = EvaluatorNode::new("evaluator", c.evaluator.clone(), self.method.robustness(), &self.scenario)?;
         let nodes: Vec<Box<dyn Node>> = vec![

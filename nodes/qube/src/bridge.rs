@@ -41,7 +41,7 @@ use furuta_plant::sensors::ScenarioNoise;
 
 use crate::config::BridgeConfig;
 use crate::convert::{Conversion, VelocityWindow};
-use crate::reset::{Phase, Reset, ResetInput, wrap};
+use crate::reset::{Phase, Reset, ResetInput, ResetModel, wrap};
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
 
@@ -122,6 +122,8 @@ struct Episode {
     noise: Option<ScenarioNoise>,
 }
 
+// One Mode lives in the bridge; boxing the reset would allocate in the loop thread at every reset.
+#[allow(clippy::large_enum_variant)]
 enum Mode {
     /// Motor off, nothing asked.
     Idle,
@@ -137,7 +139,11 @@ pub struct Bridge {
     cfg: BridgeConfig,
     ts: f64,
     voltage_limit: f64,
-    coefficients: furuta_plant::Coefficients,
+    /// The plant config: the bare model and the scenarios' masses, for the reset's model.
+    plant: furuta_plant::PlantConfig,
+    /// The reset's model for the mass of the latest request's scenario (the mass on the pendulum:
+    /// the operator tapes it on before the scenario's first request, the simulated rig too).
+    reset_model: Result<ResetModel, String>,
     ready_box: [f64; 4],
     hold_limit: u32,
     /// The law, when the loop is local (its config and the episode's law).
@@ -176,22 +182,18 @@ impl std::fmt::Debug for Bridge {
 }
 
 /// The pieces of the plant config the bridge needs.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct RigSpec {
     pub ts: f64,
     pub voltage_limit: f64,
     pub counts_per_rev: u32,
-    pub coefficients: furuta_plant::Coefficients,
+    /// The model and the scenarios (their masses) the reset works with.
+    pub plant: furuta_plant::PlantConfig,
 }
 
 impl RigSpec {
     pub fn of(plant: &furuta_plant::PlantConfig) -> Self {
-        RigSpec {
-            ts: plant.sample_time(),
-            voltage_limit: plant.voltage_limit,
-            counts_per_rev: plant.encoder_counts_per_rev,
-            coefficients: plant.model.coefficients(),
-        }
+        RigSpec { ts: plant.sample_time(), voltage_limit: plant.voltage_limit, counts_per_rev: plant.encoder_counts_per_rev, plant: plant.clone() }
     }
 }
 
@@ -208,11 +210,13 @@ impl Bridge {
     ) -> Self {
         let conv = Conversion::new(&cfg, spec.counts_per_rev);
         let window = VelocityWindow::new(cfg.reset.velocity_window as usize, spec.ts);
+        let reset_model = ResetModel::new(&cfg.reset, &spec.plant.model.coefficients(), spec.plant.model.lp, (0.0, 0.0), spec.ts);
         Self {
             name: name.to_string(),
             ts: spec.ts,
             voltage_limit: spec.voltage_limit,
-            coefficients: spec.coefficients,
+            plant: spec.plant,
+            reset_model,
             ready_box: ready_box_deg.map(|v| v * DEG),
             hold_limit: hold_limit.max(1),
             local: None,
@@ -277,6 +281,15 @@ impl Bridge {
 
     /// A new episode is asked for: it starts once the reset is done (at once without reset).
     pub fn request(&mut self, request: EpisodeRequest) {
+        // The scenario's mass is on the pendulum from now on: the reset's model follows it (an
+        // unknown scenario keeps the model; on the hardware the episode's start stops on it).
+        if let Ok(scenario) = self.plant.scenario(&request.scenario) {
+            let mass = (scenario.added_mass, scenario.added_mass_beyond_tip);
+            if !self.reset_model.as_ref().is_ok_and(|m| m.mass == mass) {
+                let bare = self.plant.model.coefficients();
+                self.reset_model = ResetModel::new(&self.cfg.reset, &bare, self.plant.model.lp, mass, self.ts);
+            }
+        }
         self.pending = Some(request);
     }
 
@@ -326,13 +339,22 @@ impl Bridge {
         }
     }
 
-    /// A reset attempt; α is taken relative to the arm's nearest whole turn from now on.
-    fn new_reset(&mut self, alpha_raw: f64) -> Reset {
+    /// A reset attempt; α is taken relative to the arm's nearest whole turn from now on. Without a
+    /// reset model (its LQR failed) the bridge stops, named, before the motor moves.
+    fn begin_reset(&mut self, alpha_raw: f64, now_ns: u64, out: &mut Vec<(&'static str, Message)>) -> bool {
+        let reset = match &self.reset_model {
+            Ok(model) => Reset::new(&self.cfg.reset, self.ts, model, self.ready_box),
+            Err(e) => {
+                self.stop(e.clone(), now_ns, out);
+                return false;
+            }
+        };
         self.arm_turns = (alpha_raw / (2.0 * std::f64::consts::PI)).round() as i32;
         self.unrequested = 0;
         self.filter.reset();
         self.window.clear();
-        Reset::new(&self.cfg.reset, self.ts, &self.coefficients, self.ready_box)
+        self.mode = Mode::Resetting(reset);
+        true
     }
 
     /// One sample: the outputs to write now, and messages (topic, message) appended to `out`.
@@ -392,7 +414,10 @@ impl Bridge {
                 if let Some(request) = self.pending.take() {
                     enable = true;
                     if self.reset_enabled {
-                        self.mode = Mode::Resetting(self.new_reset(alpha_raw));
+                        if !self.begin_reset(alpha_raw, now_ns, out) {
+                            self.applied = 0.0;
+                            return Outputs::SAFE;
+                        }
                         self.pending = Some(request);
                         led = Led::Resetting;
                     } else {
@@ -459,7 +484,10 @@ impl Bridge {
                         self.applied = 0.0;
                         return Outputs { volts: 0.0, enable: false, led: Led::Stopped };
                     }
-                    self.mode = Mode::Resetting(self.new_reset(alpha_raw));
+                    if !self.begin_reset(alpha_raw, now_ns, out) {
+                        self.applied = 0.0;
+                        return Outputs::SAFE;
+                    }
                     volts = 0.0;
                 } else if reset.phase() == Phase::Ready
                     && let Some(request) = self.pending.take()
@@ -576,7 +604,10 @@ impl Bridge {
                         .into(),
                     ));
                     // Motor off for this sample; the reset takes over from the next one.
-                    self.mode = if self.reset_enabled { Mode::Resetting(self.new_reset(alpha_raw)) } else { Mode::Idle };
+                    if self.reset_enabled && !self.begin_reset(alpha_raw, now_ns, out) {
+                        self.applied = 0.0;
+                        return Outputs::SAFE;
+                    }
                     led = Led::Resetting;
                 }
             }

@@ -48,7 +48,19 @@ pub struct ResetConfig {
     /// further out it is let fall and the arm braked home first.
     pub catch_at_once_arm_deg: f64,
     pub lose_angle_deg: f64,
-    pub balance_gains: [f64; 4],
+    /// The catch: LQR weights Q (diagonal) and R of the first balance law after the swing-up, soft
+    /// on the arm, so that a pendulum arriving fast is held before the arm is brought back (it
+    /// widened the range of swing-up accelerations that work: README "The automatic reset with a
+    /// mass"). Computed, as the balance's, from the model with the scenario's mass on.
+    pub catch_q: [f64; 4],
+    pub catch_r: f64,
+    /// The catch hands over to the balance law once |β| and |β̇| are below these (deg, deg/s).
+    pub catch_hand_over_deg: f64,
+    pub catch_hand_over_speed_deg_s: f64,
+    /// The balance law's LQR weights: the law that brings the arm back and holds the state in the
+    /// box (stiffer on the arm than the training LQR, which Coulomb friction leaves off centre).
+    pub balance_q: [f64; 4],
+    pub balance_r: f64,
     pub balance_arm_integral: f64,
     /// The balance law's arm error is capped at this (deg): recentring from far out goes at its pace.
     pub balance_arm_error_limit_deg: f64,
@@ -80,13 +92,18 @@ impl Default for BridgeConfig {
                 drop_arm_gains: [15.0, 3.0],
                 swing_up_gain: 3000.0,
                 swing_up_energy: 2.0,
-                swing_up_acceleration: 50.0,
+                swing_up_acceleration: 65.0,
                 swing_up_voltage: 6.0,
                 swing_up_arm_gains: [15.0, 3.0],
                 catch_angle_deg: 20.0,
                 catch_at_once_arm_deg: 60.0,
                 lose_angle_deg: 35.0,
-                balance_gains: [6.8271, -46.9111, 2.5836, -3.3159],
+                catch_q: [2.0, 50.0, 0.0, 0.0],
+                catch_r: 1.0,
+                catch_hand_over_deg: 3.0,
+                catch_hand_over_speed_deg_s: 30.0,
+                balance_q: [50.0, 50.0, 0.0, 0.0],
+                balance_r: 1.0,
                 balance_arm_integral: 3.0,
                 balance_arm_error_limit_deg: 20.0,
                 balance_voltage: 10.0,
@@ -127,6 +144,10 @@ impl BridgeConfig {
             ("reset.catch_angle_deg", r.catch_angle_deg),
             ("reset.catch_at_once_arm_deg", r.catch_at_once_arm_deg),
             ("reset.balance_voltage", r.balance_voltage),
+            ("reset.catch_r", r.catch_r),
+            ("reset.balance_r", r.balance_r),
+            ("reset.catch_hand_over_deg", r.catch_hand_over_deg),
+            ("reset.catch_hand_over_speed_deg_s", r.catch_hand_over_speed_deg_s),
             ("reset.attempt_timeout", r.attempt_timeout),
             ("reset.idle_timeout", r.idle_timeout),
         ];
@@ -138,8 +159,11 @@ impl BridgeConfig {
         if r.lose_angle_deg <= r.catch_angle_deg {
             return bad("reset.lose_angle_deg", "must exceed catch_angle_deg");
         }
-        if r.balance_gains.iter().chain(&r.swing_up_arm_gains).any(|g| !g.is_finite()) || !r.swing_up_gain.is_finite() {
+        if r.swing_up_arm_gains.iter().any(|g| !g.is_finite()) || !r.swing_up_gain.is_finite() {
             return bad("reset gains", "must be finite");
+        }
+        if r.catch_q.iter().chain(&r.balance_q).any(|q| !(q.is_finite() && *q >= 0.0)) {
+            return bad("reset.catch_q / reset.balance_q", "must be finite and >= 0");
         }
         if r.velocity_window == 0 || r.max_failed_attempts == 0 || r.still_time < 0.0 || r.settle_time < 0.0 {
             return bad("reset", "velocity_window and max_failed_attempts must be > 0, times >= 0");
@@ -165,6 +189,12 @@ mod tests {
         let mut cfg = BridgeConfig::default();
         cfg.reset.lose_angle_deg = 10.0;
         assert!(cfg.validate().unwrap_err().to_string().contains("lose_angle_deg"));
+        let mut cfg = BridgeConfig::default();
+        cfg.reset.balance_r = 0.0;
+        assert!(cfg.validate().unwrap_err().to_string().contains("balance_r"));
+        cfg.reset.balance_r = 1.0;
+        cfg.reset.balance_q[1] = f64::NAN;
+        assert!(cfg.validate().unwrap_err().to_string().contains("balance_q"));
         let cfg = BridgeConfig { pendulum_encoder_sign: 2, ..BridgeConfig::default() };
         assert!(cfg.validate().unwrap_err().to_string().contains("pendulum_encoder_sign"));
     }

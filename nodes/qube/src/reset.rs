@@ -2,6 +2,11 @@
 //! still, energy swing-up, catch with a balance controller, bring the arm back to α ≈ 0 and hold the
 //! state inside the evaluator's initial-state box for a settle time. Pure: one call per sample.
 //!
+//! The model (energy, motor, the LQR of the catch and the balance laws) includes the mass the
+//! request's scenario tapes on the pendulum ([`ResetModel`]): a reset made for the bare pendulum
+//! lost a pendulum with 5 g or more at its tip on every attempt (README "The automatic reset with
+//! a mass").
+//!
 //! Conventions are the simulated model's: β = 0 upright, V > 0 drives α̈ > 0. The pendulum's energy
 //! relative to upright is E = ½ J2 β̇² + gS (cos β − 1) (0 upright at rest, −2 gS hanging). From the
 //! model's second equation J2 β̈ = h cos β α̈ + gS sin β + …, so dE/dt = h cos β β̇ α̈: an arm
@@ -49,11 +54,37 @@ pub struct ResetInput {
     pub beta_dot_window: f64,
 }
 
+/// What the reset knows of the rig: the model's coefficients with the mass the request's scenario
+/// tapes on the pendulum, and the catch and balance laws designed for that model (LQR, discrete).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResetModel {
+    pub k: furuta_plant::Coefficients,
+    /// The taped mass (kg) and how far beyond the pendulum's tip it sits (m).
+    pub mass: (f64, f64),
+    pub catch_gains: [f64; 4],
+    pub balance_gains: [f64; 4],
+}
+
+impl ResetModel {
+    /// `bare`: the rig's coefficients without a mass; `lp`: the pendulum's length.
+    pub fn new(cfg: &ResetConfig, bare: &furuta_plant::Coefficients, lp: f64, mass: (f64, f64), ts: f64) -> Result<Self, String> {
+        let k = if mass.0 > 0.0 { bare.with_point_mass(mass.0, lp + mass.1) } else { *bare };
+        let lqr = |q, r, what: &str| {
+            furuta_analysis::lqr_gains_of(&k, q, r, Some(ts)).map_err(|e| format!("the reset's {what} law for {} g taped on: {e}", mass.0 * 1e3))
+        };
+        Ok(Self { catch_gains: lqr(cfg.catch_q, cfg.catch_r, "catch")?, balance_gains: lqr(cfg.balance_q, cfg.balance_r, "balance")?, k, mass })
+    }
+}
+
 /// A reset attempt. `step` is called every sample; `None` from [`Reset::failed`] while it goes on.
 #[derive(Debug, Clone)]
 pub struct Reset {
     cfg: ResetConfig,
     ts: f64,
+    catch_gains: [f64; 4],
+    balance_gains: [f64; 4],
+    /// The balance law holds the catch's gains until the pendulum is near upright and slow.
+    catching: bool,
     j2: f64,
     gs: f64,
     /// J0 and the motor's kt/Rm and kt·km/Rm: the swing-up commands an arm acceleration and
@@ -84,11 +115,15 @@ pub fn wrap(angle: f64) -> f64 {
 }
 
 impl Reset {
-    /// `k`: the model's coefficients (J2, gS for the energy; J0 and the motor for the voltage).
-    pub fn new(cfg: &ResetConfig, ts: f64, k: &furuta_plant::Coefficients, ready_box: [f64; 4]) -> Self {
+    /// `model`: the coefficients (J2, gS for the energy; J0 and the motor for the voltage) and gains.
+    pub fn new(cfg: &ResetConfig, ts: f64, model: &ResetModel, ready_box: [f64; 4]) -> Self {
+        let k = &model.k;
         Self {
             cfg: cfg.clone(),
             ts,
+            catch_gains: model.catch_gains,
+            balance_gains: model.balance_gains,
+            catching: false,
             j2: k.j2,
             gs: k.gs,
             j0: k.j0,
@@ -131,6 +166,7 @@ impl Reset {
         self.held = 0;
         if phase == Phase::Balance {
             self.integral = 0.0;
+            self.catching = true;
         }
     }
 
@@ -244,7 +280,8 @@ impl Reset {
     }
 
     /// The balance controller u = θ·x plus integral action on α (Coulomb friction would otherwise
-    /// leave the arm off centre).
+    /// leave the arm off centre); θ is the catch's law, soft on the arm, until the pendulum is near
+    /// upright and slow, then the balance's.
     fn balance(&mut self, x: &ResetInput) -> f64 {
         let c = &self.cfg;
         // The arm's error is capped: a pendulum caught with the arm far out is walked back to the
@@ -252,7 +289,10 @@ impl Reset {
         let cap = c.balance_arm_error_limit_deg * DEG;
         let alpha = x.alpha.clamp(-cap, cap);
         self.integral = (self.integral + alpha * self.ts).clamp(-1.0, 1.0);
-        let g = c.balance_gains;
+        if self.catching && x.beta.abs() < c.catch_hand_over_deg * DEG && x.beta_dot.abs() < c.catch_hand_over_speed_deg_s * DEG {
+            self.catching = false;
+        }
+        let g = if self.catching { self.catch_gains } else { self.balance_gains };
         let u = g[0] * alpha + g[1] * x.beta + g[2] * x.alpha_dot + g[3] * x.beta_dot + c.balance_arm_integral * self.integral;
         u.clamp(-c.balance_voltage, c.balance_voltage)
     }
@@ -273,12 +313,29 @@ mod tests {
     }
 
     fn run_with(state: [f64; 4], profile: &str, bcfg: &BridgeConfig) -> (Reset, f64, f64) {
+        run_in(state, profile, "standard", 1, bcfg)
+    }
+
+    /// As the bridge runs it: the reset's model carries the scenario's mass, the twin has it taped on.
+    fn run_in(state: [f64; 4], profile: &str, scenario: &str, seed: u64, bcfg: &BridgeConfig) -> (Reset, f64, f64) {
+        let pcfg = PlantConfig::default();
+        let sc = pcfg.scenario(scenario).unwrap();
+        let mass = (sc.added_mass, sc.added_mass_beyond_tip);
+        let model = ResetModel::new(&bcfg.reset, &pcfg.model.coefficients(), pcfg.model.lp, mass, pcfg.sample_time()).unwrap();
+        run_on(state, profile, scenario, seed, bcfg, &model)
+    }
+
+    /// The twin (with the scenario's mass) reset with a given model.
+    fn run_model(state: [f64; 4], scenario: &str, bcfg: &BridgeConfig, model: &ResetModel) -> (Reset, f64, f64) {
+        run_on(state, "twin", scenario, 1, bcfg, model)
+    }
+
+    fn run_on(state: [f64; 4], profile: &str, scenario: &str, seed: u64, bcfg: &BridgeConfig, model: &ResetModel) -> (Reset, f64, f64) {
         let pcfg = PlantConfig::default();
         let ts = pcfg.sample_time();
-        let mut plant = Plant::new(&pcfg, profile, "standard", 1, state).unwrap();
-        let k = pcfg.model.coefficients();
+        let mut plant = Plant::new(&pcfg, profile, scenario, seed, state).unwrap();
         let boxed = [2.0 * DEG, 2.0 * DEG, 5.0 * DEG, 5.0 * DEG];
-        let mut reset = Reset::new(&bcfg.reset, ts, &k, boxed);
+        let mut reset = Reset::new(&bcfg.reset, ts, model, boxed);
         let conv = Conversion::new(bcfg, pcfg.encoder_counts_per_rev);
         let mut filter = VelocityEstimator::new((-50.0 * ts).exp(), ts);
         let mut window = VelocityWindow::new(bcfg.reset.velocity_window as usize, ts);
@@ -339,10 +396,42 @@ mod tests {
         assert!(max_arm > 120.0 * DEG, "arm travelled {:.0} deg", max_arm / DEG);
     }
 
+    /// With Table II's masses at the tip the reset still swings the twin up from hanging and holds
+    /// it in the box, the arm inside the bridge's limit: its model (energy, catch and balance LQR)
+    /// carries the mass. With the bare pendulum's model the 9 g twin is not brought there.
+    #[test]
+    fn the_twin_with_a_mass_taped_on_is_swung_up_and_settled_with_the_mass_in_the_model() {
+        let hanging = [0.0, std::f64::consts::PI, 0.0, 0.0];
+        for scenario in ["mass_2g", "mass_5g", "mass_9g", "mass_10g_long"] {
+            let (reset, t, max_arm) = run_in(hanging, "twin", scenario, 1, &BridgeConfig::default());
+            assert_eq!((reset.phase(), reset.failed()), (Phase::Ready, None), "{scenario}: after {t:.1} s");
+            assert!(max_arm < 120.0 * DEG, "{scenario}: arm travelled {:.0} deg", max_arm / DEG);
+        }
+        let bcfg = BridgeConfig::default();
+        let pcfg = PlantConfig::default();
+        let bare = ResetModel::new(&bcfg.reset, &pcfg.model.coefficients(), pcfg.model.lp, (0.0, 0.0), pcfg.sample_time()).unwrap();
+        let heavy = ResetModel::new(&bcfg.reset, &pcfg.model.coefficients(), pcfg.model.lp, (0.005, 0.0), pcfg.sample_time()).unwrap();
+        // 5 g at the tip: J2 and gS grow by m·lp² and g·m·lp (the model's own point-mass formula is
+        // tested in furuta-plant); the bare model's balance law is the shipped LQR.
+        assert!((heavy.k.gs - bare.k.gs - 9.81 * 0.005 * pcfg.model.lp).abs() < 1e-3 * bare.k.gs);
+        assert!((heavy.k.j2 - bare.k.j2 - 0.005 * pcfg.model.lp * pcfg.model.lp).abs() < 1e-9);
+        for (got, want) in bare.balance_gains.iter().zip([6.8271, -46.9111, 2.5836, -3.3159]) {
+            assert!((got - want).abs() < 1e-3, "{:?}", bare.balance_gains);
+        }
+        // With the bare model 9 g is not brought up inside the arm limit, and 5 g takes most of
+        // the attempt's 40 s (simulated time: deterministic).
+        let (reset, t, max_arm) = run_model(hanging, "mass_9g", &bcfg, &bare);
+        assert!(reset.phase() != Phase::Ready || max_arm > 120.0 * DEG, "the bare model got 9 g there in {t:.1} s");
+        let (_, bare_5g, _) = run_model(hanging, "mass_5g", &bcfg, &bare);
+        let (_, with_5g, _) = run_model(hanging, "mass_5g", &bcfg, &heavy);
+        assert!(with_5g < bare_5g / 2.0, "5 g: {with_5g:.1} s with the mass in the model, {bare_5g:.1} s without");
+    }
+
     #[test]
     fn energy_is_zero_upright_and_minus_two_gs_hanging() {
         let k = furuta_plant::Coefficients { j2: 1e-4, gs: 0.015, ..PlantConfig::default().model.coefficients() };
-        let r = Reset::new(&BridgeConfig::default().reset, 0.002, &k, [0.0; 4]);
+        let model = ResetModel { k, mass: (0.0, 0.0), catch_gains: [0.0; 4], balance_gains: [0.0; 4] };
+        let r = Reset::new(&BridgeConfig::default().reset, 0.002, &model, [0.0; 4]);
         assert_eq!(r.energy(0.0, 0.0), 0.0);
         assert!((r.energy(std::f64::consts::PI, 0.0) + 0.03).abs() < 1e-12);
         assert!((wrap(3.0 * std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
@@ -353,7 +442,8 @@ mod tests {
     fn an_attempt_that_never_gets_there_fails_with_a_reason() {
         let mut cfg = BridgeConfig::default().reset;
         cfg.attempt_timeout = 0.1;
-        let mut r = Reset::new(&cfg, 0.002, &PlantConfig::default().model.coefficients(), [0.0; 4]);
+        let model = ResetModel { k: PlantConfig::default().model.coefficients(), mass: (0.0, 0.0), catch_gains: [0.0; 4], balance_gains: [0.0; 4] };
+        let mut r = Reset::new(&cfg, 0.002, &model, [0.0; 4]);
         let x = ResetInput { beta: 1.0, beta_dot: 3.0, ..Default::default() };
         for _ in 0..100 {
             r.step(&x);

@@ -156,4 +156,20 @@ mod tests {
             rig.rig_seconds()
         );
     }
+
+    /// A whole evaluation with 9 g taped on the twin: the bridge hands the reset the mass of the
+    /// request's scenario, and every episode starts after a reset, none failed. With the bare
+    /// pendulum's reset model (the code before) no attempt got there.
+    #[test]
+    fn an_evaluation_with_a_mass_taped_on_is_reset_before_every_episode() {
+        let plant = PlantConfig::default();
+        let cfg = EvaluatorConfig { performance_episodes: 3, runs_per_level: 2, ..EvaluatorConfig::default() };
+        let controller = furuta_controller::ControllerConfig::default();
+        let mut rig = UnpacedRig::new(&plant, "twin", BridgeConfig::default(), &cfg, controller, 1).unwrap();
+        let stiff = [6.8271, -46.9111, 2.5836, -3.3159];
+        let report = rig.evaluate(&cfg, 0, stiff, RobustnessKind::Gain, "mass_9g").unwrap();
+        assert_eq!(rig.resets.len(), report.records.len(), "one reset before each episode");
+        assert!(report.stable_nominal, "{:?}", report.without_records());
+        assert!(report.records.iter().all(|r| r.spec.scenario == "mass_9g"));
+    }
 }
