@@ -32,6 +32,14 @@ pub struct BenchMoboArgs {
     /// out (Kriging believer); they come back in the order they were sent.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=64))]
     pub rigs: u32,
+    /// Refit the GP's hyperparameters every this many model-based iterations (default: the
+    /// shipped `fit.refit_every`).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub refit_every: Option<u32>,
+    /// Refit at every suggestion while fewer points than this are observed (default: the shipped
+    /// `fit.refit_every_point_below`).
+    #[arg(long)]
+    pub refit_every_point_below: Option<usize>,
     /// One JSON object per evaluation instead of text.
     #[arg(long)]
     pub json: bool,
@@ -46,6 +54,10 @@ pub fn run(args: &BenchMoboArgs) -> anyhow::Result<()> {
         method: args.method.parse::<BenchMethod>()?,
         model: args.model.parse::<ModelKind>()?,
         rigs: args.rigs as usize,
+        refit: (args.refit_every.is_some() || args.refit_every_point_below.is_some()).then(|| {
+            let shipped = furuta_optimizer::FitConfig::default();
+            (args.refit_every.map_or(shipped.refit_every, |n| n as usize), args.refit_every_point_below.unwrap_or(shipped.refit_every_point_below))
+        }),
     };
     let json = args.json;
     if !json {

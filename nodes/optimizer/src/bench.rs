@@ -62,6 +62,9 @@ pub struct BenchOptions {
     /// are still out (its Kriging believer); evaluations take equal time, so they come back in
     /// the order they were sent.
     pub rigs: usize,
+    /// The hyperparameter refit schedule (`fit.refit_every`, `fit.refit_every_point_below`);
+    /// `None`: the shipped default.
+    pub refit: Option<(usize, usize)>,
 }
 
 /// One line of output per evaluation.
@@ -120,6 +123,10 @@ pub fn bench_config(o: &BenchOptions) -> OptimizerConfig {
         ..OptimizerConfig::default()
     };
     c.acquisition.correlated = o.method == BenchMethod::EhiCorrelated;
+    if let Some((every, below)) = o.refit {
+        c.fit.refit_every = every;
+        c.fit.refit_every_point_below = below;
+    }
     c
 }
 
@@ -184,7 +191,7 @@ mod tests {
     #[test]
     fn records_have_the_promised_keys_and_a_final_marker() {
         let o =
-            BenchOptions { problem: Problem::BraninCurrin, iters: 2, init: 4, seed: 1, method: BenchMethod::Ehi, model: ModelKind::Icm, rigs: 1 };
+            BenchOptions { problem: Problem::BraninCurrin, iters: 2, init: 4, seed: 1, method: BenchMethod::Ehi, model: ModelKind::Icm, rigs: 1, refit: None };
         let mut lines = vec![];
         let s = run(&o, |r| lines.push(serde_json::to_value(r).unwrap())).unwrap();
         assert_eq!(lines.len(), 6);

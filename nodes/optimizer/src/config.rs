@@ -43,12 +43,15 @@ pub struct FitConfig {
     /// conditioned on the new data with the last fit's hyperparameters (one new point moves the
     /// MAP little, and the fit is most of a training's time).
     pub refit_every: usize,
+    /// Below this many observations every suggestion refits (the fit is cheap while n is small;
+    /// 0: `refit_every` from the first model-based iteration, the shipped default).
+    pub refit_every_point_below: usize,
 }
 
 impl Default for FitConfig {
     fn default() -> Self {
         let f = FitOptions::default();
-        Self { restarts: f.restarts, refine: f.refine, max_iters: f.max_iters, min_noise_var: 1e-6, refit_every: 5 }
+        Self { restarts: f.restarts, refine: f.refine, max_iters: f.max_iters, min_noise_var: 1e-6, refit_every: 5, refit_every_point_below: 0 }
     }
 }
 

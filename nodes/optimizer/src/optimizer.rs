@@ -178,7 +178,8 @@ impl Optimizer {
         let model = match self.model.take() {
             Some((k, m)) if k == n && c.scalarization != Scalarization::Chebyshev => m,
             _ if self.state.hyperparameters.is_some()
-                && (self.state.fitted_on == n || (n >= c.n_init && !(n - c.n_init).is_multiple_of(c.fit.refit_every))) =>
+                && (self.state.fitted_on == n
+                    || (n >= c.n_init.max(c.fit.refit_every_point_below) && !(n - c.n_init).is_multiple_of(c.fit.refit_every))) =>
             {
                 // Resumed after a fit at this n, or between refits: condition on the stored
                 // optimum. Decided by n alone, so a resumed run takes the same path. Before the
@@ -349,6 +350,29 @@ mod tests {
         // on the last fit's hyperparameters.
         let want: Vec<(usize, bool, usize)> = (0..7).map(|i| (i, i % 3 == 0, 5 + 3 * (i / 3))).collect();
         assert_eq!(fits, want);
+    }
+
+    /// Below `refit_every_point_below` observations every iteration refits; from there on every
+    /// `refit_every`th, counted from the end of the design as before.
+    #[test]
+    fn hyperparameters_are_refitted_at_every_point_below_the_threshold() {
+        let mut c = small_config(Method::Mobo);
+        c.iterations = 9;
+        c.fit.refit_every = 3;
+        c.fit.refit_every_point_below = 9;
+        let mut o = Optimizer::new(c).unwrap();
+        let mut refits = vec![];
+        for _ in 0..14 {
+            let n = o.n_observations();
+            let t = o.suggest().unwrap();
+            if n >= 5 {
+                refits.push((n, o.state().fitted_on == n));
+            }
+            o.observe(&t, &objective(&t)).unwrap();
+        }
+        // n = 5 … 8 refit (below 9); from 9 on only where (n − 5) is a multiple of 3: 11.
+        let want: Vec<(usize, bool)> = (5..14).map(|n| (n, n < 9 || (n - 5) % 3 == 0)).collect();
+        assert_eq!(refits, want);
     }
 
     /// Asynchronous batch BO: in the design, Sobol points in dispatch order; past it, a point
