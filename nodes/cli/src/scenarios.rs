@@ -84,24 +84,38 @@ pub fn on_the_qube(
             operator.ask(what)?;
         }
         let chunk = specs[i * runs as usize..(i + 1) * runs as usize].to_vec();
-        let list = Rc::new(RefCell::new(EpisodeListNode::new("episodes", ev.clone(), chunk)?));
-        eprintln!("scenario {name}: {runs} runs on the Qube");
-        run_beside_the_qube(configs, qube, vec![Shared::boxed(&list)])?;
-        let list = list.borrow();
-        if let Some(failure) = &list.failure {
-            anyhow::bail!("scenario {name}: {failure}");
-        }
-        if list.outcomes.len() != runs as usize {
-            anyhow::bail!("scenario {name}: the run stopped after {} of {runs} episodes", list.outcomes.len());
-        }
-        if list.faults > 0 {
-            eprintln!("scenario {name}: {} faulted episode(s) run again, not counted (see /diagnostics for the cause)", list.faults);
-        }
-        faults += list.faults;
-        outcomes.extend(list.outcomes.iter().cloned());
+        let (done, faulted) = episodes_on_the_qube(configs, qube, &ev, chunk, name)?;
+        faults += faulted;
+        outcomes.extend(done);
     }
     if let Some(what) = end {
         operator.ask(&what)?;
     }
     Ok((scenario_rows(names, runs, &outcomes), faults))
+}
+
+/// One scenario's episodes (`specs`, in order) on the Qube with the mass already on, each after the
+/// bridge's reset: their outcomes, and how many faulted episodes were run again (never counted).
+pub fn episodes_on_the_qube(
+    configs: &Configs,
+    qube: &QubeArgs,
+    ev: &furuta_evaluator::EvaluatorConfig,
+    specs: Vec<furuta_evaluator::EpisodeSpec>,
+    name: &str,
+) -> anyhow::Result<(Vec<furuta_evaluator::EpisodeOutcome>, u32)> {
+    let runs = specs.len();
+    let list = Rc::new(RefCell::new(EpisodeListNode::new("episodes", ev.clone(), specs)?));
+    eprintln!("scenario {name}: {runs} runs on the Qube");
+    run_beside_the_qube(configs, qube, vec![Shared::boxed(&list)])?;
+    let list = list.borrow();
+    if let Some(failure) = &list.failure {
+        anyhow::bail!("scenario {name}: {failure}");
+    }
+    if list.outcomes.len() != runs {
+        anyhow::bail!("scenario {name}: the run stopped after {} of {runs} episodes", list.outcomes.len());
+    }
+    if list.faults > 0 {
+        eprintln!("scenario {name}: {} faulted episode(s) run again, not counted (see /diagnostics for the cause)", list.faults);
+    }
+    Ok((list.outcomes.clone(), list.faults))
 }

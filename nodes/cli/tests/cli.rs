@@ -137,6 +137,8 @@ fn bad_input_gets_one_line_and_exit_code_2() {
         (vec!["evaluate", "--gains", "lqr", "--config", "/nonexistent/f.yaml"], "cannot read parameter file"),
         (vec!["episode", "--gains", "lqr", "--delay", "999", "--csv", "/tmp/x.csv"], "delay"),
         (vec!["evaluate", "--gains", "lqr", "--robustness", "sideways"], "invalid value"),
+        (vec!["experiment", "sim2real", "--plant", "qube", "--out", stall_run.to_str().unwrap()], "only the hardware experiment runs on the Qube"),
+        (vec!["experiment", "hardware", "--rigs", "2", "--out", stall_run.to_str().unwrap()], "--rigs is for --plant qube"),
     ];
     for (args, needle) in cases {
         let o = furuta(&args);

@@ -607,6 +607,100 @@ fn a_mass_scenario_on_the_card_is_reset_with_the_mass_taped_on() {
     assert!(lines.last().unwrap().contains("closed volts=0.000 amp=0"), "{state}");
 }
 
+/// `furuta experiment hardware --plant qube`, guided, on the card: one short scalar-BO training
+/// with the automatic reset (5 s episodes, one per candidate), then Table II's four scenarios at
+/// the protocol's length, the operator's prompts answered on stdin by this test, which tapes each
+/// scenario's mass onto the fake card as it is asked to; the same tables as the twin's, the test
+/// naming the card. A resume then finds every run finished and opens no card.
+#[test]
+fn the_guided_hardware_experiment_trains_and_tests_on_the_card() {
+    use std::io::{BufRead, Write};
+    let _serial = one_at_a_time();
+    let rig = Rig::new("experiment");
+    let config = rig.dir.join("protocol-length.yaml");
+    std::fs::write(&config, FAST.replace("    episode_duration: 0.5\n", "")).unwrap();
+    let taped = rig.dir.join("taped");
+    std::fs::write(&taped, "").unwrap();
+    let out = rig.dir.join("exp");
+    let args = ["experiment", "hardware", "--plant", "qube", "--methods", "scalar-bo", "--seeds", "1", "--iterations", "1"];
+    let mut child = rig
+        .furuta("")
+        .env("FAKE_HIL_MASS_FILE", &taped)
+        .args(args)
+        .args(["--test-runs", "1", "--domain-id", "209", "--answers", "-", "--config"])
+        .arg(&config)
+        .arg("--out")
+        .arg(&out)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The operator: tape what the prompt names (its mass only; the bridge injects the noise), then Enter.
+    let mut answers = child.stdin.take().unwrap();
+    let stderr_lines = std::io::BufReader::new(child.stderr.take().unwrap());
+    let operator_taped = taped.clone();
+    let operator = std::thread::spawn(move || {
+        let mut lines = Vec::new();
+        for line in stderr_lines.lines().map_while(Result::ok) {
+            if let Some(prompt) = line.strip_prefix(">>> ") {
+                let scenario = prompt.strip_prefix("Scenario ").and_then(|p| p.split(':').next()).unwrap_or("");
+                let mass = if prompt.contains("take every added mass off") || prompt.starts_with("Done") { "" } else { scenario };
+                std::fs::write(&operator_taped, mass.split('+').next().unwrap()).unwrap();
+                // The device reads the file every 100 ms; the card is closed until the answer.
+                std::thread::sleep(Duration::from_millis(300));
+                let _ = answers.write_all(b"\n");
+            }
+            lines.push(line);
+        }
+        lines
+    });
+    let started = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        assert!(started.elapsed() < Duration::from_secs(600), "the experiment made no progress\n{}", rig.state());
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let log = operator.join().unwrap().join("\n");
+    assert!(status.success(), "{log}\n{}", rig.state());
+    let prompts: Vec<&str> = log.lines().filter(|l| l.starts_with(">>> ")).collect();
+    assert_eq!(prompts.len(), 5, "four scenarios and the end: {prompts:?}");
+    assert!(prompts[2].contains("lengthen the pendulum by 8 cm"), "{prompts:?}");
+    let state = rig.state();
+    for mass in ["mass_5g", "mass_9g", "mass_10g_long"] {
+        assert!(state.contains(&format!("mass scenario={mass}")), "{mass} taped on\n{state}");
+    }
+    let test: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("runs/scalar-bo-seed0/test.json")).unwrap()).unwrap();
+    assert_eq!(test["test_profile"], "qube_servo2_usb card 0");
+    let rows = test["scenarios"].as_array().unwrap();
+    assert_eq!(
+        rows.iter().map(|r| r["scenario"].as_str().unwrap()).collect::<Vec<_>>(),
+        ["mass_5g", "mass_9g", "mass_10g_long", "mass_5g+motor_noise+encoder_noise"]
+    );
+    assert!(rows.iter().all(|r| r["runs"] == 1), "{rows:?}");
+    assert!(std::fs::metadata(out.join("table.md")).unwrap().len() > 100);
+    // Every card session ended at 0 V with the amplifier off; each test episode ran its 5 s.
+    let lines = rig.lines();
+    assert!(lines.last().unwrap().contains("closed volts=0.000 amp=0"), "{state}");
+    let ms = |l: &str| -> u64 { l.split_whitespace().next().unwrap().parse().unwrap() };
+    let full = lines
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| l.contains("led 0,1,0"))
+        .filter(|(i, l)| lines[i + 1..].iter().find(|n| n.contains(" led ")).is_some_and(|n| ms(n) - ms(l) >= 4_900))
+        .count();
+    assert!(full >= 4 + 3, "three training episodes and four tests of 5 s: {full}\n{state}");
+
+    // Resumed: nothing is left to do, and no card is opened.
+    let before = rig.lines().len();
+    let again = rig.furuta("").args(["experiment", "hardware", "--resume"]).arg(&out).args(["--domain-id", "209"]).output().unwrap();
+    assert!(again.status.success(), "{}", stderr(&again));
+    assert!(stderr(&again).contains("finished earlier"), "{}", stderr(&again));
+    assert_eq!(rig.lines().len(), before, "a resume of a finished experiment touched the card");
+}
+
 /// The fake card's "taped mass": the device reads the scenario in FAKE_HIL_MASS_FILE when opened.
 #[test]
 fn the_fake_card_takes_the_taped_mass_from_its_file() {

@@ -23,7 +23,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 pub use figures::{fronts_svg, svg_to_png};
-pub use run::{Rule, RunOutcome, TestOptions, retest, run_experiment, test_run};
+pub use run::{Picked, Rule, RunOutcome, TestOptions, pick, retest, run_experiment, test_run, training_finished, write_test};
 pub use table::{MethodRow, RunTest, Table, method_rows};
 
 /// Which of the paper's experiments.
@@ -125,6 +125,10 @@ pub struct Plan {
     /// when absent (also in plans written before spreads existed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub spread: Option<String>,
+    /// The hardware experiment on this many Qubes (`--plant qube --rigs N`: card ids 0 … N−1,
+    /// every training on all of them, then the tests on the first, guided); absent: on the twin.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub qube_rigs: Option<u32>,
 }
 
 pub const PLAN_FILE: &str = "experiment.json";
@@ -174,6 +178,11 @@ impl Plan {
                 "--spread: the {} experiment trains on the hardware (the twin stands for it), which no spread changes",
                 self.kind.name()
             ));
+        }
+        match self.qube_rigs {
+            Some(_) if self.kind != Kind::Hardware => return bad("--plant qube: only the hardware experiment runs on the Qube".into()),
+            Some(0) => return bad("--rigs must be at least 1".into()),
+            _ => {}
         }
         for c in &self.configs {
             if !c.is_file() {

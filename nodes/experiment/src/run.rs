@@ -21,16 +21,19 @@ pub struct RunOutcome {
     /// Already finished before this invocation.
     pub skipped: bool,
     pub train_s: f64,
-    pub result: Result<RunTest, String>,
+    /// Its test; `None` for a run on the Qube, trained and tested later, guided.
+    pub result: Result<Option<RunTest>, String>,
 }
 
 /// Train and test every unfinished run of `plan` in `out`, `jobs` at a time, with `exe` (the
-/// `furuta` binary) for the training processes. `on_done` is called as each run ends.
+/// `furuta` binary) for the training processes; `train_args` go to each of them (on the Qube: the
+/// card). On the Qube the runs are only trained here. `on_done` is called as each run ends.
 pub fn run_experiment(
     out: &Path,
     plan: &Plan,
     exe: &Path,
     jobs: usize,
+    train_args: &[String],
     on_done: &(dyn Fn(&RunOutcome, usize, usize) + Sync),
 ) -> Result<Vec<RunOutcome>, ExperimentError> {
     let queue: Mutex<VecDeque<(String, u64)>> = Mutex::new(plan.runs().into());
@@ -41,7 +44,7 @@ pub fn run_experiment(
             scope.spawn(|| {
                 loop {
                     let Some((method, seed)) = queue.lock().expect("queue").pop_front() else { break };
-                    let outcome = run_one(out, plan, exe, &method, seed);
+                    let outcome = run_one(out, plan, exe, train_args, &method, seed);
                     let mut done = outcomes.lock().expect("outcomes");
                     done.push(outcome);
                     on_done(done.last().expect("just pushed"), done.len(), total);
@@ -58,7 +61,7 @@ pub fn run_experiment(
     Ok(outcomes)
 }
 
-fn run_one(out: &Path, plan: &Plan, exe: &Path, method: &str, seed: u64) -> RunOutcome {
+fn run_one(out: &Path, plan: &Plan, exe: &Path, train_args: &[String], method: &str, seed: u64) -> RunOutcome {
     let dir = Plan::run_dir(out, method, seed);
     let started = Instant::now();
     let mut outcome = RunOutcome { method: method.to_string(), seed, skipped: false, train_s: 0.0, result: Err(String::new()) };
@@ -66,22 +69,28 @@ fn run_one(out: &Path, plan: &Plan, exe: &Path, method: &str, seed: u64) -> RunO
         && let Ok(test) = serde_json::from_str::<RunTest>(&text)
     {
         outcome.skipped = true;
-        outcome.result = Ok(test);
+        outcome.result = Ok(Some(test));
         return outcome;
     }
     outcome.result = (|| {
-        if !training_finished(&dir, plan)? {
-            train_process(&dir, plan, exe, method, seed)?;
+        let trained = training_finished(&dir, plan)?;
+        if !trained {
+            train_process(&dir, plan, exe, train_args, method, seed)?;
         }
         outcome.train_s = started.elapsed().as_secs_f64();
+        if plan.qube_rigs.is_some() {
+            outcome.skipped = trained;
+            return Ok(None);
+        }
         let test = test_run(&dir, plan, &TestOptions::default()).map_err(|e| e.to_string())?;
         write_test(&dir, &test).map_err(|e| e.to_string())?;
-        Ok(test)
+        Ok(Some(test))
     })();
     outcome
 }
 
-fn training_finished(dir: &Path, plan: &Plan) -> Result<bool, String> {
+/// Whether the run in `dir` has all the evaluations the plan asks for.
+pub fn training_finished(dir: &Path, plan: &Plan) -> Result<bool, String> {
     Ok(read_checkpoint(dir)
         .map_err(|e| e.to_string())?
         .is_some_and(|c| c.observations.len() >= c.optimizer.config.n_init + plan.iterations))
@@ -89,7 +98,7 @@ fn training_finished(dir: &Path, plan: &Plan) -> Result<bool, String> {
 
 /// One training as its own `furuta train` process, resumed from its checkpoint when it has one;
 /// its output goes to `train.log` in the run directory.
-fn train_process(dir: &Path, plan: &Plan, exe: &Path, method: &str, seed: u64) -> Result<(), String> {
+fn train_process(dir: &Path, plan: &Plan, exe: &Path, train_args: &[String], method: &str, seed: u64) -> Result<(), String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     let log_path = dir.join("train.log");
     let log = std::fs::OpenOptions::new()
@@ -102,9 +111,14 @@ fn train_process(dir: &Path, plan: &Plan, exe: &Path, method: &str, seed: u64) -
     if read_checkpoint(dir).map_err(|e| e.to_string())?.is_some() {
         cmd.arg("--resume").arg(dir);
     } else {
-        cmd.args(["--method", method, "--seed", &seed.to_string(), "--plant", plan.kind.train_profile()]);
+        let plant = if plan.qube_rigs.is_some() { "qube" } else { plan.kind.train_profile() };
+        cmd.args(["--method", method, "--seed", &seed.to_string(), "--plant", plant]);
         cmd.arg("--out").arg(dir);
     }
+    if let Some(rigs) = plan.qube_rigs {
+        cmd.args(["--rigs", &rigs.to_string()]);
+    }
+    cmd.args(train_args);
     cmd.args(["--iterations", &plan.iterations.to_string(), "--record", &plan.record, "--quiet"]);
     if let Some(spread) = &plan.spread {
         cmd.args(["--spread", spread]);
@@ -170,6 +184,23 @@ pub struct TestOptions {
 /// tested `plan.test_runs` times in each of the plan's scenarios on the test plant, with the run's
 /// own parameters (then `options.configs`) and seed.
 pub fn test_run(dir: &Path, plan: &Plan, options: &TestOptions) -> Result<RunTest, ExperimentError> {
+    let picked = pick(dir, options)?;
+    let runner = DirectRunner::new(picked.configs.clone(), plan.kind.test_profile())?;
+    let rows = furuta_graph::scenarios::scenario_table(&runner, picked.test.gains, plan.kind.scenarios(), plan.test_runs, picked.test.seed)?;
+    Ok(RunTest { test_profile: plan.kind.test_profile().to_string(), scenarios: rows, ..picked.test })
+}
+
+/// A finished run's controller, picked by `options.rule`, and the configuration it is tested with.
+#[derive(Debug, Clone)]
+pub struct Picked {
+    /// Its test without scenarios (`test_profile` and `scenarios` to fill in).
+    pub test: RunTest,
+    /// The run's own parameters, then `options.configs`, with the run's seed.
+    pub configs: Configs,
+}
+
+/// The controller of a finished run by `options.rule` from its front (the paper: the elbow).
+pub fn pick(dir: &Path, options: &TestOptions) -> Result<Picked, ExperimentError> {
     let (checkpoint, method, front) = load_front(dir)?;
     let seed = checkpoint.optimizer.config.seed;
     let on_front = checkpoint.observations.iter().zip(&front.points).filter(|(_, p)| p.on_front).map(|(o, _)| o);
@@ -190,14 +221,12 @@ pub fn test_run(dir: &Path, plan: &Plan, options: &TestOptions) -> Result<RunTes
     let files: Vec<&Path> = files.iter().map(|p| p.as_path()).collect();
     let mut configs = Configs::load(&files)?;
     configs.evaluator.seed = seed;
-    let runner = DirectRunner::new(configs, plan.kind.test_profile())?;
-    let rows = furuta_graph::scenarios::scenario_table(&runner, chosen.gains, plan.kind.scenarios(), plan.test_runs, seed)?;
     let rule = match (options.rule, method) {
         (Rule::Elbow, TrainMethod::ScalarBo) => "best performance".to_string(),
         (Rule::Elbow, _) => "elbow of the front".to_string(),
         (r, _) => r.name().to_string(),
     };
-    Ok(RunTest {
+    let test = RunTest {
         method: method.name().to_string(),
         seed,
         rule,
@@ -206,9 +235,10 @@ pub fn test_run(dir: &Path, plan: &Plan, options: &TestOptions) -> Result<RunTes
         objectives: chosen.objectives.clone(),
         evaluations: checkpoint.observations.len(),
         hypervolume: front.hypervolume,
-        test_profile: plan.kind.test_profile().to_string(),
-        scenarios: rows,
-    })
+        test_profile: String::new(),
+        scenarios: Vec::new(),
+    };
+    Ok(Picked { test, configs })
 }
 
 /// Test every finished run of the experiment in `dir` again with other test options (a twin
@@ -227,7 +257,7 @@ pub fn retest(dir: &Path, plan: &Plan, options: &TestOptions, out: &Path) -> Res
 }
 
 /// A run's test, as `TEST_FILE` in its directory (what marks the run finished and the table reads).
-fn write_test(dir: &Path, test: &RunTest) -> Result<(), ExperimentError> {
+pub fn write_test(dir: &Path, test: &RunTest) -> Result<(), ExperimentError> {
     let path = dir.join(TEST_FILE);
     std::fs::write(&path, serde_json::to_string_pretty(test).expect("plain data"))
         .map_err(|e| ExperimentError::io("cannot write", &path, e))

@@ -130,7 +130,12 @@ impl Table {
             let _ = writeln!(s, "| {first} | {} |", self.scenarios.join(" | "));
             let _ = writeln!(s, "|---|{}", "---|".repeat(self.scenarios.len()));
         };
-        let _ = writeln!(s, "Failure rate (|β| > 20°) on the {} plant, mean over seeds (the paper's in brackets):\n", kind.test_profile());
+        // Where the controllers were tested: the twin, or the card they ran on.
+        let plant = match self.runs.first().map(|r| r.test_profile.as_str()) {
+            Some(card) if card != kind.test_profile() => format!("Qube ({card})"),
+            _ => format!("{} plant", kind.test_profile()),
+        };
+        let _ = writeln!(s, "Failure rate (|β| > 20°) on the {plant}, mean over seeds (the paper's in brackets):\n");
         header(&mut s, "method");
         for m in self.method_names() {
             let paper = kind.paper_failure_rates(m);
@@ -244,9 +249,20 @@ impl Table {
     pub fn summary(&self, plan: &Plan, figures: &[String], elapsed_s: Option<f64>) -> String {
         let mut s = String::new();
         let kind = plan.kind;
-        let title = match kind {
-            Kind::Sim2real => "Table I: trained in simulation, tested on the hardware twin",
-            Kind::Hardware => "Table II: trained and tested on the hardware twin (standing in for the Qube)",
+        let title = match (kind, plan.qube_rigs) {
+            (Kind::Sim2real, _) => "Table I: trained in simulation, tested on the hardware twin",
+            (Kind::Hardware, None) => "Table II: trained and tested on the hardware twin (standing in for the Qube)",
+            (Kind::Hardware, Some(_)) => "Table II: trained and tested on the Qube",
+        };
+        // Where the runs were tested (the card, on the Qube), from their tests.
+        let tested_on = match plan.qube_rigs {
+            Some(_) => self.runs.first().map_or_else(|| "the Qube".to_string(), |r| format!("the Qube, {}", r.test_profile)),
+            None => format!("{} plant", kind.test_profile()),
+        };
+        let trained_on = match plan.qube_rigs {
+            Some(1) => "the Qube (card id 0)".to_string(),
+            Some(n) => format!("the Qube ({n} at once, card ids 0 … {})", n - 1),
+            None => format!("{} plant", kind.train_profile()),
         };
         let _ = writeln!(s, "# Experiment {}: {title}\n", kind.name());
         let _ = writeln!(s, "| | |\n|---|---|");
@@ -255,14 +271,12 @@ impl Table {
         let spread = plan.spread.as_ref().map(|n| format!(" (each episode drawn from spread `{n}`)")).unwrap_or_default();
         let _ = writeln!(
             s,
-            "| training | {} plant{spread}, 10 Sobol + {} model-based evaluations each |",
-            kind.train_profile(),
+            "| training | {trained_on}{spread}, 10 Sobol + {} model-based evaluations each |",
             plan.iterations
         );
         let _ = writeln!(
             s,
-            "| test | {} plant, {} runs per scenario, controller: elbow of the front (scalar BO: best performance) |",
-            kind.test_profile(),
+            "| test | {tested_on}, {} runs per scenario, controller: elbow of the front (scalar BO: best performance) |",
             plan.test_runs
         );
         if !plan.configs.is_empty() {
