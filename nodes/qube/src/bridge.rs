@@ -282,7 +282,8 @@ impl Bridge {
     /// A new episode is asked for: it starts once the reset is done (at once without reset).
     pub fn request(&mut self, request: EpisodeRequest) {
         // The scenario's mass is on the pendulum from now on: the reset's model follows it (an
-        // unknown scenario keeps the model; on the hardware the episode's start stops on it).
+        // unknown scenario keeps the model; on the hardware the episode's start stops on it). Its
+        // LQR allocates, in the loop thread, only when the mass changes: between episodes.
         if let Ok(scenario) = self.plant.scenario(&request.scenario) {
             let mass = (scenario.added_mass, scenario.added_mass_beyond_tip);
             if !self.reset_model.as_ref().is_ok_and(|m| m.mass == mass) {
