@@ -17,6 +17,7 @@ qube:
       still_timeout: 30.0          # s: swing up anyway if the pendulum has not come to rest by then
       drop_damping_gain: 3000.0    # mu_d of the drop's brake, a = -sat(mu_d (E - E_b) sign(beta_dot cos beta)), E_b = -2 gS hanging (rad/s^2 per J); 0 and drop_arm_gains 0: motor off until still
       drop_arm_gains: [15.0, 3.0]  # PD of the drop's brake bringing the arm to rest at its nearest whole turn [1/s^2, 1/s]
+      drop_acceleration: 50.0      # cap of the arm acceleration the drop's energy brake asks for (rad/s^2); at the swing-up's 65 the drop wound the arm in realtime trainings (README "The automatic reset with a mass")
       swing_up_gain: 3000.0        # mu in a = sat(mu (E_r - E) sign(beta_dot cos beta)) (rad/s^2 per J), E_r = 0 upright
       swing_up_energy: 2.0         # E_r as a multiple of gS above upright (0 = the workbook's E_r): the arm takes energy back as the pendulum rises
       swing_up_acceleration: 65.0  # sat: the arm acceleration asked for (rad/s^2); the motor model gives the voltage (50 before the reset carried the taped mass: with 9 g the swing-up then left the arm limit; README "The automatic reset with a mass")

@@ -38,6 +38,10 @@ pub struct ResetConfig {
     pub drop_damping_gain: f64,
     /// PD of the drop's brake on the arm, toward its nearest whole turn [1/s², 1/s].
     pub drop_arm_gains: [f64; 2],
+    /// Cap of the arm acceleration the drop's energy brake asks for (rad/s²): kept at 50 when the
+    /// swing-up's cap went to 65, with which the drop wound the arm (README "The automatic reset
+    /// with a mass").
+    pub drop_acceleration: f64,
     pub swing_up_gain: f64,
     pub swing_up_energy: f64,
     pub swing_up_acceleration: f64,
@@ -90,6 +94,7 @@ impl Default for BridgeConfig {
                 still_timeout: 30.0,
                 drop_damping_gain: 3000.0,
                 drop_arm_gains: [15.0, 3.0],
+                drop_acceleration: 50.0,
                 swing_up_gain: 3000.0,
                 swing_up_energy: 2.0,
                 swing_up_acceleration: 65.0,
@@ -141,6 +146,7 @@ impl BridgeConfig {
             ("reset.still_speed_deg_s", r.still_speed_deg_s),
             ("reset.still_timeout", r.still_timeout),
             ("reset.swing_up_voltage", r.swing_up_voltage),
+            ("reset.drop_acceleration", r.drop_acceleration),
             ("reset.catch_angle_deg", r.catch_angle_deg),
             ("reset.catch_at_once_arm_deg", r.catch_at_once_arm_deg),
             ("reset.balance_voltage", r.balance_voltage),

@@ -270,7 +270,7 @@ impl Reset {
         let damp = if arm.abs() < 45.0 * DEG && x.alpha_dot.abs() < 2.0 {
             let excess = self.energy(x.beta, x.beta_dot) + 2.0 * self.gs;
             let direction = (x.beta_dot * x.beta.cos()).signum();
-            (-c.drop_damping_gain * excess * direction).clamp(-c.swing_up_acceleration, c.swing_up_acceleration)
+            (-c.drop_damping_gain * excess * direction).clamp(-c.drop_acceleration, c.drop_acceleration)
         } else {
             0.0
         };
