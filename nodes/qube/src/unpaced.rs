@@ -132,15 +132,22 @@ mod tests {
     /// the lockstep twin judges it (`furuta evaluate --plant twin`: nominally stable, normalised
     /// gain margin 0.68; the reset's hand-over states differ from the lockstep's initial states,
     /// hence the band).
-    #[test]
-    fn an_evaluation_with_resets_counts_its_rig_time_and_is_judged_stable() {
+    /// The reset's own balance gains (LQR of Q = diag(50, 50, 0, 0), R = 1, discrete) evaluated
+    /// on a fresh unpaced twin in `scenario`, with few episodes.
+    fn stiff_evaluation(scenario: &str) -> (UnpacedRig, EvaluationReport) {
         let plant = PlantConfig::default();
         let cfg = EvaluatorConfig { performance_episodes: 3, runs_per_level: 2, ..EvaluatorConfig::default() };
         let controller = furuta_controller::ControllerConfig::default();
         let mut rig = UnpacedRig::new(&plant, "twin", BridgeConfig::default(), &cfg, controller, 1).unwrap();
-        // The reset's balance gains (LQR of Q = diag(50, 50, 0, 0), R = 1, discrete).
         let stiff = [6.8271, -46.9111, 2.5836, -3.3159];
-        let report = rig.evaluate(&cfg, 0, stiff, RobustnessKind::Gain, "standard").unwrap();
+        let report = rig.evaluate(&cfg, 0, stiff, RobustnessKind::Gain, scenario).unwrap();
+        (rig, report)
+    }
+
+    #[test]
+    fn an_evaluation_with_resets_counts_its_rig_time_and_is_judged_stable() {
+        let plant = PlantConfig::default();
+        let (rig, report) = stiff_evaluation("standard");
         assert!(report.stable_nominal && (0.5..=0.8).contains(&report.robustness), "{:?}", report.without_records());
         let steps: u32 = report.records.iter().map(|r| r.outcome.steps).sum();
         assert!((report.episode_time - f64::from(steps) * plant.sample_time()).abs() < 1e-9);
@@ -158,16 +165,11 @@ mod tests {
     }
 
     /// A whole evaluation with 9 g taped on the twin: the bridge hands the reset the mass of the
-    /// request's scenario, and every episode starts after a reset, none failed. With the bare
-    /// pendulum's reset model (the code before) no attempt got there.
+    /// request's scenario, and every episode starts after a reset, none failed (with the bare
+    /// pendulum's reset model no attempt got there: `bench rigtime --scenario mass_9g`, README).
     #[test]
     fn an_evaluation_with_a_mass_taped_on_is_reset_before_every_episode() {
-        let plant = PlantConfig::default();
-        let cfg = EvaluatorConfig { performance_episodes: 3, runs_per_level: 2, ..EvaluatorConfig::default() };
-        let controller = furuta_controller::ControllerConfig::default();
-        let mut rig = UnpacedRig::new(&plant, "twin", BridgeConfig::default(), &cfg, controller, 1).unwrap();
-        let stiff = [6.8271, -46.9111, 2.5836, -3.3159];
-        let report = rig.evaluate(&cfg, 0, stiff, RobustnessKind::Gain, "mass_9g").unwrap();
+        let (rig, report) = stiff_evaluation("mass_9g");
         assert_eq!(rig.resets.len(), report.records.len(), "one reset before each episode");
         assert!(report.stable_nominal, "{:?}", report.without_records());
         assert!(report.records.iter().all(|r| r.spec.scenario == "mass_9g"));
