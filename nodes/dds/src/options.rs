@@ -195,3 +195,62 @@ mod tests {
         assert_eq!(o.service_mapping, ros2_client::ServiceMapping::Cyclone);
     }
 }
+
+/// RustDDS picks its interfaces (and the loopback-only range) from `netdev::get_interfaces()`, which
+/// this workspace builds on getifaddrs(3) (`third_party/netdev`). These tests hold it against
+/// iproute2's netlink answer, an independent reading of the kernel's tables.
+#[cfg(test)]
+mod interface_table {
+    use std::collections::BTreeSet;
+    use std::net::IpAddr;
+    use std::process::Command;
+
+    /// (index, name, mtu, loopback, multicast, {address/prefix}) per interface.
+    type Row = (u32, String, Option<u32>, bool, bool, BTreeSet<(IpAddr, u8)>);
+
+    fn ours() -> Vec<Row> {
+        netdev::get_interfaces()
+            .into_iter()
+            .map(|i| {
+                let nets = i.ipv4.iter().map(|n| (IpAddr::V4(n.addr()), n.prefix_len()));
+                let nets = nets.chain(i.ipv6.iter().map(|n| (IpAddr::V6(n.addr()), n.prefix_len()))).collect();
+                (i.index, i.name.clone(), i.mtu, i.is_loopback(), i.is_multicast(), nets)
+            })
+            .collect()
+    }
+
+    /// `ip -j addr show`, or `None` where iproute2 is not installed.
+    fn iproute2() -> Option<Vec<Row>> {
+        let out = ["ip", "/usr/sbin/ip", "/sbin/ip"].iter().find_map(|ip| Command::new(ip).args(["-j", "addr", "show"]).output().ok())?;
+        assert!(out.status.success(), "ip -j addr show: {}", String::from_utf8_lossy(&out.stderr));
+        let links: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).expect("ip's JSON");
+        let rows = links
+            .iter()
+            .map(|l| {
+                let flags: Vec<&str> = l["flags"].as_array().unwrap().iter().map(|f| f.as_str().unwrap()).collect();
+                let nets = l["addr_info"]
+                    .as_array()
+                    .map(|a| a.iter().map(|n| (n["local"].as_str().unwrap().parse().unwrap(), n["prefixlen"].as_u64().unwrap() as u8)).collect())
+                    .unwrap_or_default();
+                let mtu = l["mtu"].as_u64().map(|m| m as u32);
+                (l["ifindex"].as_u64().unwrap() as u32, l["ifname"].as_str().unwrap().to_string(), mtu, flags.contains(&"LOOPBACK"), flags.contains(&"MULTICAST"), nets)
+            })
+            .collect();
+        Some(rows)
+    }
+
+    #[test]
+    fn every_interface_and_address_is_the_one_iproute2_reads_over_netlink() {
+        let ours = ours();
+        // Every machine has the loopback interface with 127.0.0.1/8: the only one tests use.
+        let lo = ours.iter().find(|r| r.5.contains(&(IpAddr::from([127, 0, 0, 1]), 8))).expect("an interface holding 127.0.0.1/8");
+        assert!(lo.3, "the interface with 127.0.0.1 is flagged loopback: {lo:?}");
+        let sysfs_index = std::fs::read_to_string(format!("/sys/class/net/{}/ifindex", lo.1)).expect("sysfs ifindex");
+        assert_eq!(lo.0, sysfs_index.trim().parse::<u32>().unwrap(), "loopback's index");
+        match iproute2() {
+            // Interfaces without an address do not reach RustDDS, but they must agree too.
+            Some(theirs) => assert_eq!(ours, theirs),
+            None => eprintln!("iproute2 not installed: the table checked for the loopback interface only"),
+        }
+    }
+}

@@ -1,7 +1,7 @@
 //! Which topics to record or play, as `ros2 bag record` selects them: names, a regex, and the
 //! exclusions (names or a regex) that win over both.
 
-use regex::Regex;
+use regex_lite::Regex;
 
 use crate::error::{BagError, Result};
 
