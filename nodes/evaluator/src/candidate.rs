@@ -114,7 +114,9 @@ struct Pending {
 }
 
 /// The whole evaluation of one candidate, ask/tell: `next` gives the episode to run, `report` takes
-/// its outcome. Sequence: `performance_episodes` at κ = 1, d = 0; the margin search of `kind`; if
+/// its outcome. Sequence: `performance_episodes` at κ = 1, d = 0; the margin search of `kind` (the
+/// first `runs_per_level` of those episodes are runs of its nominal level when
+/// `nominal_level_from_performance`); if
 /// the normalised margin reaches `recheck.threshold`, `recheck.runs` long episodes at the margin level
 /// (stopping at the first unstable one, which flags an outlier). Kind `gain+delay` runs the gain
 /// search and its re-check, then the delay search and its re-check (skipped when the nominal loop
@@ -140,6 +142,9 @@ pub struct CandidateEvaluator {
     pending: Option<Pending>,
     returns: Vec<f64>,
     performance_all_stable: bool,
+    /// Whether each performance episode was stable, in order: the first `runs_per_level` are runs
+    /// of the margin searches' nominal level when `nominal_level_from_performance`.
+    performance_stable: Vec<bool>,
     margins: Vec<MarginResult>,
     rechecks: u32,
     outlier: bool,
@@ -175,6 +180,7 @@ impl CandidateEvaluator {
             pending: None,
             returns: Vec::new(),
             performance_all_stable: true,
+            performance_stable: Vec::new(),
             margins: Vec::new(),
             rechecks: 0,
             outlier: false,
@@ -313,6 +319,7 @@ impl CandidateEvaluator {
             (Phase::Performance, _) => {
                 self.returns.push(outcome.mean_reward);
                 self.performance_all_stable &= stable;
+                self.performance_stable.push(stable);
             }
             (Phase::Search, Stage::Search { search, .. }) => search.tell(stable),
             (Phase::Recheck, _) => {
@@ -331,11 +338,16 @@ impl CandidateEvaluator {
             None => Stage::Done,
             Some(&kind) => {
                 let grid = self.cfg.grid(kind).expect("validated in new").expect("a single margin has a grid");
-                Stage::Search {
-                    index,
-                    search: MarginSearch::new(kind, &grid, self.cfg.runs_per_level, self.cfg.sample_period())
-                        .expect("grid validated in new"),
+                let mut search =
+                    MarginSearch::new(kind, &grid, self.cfg.runs_per_level, self.cfg.sample_period()).expect("grid validated in new");
+                if self.cfg.nominal_level_from_performance {
+                    // The search stops taking them at the first unstable one, or once the level
+                    // has its runs; with fewer performance episodes it runs the rest itself.
+                    for &stable in self.performance_stable.iter().take(self.cfg.runs_per_level as usize) {
+                        search.tell_nominal_run_made_elsewhere(stable);
+                    }
                 }
+                Stage::Search { index, search }
             }
         }
     }
@@ -437,6 +449,12 @@ mod tests {
         CandidateEvaluator::new(&EvaluatorConfig::default(), 7, [-2.0, 30.0, -1.5, 2.5], kind, "standard").unwrap()
     }
 
+    /// The margin search's nominal level on runs of its own (`nominal_level_from_performance: false`).
+    fn evaluator_own_nominal(kind: RobustnessKind) -> CandidateEvaluator {
+        let cfg = EvaluatorConfig { nominal_level_from_performance: false, ..EvaluatorConfig::default() };
+        CandidateEvaluator::new(&cfg, 7, [-2.0, 30.0, -1.5, 2.5], kind, "standard").unwrap()
+    }
+
     fn count(specs: &[EpisodeSpec], f: impl Fn(&EpisodeSpec) -> bool) -> usize {
         specs.iter().filter(|s| f(s)).count()
     }
@@ -461,12 +479,12 @@ mod tests {
         // Not nominally stable: neither search goes past the nominal level; both margins are 0.
         let (none, _) = drive(&mut evaluator(RobustnessKind::GainDelay), |s| outcome(false, scripted_return(s)));
         assert_eq!((none.margins.clone(), none.stable_nominal), (vec![0.0, 0.0], false));
-        assert_eq!(none.episodes, perf + 1);
+        assert_eq!(none.episodes, perf, "the nominal level is decided on the performance episodes");
     }
 
     #[test]
     fn gain_margin_with_recheck() {
-        let (r, specs) = drive(&mut evaluator(RobustnessKind::Gain), oracle);
+        let (r, specs) = drive(&mut evaluator_own_nominal(RobustnessKind::Gain), oracle);
         assert_eq!(r.margin_level, Some(0.37));
         assert_eq!(r.robustness_raw, 0.37);
         assert!((r.robustness - 0.63).abs() < 1e-12);
@@ -496,7 +514,7 @@ mod tests {
 
     #[test]
     fn delay_margin_without_recheck() {
-        let (r, specs) = drive(&mut evaluator(RobustnessKind::Delay), oracle);
+        let (r, specs) = drive(&mut evaluator_own_nominal(RobustnessKind::Delay), oracle);
         // Bisection over 0…60 (stable iff d ≤ 12): nominal; 30 ✗, 15 ✗, 7 ✓, 11 ✓, 13 ✗, 12 ✓
         // → 5 + 3·5 + 3·1 = 23; 12/60 = 0.2 < 0.5: no re-check.
         assert_eq!(r.margin_level, Some(12.0));
@@ -512,7 +530,7 @@ mod tests {
 
     #[test]
     fn upper_gain_margin_at_the_grid_end() {
-        let (r, specs) = drive(&mut evaluator(RobustnessKind::UpperGain), oracle);
+        let (r, specs) = drive(&mut evaluator_own_nominal(RobustnessKind::UpperGain), oracle);
         // Always stable above 1: bisection of 81 levels needs ⌈log₂ 81⌉ = 7 levels after the nominal,
         // all stable: 10 + 8·5 + 5 re-checks at κ = 5.
         assert_eq!((r.margin_level, r.robustness), (Some(5.0), 1.0));
@@ -532,12 +550,54 @@ mod tests {
     #[test]
     fn unstable_nominal_gives_zero_robustness() {
         for kind in [RobustnessKind::Gain, RobustnessKind::UpperGain, RobustnessKind::Delay] {
-            let (r, _) = drive(&mut evaluator(kind), |s| outcome(false, scripted_return(s)));
+            let (r, _) = drive(&mut evaluator_own_nominal(kind), |s| outcome(false, scripted_return(s)));
             // 10 performance episodes, then the nominal level fails at its first run.
             assert_eq!(r.episodes, 11, "{kind:?}");
             assert_eq!((r.robustness, r.robustness_raw, r.stable_nominal, r.outlier), (0.0, 0.0, false, false));
             assert_eq!(r.robustness_kind, kind);
+            // Judged on the performance episodes: nothing runs after them.
+            let (r, _) = drive(&mut evaluator(kind), |s| outcome(false, scripted_return(s)));
+            assert_eq!(r.episodes, 10, "{kind:?}");
+            assert_eq!((r.robustness, r.robustness_raw, r.stable_nominal, r.outlier), (0.0, 0.0, false, false));
         }
+    }
+
+    #[test]
+    fn the_nominal_level_is_judged_on_the_first_performance_episodes() {
+        // Hand-traced as in `gain_margin_with_recheck`, the nominal level's 5 runs now being the
+        // first 5 performance episodes: 50 ✓, 75 ✗, 62 ✓, 68 ✗, 65 ✗, 63 ✓, 64 ✗ → 3·5 + 4·1 = 19
+        // search runs, then 5 re-checks. Total 10 + 19 + 5.
+        let (r, specs) = drive(&mut evaluator(RobustnessKind::Gain), oracle);
+        assert_eq!((r.episodes, specs.len()), (34, 34));
+        assert!(specs[..10].iter().all(|s| s.kappa == 1.0 && s.delay_steps == 0 && s.duration == 5.0));
+        let search: Vec<f64> = specs[10..29].iter().map(|s| s.kappa).collect();
+        let expected: Vec<f64> = [(0.5, 5), (0.25, 1), (0.38, 5), (0.32, 1), (0.35, 1), (0.37, 5), (0.36, 1)]
+            .iter()
+            .flat_map(|&(k, n)| std::iter::repeat_n(k, n))
+            .collect();
+        assert_eq!(search, expected);
+        assert_eq!(count(&specs[29..], |s| s.kappa == 0.37 && s.duration == 10.0), 5);
+        assert!(r.stable_nominal && !r.outlier && r.margin_level == Some(0.37));
+        // Where stability depends on the level alone, every kind finds the margin it found with a
+        // nominal level of its own, runs_per_level episodes sooner per search.
+        let per_level = EvaluatorConfig::default().runs_per_level;
+        for kind in [RobustnessKind::Gain, RobustnessKind::UpperGain, RobustnessKind::Delay, RobustnessKind::GainDelay] {
+            let (new, _) = drive(&mut evaluator(kind), oracle);
+            let (old, _) = drive(&mut evaluator_own_nominal(kind), oracle);
+            assert_eq!((&new.margins_raw, new.stable_nominal, new.outlier), (&old.margins_raw, old.stable_nominal, old.outlier), "{kind:?}");
+            assert_eq!(new.episodes + per_level * kind.searches().len() as u32, old.episodes, "{kind:?}");
+        }
+        // Only the first runs_per_level performance episodes count: an unstable 6th leaves the
+        // nominal level stable (as 5 runs of its own would have been), an unstable 5th does not.
+        let (r, _) = drive(&mut evaluator(RobustnessKind::Gain), |s| outcome(s.episode_id != 5 && s.kappa >= 0.37, -1.0));
+        assert_eq!((r.stable_nominal, r.margin_level), (true, Some(0.37)));
+        let (r, _) = drive(&mut evaluator(RobustnessKind::Gain), |s| outcome(s.episode_id != 4 && s.kappa >= 0.37, -1.0));
+        assert_eq!((r.stable_nominal, r.margin_level, r.episodes), (false, None, 10));
+        // With 2 performance episodes the nominal level runs the other 3 of its 5 itself.
+        let cfg = EvaluatorConfig { performance_episodes: 2, ..EvaluatorConfig::default() };
+        let (r, specs) = drive(&mut CandidateEvaluator::new(&cfg, 7, [0.0; 4], RobustnessKind::Gain, "standard").unwrap(), oracle);
+        assert!(specs[..5].iter().all(|s| s.kappa == 1.0) && specs[5].kappa == 0.5, "{:?}", &specs[..6]);
+        assert_eq!((r.margin_level, r.episodes), (Some(0.37), 2 + 3 + 19 + 5));
     }
 
     #[test]
@@ -643,13 +703,13 @@ mod tests {
         assert!(r.outlier);
         assert_eq!(r.margin_level, Some(0.37));
         assert!((r.robustness - 0.63).abs() < 1e-12);
-        assert_eq!(r.episodes, 10 + 24 + 1, "the re-check stops at its first unstable run");
+        assert_eq!(r.episodes, 10 + 19 + 1, "the re-check stops at its first unstable run");
         assert_eq!(specs.last().unwrap().duration, 10.0);
         // Below the threshold nothing is re-checked, so nothing is flagged.
         let cfg = EvaluatorConfig { recheck: crate::RecheckConfig { threshold: 0.7, ..Default::default() }, ..Default::default() };
         let mut ev = CandidateEvaluator::new(&cfg, 7, [0.0; 4], RobustnessKind::Gain, "standard").unwrap();
         let (r, _) = drive(&mut ev, plant);
-        assert_eq!((r.outlier, r.episodes), (false, 34));
+        assert_eq!((r.outlier, r.episodes), (false, 29));
     }
 
     #[test]
@@ -679,7 +739,7 @@ mod tests {
 
     #[test]
     fn summary_serialises_with_the_message_keys() {
-        let (r, _) = drive(&mut evaluator(RobustnessKind::UpperGain), oracle);
+        let (r, _) = drive(&mut evaluator_own_nominal(RobustnessKind::UpperGain), oracle);
         let json = serde_json::to_value(r.without_records()).unwrap();
         for key in
             ["performance_raw", "performance", "robustness_raw", "robustness", "robustness_kind", "episodes", "stable_nominal", "outlier"]

@@ -60,6 +60,12 @@ pub struct EvaluatorConfig {
     pub episode_duration: f64,
     pub performance_episodes: u32,
     pub runs_per_level: u32,
+    /// The first `runs_per_level` performance episodes, which run the margin search's nominal level
+    /// (κ = 1, d = 0), count as that level's runs (with fewer, it runs the rest), instead of it
+    /// running all of its own. A recorded config without this key predates it and is read as false
+    /// (what it did then).
+    #[serde(default)]
+    pub nominal_level_from_performance: bool,
     pub failure_angle_deg: f64,
     pub stability_alpha_deg: f64,
     pub stability_beta_deg: f64,
@@ -90,6 +96,7 @@ impl Default for EvaluatorConfig {
             episode_duration: 5.0,
             performance_episodes: 10,
             runs_per_level: 5,
+            nominal_level_from_performance: true,
             failure_angle_deg: 20.0,
             stability_alpha_deg: 8.0,
             stability_beta_deg: 4.0,
@@ -231,6 +238,14 @@ mod tests {
         assert_eq!((cfg.stability_alpha_deg, cfg.stability_beta_deg, cfg.stability_window), (8.0, 4.0, 1.0));
         assert_eq!(cfg.robustness_kind, RobustnessKind::Gain);
         assert_eq!(cfg, EvaluatorConfig::default());
+    }
+
+    #[test]
+    fn a_recorded_config_without_the_nominal_level_key_keeps_its_own_nominal_runs() {
+        // Recordings made before the key existed ran the nominal level on runs of its own.
+        let old = FILE.lines().filter(|l| !l.contains("nominal_level_from_performance")).collect::<Vec<_>>().join("\n");
+        assert!(!parse(&old).unwrap().nominal_level_from_performance);
+        assert!(parse(FILE).unwrap().nominal_level_from_performance);
     }
 
     #[test]

@@ -147,10 +147,22 @@ impl MarginSearch {
 
     /// Whether the run at the level `next` gave was stable. Ignored once the search is done.
     pub fn tell(&mut self, stable: bool) {
+        self.take_run(stable, true);
+    }
+
+    /// A run at the nominal level (κ = 1, d = 0) made elsewhere: the evaluation's performance
+    /// episodes run that level. Taken as `tell` takes a run, but not counted among the search's
+    /// episodes. Only while the nominal level is being decided.
+    pub fn tell_nominal_run_made_elsewhere(&mut self, stable: bool) {
+        assert!(self.stable.is_none() && self.testing == 0, "only the nominal level's runs are made elsewhere");
+        self.take_run(stable, false);
+    }
+
+    fn take_run(&mut self, stable: bool, counted: bool) {
         if self.result.is_some() {
             return;
         }
-        self.episodes += 1;
+        self.episodes += u32::from(counted);
         if stable {
             self.runs_ok += 1;
             if self.runs_ok < self.runs_per_level {

@@ -77,6 +77,10 @@ pub struct Table {
     pub runs: Vec<RunTest>,
     /// Planned runs that have no test yet.
     pub missing: Vec<String>,
+    /// The Sobol points before the model-based evaluations, as the runs' checkpoints hold them (one
+    /// value unless parameter files differ between runs).
+    #[serde(default)]
+    pub initial_points: std::collections::BTreeSet<usize>,
 }
 
 impl Table {
@@ -84,8 +88,13 @@ impl Table {
     pub fn load(out: &Path, plan: &Plan) -> Result<Table, ExperimentError> {
         let mut runs = Vec::new();
         let mut missing = Vec::new();
+        let mut initial_points = std::collections::BTreeSet::new();
         for (method, seed) in plan.runs() {
-            let path = Plan::run_dir(out, &method, seed).join(TEST_FILE);
+            let dir = Plan::run_dir(out, &method, seed);
+            if let Some(c) = furuta_graph::train::read_checkpoint(&dir).map_err(|e| ExperimentError::Invalid(e.to_string()))? {
+                initial_points.insert(c.optimizer.config.n_init);
+            }
+            let path = dir.join(TEST_FILE);
             match std::fs::read_to_string(&path) {
                 Ok(text) => {
                     let test: RunTest =
@@ -105,7 +114,7 @@ impl Table {
                 method_rows(m, &of_method, &scenarios)
             })
             .collect();
-        Ok(Table { scenarios, methods, runs, missing })
+        Ok(Table { scenarios, methods, runs, missing, initial_points })
     }
 
     fn row(&self, method: &str, scenario: &str) -> Option<&MethodRow> {
@@ -269,11 +278,12 @@ impl Table {
         let _ = writeln!(s, "| methods | {} |", plan.methods.join(", "));
         let _ = writeln!(s, "| seeds | {:?} |", plan.seeds);
         let spread = plan.spread.as_ref().map(|n| format!(" (each episode drawn from spread `{n}`)")).unwrap_or_default();
-        let _ = writeln!(
-            s,
-            "| training | {trained_on}{spread}, 10 Sobol + {} model-based evaluations each |",
-            plan.iterations
-        );
+        let sobol = match self.initial_points.iter().map(|n| n.to_string()).collect::<Vec<_>>().as_slice() {
+            [] => "Sobol points".to_string(),
+            [n] => format!("{n} Sobol"),
+            several => format!("{} Sobol (the runs differ)", several.join(" or ")),
+        };
+        let _ = writeln!(s, "| training | {trained_on}{spread}, {sobol} + {} model-based evaluations each |", plan.iterations);
         let _ = writeln!(
             s,
             "| test | {tested_on}, {} runs per scenario, controller: elbow of the front (scalar BO: best performance) |",

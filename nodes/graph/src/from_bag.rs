@@ -50,6 +50,11 @@ fn parameters_of(config: &BTreeMap<String, String>) -> String {
             for line in body.lines() {
                 text.push_str(&format!("    {line}\n"));
             }
+            // A recording made before the key existed judged the margin search's nominal level on
+            // runs of its own: replay it so, not with today's default.
+            if node == "evaluator" && !body.lines().any(|l| l.trim_start().starts_with("nominal_level_from_performance:")) {
+                text.push_str("    nominal_level_from_performance: false\n");
+            }
         }
     }
     text
@@ -581,4 +586,31 @@ pub fn export_csv(bag: &Path, dir: &Path) -> Result<usize, GraphError> {
     let path = dir.join("episodes.csv");
     std::fs::write(&path, index).map_err(|e| io(&path, e))?;
     Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The evaluator's config as a bag records it, through the same path `RecordedRun::load` takes.
+    fn replayed(evaluator_body: &str) -> EvaluatorConfig {
+        let mut params = ParamSet::new();
+        for (name, text) in crate::configs::DEFAULT_FILES {
+            params.add_yaml(text, name).unwrap();
+        }
+        let config = BTreeMap::from([("evaluator".to_string(), evaluator_body.to_string())]);
+        params.add_yaml(&parameters_of(&config), "bag").unwrap();
+        Configs::from_params(params).unwrap().evaluator
+    }
+
+    #[test]
+    fn a_recording_from_before_the_nominal_level_key_replays_with_its_own_nominal_runs() {
+        let today = serde_yaml_ng::to_string(&EvaluatorConfig::default()).unwrap();
+        assert!(replayed(&today).nominal_level_from_performance);
+        let before: String = today.lines().filter(|l| !l.starts_with("nominal_level_from_performance")).map(|l| format!("{l}\n")).collect();
+        assert_ne!(before, today);
+        let old = replayed(&before);
+        assert!(!old.nominal_level_from_performance);
+        assert_eq!(old, EvaluatorConfig { nominal_level_from_performance: false, ..EvaluatorConfig::default() });
+    }
 }
