@@ -7,6 +7,7 @@ evaluator:
     performance_episodes: 10         # episodes at kappa = 1, d = 0; performance = their mean return
     runs_per_level: 5                # a search level is stable only if all of these runs are
     nominal_level_from_performance: true  # the first runs_per_level performance episodes count as runs of the search's nominal level (kappa = 1, d = 0), which they run (false: the level runs all its own)
+    search_split: 0.75               # the margin search tests the next level this fraction of the way from the farthest stable level to the nearest unstable one, in (0, 1); 0.5 = bisection
     failure_angle_deg: 20.0          # |beta| above this fails the episode and stops it; range [0, 180]
     stability_alpha_deg: 8.0         # stability box on the measured arm angle; range [0, 180]
     stability_beta_deg: 4.0          # ... and on the measured pendulum angle; range [0, 180]

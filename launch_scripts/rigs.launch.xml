@@ -7,9 +7,11 @@
      evaluator, in one process, as in qube.launch.xml. For a third Qube: copy a rig's node with
      namespace /rig3 and its card id, and add /rig3 to the optimizer's and the recorder's `rigs`.
      `furuta train` with the plant qube and N rigs runs the same graph, rig K on card id K-1.
-     A rig whose process ends ends this launch (every evaluation done is in the checkpoint, and
-     `resume:=true` sends the candidates that were out again); `furuta train` instead goes on
-     without it, handing its candidate to another rig. -->
+     A rig whose process ends (a crash, the bridge stopped on failed resets) does not end this
+     launch (the rigs have no on_exit, as under ROS 2's launch): the optimizer takes a rig with a
+     candidate that has been silent for rig_stall_timeout seconds for lost, and hands its candidate
+     to the other rig. The optimizer's or the recorder's end ends the launch; every evaluation done
+     is in the checkpoint, and `resume:=true` sends the candidates that were out again. -->
 <launch>
   <arg name="out" description="run directory: checkpoint after every evaluation and every candidate sent"/>
   <arg name="method" default="mobo-gm" description="mobo-gm, mobo-dm, mobo-ugm or scalar-bo"/>
@@ -20,9 +22,10 @@
   <arg name="card" default="qube_servo2_usb" description="HIL card type of both Qubes"/>
   <arg name="card_id_1" default="0" description="HIL card identifier of rig 1"/>
   <arg name="card_id_2" default="1" description="HIL card identifier of rig 2"/>
+  <arg name="rig_stall_timeout" default="300" description="seconds of silence (no episode request or result) after which a rig with a candidate is taken for lost: past a reset's worst case plus an episode"/>
   <arg name="params_file" default="$(dirname)/../config/qube.yaml" description="an extra ROS 2 parameter file read by every node (your overrides)"/>
 
-  <node pkg="furuta_mobo" exec="furuta" name="rig" namespace="/rig1" args="node plant+evaluator" on_exit="shutdown">
+  <node pkg="furuta_mobo" exec="furuta" name="rig" namespace="/rig1" args="node plant+evaluator">
     <param from="$(var params_file)"/>
     <param name="profile" value="qube"/>
     <param name="card" value="$(var card)"/>
@@ -31,7 +34,7 @@
     <param name="evaluator:robustness_kind" value="$(var robustness)"/>
     <param name="telemetry_listeners" value="1"/>
   </node>
-  <node pkg="furuta_mobo" exec="furuta" name="rig" namespace="/rig2" args="node plant+evaluator" on_exit="shutdown">
+  <node pkg="furuta_mobo" exec="furuta" name="rig" namespace="/rig2" args="node plant+evaluator">
     <param from="$(var params_file)"/>
     <param name="profile" value="qube"/>
     <param name="card" value="$(var card)"/>
@@ -53,5 +56,6 @@
     <param name="resume" value="$(var resume)"/>
     <param name="rigs" value="[/rig1, /rig2]"/>
     <param name="listeners" value="2"/>
+    <param name="rig_stall_timeout" value="$(var rig_stall_timeout)"/>
   </node>
 </launch>

@@ -364,13 +364,7 @@ fn train_distributed(
         let done = done.clone();
         std::thread::spawn(move || {
             let mut failure = None;
-            let mut polls = 0u32;
             while !done.load(Ordering::Relaxed) {
-                // About once a second: is a rig stalled?
-                polls += 1;
-                if several && polls.is_multiple_of(20) {
-                    lost_rigs.poll();
-                }
                 for (name, how) in supervisor.newly_ended() {
                     let rig = namespaces.iter().find(|ns| !ns.is_empty() && name.starts_with(&format!("{ns}/")));
                     match rig {

@@ -247,3 +247,99 @@ fn two_rigs_without_one(signal: &str, domain: &str, says: &str) {
         std::thread::sleep(Duration::from_millis(50));
     }
 }
+
+/// A lab's launch file of two rigs (here each a lockstep plant, controller and evaluator process,
+/// without `on_exit`; domain 136), rig 2's plant killed mid-evaluation: the launch goes on, as ROS
+/// 2's does; the optimizer's process, which knows nothing of rig 2's processes, takes the rig for
+/// lost by its silence (the stall timeout), and rig 1 evaluates its candidate. Every candidate is
+/// observed once.
+#[test]
+fn a_launched_lab_goes_on_without_a_rig_that_dies() {
+    let config = config();
+    let run = dir("lab");
+    let log = dir("lab.log");
+    let file = dir("lab").with_extension("launch.xml");
+    let rig = |ns: &str| {
+        ["plant", "controller", "evaluator"]
+            .map(|kind| {
+                format!(
+                    r#"  <node pkg="furuta_mobo" exec="furuta" name="{kind}" namespace="{ns}" args="node {kind}"><param from="{}"/></node>"#,
+                    config.display()
+                )
+            })
+            .join("\n")
+    };
+    let text = format!(
+        r#"<launch>
+{}
+{}
+  <node pkg="furuta_mobo" exec="furuta" name="recorder" args="node recorder" on_exit="shutdown">
+    <param name="bag" value="{run}/bag"/>
+    <param name="rigs" value="[/rig1, /rig2]"/>
+  </node>
+  <node pkg="furuta_mobo" exec="furuta" name="optimizer" args="node optimizer" on_exit="shutdown">
+    <param from="{config}"/>
+    <param name="out" value="{run}"/>
+    <param name="seed" value="3"/>
+    <param name="iterations" value="8"/>
+    <param name="rigs" value="[/rig1, /rig2]"/>
+    <param name="rig_stall_timeout" value="60"/>
+    <param name="listeners" value="2"/>
+  </node>
+</launch>
+"#,
+        rig("/rig1"),
+        rig("/rig2"),
+        run = run.display(),
+        config = config.display(),
+    );
+    std::fs::write(&file, text).unwrap();
+    let tag = format!("FURUTA_TEST_TAG=lab-{}", std::process::id());
+    let (key, value) = tag.split_once('=').unwrap();
+    let mut child = furuta()
+        .arg("launch")
+        .arg(&file)
+        .env("ROS_DOMAIN_ID", "136")
+        .env(key, value)
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .unwrap();
+    wait_for_observations(&run, 2, &mut child);
+    let plant = tagged(&tag).into_iter().find(|pid| {
+        let line = command_line(*pid);
+        line.contains("__ns:=/rig2") && line.contains("node plant ")
+    });
+    let plant = plant.expect("rig 2's plant process");
+    assert!(Command::new("kill").args(["-KILL", &plant.to_string()]).status().unwrap().success());
+    let deadline = Instant::now() + Duration::from_secs(300);
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        assert!(Instant::now() < deadline, "the launch did not finish without rig 2");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let stderr = std::fs::read_to_string(&log).unwrap();
+    // The launch's code is the killed plant's (a node failed), and it went on past it.
+    assert!(!status.success(), "{stderr}");
+    assert!(stderr.contains("stalled: no episode request or result"), "{stderr}");
+    assert!(stderr.contains("[optimizer] furuta node optimizer: stopped"), "the optimizer finished its budget:\n{stderr}");
+    let observed = observations(&run);
+    let mut ids: Vec<u64> = observed.iter().map(|o| o["candidate_id"].as_u64().unwrap()).collect();
+    ids.sort();
+    assert_eq!(ids, (0..11).collect::<Vec<u64>>(), "every candidate observed once");
+    let reader = furuta_recorder::BagReader::open(run.join("bag")).unwrap();
+    let last_sent = reader
+        .read(&furuta_recorder::ReadFilter::topics(["/rig2/optimizer/candidate"]))
+        .unwrap()
+        .map(|m| <furuta_msgs::Candidate as furuta_msgs::RosMessage>::from_cdr(&m.unwrap().data).unwrap())
+        .last()
+        .expect("rig 2 was sent candidates");
+    let by = observed.iter().find(|o| o["candidate_id"].as_u64() == Some(last_sent.candidate_id as u64)).unwrap();
+    assert_eq!(by["evaluation"]["rig"], "/rig1/evaluator", "candidate {} after rig 2 was lost", last_sent.candidate_id);
+    let deadline = Instant::now() + Duration::from_secs(15);
+    while !tagged(&tag).is_empty() {
+        assert!(Instant::now() < deadline, "node processes outlived the launch: {:?}", tagged(&tag));
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}

@@ -147,6 +147,9 @@ pub struct NodeOptions {
     pub namespace: String,
     /// The optimizer's rigs (`rigs:=[/rig1, /rig2]`); empty: one rig at the root.
     pub rigs: Vec<String>,
+    /// With several rigs: a rig with a candidate that is silent this long is taken for lost, and
+    /// its candidate goes to another rig (`rig_stall_timeout:=SECONDS`).
+    pub rig_stall_timeout: std::time::Duration,
 }
 
 /// `-p loop:=local|dds`: where time is real, the controller's law runs in the plant's own loop
@@ -181,6 +184,8 @@ impl Default for NodeOptions {
             time_scale: 1.0,
             namespace: String::new(),
             rigs: Vec::new(),
+            // As `furuta train --rig-stall-timeout`: past a reset's worst case plus an episode.
+            rig_stall_timeout: std::time::Duration::from_secs(300),
         }
     }
 }
@@ -239,6 +244,14 @@ impl NodeOptions {
                 for rig in &self.rigs {
                     furuta_optimizer::node::check_rig_namespace(rig).map_err(|e| bad(&e))?;
                 }
+            }
+            "rig_stall_timeout" => {
+                self.rig_stall_timeout = value
+                    .parse()
+                    .ok()
+                    .filter(|s: &f64| s.is_finite() && *s > 0.0)
+                    .map(std::time::Duration::from_secs_f64)
+                    .ok_or_else(|| bad("expected a number of seconds > 0"))?
             }
             "time_scale" => {
                 self.time_scale =
@@ -481,6 +494,13 @@ pub fn prepare<S: AsRef<str>>(spec: &str, args: &[S], base: DdsOptions) -> Resul
         nodes.push(node);
         ready.extend(rules);
         parameters.push(declare_parameters(kind, &node_options, &shared));
+    }
+    if kinds.iter().any(|k| k == "optimizer") && node_options.rigs.len() > 1 {
+        // A rig that dies or stalls is seen here by its silence, wherever it runs: its candidate
+        // goes to another rig (no launcher need know the rig's process).
+        let (watch, _) = furuta_graph::rig_watch::RigWatch::new();
+        nodes.push(Box::new(watch.watching(&node_options.rigs, node_options.rig_stall_timeout)));
+        parameters.push(None);
     }
     options.ready = ready;
     if !node_options.rigs.is_empty() {
@@ -781,6 +801,15 @@ mod tests {
         assert_eq!(ready, ["/rig1/optimizer/candidate", "/rig1/evaluator/evaluation", "/rig2/optimizer/candidate", "/rig2/evaluator/evaluation"]);
         let topics: Vec<String> = p.nodes[0].interface().publishes.iter().map(|t| t.name.clone()).collect();
         assert!(topics.contains(&"/rig2/optimizer/candidate".to_string()), "{topics:?}");
+        // Beside it, the rig watch that hears every rig (a rig's death is its silence here).
+        assert_eq!(p.nodes.len(), 2);
+        assert_eq!(p.nodes[1].name(), "rig_watch");
+        let heard: Vec<String> = p.nodes[1].interface().subscribes.iter().map(|t| t.name.clone()).collect();
+        for topic in ["/rig1/episode/request", "/rig2/evaluator/evaluation", "/rig2/optimizer/candidate"] {
+            assert!(heard.iter().any(|t| t == topic), "{topic} in {heard:?}");
+        }
+        let one = prep("optimizer", &["--ros-args", "-p", &format!("out:={}", dir.path().join("one").display())]).unwrap();
+        assert_eq!(one.nodes.len(), 1, "one rig: no watch");
         let err = prep("optimizer", &["--ros-args", "-p", &format!("out:={}", out.display()), "-p", "rigs:=[rig1]"]).err().unwrap();
         assert!(err.to_string().contains("rig namespace `rig1`"), "{err}");
         assert_eq!(err.exit_code(), 2);
@@ -795,6 +824,7 @@ mod tests {
             ("optimiser", &[], "unknown node"),
             ("optimizer", &[], "-p out:=DIR"),
             ("optimizer", &["--ros-args", "-p", "out:=/tmp/x", "-p", "method:=mobo-xx"], "unknown method"),
+            ("optimizer", &["--ros-args", "-p", "out:=/tmp/x", "-p", "rig_stall_timeout:=0"], "rig_stall_timeout:=0: expected a number of seconds > 0"),
             ("recorder", &[], "-p bag:=DIR"),
             ("recorder", &["--ros-args", "-p", "bag:=/tmp"], "already exists"),
             ("plant", &["--ros-args", "-p", "timing:=fast"], "lockstep or realtime"),

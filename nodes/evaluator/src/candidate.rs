@@ -338,8 +338,9 @@ impl CandidateEvaluator {
             None => Stage::Done,
             Some(&kind) => {
                 let grid = self.cfg.grid(kind).expect("validated in new").expect("a single margin has a grid");
-                let mut search =
-                    MarginSearch::new(kind, &grid, self.cfg.runs_per_level, self.cfg.sample_period()).expect("grid validated in new");
+                let mut search = MarginSearch::new(kind, &grid, self.cfg.runs_per_level, self.cfg.sample_period())
+                    .expect("grid validated in new")
+                    .splitting_at(self.cfg.search_split);
                 if self.cfg.nominal_level_from_performance {
                     // The search stops taking them at the first unstable one, or once the level
                     // has its runs; with fewer performance episodes it runs the rest itself.
@@ -445,13 +446,19 @@ mod tests {
         }
     }
 
+    /// The default protocol with the margin search bisecting (`search_split: 0.5`), the search
+    /// the hand-traced level sequences below follow; the default split has a test of its own.
+    fn bisecting() -> EvaluatorConfig {
+        EvaluatorConfig { search_split: 0.5, ..EvaluatorConfig::default() }
+    }
+
     fn evaluator(kind: RobustnessKind) -> CandidateEvaluator {
-        CandidateEvaluator::new(&EvaluatorConfig::default(), 7, [-2.0, 30.0, -1.5, 2.5], kind, "standard").unwrap()
+        CandidateEvaluator::new(&bisecting(), 7, [-2.0, 30.0, -1.5, 2.5], kind, "standard").unwrap()
     }
 
     /// The margin search's nominal level on runs of its own (`nominal_level_from_performance: false`).
     fn evaluator_own_nominal(kind: RobustnessKind) -> CandidateEvaluator {
-        let cfg = EvaluatorConfig { nominal_level_from_performance: false, ..EvaluatorConfig::default() };
+        let cfg = EvaluatorConfig { nominal_level_from_performance: false, ..bisecting() };
         CandidateEvaluator::new(&cfg, 7, [-2.0, 30.0, -1.5, 2.5], kind, "standard").unwrap()
     }
 
@@ -510,6 +517,27 @@ mod tests {
         assert!(specs.iter().all(|s| s.failure_angle == 20.0 * DEG && s.scenario == "standard" && s.candidate_id == 7));
         assert_eq!(r.records.len(), 39);
         assert_eq!(r.records.iter().filter(|x| x.phase == Phase::Recheck).count(), 5);
+    }
+
+    /// The default protocol (the nominal level from the performance episodes, the search split at
+    /// 0.75) finds the same κ_min on the scripted plant as bisection, in fewer runs.
+    #[test]
+    fn the_default_split_finds_the_same_margin_in_fewer_runs() {
+        let mut ev = CandidateEvaluator::new(&EvaluatorConfig::default(), 7, [-2.0, 30.0, -1.5, 2.5], RobustnessKind::Gain, "standard").unwrap();
+        let (r, specs) = drive(&mut ev, oracle);
+        assert_eq!(r.margin_level, Some(0.37));
+        // Hand-traced (index j ↔ κ = 1 − j/100, stable iff j ≤ 63; next = stable + ⌊0.75 · width⌋):
+        // (0, 100) → 75 ✗; (0, 75) → 56 ✓; (56, 75) → 70 ✗; (56, 70) → 66 ✗; (56, 66) → 63 ✓;
+        // (63, 66) → 65 ✗; (63, 65) → 64 ✗: 2·5 + 5·1 = 15 search runs (bisection: 19), then the
+        // 5 re-checks. Total 10 + 15 + 5.
+        let search: Vec<f64> = specs[10..25].iter().map(|s| s.kappa).collect();
+        let expected: Vec<f64> = [(0.25, 1), (0.44, 5), (0.30, 1), (0.34, 1), (0.37, 5), (0.35, 1), (0.36, 1)]
+            .iter()
+            .flat_map(|&(k, n)| std::iter::repeat_n(k, n))
+            .collect();
+        assert_eq!(search, expected);
+        assert_eq!(count(&specs[25..], |s| s.kappa == 0.37 && s.duration == 10.0), 5);
+        assert_eq!((r.episodes, specs.len()), (30, 30));
     }
 
     #[test]
@@ -594,7 +622,7 @@ mod tests {
         let (r, _) = drive(&mut evaluator(RobustnessKind::Gain), |s| outcome(s.episode_id != 4 && s.kappa >= 0.37, -1.0));
         assert_eq!((r.stable_nominal, r.margin_level, r.episodes), (false, None, 10));
         // With 2 performance episodes the nominal level runs the other 3 of its 5 itself.
-        let cfg = EvaluatorConfig { performance_episodes: 2, ..EvaluatorConfig::default() };
+        let cfg = EvaluatorConfig { performance_episodes: 2, ..bisecting() };
         let (r, specs) = drive(&mut CandidateEvaluator::new(&cfg, 7, [0.0; 4], RobustnessKind::Gain, "standard").unwrap(), oracle);
         assert!(specs[..5].iter().all(|s| s.kappa == 1.0) && specs[5].kappa == 0.5, "{:?}", &specs[..6]);
         assert_eq!((r.margin_level, r.episodes), (Some(0.37), 2 + 3 + 19 + 5));
@@ -622,7 +650,7 @@ mod tests {
         let mut other = CandidateEvaluator::new(&cfg, 8, [-2.0, 30.0, -1.5, 2.5], RobustnessKind::Gain, "standard").unwrap();
         let (_, c) = drive(&mut other, oracle);
         assert!(a.iter().zip(&c).all(|(x, y)| x.seed != y.seed && x.initial_state != y.initial_state));
-        let cfg = EvaluatorConfig { seed: 1, ..EvaluatorConfig::default() };
+        let cfg = EvaluatorConfig { seed: 1, ..bisecting() };
         let mut other = CandidateEvaluator::new(&cfg, 7, [-2.0, 30.0, -1.5, 2.5], RobustnessKind::Gain, "standard").unwrap();
         let (_, d) = drive(&mut other, oracle);
         assert!(a.iter().zip(&d).all(|(x, y)| x.seed != y.seed));
@@ -706,7 +734,7 @@ mod tests {
         assert_eq!(r.episodes, 10 + 19 + 1, "the re-check stops at its first unstable run");
         assert_eq!(specs.last().unwrap().duration, 10.0);
         // Below the threshold nothing is re-checked, so nothing is flagged.
-        let cfg = EvaluatorConfig { recheck: crate::RecheckConfig { threshold: 0.7, ..Default::default() }, ..Default::default() };
+        let cfg = EvaluatorConfig { recheck: crate::RecheckConfig { threshold: 0.7, ..Default::default() }, ..bisecting() };
         let mut ev = CandidateEvaluator::new(&cfg, 7, [0.0; 4], RobustnessKind::Gain, "standard").unwrap();
         let (r, _) = drive(&mut ev, plant);
         assert_eq!((r.outlier, r.episodes), (false, 29));

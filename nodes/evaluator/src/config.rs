@@ -66,6 +66,12 @@ pub struct EvaluatorConfig {
     /// (what it did then).
     #[serde(default)]
     pub nominal_level_from_performance: bool,
+    /// Where the margin search tests the next level between the farthest level known stable and the
+    /// nearest known unstable, as a fraction of the way from the stable one, in (0, 1); 0.5 is
+    /// bisection ([`crate::MarginSearch::splitting_at`]). A recorded config without this key
+    /// predates it and is read as 0.5 (what it did then).
+    #[serde(default = "bisection")]
+    pub search_split: f64,
     pub failure_angle_deg: f64,
     pub stability_alpha_deg: f64,
     pub stability_beta_deg: f64,
@@ -89,6 +95,11 @@ pub struct EvaluatorConfig {
     pub seed: u64,
 }
 
+/// The margin search's split before `search_split` existed: bisection.
+fn bisection() -> f64 {
+    0.5
+}
+
 impl Default for EvaluatorConfig {
     fn default() -> Self {
         Self {
@@ -97,6 +108,7 @@ impl Default for EvaluatorConfig {
             performance_episodes: 10,
             runs_per_level: 5,
             nominal_level_from_performance: true,
+            search_split: 0.75,
             failure_angle_deg: 20.0,
             stability_alpha_deg: 8.0,
             stability_beta_deg: 4.0,
@@ -173,6 +185,7 @@ impl EvaluatorConfig {
         check(positive(self.episode_duration), "episode_duration", "must be finite and > 0")?;
         check(self.performance_episodes >= 1, "performance_episodes", "must be ≥ 1")?;
         check(self.runs_per_level >= 1, "runs_per_level", "must be ≥ 1")?;
+        check(self.search_split > 0.0 && self.search_split < 1.0, "search_split", "must be in (0, 1): 0.5 is bisection")?;
         check(
             self.failure_angle_deg.is_finite() && self.failure_angle_deg >= 0.0,
             "failure_angle_deg",
@@ -249,6 +262,13 @@ mod tests {
     }
 
     #[test]
+    fn a_recorded_config_without_the_split_key_bisects() {
+        let old = FILE.lines().filter(|l| !l.contains("search_split")).collect::<Vec<_>>().join("\n");
+        assert_eq!(parse(&old).unwrap().search_split, 0.5);
+        assert_eq!(parse(FILE).unwrap().search_split, EvaluatorConfig::default().search_split);
+    }
+
+    #[test]
     fn unknown_keys_are_rejected_at_both_levels() {
         let err = parse(&FILE.replace("reward_r:", "reward_rr:")).unwrap_err().to_string();
         assert!(err.contains("reward_rr"), "{err}");
@@ -281,6 +301,9 @@ mod tests {
         let d = EvaluatorConfig::default;
         assert_eq!(field_of(EvaluatorConfig { sample_rate_hz: -1.0, ..d() }), "sample_rate_hz");
         assert_eq!(field_of(EvaluatorConfig { runs_per_level: 0, ..d() }), "runs_per_level");
+        for split in [0.0, 1.0, f64::NAN, -0.5] {
+            assert_eq!(field_of(EvaluatorConfig { search_split: split, ..d() }), "search_split");
+        }
         assert_eq!(field_of(EvaluatorConfig { performance_knee: -600.0, ..d() }), "performance_floor/performance_knee");
         let grid = GridSpec { start: 0.01, stop: 0.9, step: 0.01 };
         assert_eq!(field_of(EvaluatorConfig { lower_gain_grid: grid, ..d() }), "lower_gain_grid");

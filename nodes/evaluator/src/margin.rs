@@ -72,12 +72,18 @@ pub struct MarginResult {
     pub levels_tested: u32,
 }
 
-/// Ask/tell binary search for the margin, assuming stability is monotone in the distance from the
-/// nominal level. The grid is ordered from the nominal level outwards (for the lower gain margin
-/// 1.00, 0.99, …), so every kind is "find the farthest stable index j, given index 0 is stable":
-/// first index 0 is established (else robustness 0), then bisection on (last stable, first unstable)
-/// with a virtual unstable index past the grid's end, which takes ⌈log₂ m⌉ levels after the nominal.
-/// A level is stable only if all `runs_per_level` runs are; it stops at its first unstable run.
+/// Ask/tell search for the margin, assuming stability is monotone in the distance from the nominal
+/// level. The grid is ordered from the nominal level outwards (for the lower gain margin 1.00, 0.99,
+/// …), so every kind is "find the farthest stable index j, given index 0 is stable": first index 0
+/// is established (else robustness 0), then the interval (last stable, first unstable), with a
+/// virtual unstable index past the grid's end, is split until it is closed. A level is stable only
+/// if all `runs_per_level` runs are; it stops at its first unstable run.
+///
+/// Where the interval is split: [`MarginSearch::splitting_at`]. At its middle (the default of
+/// [`MarginSearch::new`]) that is bisection, ⌈log₂ m⌉ levels after the nominal. But a stable level
+/// costs `runs_per_level` runs and an unstable one often a single run, so splitting nearer the
+/// unstable end gives the cheap outcome the larger remainder: fewer runs in all, with the same
+/// answer wherever stability is monotone (any split finds the same boundary).
 #[derive(Debug, Clone)]
 pub struct MarginSearch {
     kind: RobustnessKind,
@@ -89,6 +95,8 @@ pub struct MarginSearch {
     /// Nearest index known unstable (ordered.len() = virtual).
     unstable: usize,
     testing: usize,
+    /// Where the next level sits in (stable, unstable), as a fraction from the stable end.
+    split: f64,
     runs_ok: u32,
     episodes: u32,
     levels_tested: u32,
@@ -130,11 +138,21 @@ impl MarginSearch {
             stable: None,
             unstable,
             testing: 0,
+            split: 0.5,
             runs_ok: 0,
             episodes: 0,
             levels_tested: 0,
             result: None,
         })
+    }
+
+    /// Split each interval at this fraction of the way from its stable end to its unstable one, in
+    /// (0, 1): 0.5 is bisection. The level is the grid index at or just before the split point,
+    /// kept strictly inside the interval.
+    pub fn splitting_at(mut self, split: f64) -> Self {
+        assert!(split > 0.0 && split < 1.0, "the split is validated with the config: {split}");
+        self.split = split;
+        self
     }
 
     /// The next level to run, or the result. Repeats the same level until told.
@@ -178,8 +196,11 @@ impl MarginSearch {
         }
         self.levels_tested += 1;
         let stable = self.stable.expect("index 0 is decided first");
-        if self.unstable - stable > 1 {
-            self.testing = (stable + self.unstable) / 2;
+        let width = self.unstable - stable;
+        if width > 1 {
+            // At 0.5: (stable + unstable) / 2, bisection as it always was.
+            let step = (width as f64 * self.split).floor() as usize;
+            self.testing = stable + step.clamp(1, width - 1);
             self.runs_ok = 0;
         } else {
             self.result = Some(self.finish(Some(self.ordered[stable])));
@@ -347,6 +368,69 @@ mod tests {
             assert_eq!(r.level, scan(RobustnessKind::Delay, &g, |l| l <= t), "m={m} t={t}");
             assert!(r.levels_tested <= (m as f64).log2().ceil() as u32 + 1);
         }
+    }
+
+    /// Any split finds the boundary the brute-force scan finds, for every boundary on every grid.
+    #[test]
+    fn every_split_agrees_with_a_brute_force_scan() {
+        for kind in [RobustnessKind::Gain, RobustnessKind::UpperGain, RobustnessKind::Delay] {
+            let g = grid(kind);
+            let mut thresholds: Vec<f64> = g.clone();
+            thresholds.extend([g[0] - 1.0, g[g.len() - 1] + 1.0]);
+            for split in [0.1, 0.25, 0.5, 0.6, 0.75, 0.9, 0.99] {
+                for &t in &thresholds {
+                    let stable = |level: f64| if kind == RobustnessKind::Gain { level >= t } else { level <= t };
+                    let mut search = MarginSearch::new(kind, &g, 5, 0.002).unwrap().splitting_at(split);
+                    let (result, tested) = drive(&mut search, |level, _| stable(level));
+                    assert_eq!(result.level, scan(kind, &g, stable), "{kind:?} split {split} threshold {t}");
+                    let mut distinct = tested.clone();
+                    distinct.sort_by(f64::total_cmp);
+                    distinct.dedup();
+                    assert_eq!(distinct.len(), tested.len(), "no level tested twice: {tested:?}");
+                }
+            }
+        }
+    }
+
+    /// The split's levels, traced by hand on the delay grid (0 … 60, stable up to 30): each next
+    /// level is the stable end plus ⌊0.75 × the interval's width⌋.
+    #[test]
+    fn a_split_at_three_quarters_tests_the_levels_traced_by_hand() {
+        let g = grid(RobustnessKind::Delay);
+        let mut search = MarginSearch::new(RobustnessKind::Delay, &g, 5, 0.002).unwrap().splitting_at(0.75);
+        let (r, tested) = drive(&mut search, |level, _| level <= 30.0);
+        // (0, 61): 0 + ⌊45.75⌋ = 45 ✗; (0, 45): 33 ✗; (0, 33): 24 ✓; (24, 33): 30 ✓; (30, 33): 32 ✗;
+        // (30, 32): 31 ✗; closed at 30.
+        assert_eq!(tested, vec![0.0, 45.0, 33.0, 24.0, 30.0, 32.0, 31.0]);
+        assert_eq!(r.level, Some(30.0));
+        assert_eq!(r.episodes, 3 * 5 + 4, "3 stable levels of 5 runs, 4 unstable ones of 1");
+    }
+
+    /// With a stable level at 5 runs and an unstable one at 1, the split at 0.75 costs fewer runs
+    /// than bisection over the boundaries of the gain grid, on average and at worst. The optimum
+    /// is checked by a dynamic programme over the interval widths (the cheapest worst case).
+    #[test]
+    fn splitting_toward_the_unstable_end_saves_runs_when_stable_levels_cost_more() {
+        let g = grid(RobustnessKind::Gain);
+        let runs = |split: f64| -> Vec<u32> {
+            g.iter()
+                .map(|&t| drive(&mut MarginSearch::new(RobustnessKind::Gain, &g, 5, 0.002).unwrap().splitting_at(split), |l, _| l >= t).0.episodes)
+                .collect()
+        };
+        let (half, three_quarters) = (runs(0.5), runs(0.75));
+        let mean = |v: &[u32]| f64::from(v.iter().sum::<u32>()) / v.len() as f64;
+        assert!(mean(&three_quarters) < 0.9 * mean(&half), "{} against {}", mean(&three_quarters), mean(&half));
+        let worst = |v: &[u32]| *v.iter().max().unwrap();
+        assert!(worst(&three_quarters) < worst(&half), "{} against {}", worst(&three_quarters), worst(&half));
+        // cost[w]: the least worst-case runs to close an interval (stable, stable + w), over every
+        // choice of the next level; the nominal level's 5 runs come first.
+        let w_max = g.len();
+        let mut cost = vec![0u32; w_max + 1];
+        for w in 2..=w_max {
+            cost[w] = (1..w).map(|k| (5 + cost[w - k]).max(1 + cost[k])).min().unwrap();
+        }
+        let optimum = 5 + cost[w_max];
+        assert!(worst(&three_quarters) <= optimum + 2, "{} against the optimum {optimum}", worst(&three_quarters));
     }
 
     #[test]

@@ -52,8 +52,12 @@ fn parameters_of(config: &BTreeMap<String, String>) -> String {
             }
             // A recording made before the key existed judged the margin search's nominal level on
             // runs of its own: replay it so, not with today's default.
+            // The same for the margin search's split, which bisected before its key existed.
             if node == "evaluator" && !body.lines().any(|l| l.trim_start().starts_with("nominal_level_from_performance:")) {
                 text.push_str("    nominal_level_from_performance: false\n");
+            }
+            if node == "evaluator" && !body.lines().any(|l| l.trim_start().starts_with("search_split:")) {
+                text.push_str("    search_split: 0.5\n");
             }
         }
     }
@@ -612,5 +616,10 @@ mod tests {
         let old = replayed(&before);
         assert!(!old.nominal_level_from_performance);
         assert_eq!(old, EvaluatorConfig { nominal_level_from_performance: false, ..EvaluatorConfig::default() });
+        // From before the margin search's split too: it bisected.
+        let older: String = before.lines().filter(|l| !l.starts_with("search_split")).map(|l| format!("{l}\n")).collect();
+        assert_ne!(older, before);
+        let older = replayed(&older);
+        assert_eq!(older, EvaluatorConfig { nominal_level_from_performance: false, search_split: 0.5, ..EvaluatorConfig::default() });
     }
 }

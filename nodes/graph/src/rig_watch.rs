@@ -1,8 +1,10 @@
-//! The rig watch: how a launcher's knowledge that a rig's process ended, or that a rig stalled,
-//! enters the graph. The launcher reports an ended rig through a [`RigWatchHandle`] (from any
-//! thread) and polls it; a rig that has a candidate and has not requested or finished an episode
-//! (nor answered) for the stall timeout is reported too. The node puts a rig-lost record on
-//! `/diagnostics`, where the optimizer hears it and hands the rig's candidate to another rig.
+//! The rig watch: how the knowledge that a rig's process ended, or that a rig stalled, enters the
+//! graph. A launcher that started the rig reports its end through a [`RigWatchHandle`] (from any
+//! thread); a rig that has a candidate and has not requested or finished an episode (nor answered)
+//! for the stall timeout is reported by the node itself, which looks about once a second. That
+//! covers a rig whose process died where no launcher of ours sees it (another PC, a launch file):
+//! its silence. The node puts a rig-lost record on `/diagnostics`, where the optimizer hears it
+//! and hands the rig's candidate to another rig.
 
 use std::sync::{Arc, Mutex};
 
@@ -36,13 +38,16 @@ impl RigWatchHandle {
         }
     }
 
-    /// Let the node look for stalled rigs now (the launcher calls this every second or so).
-    pub fn poll(&self) {
+    /// Let the node look for stalled rigs now.
+    fn poll(&self) {
         if let Some(wake) = &self.0.lock().unwrap_or_else(|p| p.into_inner()).wake {
             wake();
         }
     }
 }
+
+/// How often the node looks for stalled rigs.
+const STALL_POLL: std::time::Duration = std::time::Duration::from_secs(1);
 
 /// A rig's topics the watch hears it on: its candidate, episode request and result, evaluation.
 const WATCHED: [&str; 4] = [topics::CANDIDATE, topics::EPISODE_REQUEST, topics::EPISODE_RESULT, topics::EVALUATION];
@@ -148,13 +153,25 @@ impl Node for RigWatch {
         Ok(())
     }
 
-    /// Woken by the launcher's report rather than by a period: nothing to do until a rig is lost.
+    /// Woken by a launcher's report, and about once a second while it watches rigs for stalls
+    /// (by a thread that ends with the node and its handles).
     fn start_own_clock(&mut self, wake: TickWaker) -> bool {
         let mut shared = self.handle.0.lock().unwrap_or_else(|p| p.into_inner());
         let reported = !shared.lost.is_empty();
         shared.wake = Some(wake);
         if reported && let Some(wake) = &shared.wake {
             wake();
+        }
+        drop(shared);
+        if !self.rigs.is_empty() && self.stall_timeout_ns < u64::MAX {
+            let shared = Arc::downgrade(&self.handle.0);
+            std::thread::spawn(move || {
+                loop {
+                    std::thread::sleep(STALL_POLL);
+                    let Some(shared) = shared.upgrade() else { break };
+                    RigWatchHandle(shared).poll();
+                }
+            });
         }
         true
     }

@@ -1,6 +1,7 @@
 //! Starting the node processes and watching them: output prefixed with the node's name,
-//! SIGINT/SIGTERM forwarded, everything torn down when a node with `on_exit="shutdown"` ends or any
-//! node fails, and an exit code that says how it went.
+//! SIGINT/SIGTERM forwarded, everything torn down when a node with `on_exit="shutdown"` ends (as
+//! ROS 2's launch does: another node's end, even a failure, is reported and the rest go on), and an
+//! exit code that says how it went.
 
 use std::io::{BufRead, BufReader, Read};
 use std::os::unix::process::CommandExt;
@@ -126,8 +127,9 @@ impl Supervisor {
         }
     }
 
-    /// Wait until the launch is over; returns the exit code of the launch: 0 when every node
-    /// ended with 0 (or was stopped by a signal the launcher forwarded), else the first failure's.
+    /// Wait until the launch is over (a signal, the end of an `on_exit="shutdown"` node, or of
+    /// every node); returns the exit code of the launch: 0 when every node ended with 0 (or was
+    /// stopped by a signal the launcher forwarded), else the first failure's.
     pub fn wait(mut self, interrupted: &AtomicBool) -> i32 {
         let mut code = 0;
         let mut running: Vec<bool> = vec![true; self.children.len()];
@@ -149,8 +151,10 @@ impl Supervisor {
                     if failed && code == 0 {
                         code = status.code().unwrap_or(1);
                     }
-                    // A failure anywhere, or the end of a node the launch depends on, ends it all.
-                    end |= failed || *shutdown_on_exit;
+                    // The end of a node the launch depends on ends it all. Another node's end does
+                    // not: a lab's second rig goes on without the first (the optimizer hands the
+                    // lost rig's candidate on), as under ROS 2's launch.
+                    end |= *shutdown_on_exit;
                 }
             }
             if end || running.iter().all(|r| !r) {
@@ -234,16 +238,37 @@ mod tests {
     }
 
     #[test]
-    fn a_failing_node_tears_the_rest_down_and_sets_the_code() {
+    fn a_failing_shutdown_node_tears_the_rest_down_and_sets_the_code() {
         let dir = tempfile::tempdir().unwrap();
         let ready = dir.path().join("ready");
         let started = Instant::now();
         let failer = format!("{}; exit 3", after(&ready));
-        let plan = plan(vec![("sleeper", &sleeper(&ready), false), ("failer", &failer, false)]);
+        let plan = plan(vec![("sleeper", &sleeper(&ready), false), ("failer", &failer, true)]);
         let code = Supervisor::start(&plan, |_| "sh".into()).unwrap().wait(&AtomicBool::new(false));
         assert_eq!(code, 3);
         // The sleeper sleeps 600 s: a stop within the 120 s guard can only be the teardown.
         assert!(started.elapsed() < Duration::from_secs(120), "the sleeper was not stopped");
+    }
+
+    /// A node without `on_exit="shutdown"` that fails leaves the others running (ROS 2's launch):
+    /// the launch ends when a shutdown node does, with the failure's code.
+    #[test]
+    fn a_failing_node_without_shutdown_leaves_the_rest_running() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = |name: &str| dir.path().join(name).display().to_string();
+        let (ready, failer_pid, sleeper_pid, verdict) = (dir.path().join("ready"), file("failer.pid"), file("sleeper.pid"), file("verdict"));
+        let sleeper = format!("echo $$ > '{sleeper_pid}'; {}", sleeper(&ready));
+        let failer = format!("{}; echo $$ > '{failer_pid}.new'; mv '{failer_pid}.new' '{failer_pid}'; exit 3", after(&ready));
+        // The finisher, a shutdown node, waits until the launcher has reaped the failer (its pid
+        // is gone only then), gives a teardown time to act, and says whether the sleeper lives.
+        let finisher = format!(
+            "while [ ! -e '{failer_pid}' ]; do sleep 0.05; done; while kill -0 \"$(cat '{failer_pid}')\" 2>/dev/null; do sleep 0.05; done; \
+             sleep 1; if kill -0 \"$(cat '{sleeper_pid}')\"; then echo alive > '{verdict}'; else echo stopped > '{verdict}'; fi"
+        );
+        let plan = plan(vec![("sleeper", &sleeper, false), ("failer", &failer, false), ("finisher", &finisher, true)]);
+        let code = Supervisor::start(&plan, |_| "sh".into()).unwrap().wait(&AtomicBool::new(false));
+        assert_eq!(std::fs::read_to_string(&verdict).unwrap().trim(), "alive", "the failer's end stopped the sleeper");
+        assert_eq!(code, 3, "the failure's code");
     }
 
     #[test]

@@ -1092,6 +1092,29 @@ mod tests {
     }
 
     #[test]
+    fn a_mass_the_reset_has_no_law_for_stops_the_bridge_before_the_motor_moves() {
+        // A scenario (a lab's own, say) whose mass gives the reset's LQR no solution.
+        let mut plant = furuta_plant::PlantConfig::default();
+        let absurd = furuta_plant::Scenario { added_mass: f64::MAX, added_mass_beyond_tip: 0.0, ..Default::default() };
+        plant.scenarios.insert("mass_absurd".into(), absurd);
+        let spec = RigSpec::of(&plant);
+        let cfg = BridgeConfig::default();
+        let expected = ResetModel::new(&cfg.reset, &plant.model.coefficients(), plant.model.lp, (f64::MAX, 0.0), spec.ts).unwrap_err();
+        let mut b = Bridge::new("plant", cfg, spec, [2.0, 2.0, 5.0, 5.0], 5, true, "test");
+        let mut out = Vec::new();
+        b.request(EpisodeRequest { scenario: "mass_absurd".into(), ..request(1) });
+        // Hanging down: a reset would swing it up at once.
+        let down = Inputs { counts: [0, 0], ..UP };
+        let outputs: Vec<Outputs> = (0..50).map(|k| b.sample(&down, k, &mut out)).collect();
+        assert_eq!(b.stop_reason(), Some(expected.as_str()), "stopped with the LQR's reason");
+        assert!(expected.contains("law for") && expected.contains("g taped on"), "{expected}");
+        assert!(outputs.iter().all(|o| o.volts == 0.0 && !o.enable), "the motor never moved: {outputs:?}");
+        // The reason is on /diagnostics, and no episode started.
+        let diagnostics = out.iter().filter(|(t, _)| *t == topics::DIAGNOSTICS).count();
+        assert!(diagnostics >= 1 && states(&out).is_empty());
+    }
+
+    #[test]
     fn failed_resets_in_a_row_stop_the_bridge() {
         let mut b = bridge(true);
         b.cfg.reset.attempt_timeout = 0.01;
