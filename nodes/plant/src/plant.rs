@@ -171,6 +171,19 @@ impl Plant {
         self.state
     }
 
+    /// Takes the arm's whole turns off α, leaving it in [−π, π], and returns how many: the
+    /// dynamics do not depend on α (only on its rate), so nothing else changes. For an arm that
+    /// turns freely over many episodes: the caller counts the turns on, as an encoder does, and
+    /// `max_arm_angle` then bounds one excursion rather than the winding.
+    pub fn take_arm_turns(&mut self) -> i64 {
+        let turns = (self.state[0] / std::f64::consts::TAU).round();
+        self.state[0] -= turns * std::f64::consts::TAU;
+        if let Some(m) = &mut self.last_measurement {
+            m.alpha -= turns * std::f64::consts::TAU;
+        }
+        turns as i64
+    }
+
     /// The voltage applied over the last step (after latency, noise and saturation).
     pub fn applied_voltage(&self) -> f64 {
         self.applied

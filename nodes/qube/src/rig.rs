@@ -291,10 +291,18 @@ pub struct SimRig {
     taped: (f64, f64),
     /// Rig seconds per wall second (`Rig::time_scale`).
     time_scale: f64,
+    /// Whole turns taken off the twin's arm angle, counted on in the arm's encoder (`read`).
+    arm_turns: i64,
 }
 
 /// The plant config's name for the mass `SimRig::prepare` tapes on.
 const TAPED: &str = "taped mass";
+
+/// Past this |α| (4 turns) the twin's arm angle loses its whole turns, which the encoder counts on:
+/// the Qube's arm turns freely, so an arm that winds over many episodes and resets (each reset
+/// rests it at its nearest turn) is not a fault. The plant's `max_arm_angle` (60 rad) stays the
+/// guard of one runaway excursion. Below it nothing changes, bit for bit.
+const ARM_TURNS_KEPT: f64 = 4.0 * std::f64::consts::TAU;
 
 impl std::fmt::Debug for SimRig {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -325,7 +333,15 @@ impl SimRig {
             buffer: cfg.task_buffer_samples,
             taped: (0.0, 0.0),
             time_scale,
+            arm_turns: 0,
         })
+    }
+
+    /// The encoders' counts of the twin's measured angles, the arm's turns taken off counted on.
+    fn counts(&mut self) -> [i32; 2] {
+        let m = self.plant.measure();
+        let alpha = m.alpha + self.arm_turns as f64 * std::f64::consts::TAU;
+        self.conv.counts_of(alpha, m.beta)
     }
 }
 
@@ -339,12 +355,14 @@ impl Rig for SimRig {
         } else {
             // A twin that diverged cannot step again: the rig has failed, as a card that errs.
             self.plant.step(self.volts).map_err(|e| RigError::Twin(e.to_string()))?;
+            if self.plant.state()[0].abs() > ARM_TURNS_KEPT {
+                self.arm_turns += self.plant.take_arm_turns();
+            }
         }
         self.k += 1;
         if self.period.is_zero() {
             // Unpaced (an infinite time scale: `unpaced.rs`): no clock to wait for, nothing late.
-            let m = self.plant.measure();
-            return Ok(Inputs { counts: self.conv.counts_of(m.alpha, m.beta), ..Inputs::default() });
+            return Ok(Inputs { counts: self.counts(), ..Inputs::default() });
         }
         let deadline = self.start + self.period * self.k as u32;
         let mut missed = 0;
@@ -360,8 +378,7 @@ impl Rig for SimRig {
         while Instant::now() < deadline {
             std::hint::spin_loop();
         }
-        let m = self.plant.measure();
-        Ok(Inputs { counts: self.conv.counts_of(m.alpha, m.beta), missed, ..Inputs::default() })
+        Ok(Inputs { counts: self.counts(), missed, ..Inputs::default() })
     }
 
     fn reload(&mut self) -> Result<(), RigError> {
@@ -409,12 +426,14 @@ impl Rig for SimRig {
         // The request was checked by the evaluator; one the model refuses keeps the old state (the
         // episode then runs from there, as on hardware) and says why.
         match Plant::new(&self.plant_cfg, &self.profile, &request.scenario, request.seed, request.initial_state) {
-            Ok(plant) => self.plant = plant,
+            Ok(plant) => {
+                self.plant = plant;
+                self.arm_turns = 0;
+            }
             Err(e) => warn!("simulated twin: episode {} not placed: {e}", request.episode_id),
         }
         self.volts = 0.0;
-        let m = self.plant.measure();
-        Some(Inputs { counts: self.conv.counts_of(m.alpha, m.beta), ..Inputs::default() })
+        Some(Inputs { counts: self.counts(), ..Inputs::default() })
     }
 }
 
@@ -446,16 +465,45 @@ mod tests {
         assert_eq!(rig.plant.coefficients(), bare.coefficients(), "taken off again");
     }
 
-    /// A twin driven until it diverges (its arm past `max_arm_angle`) fails the rig with the
-    /// plant's reason, as a card that errs; it does not go on reading a frozen plant.
+    /// A twin driven until it diverges (here its arm past a `max_arm_speed` of 5 rad/s) fails the
+    /// rig with the plant's reason, as a card that errs; it does not go on reading a frozen plant.
     #[test]
     fn a_twin_that_diverges_is_a_rig_error_naming_why() {
-        let plant_cfg = PlantConfig::default();
+        let plant_cfg = PlantConfig { max_arm_speed: 5.0, ..PlantConfig::default() };
         let mut rig = SimRig::new(&plant_cfg, "twin", &BridgeConfig::default(), 3, f64::INFINITY).unwrap();
         let full = Outputs { volts: 10.0, enable: true, led: Led::Running };
         let error = (0..10_000_000).find_map(|_| rig.write(&full).and_then(|()| rig.read()).err());
-        let error = error.expect("10 V for long enough spins the arm past max_arm_angle").to_string();
-        assert!(error.contains("simulated twin failed") && error.contains("max_arm_angle"), "{error}");
+        let error = error.expect("10 V spins the arm past 5 rad/s").to_string();
+        assert!(error.contains("simulated twin failed") && error.contains("max_arm_speed"), "{error}");
         assert!(rig.read().is_err(), "and stays failed");
+    }
+
+    /// An arm that winds far past `max_arm_angle` (60 rad) over time is no fault: the Qube's arm
+    /// turns freely. The arm's counts are those of a twin without the angle guard, stepped with
+    /// the same voltages, sample by sample, and its turns are counted on.
+    #[test]
+    fn an_arm_that_winds_many_turns_is_counted_on_not_a_fault() {
+        let plant_cfg = PlantConfig::default();
+        let mut rig = SimRig::new(&plant_cfg, "twin", &BridgeConfig::default(), 3, f64::INFINITY).unwrap();
+        let free = PlantConfig { max_arm_angle: 1e9, ..PlantConfig::default() };
+        let mut reference = Plant::new(&free, "twin", "standard", 3, [0.0, std::f64::consts::PI, 0.0, 0.0]).unwrap();
+        let conv = Conversion::new(&BridgeConfig::default(), plant_cfg.encoder_counts_per_rev);
+        // 3 V one way for 40 s, then −3 V: tens of turns each way.
+        let mut first = true;
+        let mut far = 0.0f64;
+        for k in 0..40_000 {
+            let volts = if k < 20_000 { 3.0 } else { -3.0 };
+            rig.write(&Outputs { volts, enable: true, led: Led::Running }).unwrap();
+            let counts = rig.read().unwrap().counts;
+            if !first {
+                reference.step(volts).unwrap();
+            }
+            first = false;
+            let m = reference.measure();
+            assert_eq!(counts, conv.counts_of(m.alpha, m.beta), "sample {k}");
+            far = far.max(reference.state()[0].abs());
+        }
+        assert!(far > 60.0, "the arm wound {far} rad");
+        assert!(rig.plant.state()[0].abs() <= ARM_TURNS_KEPT, "the twin's own angle kept small");
     }
 }
