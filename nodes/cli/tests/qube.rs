@@ -681,7 +681,13 @@ fn the_guided_hardware_experiment_trains_and_tests_on_the_card() {
     );
     assert!(rows.iter().all(|r| r["runs"] == 1), "{rows:?}");
     assert!(std::fs::metadata(out.join("table.md")).unwrap().len() > 100);
-    // Every card session ended at 0 V with the amplifier off; each test episode ran its 5 s.
+    // Every card session ended at 0 V with the amplifier off; each test episode ran its 5 s, or
+    // until it failed (the judge stops an episode at the failure angle: a trained controller may
+    // fail the heavy scenarios, and which one the realtime training picks varies run to run).
+    let failed_tests: usize = rows.iter().map(|r| (r["failure_rate"].as_f64().unwrap() * r["runs"].as_f64().unwrap()).round() as usize).sum();
+    for r in rows.iter().filter(|r| r["failure_rate"].as_f64().unwrap() > 0.0) {
+        assert!(r["mean_failure_time"].as_f64().is_some_and(|t| t < 5.0), "{r}");
+    }
     let lines = rig.lines();
     assert!(lines.last().unwrap().contains("closed volts=0.000 amp=0"), "{state}");
     let ms = |l: &str| -> u64 { l.split_whitespace().next().unwrap().parse().unwrap() };
@@ -691,7 +697,7 @@ fn the_guided_hardware_experiment_trains_and_tests_on_the_card() {
         .filter(|(_, l)| l.contains("led 0,1,0"))
         .filter(|(i, l)| lines[i + 1..].iter().find(|n| n.contains(" led ")).is_some_and(|n| ms(n) - ms(l) >= 4_900))
         .count();
-    assert!(full >= 4 + 3, "three training episodes and four tests of 5 s: {full}\n{state}");
+    assert!(full + failed_tests >= 4 + 3, "three training episodes and four tests of 5 s or to their failure: {full} + {failed_tests}\n{state}");
 
     // Resumed: nothing is left to do, and no card is opened.
     let before = rig.lines().len();
