@@ -9,7 +9,7 @@ plant:
     voltage_limit: 10.0            # V: the applied voltage is clipped to +- this (the Qube's motor takes +-10 V); range [0, 10]
     encoder_counts_per_rev: 2048   # both encoders
     # Divergence: beyond these the plant faults (error + fault flag; its measurement freezes).
-    max_arm_angle: 60.0                # |alpha| beyond which the plant faults (rad, about 9.5 turns)
+    max_arm_angle: 60.0                # |alpha| beyond which the plant faults (rad, about 9.5 turns; the simulated card takes whole turns off past 4, so there it bounds one excursion)
     max_arm_speed: 200.0               # |alpha_dot| beyond which the plant faults (rad/s)
     max_pendulum_speed: 200.0          # |beta_dot| beyond which the plant faults (rad/s)
     # Nominal model, Quanser workbook (the equations: docs/protocol.md).
