@@ -209,29 +209,40 @@ fn two_rigs_without_one(signal: &str, domain: &str, says: &str) {
         .stderr(std::fs::File::create(&log).unwrap())
         .spawn()
         .unwrap();
-    wait_for_observations(&run, 2, &mut child);
-    let plant = tagged(&tag).into_iter().find(|pid| {
+    let status = signal_rig_2_and_wait(&run, &tag, signal, &mut child);
+    let stderr = std::fs::read_to_string(&log).unwrap();
+    assert!(status.success(), "{stderr}");
+    assert!(stderr.contains(says), "{stderr}");
+    rig_1_took_over(&run, &tag);
+}
+
+/// Once `run` has 2 observations, signal rig 2's plant process (`kill -SIGNAL`) and wait for the
+/// training to end (a guard of 300 s).
+fn signal_rig_2_and_wait(run: &Path, tag: &str, signal: &str, child: &mut std::process::Child) -> std::process::ExitStatus {
+    wait_for_observations(run, 2, child);
+    let plant = tagged(tag).into_iter().find(|pid| {
         let line = command_line(*pid);
         line.contains("__ns:=/rig2") && line.contains("node plant ")
     });
     let plant = plant.expect("rig 2's plant process");
     assert!(Command::new("kill").args([&format!("-{signal}"), &plant.to_string()]).status().unwrap().success());
     let deadline = Instant::now() + Duration::from_secs(300);
-    let status = loop {
+    loop {
         if let Some(status) = child.try_wait().unwrap() {
-            break status;
+            return status;
         }
         assert!(Instant::now() < deadline, "the training did not finish without rig 2");
         std::thread::sleep(Duration::from_millis(50));
-    };
-    let stderr = std::fs::read_to_string(&log).unwrap();
-    assert!(status.success(), "{stderr}");
-    assert!(stderr.contains(says), "{stderr}");
-    let observed = observations(&run);
+    }
+}
+
+/// Every one of the 11 candidates observed once; the candidate rig 2 had when it was lost (the
+/// last one sent to it) evaluated by rig 1; no node process left.
+fn rig_1_took_over(run: &Path, tag: &str) {
+    let observed = observations(run);
     let mut ids: Vec<u64> = observed.iter().map(|o| o["candidate_id"].as_u64().unwrap()).collect();
     ids.sort();
     assert_eq!(ids, (0..11).collect::<Vec<u64>>(), "every candidate observed once");
-    // The candidate rig 2 had when it was killed: the last one sent to it.
     let reader = furuta_recorder::BagReader::open(run.join("bag")).unwrap();
     let last_sent = reader
         .read(&furuta_recorder::ReadFilter::topics(["/rig2/optimizer/candidate"]))
@@ -242,8 +253,8 @@ fn two_rigs_without_one(signal: &str, domain: &str, says: &str) {
     let by = observed.iter().find(|o| o["candidate_id"].as_u64() == Some(last_sent.candidate_id as u64)).unwrap();
     assert_eq!(by["evaluation"]["rig"], "/rig1/evaluator", "candidate {} after rig 2 was lost", last_sent.candidate_id);
     let deadline = Instant::now() + Duration::from_secs(15);
-    while !tagged(&tag).is_empty() {
-        assert!(Instant::now() < deadline, "node processes outlived the training: {:?}", tagged(&tag));
+    while !tagged(tag).is_empty() {
+        assert!(Instant::now() < deadline, "node processes outlived the training: {:?}", tagged(tag));
         std::thread::sleep(Duration::from_millis(50));
     }
 }
@@ -304,42 +315,11 @@ fn a_launched_lab_goes_on_without_a_rig_that_dies() {
         .stderr(std::fs::File::create(&log).unwrap())
         .spawn()
         .unwrap();
-    wait_for_observations(&run, 2, &mut child);
-    let plant = tagged(&tag).into_iter().find(|pid| {
-        let line = command_line(*pid);
-        line.contains("__ns:=/rig2") && line.contains("node plant ")
-    });
-    let plant = plant.expect("rig 2's plant process");
-    assert!(Command::new("kill").args(["-KILL", &plant.to_string()]).status().unwrap().success());
-    let deadline = Instant::now() + Duration::from_secs(300);
-    let status = loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            break status;
-        }
-        assert!(Instant::now() < deadline, "the launch did not finish without rig 2");
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let status = signal_rig_2_and_wait(&run, &tag, "KILL", &mut child);
     let stderr = std::fs::read_to_string(&log).unwrap();
     // The launch's code is the killed plant's (a node failed), and it went on past it.
     assert!(!status.success(), "{stderr}");
     assert!(stderr.contains("stalled: no episode request or result"), "{stderr}");
     assert!(stderr.contains("[optimizer] furuta node optimizer: stopped"), "the optimizer finished its budget:\n{stderr}");
-    let observed = observations(&run);
-    let mut ids: Vec<u64> = observed.iter().map(|o| o["candidate_id"].as_u64().unwrap()).collect();
-    ids.sort();
-    assert_eq!(ids, (0..11).collect::<Vec<u64>>(), "every candidate observed once");
-    let reader = furuta_recorder::BagReader::open(run.join("bag")).unwrap();
-    let last_sent = reader
-        .read(&furuta_recorder::ReadFilter::topics(["/rig2/optimizer/candidate"]))
-        .unwrap()
-        .map(|m| <furuta_msgs::Candidate as furuta_msgs::RosMessage>::from_cdr(&m.unwrap().data).unwrap())
-        .last()
-        .expect("rig 2 was sent candidates");
-    let by = observed.iter().find(|o| o["candidate_id"].as_u64() == Some(last_sent.candidate_id as u64)).unwrap();
-    assert_eq!(by["evaluation"]["rig"], "/rig1/evaluator", "candidate {} after rig 2 was lost", last_sent.candidate_id);
-    let deadline = Instant::now() + Duration::from_secs(15);
-    while !tagged(&tag).is_empty() {
-        assert!(Instant::now() < deadline, "node processes outlived the launch: {:?}", tagged(&tag));
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    rig_1_took_over(&run, &tag);
 }
