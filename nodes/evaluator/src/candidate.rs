@@ -141,7 +141,6 @@ pub struct CandidateEvaluator {
     stage: Stage,
     pending: Option<Pending>,
     returns: Vec<f64>,
-    performance_all_stable: bool,
     /// Whether each performance episode was stable, in order: the first `runs_per_level` are runs
     /// of the margin searches' nominal level when `nominal_level_from_performance`.
     performance_stable: Vec<bool>,
@@ -179,7 +178,6 @@ impl CandidateEvaluator {
             stage: Stage::Performance,
             pending: None,
             returns: Vec::new(),
-            performance_all_stable: true,
             performance_stable: Vec::new(),
             margins: Vec::new(),
             rechecks: 0,
@@ -318,7 +316,6 @@ impl CandidateEvaluator {
         match (pending.phase, &mut self.stage) {
             (Phase::Performance, _) => {
                 self.returns.push(outcome.mean_reward);
-                self.performance_all_stable &= stable;
                 self.performance_stable.push(stable);
             }
             (Phase::Search, Stage::Search { search, .. }) => search.tell(stable),
@@ -377,7 +374,7 @@ impl CandidateEvaluator {
         let performance_raw = self.returns.iter().sum::<f64>() / self.returns.len() as f64;
         let (robustness_raw, robustness, margin_level, stable_nominal) = match self.margins.first() {
             Some(m) => (m.raw, m.normalised, m.level, m.stable_nominal),
-            None => (0.0, 0.0, None, self.performance_all_stable),
+            None => (0.0, 0.0, None, self.performance_stable.iter().all(|&s| s)),
         };
         let searched = self.kind.searches().len();
         let margin = |i: usize, f: fn(&MarginResult) -> f64| self.margins.get(i).map_or(0.0, f);

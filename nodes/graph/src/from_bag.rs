@@ -41,6 +41,15 @@ pub struct RecordedRun {
     pub evaluations: Vec<(Candidate, Evaluation)>,
 }
 
+/// Config keys added after recordings were made, with the value that does what the code did
+/// before the key: (node, key, value).
+const KEYS_ADDED_SINCE: &[(&str, &str, &str)] = &[
+    // The margin search's nominal level ran 5 runs of its own (2026-12-23).
+    ("evaluator", "nominal_level_from_performance", "false"),
+    // The margin search bisected (2026-12-24).
+    ("evaluator", "search_split", "0.5"),
+];
+
 /// A ROS 2 parameter file of the configs recorded in `furuta_config` (one YAML text per node).
 fn parameters_of(config: &BTreeMap<String, String>) -> String {
     let mut text = String::new();
@@ -50,14 +59,12 @@ fn parameters_of(config: &BTreeMap<String, String>) -> String {
             for line in body.lines() {
                 text.push_str(&format!("    {line}\n"));
             }
-            // A recording made before the key existed judged the margin search's nominal level on
-            // runs of its own: replay it so, not with today's default.
-            // The same for the margin search's split, which bisected before its key existed.
-            if node == "evaluator" && !body.lines().any(|l| l.trim_start().starts_with("nominal_level_from_performance:")) {
-                text.push_str("    nominal_level_from_performance: false\n");
-            }
-            if node == "evaluator" && !body.lines().any(|l| l.trim_start().starts_with("search_split:")) {
-                text.push_str("    search_split: 0.5\n");
+            // A recording made before a key existed is replayed with what it did then, not with
+            // today's default.
+            for (key, then) in KEYS_ADDED_SINCE.iter().filter(|(n, _, _)| *n == node).map(|(_, k, v)| (k, v)) {
+                if !body.lines().any(|l| l.trim_start().strip_prefix(key).is_some_and(|rest| rest.starts_with(':'))) {
+                    text.push_str(&format!("    {key}: {then}\n"));
+                }
             }
         }
     }

@@ -489,16 +489,15 @@ mod tests {
         let mut reference = Plant::new(&free, "twin", "standard", 3, [0.0, std::f64::consts::PI, 0.0, 0.0]).unwrap();
         let conv = Conversion::new(&BridgeConfig::default(), plant_cfg.encoder_counts_per_rev);
         // 3 V one way for 40 s, then −3 V: tens of turns each way.
-        let mut first = true;
         let mut far = 0.0f64;
         for k in 0..40_000 {
             let volts = if k < 20_000 { 3.0 } else { -3.0 };
             rig.write(&Outputs { volts, enable: true, led: Led::Running }).unwrap();
             let counts = rig.read().unwrap().counts;
-            if !first {
+            // The rig's first read is the state it starts in; each later one follows a step.
+            if k > 0 {
                 reference.step(volts).unwrap();
             }
-            first = false;
             let m = reference.measure();
             assert_eq!(counts, conv.counts_of(m.alpha, m.beta), "sample {k}");
             far = far.max(reference.state()[0].abs());
