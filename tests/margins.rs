@@ -2,8 +2,8 @@
 //! against the analytic margins of the sampled linear loop (eigenvalues of the closed-loop matrix),
 //! for four controllers. The bounds are the issue's: delay margin within one sample; lower gain
 //! margin at most one grid step below the analytic one and at most 0.08 above it. A finite episode
-//! cannot tell a loop that settles slowly from one that diverges slowly, so the estimate may only
-//! err towards the safe side.
+//! cannot tell a loop that settles slowly from one that diverges slowly, so near the boundary the
+//! estimate can miss by a level either way (the LQR's delay margin: 23 samples, analytic 22).
 
 use furuta_e2e::{configs, lqr, scale};
 use furuta_evaluator::RobustnessKind;
