@@ -301,7 +301,12 @@ fn several_composed_rigs_are_deterministic_and_evaluate_as_one_rig_does() {
     assert_eq!(rigs, ["/rig1/evaluator", "/rig2/evaluator", "/rig3/evaluator"]);
     for o in observations {
         let alone = evaluated_alone(o.candidate_id, o.gains);
-        assert_eq!(Evaluation { rig: String::new(), ..o.evaluation.clone() }, Evaluation { rig: String::new(), ..alone }, "{}", o.candidate_id);
+        assert_eq!(
+            Evaluation { rig: String::new(), ..o.evaluation.clone() },
+            Evaluation { rig: String::new(), ..alone },
+            "{}",
+            o.candidate_id
+        );
     }
     for rig in ["/rig1", "/rig2", "/rig3"] {
         for topic in ["/qube/state", "/optimizer/candidate", "/evaluator/evaluation", "/episode/request"] {
@@ -324,8 +329,8 @@ fn a_run_stopped_with_candidates_out_sends_them_again_on_resume() {
     use furuta_runtime::ComposedExecutor;
     let out = temp_dir("rigs-stopped");
     let options = rig_options(&out, 2, 4);
-    let mut training = furuta_graph::train::Training::prepare(&small_configs(), TrainOptions { record: furuta_graph::Record::None, ..options })
-        .unwrap();
+    let mut training =
+        furuta_graph::train::Training::prepare(&small_configs(), TrainOptions { record: furuta_graph::Record::None, ..options }).unwrap();
     let mut exec = ComposedExecutor::new();
     exec.add(training.optimizer_node(), &Default::default()).unwrap();
     for namespace in training.rig_namespaces().to_vec() {

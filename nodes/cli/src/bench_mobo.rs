@@ -56,7 +56,10 @@ pub fn run(args: &BenchMoboArgs) -> anyhow::Result<()> {
         rigs: args.rigs as usize,
         refit: (args.refit_every.is_some() || args.refit_every_point_below.is_some()).then(|| {
             let shipped = furuta_optimizer::FitConfig::default();
-            (args.refit_every.map_or(shipped.refit_every, |n| n as usize), args.refit_every_point_below.unwrap_or(shipped.refit_every_point_below))
+            (
+                args.refit_every.map_or(shipped.refit_every, |n| n as usize),
+                args.refit_every_point_below.unwrap_or(shipped.refit_every_point_below),
+            )
         }),
     };
     let json = args.json;

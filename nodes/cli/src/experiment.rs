@@ -7,7 +7,9 @@ use std::time::Instant;
 
 use clap::{Args, Subcommand};
 use furuta_evaluator::AngleUnit;
-use furuta_experiment::{Kind, Plan, RunOutcome, RunTest, TEST_FILE, TestOptions, pick, run_experiment, training_finished, write_outputs, write_test};
+use furuta_experiment::{
+    Kind, Plan, RunOutcome, RunTest, TEST_FILE, TestOptions, pick, run_experiment, training_finished, write_outputs, write_test,
+};
 use furuta_graph::scenarios::{ScenarioRow, scenario_rows, scenario_specs};
 
 use crate::common::input_error;
@@ -176,11 +178,8 @@ pub fn run(command: &ExperimentCommand) -> anyhow::Result<()> {
     }
     plan.save(&out)?;
     // On the Qube one training at a time has every rig.
-    let jobs = if plan.qube_rigs.is_some() {
-        1
-    } else {
-        args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-    };
+    let jobs =
+        if plan.qube_rigs.is_some() { 1 } else { args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())) };
     let mut train_args = Vec::new();
     if let Some(lib) = &args.qube.hil_library {
         train_args.extend(["--hil-library".to_string(), lib.display().to_string()]);
@@ -207,11 +206,7 @@ pub fn run(command: &ExperimentCommand) -> anyhow::Result<()> {
                 let mut times = trained_s.lock().expect("times");
                 times.push(o.train_s);
                 let left = (total - done) as f64 * times.iter().sum::<f64>() / times.len() as f64;
-                format!(
-                    "trained in {:.2} h; the trainings' ETA {:.1} h, then the tests on the Qube",
-                    o.train_s / 3600.0,
-                    left / 3600.0
-                )
+                format!("trained in {:.2} h; the trainings' ETA {:.1} h, then the tests on the Qube", o.train_s / 3600.0, left / 3600.0)
             }
             Ok(Some(t)) => {
                 let rates: Vec<String> = t.scenarios.iter().map(|r| format!("{:.0}", 100.0 * r.failure_rate)).collect();

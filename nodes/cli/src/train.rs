@@ -254,8 +254,7 @@ fn simulation_processes(training: &Training, args: &TrainArgs, domain: u16) -> L
             process.name = format!("{namespace}{}{kind}", if namespace.is_empty() { "" } else { "/" });
             process
         };
-        let mut plant =
-            vec![format!("profile:={}", args.sim.plant.as_str()), format!("joint_state_every:={}", args.joint_states_every)];
+        let mut plant = vec![format!("profile:={}", args.sim.plant.as_str()), format!("joint_state_every:={}", args.joint_states_every)];
         // The Qube is realtime by nature (its card's clock); the simulation when asked.
         if args.realtime || args.sim.plant == crate::common::Profile::Qube {
             plant.push("timing:=realtime".into());
@@ -323,8 +322,10 @@ fn train_distributed(
         .iter()
         .flat_map(|ns| {
             let t = |topic: &str| topics::in_namespace(ns, topic);
-            let mut rules =
-                vec![Ready::Subscribers { topic: t(topics::CANDIDATE), count: 1 }, Ready::Publishers { topic: t(topics::EVALUATION), count: 1 }];
+            let mut rules = vec![
+                Ready::Subscribers { topic: t(topics::CANDIDATE), count: 1 },
+                Ready::Publishers { topic: t(topics::EVALUATION), count: 1 },
+            ];
             if recording {
                 for stream in [topics::STATE, topics::COMMAND, topics::EPISODE_REQUEST] {
                     rules.push(Ready::Publishers { topic: t(stream), count: 1 });

@@ -145,10 +145,25 @@ fn another_process_hears_every_chosen_message_in_order() {
     let domain = 181;
     let mut scene = Scene::new(domain, &[]);
     let source_arg = scene.source.clone();
-    let out = furuta(domain, &["bag", "play", &source_arg, "--rate", "0.5", "--topics", "/qube/state,/qube/command", "--delay", "0", "--wait-for-subscribers", "1"])
-        .stdin(Stdio::null())
-        .output()
-        .unwrap();
+    let out = furuta(
+        domain,
+        &[
+            "bag",
+            "play",
+            &source_arg,
+            "--rate",
+            "0.5",
+            "--topics",
+            "/qube/state,/qube/command",
+            "--delay",
+            "0",
+            "--wait-for-subscribers",
+            "1",
+        ],
+    )
+    .stdin(Stdio::null())
+    .output()
+    .unwrap();
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("/diagnostics: not played (not selected)") && text.contains("played 600 messages"), "{text}");
@@ -167,11 +182,14 @@ fn a_paused_playback_waits_steps_one_message_and_resumes() {
     let mut scene = Scene::new(domain, &[]);
     let source_arg = scene.source.clone();
     let mut play = Killed(
-        furuta(domain, &["bag", "play", &source_arg, "--start-paused", "--topics", "/qube/state", "--delay", "0", "--wait-for-subscribers", "1"])
-            .stdin(Stdio::piped())
-            .stdout(Stdio::null())
-            .spawn()
-            .unwrap(),
+        furuta(
+            domain,
+            &["bag", "play", &source_arg, "--start-paused", "--topics", "/qube/state", "--delay", "0", "--wait-for-subscribers", "1"],
+        )
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap(),
     );
     use std::io::Write;
     std::thread::sleep(Duration::from_secs(3));
@@ -197,10 +215,13 @@ fn a_use_sim_time_node_follows_the_players_clock() {
     let domain = 183;
     let mut scene = Scene::new(domain, &["use_sim_time:=true"]);
     let source_arg = scene.source.clone();
-    let out = furuta(domain, &["bag", "play", &source_arg, "--clock", "200", "--topics", "/qube/state", "--delay", "0", "--wait-for-subscribers", "1"])
-        .stdin(Stdio::null())
-        .output()
-        .unwrap();
+    let out = furuta(
+        domain,
+        &["bag", "play", &source_arg, "--clock", "200", "--topics", "/qube/state", "--delay", "0", "--wait-for-subscribers", "1"],
+    )
+    .stdin(Stdio::null())
+    .output()
+    .unwrap();
     assert!(out.status.success());
     let got = scene.heard();
     assert_eq!(per_topic(&got, topics::STATE), per_topic(&scene.sent, topics::STATE), "every state, in order");
@@ -246,7 +267,11 @@ fn cyclone_hears_every_chosen_message_in_order_with_clock_and_remap() {
     let args = ["bag", "play", &source_arg, "--rate", "0.5", "--topics", "/qube/state,/qube/command", "--clock", "100"];
     // Cyclone takes up to ~2 s to match a new RustDDS writer (volatile samples sent before are
     // lost): the player waits for its three subscriptions.
-    let out = furuta(domain, &args).args(["--remap", "/qube/state:=/replay/state", "--delay", "0", "--wait-for-subscribers", "1"]).stdin(Stdio::null()).output().unwrap();
+    let out = furuta(domain, &args)
+        .args(["--remap", "/qube/state:=/replay/state", "--delay", "0", "--wait-for-subscribers", "1"])
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
     assert!(out.status.success());
     let got: Vec<Value> = lines.map(|l| serde_json::from_str(&l.unwrap()).unwrap()).collect();
     assert!(sub.0.wait().unwrap().success(), "the subscriber heard the playback and went quiet");

@@ -137,7 +137,10 @@ fn bad_input_gets_one_line_and_exit_code_2() {
         (vec!["evaluate", "--gains", "lqr", "--config", "/nonexistent/f.yaml"], "cannot read parameter file"),
         (vec!["episode", "--gains", "lqr", "--delay", "999", "--csv", "/tmp/x.csv"], "delay"),
         (vec!["evaluate", "--gains", "lqr", "--robustness", "sideways"], "invalid value"),
-        (vec!["experiment", "sim2real", "--plant", "qube", "--out", stall_run.to_str().unwrap()], "only the hardware experiment runs on the Qube"),
+        (
+            vec!["experiment", "sim2real", "--plant", "qube", "--out", stall_run.to_str().unwrap()],
+            "only the hardware experiment runs on the Qube",
+        ),
         (vec!["experiment", "hardware", "--rigs", "2", "--out", stall_run.to_str().unwrap()], "--rigs is for --plant qube"),
     ];
     for (args, needle) in cases {
@@ -212,4 +215,28 @@ fn bag_commands_work_from_a_bag_and_name_bad_input() {
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(needle) && err.trim().lines().count() == 1, "{args:?}: {err}");
     }
+}
+
+/// A lab whose ROS 2 graph is secured (SROS2's `ROS_SECURITY_*`) must not get an unsecured furuta
+/// participant where it enforces security: the node and the distributed training refuse before
+/// anything starts (no node process is spawned, no run directory written), in one line, exit 2.
+#[test]
+fn enforced_ros_security_is_refused_in_one_line_before_anything_starts() {
+    let out = temp("secured-run");
+    let runs: [Vec<&str>; 2] =
+        [vec!["node", "plant"], vec!["train", "--distributed", "--iterations", "1", "--domain-id", "137", "--out", out.to_str().unwrap()]];
+    for args in runs {
+        let o = Command::new(env!("CARGO_BIN_EXE_furuta"))
+            .args(&args)
+            .env("ROS_SECURITY_ENABLE", "true")
+            .env("ROS_SECURITY_STRATEGY", "Enforce")
+            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+            .output()
+            .unwrap();
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.contains("ROS_SECURITY_STRATEGY=Enforce") && err.contains("does not start"), "{args:?}: {err}");
+    }
+    assert!(!out.exists(), "the refused training wrote {}", out.display());
 }

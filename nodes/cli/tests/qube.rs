@@ -672,7 +672,8 @@ fn the_guided_hardware_experiment_trains_and_tests_on_the_card() {
     for mass in ["mass_5g", "mass_9g", "mass_10g_long"] {
         assert!(state.contains(&format!("mass scenario={mass}")), "{mass} taped on\n{state}");
     }
-    let test: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("runs/scalar-bo-seed0/test.json")).unwrap()).unwrap();
+    let test: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("runs/scalar-bo-seed0/test.json")).unwrap()).unwrap();
     assert_eq!(test["test_profile"], "qube_servo2_usb card 0");
     let rows = test["scenarios"].as_array().unwrap();
     assert_eq!(
@@ -684,7 +685,8 @@ fn the_guided_hardware_experiment_trains_and_tests_on_the_card() {
     // Every card session ended at 0 V with the amplifier off; each test episode ran its 5 s, or
     // until it failed (the judge stops an episode at the failure angle: a trained controller may
     // fail the heavy scenarios, and which one the realtime training picks varies run to run).
-    let failed_tests: usize = rows.iter().map(|r| (r["failure_rate"].as_f64().unwrap() * r["runs"].as_f64().unwrap()).round() as usize).sum();
+    let failed_tests: usize =
+        rows.iter().map(|r| (r["failure_rate"].as_f64().unwrap() * r["runs"].as_f64().unwrap()).round() as usize).sum();
     for r in rows.iter().filter(|r| r["failure_rate"].as_f64().unwrap() > 0.0) {
         assert!(r["mean_failure_time"].as_f64().is_some_and(|t| t < 5.0), "{r}");
     }
@@ -697,7 +699,10 @@ fn the_guided_hardware_experiment_trains_and_tests_on_the_card() {
         .filter(|(_, l)| l.contains("led 0,1,0"))
         .filter(|(i, l)| lines[i + 1..].iter().find(|n| n.contains(" led ")).is_some_and(|n| ms(n) - ms(l) >= 4_900))
         .count();
-    assert!(full + failed_tests >= 4 + 3, "three training episodes and four tests of 5 s or to their failure: {full} + {failed_tests}\n{state}");
+    assert!(
+        full + failed_tests >= 4 + 3,
+        "three training episodes and four tests of 5 s or to their failure: {full} + {failed_tests}\n{state}"
+    );
 
     // Resumed: nothing is left to do, and no card is opened.
     let before = rig.lines().len();

@@ -240,7 +240,11 @@ impl NodeOptions {
             "rigs" => {
                 // A ROS string array (`[/rig1, /rig2]`, quoted or not) or a comma-separated list.
                 let list = value.trim_start_matches('[').trim_end_matches(']');
-                self.rigs = list.split(',').map(|r| r.trim().trim_matches(|c| c == '"' || c == '\'').to_string()).filter(|r| !r.is_empty()).collect();
+                self.rigs = list
+                    .split(',')
+                    .map(|r| r.trim().trim_matches(|c| c == '"' || c == '\'').to_string())
+                    .filter(|r| !r.is_empty())
+                    .collect();
                 for rig in &self.rigs {
                     furuta_optimizer::node::check_rig_namespace(rig).map_err(|e| bad(&e))?;
                 }
@@ -781,8 +785,11 @@ mod tests {
     /// user's remap excepted; its evaluations name the rig; the optimizer waits for every rig.
     #[test]
     fn a_namespace_puts_a_rigs_topics_under_it() {
-        let p = prep("plant+evaluator", &["--ros-args", "-r", "__ns:=/rig2", "-r", "/qube/joint_states:=/viewer/joints", "-p", "timing:=realtime"])
-            .unwrap();
+        let p = prep(
+            "plant+evaluator",
+            &["--ros-args", "-r", "__ns:=/rig2", "-r", "/qube/joint_states:=/viewer/joints", "-p", "timing:=realtime"],
+        )
+        .unwrap();
         assert_eq!(p.options.resolve(topics::STATE), "/rig2/qube/state");
         assert_eq!(p.options.resolve(topics::CANDIDATE), "/rig2/optimizer/candidate");
         assert_eq!(p.options.resolve(topics::EVALUATION), "/rig2/evaluator/evaluation");
@@ -798,7 +805,10 @@ mod tests {
         let out = dir.path().join("run");
         let p = prep("optimizer", &["--ros-args", "-p", &format!("out:={}", out.display()), "-p", "rigs:=['/rig1', '/rig2']"]).unwrap();
         let ready: Vec<String> = p.options.ready.iter().map(|r| r.topic().to_string()).collect();
-        assert_eq!(ready, ["/rig1/optimizer/candidate", "/rig1/evaluator/evaluation", "/rig2/optimizer/candidate", "/rig2/evaluator/evaluation"]);
+        assert_eq!(
+            ready,
+            ["/rig1/optimizer/candidate", "/rig1/evaluator/evaluation", "/rig2/optimizer/candidate", "/rig2/evaluator/evaluation"]
+        );
         let topics: Vec<String> = p.nodes[0].interface().publishes.iter().map(|t| t.name.clone()).collect();
         assert!(topics.contains(&"/rig2/optimizer/candidate".to_string()), "{topics:?}");
         // Beside it, the rig watch that hears every rig (a rig's death is its silence here).
@@ -824,7 +834,11 @@ mod tests {
             ("optimiser", &[], "unknown node"),
             ("optimizer", &[], "-p out:=DIR"),
             ("optimizer", &["--ros-args", "-p", "out:=/tmp/x", "-p", "method:=mobo-xx"], "unknown method"),
-            ("optimizer", &["--ros-args", "-p", "out:=/tmp/x", "-p", "rig_stall_timeout:=0"], "rig_stall_timeout:=0: expected a number of seconds > 0"),
+            (
+                "optimizer",
+                &["--ros-args", "-p", "out:=/tmp/x", "-p", "rig_stall_timeout:=0"],
+                "rig_stall_timeout:=0: expected a number of seconds > 0",
+            ),
             ("recorder", &[], "-p bag:=DIR"),
             ("recorder", &["--ros-args", "-p", "bag:=/tmp"], "already exists"),
             ("plant", &["--ros-args", "-p", "timing:=fast"], "lockstep or realtime"),

@@ -80,7 +80,8 @@
 //! # Network
 //! [`DiscoveryRange::Localhost`] (the default, and what every test uses) restricts the participant
 //! to 127.0.0.1 (`with_only_networks`); [`DdsOptions::from_env`] reads `ROS_DOMAIN_ID`,
-//! `ROS_AUTOMATIC_DISCOVERY_RANGE` and `ROS_LOCALHOST_ONLY`.
+//! `ROS_AUTOMATIC_DISCOVERY_RANGE` and `ROS_LOCALHOST_ONLY`, and `ROS_SECURITY_ENABLE` /
+//! `ROS_SECURITY_STRATEGY`, which this build honours by refusing or warning ([`security`]).
 
 pub mod bench;
 mod executor;
@@ -91,6 +92,7 @@ pub mod player;
 pub mod qos;
 pub mod rosargs;
 pub mod rosout;
+pub mod security;
 mod transport;
 
 pub use executor::{DdsExecutor, DdsStats, StopHandle, run_nodes};

@@ -6,6 +6,7 @@ use std::time::Duration;
 use furuta_runtime::topics;
 
 use crate::DdsError;
+use crate::security::SecurityEnv;
 
 /// Which interfaces the participant uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -98,6 +99,8 @@ pub struct DdsOptions {
     /// The request/reply mapping of the parameter services: what the ROS 2 installation that calls
     /// them speaks (`RMW_IMPLEMENTATION`, see [`Self::from_env`]).
     pub service_mapping: ros2_client::ServiceMapping,
+    /// `ROS_SECURITY_ENABLE` / `ROS_SECURITY_STRATEGY` ([`crate::security`]).
+    pub security: SecurityEnv,
 }
 
 impl Default for DdsOptions {
@@ -124,6 +127,7 @@ impl DdsOptions {
             linger: Duration::from_millis(100),
             max_duration: None,
             service_mapping: ros2_client::ServiceMapping::Enhanced,
+            security: SecurityEnv::default(),
         }
     }
 
@@ -163,7 +167,23 @@ impl DdsOptions {
             Some("rmw_cyclonedds_cpp") => ros2_client::ServiceMapping::Cyclone,
             _ => ros2_client::ServiceMapping::Enhanced,
         };
-        Ok(Self { domain_id, discovery, service_mapping, ..Self::localhost(domain_id) })
+        let security = SecurityEnv::from_vars(&var);
+        // Refused before anything starts (a training spawns its node processes first).
+        if let Some(refusal) = security.refusal() {
+            return Err(refusal);
+        }
+        Ok(Self { domain_id, discovery, service_mapping, security, ..Self::localhost(domain_id) })
+    }
+
+    /// This process's participant: on the domain and in the discovery range, once the security
+    /// environment allows it to start ([`SecurityEnv::check`]).
+    pub fn participant(&self) -> Result<rustdds::DomainParticipant, DdsError> {
+        self.security.check()?;
+        let mut builder = rustdds::DomainParticipantBuilder::new(self.domain_id);
+        if self.discovery == DiscoveryRange::Localhost {
+            builder = builder.with_only_networks([std::net::Ipv4Addr::LOCALHOST]);
+        }
+        builder.build().map_err(|e| DdsError::Setup(format!("DDS participant on domain {}: {e:?}", self.domain_id)))
     }
 
     /// The graph's name for a node's topic.
@@ -193,6 +213,9 @@ mod tests {
         assert_eq!(o.service_mapping, ros2_client::ServiceMapping::Enhanced);
         let o = DdsOptions::from_vars(vars(&[("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp")])).unwrap();
         assert_eq!(o.service_mapping, ros2_client::ServiceMapping::Cyclone);
+        let err = DdsOptions::from_vars(vars(&[("ROS_SECURITY_ENABLE", "true"), ("ROS_SECURITY_STRATEGY", "Enforce")])).unwrap_err();
+        assert!(err.to_string().contains("does not start"), "{err}");
+        assert!(DdsOptions::from_vars(vars(&[("ROS_SECURITY_ENABLE", "true")])).unwrap().security.enabled);
     }
 }
 
@@ -230,10 +253,19 @@ mod interface_table {
                 let flags: Vec<&str> = l["flags"].as_array().unwrap().iter().map(|f| f.as_str().unwrap()).collect();
                 let nets = l["addr_info"]
                     .as_array()
-                    .map(|a| a.iter().map(|n| (n["local"].as_str().unwrap().parse().unwrap(), n["prefixlen"].as_u64().unwrap() as u8)).collect())
+                    .map(|a| {
+                        a.iter().map(|n| (n["local"].as_str().unwrap().parse().unwrap(), n["prefixlen"].as_u64().unwrap() as u8)).collect()
+                    })
                     .unwrap_or_default();
                 let mtu = l["mtu"].as_u64().map(|m| m as u32);
-                (l["ifindex"].as_u64().unwrap() as u32, l["ifname"].as_str().unwrap().to_string(), mtu, flags.contains(&"LOOPBACK"), flags.contains(&"MULTICAST"), nets)
+                (
+                    l["ifindex"].as_u64().unwrap() as u32,
+                    l["ifname"].as_str().unwrap().to_string(),
+                    mtu,
+                    flags.contains(&"LOOPBACK"),
+                    flags.contains(&"MULTICAST"),
+                    nets,
+                )
             })
             .collect();
         Some(rows)

@@ -520,7 +520,8 @@ mod tests {
     /// 0.75) finds the same κ_min on the scripted plant as bisection, in fewer runs.
     #[test]
     fn the_default_split_finds_the_same_margin_in_fewer_runs() {
-        let mut ev = CandidateEvaluator::new(&EvaluatorConfig::default(), 7, [-2.0, 30.0, -1.5, 2.5], RobustnessKind::Gain, "standard").unwrap();
+        let mut ev =
+            CandidateEvaluator::new(&EvaluatorConfig::default(), 7, [-2.0, 30.0, -1.5, 2.5], RobustnessKind::Gain, "standard").unwrap();
         let (r, specs) = drive(&mut ev, oracle);
         assert_eq!(r.margin_level, Some(0.37));
         // Hand-traced (index j ↔ κ = 1 − j/100, stable iff j ≤ 63; next = stable + ⌊0.75 · width⌋):
@@ -609,7 +610,11 @@ mod tests {
         for kind in [RobustnessKind::Gain, RobustnessKind::UpperGain, RobustnessKind::Delay, RobustnessKind::GainDelay] {
             let (new, _) = drive(&mut evaluator(kind), oracle);
             let (old, _) = drive(&mut evaluator_own_nominal(kind), oracle);
-            assert_eq!((&new.margins_raw, new.stable_nominal, new.outlier), (&old.margins_raw, old.stable_nominal, old.outlier), "{kind:?}");
+            assert_eq!(
+                (&new.margins_raw, new.stable_nominal, new.outlier),
+                (&old.margins_raw, old.stable_nominal, old.outlier),
+                "{kind:?}"
+            );
             assert_eq!(new.episodes + per_level * kind.searches().len() as u32, old.episodes, "{kind:?}");
         }
         // Only the first runs_per_level performance episodes count: an unstable 6th leaves the

@@ -414,7 +414,9 @@ mod tests {
         let g = grid(RobustnessKind::Gain);
         let runs = |split: f64| -> Vec<u32> {
             g.iter()
-                .map(|&t| drive(&mut MarginSearch::new(RobustnessKind::Gain, &g, 5, 0.002).unwrap().splitting_at(split), |l, _| l >= t).0.episodes)
+                .map(|&t| {
+                    drive(&mut MarginSearch::new(RobustnessKind::Gain, &g, 5, 0.002).unwrap().splitting_at(split), |l, _| l >= t).0.episodes
+                })
                 .collect()
         };
         let (half, three_quarters) = (runs(0.5), runs(0.75));

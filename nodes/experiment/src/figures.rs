@@ -92,7 +92,8 @@ pub fn fronts_svg(out: &Path, method: &str, runs: &[&RunTest]) -> Result<String,
 pub fn svg_to_png(svg: &str, path: &Path) -> Result<(), ExperimentError> {
     use resvg::{tiny_skia, usvg};
     let outlined = crate::stroke_font::outline_text(svg).map_err(ExperimentError::Invalid)?;
-    let tree = usvg::Tree::from_str(&outlined, &usvg::Options::default()).map_err(|e| ExperimentError::Invalid(format!("figure SVG: {e}")))?;
+    let tree =
+        usvg::Tree::from_str(&outlined, &usvg::Options::default()).map_err(|e| ExperimentError::Invalid(format!("figure SVG: {e}")))?;
     let size = tree.size().to_int_size();
     let mut pixmap = tiny_skia::Pixmap::new(size.width(), size.height())
         .ok_or_else(|| ExperimentError::Invalid(format!("figure of {}×{} px", size.width(), size.height())))?;

@@ -186,7 +186,8 @@ pub struct TestOptions {
 pub fn test_run(dir: &Path, plan: &Plan, options: &TestOptions) -> Result<RunTest, ExperimentError> {
     let picked = pick(dir, options)?;
     let runner = DirectRunner::new(picked.configs.clone(), plan.kind.test_profile())?;
-    let rows = furuta_graph::scenarios::scenario_table(&runner, picked.test.gains, plan.kind.scenarios(), plan.test_runs, picked.test.seed)?;
+    let rows =
+        furuta_graph::scenarios::scenario_table(&runner, picked.test.gains, plan.kind.scenarios(), plan.test_runs, picked.test.seed)?;
     Ok(RunTest { test_profile: plan.kind.test_profile().to_string(), scenarios: rows, ..picked.test })
 }
 

@@ -167,7 +167,10 @@ mod tests {
     #[test]
     fn glyphs_decode_to_their_hand_read_strokes() {
         // '!' is "MW RF RT ␣R RY QZ R[ SZ RY": bearings −5 … 5, a bar from y −12 to 2, a dot.
-        assert_eq!(glyph('!'), &Glyph { left: -5, right: 5, strokes: vec![vec![(0, -12), (0, 2)], vec![(0, 7), (-1, 8), (0, 9), (1, 8), (0, 7)]] });
+        assert_eq!(
+            glyph('!'),
+            &Glyph { left: -5, right: 5, strokes: vec![vec![(0, -12), (0, 2)], vec![(0, 7), (-1, 8), (0, 9), (1, 8), (0, 7)]] }
+        );
         assert_eq!(glyph(' ').strokes.len(), 0);
         assert_eq!(glyph('é'), glyph('?'));
         // Digits are 20 units wide ("H\"), the full stop 10 ("MW").

@@ -104,9 +104,8 @@ impl RecordedRun {
         let (scenario, profile) = (field("scenario")?, field("plant_profile")?);
 
         // Every rig's candidates and evaluations (`/optimizer/candidate`, `/rig2/optimizer/candidate`, …).
-        let rig_of = |topic: &str| {
-            topic.strip_suffix(topics::CANDIDATE).or_else(|| topic.strip_suffix(topics::EVALUATION)).map(str::to_string)
-        };
+        let rig_of =
+            |topic: &str| topic.strip_suffix(topics::CANDIDATE).or_else(|| topic.strip_suffix(topics::EVALUATION)).map(str::to_string);
         let wanted: Vec<String> = reader.channels().map(|c| c.topic.clone()).filter(|t| rig_of(t).is_some()).collect();
         let mut pending: HashMap<String, Candidate> = HashMap::new();
         let mut evaluations = Vec::new();
@@ -486,10 +485,8 @@ impl Rejudge {
 /// A bag of several rigs (`/rig1/optimizer/candidate`, …) is refused by the commands that read one
 /// rig's episodes: each rig numbers its episodes from 0, so they would be mixed up.
 fn one_rig_only(bag: &Path, reader: &BagReader, what: &str) -> Result<(), GraphError> {
-    let mut rigs: Vec<String> = reader
-        .channels()
-        .filter_map(|c| c.topic.strip_suffix(topics::CANDIDATE).filter(|ns| !ns.is_empty()).map(str::to_string))
-        .collect();
+    let mut rigs: Vec<String> =
+        reader.channels().filter_map(|c| c.topic.strip_suffix(topics::CANDIDATE).filter(|ns| !ns.is_empty()).map(str::to_string)).collect();
     rigs.sort();
     rigs.dedup();
     if rigs.is_empty() {

@@ -500,11 +500,8 @@ impl Training {
             ("optimizer".to_string(), serde_yaml_ng::to_string(self.optimizer.borrow().optimizer().config()).unwrap_or_default()),
         ]);
         // Each rig's streams (`/rig2/qube/state`, …).
-        let excluded: Vec<String> = self
-            .rigs
-            .iter()
-            .flat_map(|ns| self.record.excluded_topics().iter().map(|t| topics::in_namespace(ns, t)))
-            .collect();
+        let excluded: Vec<String> =
+            self.rigs.iter().flat_map(|ns| self.record.excluded_topics().iter().map(|t| topics::in_namespace(ns, t))).collect();
         let recorder = RecorderNode::create(
             "recorder",
             &bag_dir,

@@ -256,7 +256,8 @@ mod tests {
     fn a_failing_node_without_shutdown_leaves_the_rest_running() {
         let dir = tempfile::tempdir().unwrap();
         let file = |name: &str| dir.path().join(name).display().to_string();
-        let (ready, failer_pid, sleeper_pid, verdict) = (dir.path().join("ready"), file("failer.pid"), file("sleeper.pid"), file("verdict"));
+        let (ready, failer_pid, sleeper_pid, verdict) =
+            (dir.path().join("ready"), file("failer.pid"), file("sleeper.pid"), file("verdict"));
         let sleeper = format!("echo $$ > '{sleeper_pid}'; {}", sleeper(&ready));
         let failer = format!("{}; echo $$ > '{failer_pid}.new'; mv '{failer_pid}.new' '{failer_pid}'; exit 3", after(&ready));
         // The finisher, a shutdown node, waits until the launcher has reaped the failer (its pid

@@ -190,8 +190,16 @@ mod tests {
 
     #[test]
     fn records_have_the_promised_keys_and_a_final_marker() {
-        let o =
-            BenchOptions { problem: Problem::BraninCurrin, iters: 2, init: 4, seed: 1, method: BenchMethod::Ehi, model: ModelKind::Icm, rigs: 1, refit: None };
+        let o = BenchOptions {
+            problem: Problem::BraninCurrin,
+            iters: 2,
+            init: 4,
+            seed: 1,
+            method: BenchMethod::Ehi,
+            model: ModelKind::Icm,
+            rigs: 1,
+            refit: None,
+        };
         let mut lines = vec![];
         let s = run(&o, |r| lines.push(serde_json::to_value(r).unwrap())).unwrap();
         assert_eq!(lines.len(), 6);

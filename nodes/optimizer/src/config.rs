@@ -51,7 +51,14 @@ pub struct FitConfig {
 impl Default for FitConfig {
     fn default() -> Self {
         let f = FitOptions::default();
-        Self { restarts: f.restarts, refine: f.refine, max_iters: f.max_iters, min_noise_var: 1e-6, refit_every: 5, refit_every_point_below: 0 }
+        Self {
+            restarts: f.restarts,
+            refine: f.refine,
+            max_iters: f.max_iters,
+            min_noise_var: 1e-6,
+            refit_every: 5,
+            refit_every_point_below: 0,
+        }
     }
 }
 

@@ -343,7 +343,14 @@ impl Gp {
         let dist2 = (0..self.spec.dim).map(|k| DMatrix::from_fn(total, total, |i, j| (all[i][k] - all[j][k]).powi(2))).collect();
         let train = Train { x: all, ys, dist2 };
         let cond = condition(&self.spec, &train, &self.params)?;
-        Ok(Self { spec: self.spec.clone(), params: self.params.clone(), y_mean: self.y_mean.clone(), y_scale: self.y_scale.clone(), train, cond })
+        Ok(Self {
+            spec: self.spec.clone(),
+            params: self.params.clone(),
+            y_mean: self.y_mean.clone(),
+            y_scale: self.y_scale.clone(),
+            train,
+            cond,
+        })
     }
 
     pub fn spec(&self) -> &GpSpec {

@@ -671,10 +671,10 @@ mod tests {
         let mut p = Probe::default();
         n.on_start(&mut p).unwrap();
         let first = sent(&p);
-        assert_eq!(first.iter().map(|(t, c)| (t.as_str(), c.candidate_id)).collect::<Vec<_>>(), [
-            ("/rig1/optimizer/candidate", 0),
-            ("/rig2/optimizer/candidate", 1)
-        ]);
+        assert_eq!(
+            first.iter().map(|(t, c)| (t.as_str(), c.candidate_id)).collect::<Vec<_>>(),
+            [("/rig1/optimizer/candidate", 0), ("/rig2/optimizer/candidate", 1)]
+        );
         // The design's points in the order sent, whatever order they come back in.
         let config = n.optimizer().config().clone();
         let sobol = crate::sobol::Sobol::scrambled(4, config.seed).unwrap();

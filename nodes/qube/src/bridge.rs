@@ -193,7 +193,12 @@ pub struct RigSpec {
 
 impl RigSpec {
     pub fn of(plant: &furuta_plant::PlantConfig) -> Self {
-        RigSpec { ts: plant.sample_time(), voltage_limit: plant.voltage_limit, counts_per_rev: plant.encoder_counts_per_rev, plant: plant.clone() }
+        RigSpec {
+            ts: plant.sample_time(),
+            voltage_limit: plant.voltage_limit,
+            counts_per_rev: plant.encoder_counts_per_rev,
+            plant: plant.clone(),
+        }
     }
 }
 

@@ -70,9 +70,15 @@ impl ResetModel {
     pub fn new(cfg: &ResetConfig, bare: &furuta_plant::Coefficients, lp: f64, mass: (f64, f64), ts: f64) -> Result<Self, String> {
         let k = if mass.0 > 0.0 { bare.with_point_mass(mass.0, lp + mass.1) } else { *bare };
         let lqr = |q, r, what: &str| {
-            furuta_analysis::lqr_gains_of(&k, q, r, Some(ts)).map_err(|e| format!("the reset's {what} law for {} g taped on: {e}", mass.0 * 1e3))
+            furuta_analysis::lqr_gains_of(&k, q, r, Some(ts))
+                .map_err(|e| format!("the reset's {what} law for {} g taped on: {e}", mass.0 * 1e3))
         };
-        Ok(Self { catch_gains: lqr(cfg.catch_q, cfg.catch_r, "catch")?, balance_gains: lqr(cfg.balance_q, cfg.balance_r, "balance")?, k, mass })
+        Ok(Self {
+            catch_gains: lqr(cfg.catch_q, cfg.catch_r, "catch")?,
+            balance_gains: lqr(cfg.balance_q, cfg.balance_r, "balance")?,
+            k,
+            mass,
+        })
     }
 }
 
@@ -442,7 +448,8 @@ mod tests {
     fn an_attempt_that_never_gets_there_fails_with_a_reason() {
         let mut cfg = BridgeConfig::default().reset;
         cfg.attempt_timeout = 0.1;
-        let model = ResetModel { k: PlantConfig::default().model.coefficients(), mass: (0.0, 0.0), catch_gains: [0.0; 4], balance_gains: [0.0; 4] };
+        let model =
+            ResetModel { k: PlantConfig::default().model.coefficients(), mass: (0.0, 0.0), catch_gains: [0.0; 4], balance_gains: [0.0; 4] };
         let mut r = Reset::new(&cfg, 0.002, &model, [0.0; 4]);
         let x = ResetInput { beta: 1.0, beta_dot: 3.0, ..Default::default() };
         for _ in 0..100 {

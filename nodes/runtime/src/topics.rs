@@ -86,7 +86,12 @@ pub fn graph_of_rigs(namespaces: &[String]) -> Vec<TopicSpec> {
     let namespaces = if namespaces.is_empty() { &root[..] } else { namespaces };
     let mut out: Vec<TopicSpec> = graph().into_iter().filter(|t| GLOBAL.contains(&t.name.as_str())).collect();
     for ns in namespaces {
-        out.extend(graph().into_iter().filter(|t| !GLOBAL.contains(&t.name.as_str())).map(|t| TopicSpec::new(&in_namespace(ns, &t.name), t.type_name, t.qos)));
+        out.extend(
+            graph()
+                .into_iter()
+                .filter(|t| !GLOBAL.contains(&t.name.as_str()))
+                .map(|t| TopicSpec::new(&in_namespace(ns, &t.name), t.type_name, t.qos)),
+        );
     }
     out
 }
