@@ -22,6 +22,7 @@ mod on_qube;
 mod qube_cmd;
 mod report;
 mod scenarios;
+mod security_cmd;
 mod train;
 
 use std::process::ExitCode;
@@ -69,6 +70,9 @@ enum Command {
     /// The Qube Servo 2 on the lab PC: `furuta qube check [--motion]`.
     #[command(subcommand)]
     Qube(qube_cmd::QubeCommand),
+    /// DDS security: an SROS2 keystore and enclaves, without sros2.
+    #[command(subcommand)]
+    Security(security_cmd::SecurityCommand),
     /// Benchmarks that print their figures.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -116,6 +120,7 @@ fn main() -> ExitCode {
         Command::Bag(command) => bag::run(command),
         Command::Report(args) => report::run(args),
         Command::Qube(command) => qube_cmd::run(command),
+        Command::Security(command) => security_cmd::run(command),
         Command::Bench(BenchCommand::Sim(args)) => bench_sim::run(args),
         Command::Bench(BenchCommand::Bag(args)) => bench_bag::run(args),
         Command::Bench(BenchCommand::Mobo(args)) => bench_mobo::run(args),

@@ -336,6 +336,11 @@ fn train_distributed(
     dds.ready_timeout = std::time::Duration::from_secs(30);
     let topics = topics::graph_of_rigs(training.rig_namespaces());
     dds.wildcard_topics = Some(topics.clone());
+    // Secured, this process is the enclave of what it runs (the rig watch is the optimizer's).
+    let mut kinds = vec!["optimizer"];
+    kinds.extend(recording.then_some("recorder"));
+    kinds.extend(viewer.is_some().then_some("viewer"));
+    dds.enclave = Some(furuta_dds::security::default_enclave("/", &kinds));
     let mut exec = DdsExecutor::new(dds.clone())?;
     exec.add(training.optimizer_node())?;
     if let Some(recorder) = training.recorder_node(&topics)? {

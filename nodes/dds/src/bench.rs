@@ -11,7 +11,6 @@
 //! Both spawn peers with the program given (the `furuta` binary with `node`, or this crate's
 //! `furuta-dds-node`), on their own domain, loopback only.
 
-use std::net::Ipv4Addr;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -20,10 +19,10 @@ use furuta_msgs::{EpisodeRequest, Message, QubeCommand, QubeState, RosMessage};
 use furuta_runtime::{Context, Interface, Node, NodeError, TopicSpec, topics};
 use mio::{Events, Interest, Poll, Token};
 use ros2_client::{Context as RosContext, NodeName, NodeOptions};
-use rustdds::{DomainParticipantBuilder, DomainParticipantStatusEvent, StatusEvented};
+use rustdds::{DomainParticipantStatusEvent, StatusEvented};
 
 use crate::transport::{Reader, Writer};
-use crate::{DdsError, DdsOptions, DiscoveryRange, Ready, qos, run_nodes};
+use crate::{DdsError, DdsOptions, Ready, qos, run_nodes};
 
 /// The node kind `furuta node` runs as the raw pong peer.
 pub const RAW_PONG: &str = "__raw_pong";
@@ -132,11 +131,7 @@ impl Drop for Peers {
 }
 
 fn participant(opts: &DdsOptions) -> Result<rustdds::DomainParticipant, DdsError> {
-    let mut b = DomainParticipantBuilder::new(opts.domain_id);
-    if opts.discovery == DiscoveryRange::Localhost {
-        b = b.with_only_networks([Ipv4Addr::LOCALHOST]);
-    }
-    b.build().map_err(|e| DdsError::Setup(format!("participant: {e:?}")))
+    opts.participant()
 }
 
 /// The raw pong peer: answer every ping until SIGINT/SIGTERM (or 120 s).
@@ -314,7 +309,7 @@ pub fn run(opts: &DdsBenchOptions) -> Result<DdsBenchReport, DdsError> {
     // Raw ping-pong.
     let raw_domain = opts.domain_id;
     let mut peers = Peers(vec![Peers::spawn(&opts.program, &opts.program_args, RAW_PONG, &[], raw_domain)?]);
-    let (raw_rate, lat) = raw_ping(&DdsOptions::localhost(raw_domain), opts.round_trips)?;
+    let (raw_rate, lat) = raw_ping(&DdsOptions { security: crate::security::SecurityEnv::from_env(), ..DdsOptions::localhost(raw_domain) }, opts.round_trips)?;
     peers.stop(Duration::from_secs(3));
 
     // Lockstep: the controller in a child process; the plant here, with the driver that requests
@@ -335,7 +330,7 @@ pub fn run(opts: &DdsBenchOptions) -> Result<DdsBenchReport, DdsError> {
         finished: None,
         report: report.clone(),
     };
-    let mut dds = DdsOptions::localhost(domain);
+    let mut dds = DdsOptions { security: crate::security::SecurityEnv::from_env(), ..DdsOptions::localhost(domain) };
     dds.ready = vec![
         Ready::Subscribers { topic: topics::EPISODE_REQUEST.into(), count: 2 },
         Ready::Subscribers { topic: topics::STATE.into(), count: 2 },

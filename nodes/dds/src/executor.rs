@@ -1,7 +1,6 @@
 //! The distributed executor: nodes of one process on a DDS participant (see the crate docs).
 
 use std::collections::{BTreeSet, HashMap, VecDeque};
-use std::net::Ipv4Addr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -12,10 +11,10 @@ use furuta_runtime::ticker::Ticker;
 use furuta_runtime::{ALL_TOPICS, Context, Interface, Node, NodeError, Qos, topics};
 use mio::{Events, Interest, Poll, Token, Waker};
 use ros2_client::{Context as RosContext, Gid, NodeName};
-use rustdds::{DomainParticipant, DomainParticipantBuilder, GUID, RTPSEntity};
+use rustdds::{DomainParticipant, GUID, RTPSEntity};
 use tracing::{debug, info, warn};
 
-use crate::options::{DdsOptions, DiscoveryRange, Ready};
+use crate::options::{DdsOptions, Ready};
 use crate::params::NodeParameters;
 use crate::transport::{Reader, Writer};
 use crate::{DdsError, qos};
@@ -363,12 +362,7 @@ impl DdsExecutor {
             self.topics[t].subscribe = true;
         }
 
-        let mut builder = DomainParticipantBuilder::new(self.opts.domain_id);
-        if self.opts.discovery == DiscoveryRange::Localhost {
-            builder = builder.with_only_networks([Ipv4Addr::LOCALHOST]);
-        }
-        let participant =
-            builder.build().map_err(|e| DdsError::Setup(format!("DDS participant on domain {}: {e:?}", self.opts.domain_id)))?;
+        let participant = self.opts.participant()?;
         let own_guid = participant.guid();
         let own_gid_prefix = prefix_of(Gid::from(participant.guid()));
         // The participant's status events go to ros2-client's Spinners (parameter services): the

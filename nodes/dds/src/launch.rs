@@ -67,6 +67,7 @@ use furuta_runtime::topics;
 use furuta_viewer::{ViewerConfig, ViewerNode};
 
 use crate::params::{Check, NodeParameters};
+use crate::keystore::{Access, Grant};
 use crate::rosargs::RosArgs;
 use crate::{DdsError, DdsExecutor, DdsOptions, DdsStats, Ready};
 
@@ -287,22 +288,86 @@ struct NodeKind {
     /// Its ROS parameters: which may change while it runs and why the others may not; `None`: it
     /// declares none (module [`crate::params`]).
     parameters: fn(&NodeOptions) -> ParameterRule,
+    /// The topics it may publish and subscribe in a secured graph: what `furuta security
+    /// create-enclave` grants it (a superset of its interface in every mode, checked by a test).
+    access: Access,
 }
 
 /// The nodes `furuta node` can start, in the order usage messages name them.
 const KINDS: &[NodeKind] = &[
-    NodeKind { name: "plant", build: build_plant, check: check_plant, parameters: plant_parameters },
+    NodeKind {
+        name: "plant",
+        build: build_plant,
+        check: check_plant,
+        parameters: plant_parameters,
+        // With the law in its own loop (`loop:=local`) it publishes the command it applies, for
+        // the record; with `loop:=dds` it takes the controller's.
+        access: Access {
+            publishes: &[topics::STATE, topics::COMMAND, topics::JOINT_STATES, topics::TF, topics::ROBOT_DESCRIPTION, topics::CLOCK],
+            subscribes: &[topics::EPISODE_REQUEST, topics::COMMAND],
+        },
+    },
     NodeKind {
         name: "controller",
         build: build_controller,
         check: |c, o| build_controller(c, o).map(drop),
         parameters: controller_parameters,
+        access: Access { publishes: &[topics::COMMAND], subscribes: &[topics::EPISODE_REQUEST, topics::STATE] },
     },
-    NodeKind { name: "evaluator", build: build_evaluator, check: |c, o| build_evaluator(c, o).map(drop), parameters: run_fixed_parameters },
-    NodeKind { name: "optimizer", build: build_optimizer, check: check_optimizer, parameters: run_fixed_parameters },
-    NodeKind { name: "recorder", build: build_recorder, check: check_recorder, parameters: |_| None },
-    NodeKind { name: "viewer", build: build_viewer, check: check_viewer, parameters: viewer_parameters },
+    NodeKind {
+        name: "evaluator",
+        build: build_evaluator,
+        check: |c, o| build_evaluator(c, o).map(drop),
+        parameters: run_fixed_parameters,
+        access: Access {
+            publishes: &[topics::EPISODE_REQUEST, topics::EPISODE_RESULT, topics::EVALUATION],
+            subscribes: &[topics::STATE, topics::COMMAND, topics::CANDIDATE],
+        },
+    },
+    NodeKind {
+        name: "optimizer",
+        build: build_optimizer,
+        check: check_optimizer,
+        parameters: run_fixed_parameters,
+        // Every rig's candidates and evaluations, and what the rig watch hears of them.
+        access: Access {
+            publishes: &["*/optimizer/candidate", topics::PARETO_FRONT],
+            subscribes: &["*/optimizer/candidate", "*/evaluator/evaluation", "*/episode/request", "*/episode/result"],
+        },
+    },
+    NodeKind {
+        name: "recorder",
+        build: build_recorder,
+        check: check_recorder,
+        parameters: |_| None,
+        access: Access { publishes: &[], subscribes: &["*"] },
+    },
+    NodeKind {
+        name: "viewer",
+        build: build_viewer,
+        check: check_viewer,
+        parameters: viewer_parameters,
+        access: Access { publishes: &[], subscribes: &["*"] },
+    },
 ];
+
+/// What an enclave named after node kinds may do: its last part is one kind or several joined by
+/// `_` (`/rig1/plant_evaluator`, as [`crate::security::default_enclave`] names a process).
+pub fn grant_of_enclave(enclave: &str) -> Result<Grant, LaunchError> {
+    let last = enclave.rsplit('/').next().unwrap_or_default();
+    let kinds = last
+        .split('_')
+        .map(|k| kind_of(k).map(|kind| (kind.name, kind.access)))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|_| {
+            LaunchError::Usage(format!(
+                "enclave {enclave}: `{last}` names no node kind ({}) nor several joined by _ (e.g. plant_evaluator); \
+                 --allow-all grants every topic instead, as sros2's default policy",
+                node_kinds().join(", ")
+            ))
+        })?;
+    Ok(Grant::Nodes(kinds))
+}
 
 /// The names of the node kinds, as usage messages list them.
 pub fn node_kinds() -> Vec<&'static str> {
@@ -656,6 +721,9 @@ fn parse<S: AsRef<str>>(spec: &str, args: &[S], base: DdsOptions) -> Result<Pars
     if let Some(name) = &ros.node_name {
         options.node_names = HashMap::from([(kinds[0].clone(), name.clone())]);
     }
+    // Secured, the process is its own enclave unless told another: the permissions of what it runs.
+    let kind_names: Vec<&str> = kinds.iter().map(String::as_str).collect();
+    options.enclave = Some(ros.enclave.clone().unwrap_or_else(|| crate::security::default_enclave(&node_options.namespace, &kind_names)));
     options.use_sim_time = node_options.use_sim_time;
     Ok(Parsed { kinds, configs, node_options, options })
 }
@@ -846,5 +914,56 @@ mod tests {
             let line = err.one_line();
             assert!(line.contains(needle) && !line.contains('\n'), "{spec} {args:?}: {line}");
         }
+    }
+
+    /// fnmatch with `*` only, as DDS Security matches permission topics (an independent matcher).
+    fn matches(pattern: &str, name: &str) -> bool {
+        match pattern.split_once('*') {
+            None => pattern == name,
+            Some((head, tail)) => {
+                name.starts_with(head) && (head.len()..=name.len()).any(|i| name.is_char_boundary(i) && matches(tail, &name[i..]))
+            }
+        }
+    }
+
+    /// Every topic a node publishes or subscribes, in every mode the graph runs it in, is one its
+    /// kind's grant allows (in the process's namespace): a secured node is never refused its own.
+    #[test]
+    fn each_kind_is_granted_every_topic_of_its_interface_in_each_mode() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("run").display().to_string();
+        let bag = |n: &str| format!("bag:={}", tmp.path().join(n).display());
+        let cases: Vec<(&str, Vec<String>)> = vec![
+            ("plant", vec![]),
+            ("plant", vec!["-p".into(), "timing:=realtime".into()]),
+            ("plant", vec!["-p".into(), "timing:=realtime".into(), "-p".into(), "loop:=dds".into()]),
+            ("plant+evaluator", vec!["-r".into(), "__ns:=/rig2".into(), "-p".into(), "timing:=realtime".into()]),
+            ("controller", vec!["-r".into(), "__ns:=/rig1".into()]),
+            ("evaluator", vec![]),
+            ("optimizer", vec!["-p".into(), format!("out:={out}"), "-p".into(), "rigs:=[/rig1, /rig2]".into()]),
+            ("optimizer+recorder", vec!["-p".into(), format!("out:={out}2"), "-p".into(), bag("bag")]),
+        ];
+        for (spec, extra) in cases {
+            let mut args = vec!["--ros-args".to_string()];
+            args.extend(extra);
+            let p = prep(spec, &args.iter().map(String::as_str).collect::<Vec<_>>()).unwrap_or_else(|e| panic!("{spec}: {e}"));
+            let enclave = p.options.enclave.clone().unwrap();
+            let namespace = enclave.rsplit_once('/').map_or("", |(ns, _)| ns);
+            let (publishes, subscribes) = grant_of_enclave(&enclave).unwrap().topics(namespace);
+            for node in &p.nodes {
+                let interface = node.interface();
+                for (specs, granted, what) in [(&interface.publishes, &publishes, "publish"), (&interface.subscribes, &subscribes, "subscribe")] {
+                    for t in specs.iter().filter(|t| t.name != furuta_runtime::ALL_TOPICS) {
+                        let dds = format!("rt{}", p.options.resolve(&t.name));
+                        assert!(granted.iter().any(|g| matches(g, &dds)), "{spec} {args:?} ({enclave}) may not {what} {dds}: {granted:?}");
+                    }
+                }
+            }
+        }
+        assert!(matches("rt/*/optimizer/candidate", "rt/rig1/optimizer/candidate") && !matches("rt/*/optimizer/candidate", "rt/optimizer/candidate"));
+        assert_eq!(prep("plant+evaluator", &["--ros-args", "-r", "__ns:=/rig2"]).unwrap().options.enclave.as_deref(), Some("/rig2/plant_evaluator"));
+        assert_eq!(prep("plant", &["--ros-args", "--enclave", "/lab/qube"]).unwrap().options.enclave.as_deref(), Some("/lab/qube"));
+        let err = grant_of_enclave("/rig1/qube_bridge").unwrap_err().to_string();
+        assert!(err.contains("`qube_bridge` names no node kind") && err.contains("--allow-all"), "{err}");
     }
 }

@@ -80,10 +80,12 @@
 //! # Network
 //! [`DiscoveryRange::Localhost`] (the default, and what every test uses) restricts the participant
 //! to 127.0.0.1 (`with_only_networks`); [`DdsOptions::from_env`] reads `ROS_DOMAIN_ID`,
-//! `ROS_AUTOMATIC_DISCOVERY_RANGE` and `ROS_LOCALHOST_ONLY`.
+//! `ROS_AUTOMATIC_DISCOVERY_RANGE` and `ROS_LOCALHOST_ONLY`, and the `ROS_SECURITY_*` variables
+//! that secure the participant with a keystore's enclave ([`security`], [`keystore`]).
 
 pub mod bench;
 mod executor;
+pub mod keystore;
 pub mod launch;
 mod options;
 pub mod params;
@@ -91,6 +93,7 @@ pub mod player;
 pub mod qos;
 pub mod rosargs;
 pub mod rosout;
+pub mod security;
 mod transport;
 
 pub use executor::{DdsExecutor, DdsStats, StopHandle, run_nodes};

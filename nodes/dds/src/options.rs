@@ -6,6 +6,7 @@ use std::time::Duration;
 use furuta_runtime::topics;
 
 use crate::DdsError;
+use crate::security::SecurityEnv;
 
 /// Which interfaces the participant uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -98,6 +99,11 @@ pub struct DdsOptions {
     /// The request/reply mapping of the parameter services: what the ROS 2 installation that calls
     /// them speaks (`RMW_IMPLEMENTATION`, see [`Self::from_env`]).
     pub service_mapping: ros2_client::ServiceMapping,
+    /// The `ROS_SECURITY_*` variables ([`crate::security`]).
+    pub security: SecurityEnv,
+    /// The process's enclave (`--ros-args --enclave`); `None`: the default of whoever creates the
+    /// participant ([`crate::security::default_enclave`] for `furuta node`, `/` otherwise).
+    pub enclave: Option<String>,
 }
 
 impl Default for DdsOptions {
@@ -124,6 +130,8 @@ impl DdsOptions {
             linger: Duration::from_millis(100),
             max_duration: None,
             service_mapping: ros2_client::ServiceMapping::Enhanced,
+            security: SecurityEnv::default(),
+            enclave: None,
         }
     }
 
@@ -163,7 +171,19 @@ impl DdsOptions {
             Some("rmw_cyclonedds_cpp") => ros2_client::ServiceMapping::Cyclone,
             _ => ros2_client::ServiceMapping::Enhanced,
         };
-        Ok(Self { domain_id, discovery, service_mapping, ..Self::localhost(domain_id) })
+        let security = SecurityEnv::from_vars(&var);
+        Ok(Self { domain_id, discovery, service_mapping, security, ..Self::localhost(domain_id) })
+    }
+
+    /// This process's participant: on the domain, in the discovery range, secured with its
+    /// enclave's files when `ROS_SECURITY_ENABLE=true` ([`crate::security`]).
+    pub fn participant(&self) -> Result<rustdds::DomainParticipant, DdsError> {
+        let enclave = self.enclave.as_deref().unwrap_or("/");
+        let dir = self.security.enclave_dir(enclave)?;
+        if let Some(dir) = &dir {
+            tracing::info!(enclave = %dir.display(), "DDS security on");
+        }
+        crate::security::participant(self.domain_id, self.discovery, dir.as_deref())
     }
 
     /// The graph's name for a node's topic.

@@ -6,7 +6,6 @@
 //! reads ahead through the bag's indexes (the bag reader is blocking file I/O) into a bounded queue.
 
 use std::collections::BTreeMap;
-use std::net::Ipv4Addr;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -16,12 +15,11 @@ use furuta_msgs::{Clock, Message, RosMessage, Time};
 use furuta_recorder::{BagReader, ReadFilter, TopicFilter, qos_from_yaml};
 use furuta_runtime::topics;
 use ros2_client::{Context as RosContext, NodeName, NodeOptions};
-use rustdds::{DomainParticipantBuilder, RTPSEntity};
+use rustdds::RTPSEntity;
 use tokio::sync::mpsc;
 use tokio::time::Instant;
 use tracing::{info, warn};
 
-use crate::options::DiscoveryRange;
 use crate::transport::{MAPPED_TYPES, Writer};
 use crate::{DdsError, DdsOptions, qos};
 
@@ -104,11 +102,11 @@ pub fn play(bag: &Path, opts: &PlayOptions) -> Result<PlayReport, DdsError> {
     let reader = BagReader::open(bag).map_err(|e| DdsError::Usage(e.to_string()))?;
     let info = furuta_recorder::info(bag).map_err(|e| DdsError::Usage(e.to_string()))?;
 
-    let mut builder = DomainParticipantBuilder::new(opts.dds.domain_id);
-    if opts.dds.discovery == DiscoveryRange::Localhost {
-        builder = builder.with_only_networks([Ipv4Addr::LOCALHOST]);
-    }
-    let participant = builder.build().map_err(|e| DdsError::Setup(format!("DDS participant on domain {}: {e:?}", opts.dds.domain_id)))?;
+    // A secured player is the enclave /player unless told another (`furuta security create-enclave
+    // KEYSTORE /player --allow-all`: it publishes whatever the bag holds).
+    let mut dds = opts.dds.clone();
+    dds.enclave.get_or_insert_with(|| "/player".into());
+    let participant = dds.participant()?;
     let context = RosContext::from_domain_participant(participant).map_err(|e| DdsError::Setup(format!("ROS context: {e:?}")))?;
     let node_name = NodeName::new(&opts.dds.namespace, "furuta_player").map_err(|e| DdsError::Usage(format!("node name: {e:?}")))?;
     let mut node = context
@@ -536,7 +534,7 @@ mod tests {
     /// how many subscriptions it had (a participant alone on a domain of its own, loopback).
     #[test]
     fn waiting_for_subscribers_that_never_come_names_the_topics() {
-        let participant = DomainParticipantBuilder::new(207).with_only_networks([Ipv4Addr::LOCALHOST]).build().unwrap();
+        let participant = rustdds::DomainParticipantBuilder::new(207).with_only_networks([std::net::Ipv4Addr::LOCALHOST]).build().unwrap();
         let mut opts = options(1.0, None, false);
         opts.wait_for_subscribers = 1;
         opts.wait_timeout = Duration::from_millis(200);

@@ -1,6 +1,6 @@
 //! ROS 2 command-line arguments (`--ros-args … [--]`), the subset the graph uses: `-r __node:=NAME`,
-//! `-r __ns:=/NS`, `-r from:=to`, `-p name:=value`, `--params-file FILE` (long forms `--remap`,
-//! `--param` too). `--log-level` and `--enable-/--disable-*` flags are accepted and ignored (logs
+//! `-r __ns:=/NS`, `-r from:=to`, `-p name:=value`, `--params-file FILE`, `--enclave NAME` (long
+//! forms `--remap`, `--param`, short `-e` too). `--log-level` and `--enable-/--disable-*` flags are accepted and ignored (logs
 //! follow `RUST_LOG`). ros2-client parses none of this.
 
 use std::path::PathBuf;
@@ -21,6 +21,8 @@ pub struct RosArgs {
     /// `-p` assignments, `name:=value`, in order.
     pub params: Vec<String>,
     pub params_files: Vec<PathBuf>,
+    /// `--enclave`: the DDS security enclave of the process ([`crate::security`]).
+    pub enclave: Option<String>,
 }
 
 impl RosArgs {
@@ -54,11 +56,16 @@ impl RosArgs {
                     out.params.push(assignment);
                 }
                 "--params-file" => out.params_files.push(PathBuf::from(value(arg)?)),
+                "-e" | "--enclave" => {
+                    let enclave = value(arg)?;
+                    crate::security::check_enclave_name(&enclave)?;
+                    out.enclave = Some(enclave);
+                }
                 "--log-level" => {
                     value(arg)?;
                 }
                 flag if flag.starts_with("--enable-") || flag.starts_with("--disable-") => {}
-                other => return usage(format!("unsupported ROS argument `{other}` (supported: -r, -p, --params-file, --log-level)")),
+                other => return usage(format!("unsupported ROS argument `{other}` (supported: -r, -p, --params-file, --enclave, --log-level)")),
             }
         }
         // Remap targets and sources are resolved against the namespace only once it is known.
@@ -131,9 +138,12 @@ mod tests {
             "x.yaml",
             "--log-level",
             "debug",
+            "--enclave",
+            "/lab/plant",
             "--",
         ])
         .unwrap();
+        assert_eq!(a.enclave.as_deref(), Some("/lab/plant"));
         assert_eq!(a.node_name.as_deref(), Some("plant_a"));
         assert_eq!(a.namespace.as_deref(), Some("/lab"));
         assert_eq!(a.remap, vec![("/qube/state".into(), "/sim/state".into()), ("/lab/qube/command".into(), "/lab/cmd".into())]);
@@ -150,6 +160,8 @@ mod tests {
             &["--ros-args", "-r", "x"],
             &["--ros-args", "-x"],
             &["--ros-args", "-r", "__node:=9x"],
+            &["--ros-args", "--enclave", "lab/plant"],
+            &["--ros-args", "-e"],
             &["--ros-args", "-p"],
         ] {
             let err = RosArgs::parse(bad).unwrap_err();
