@@ -337,6 +337,11 @@ fn train_distributed(
     dds.ready_timeout = std::time::Duration::from_secs(30);
     let topics = topics::graph_of_rigs(training.rig_namespaces());
     dds.wildcard_topics = Some(topics.clone());
+    // Secured, this process is the enclave of what it runs (the rig watch is the optimizer's).
+    let mut kinds = vec!["optimizer"];
+    kinds.extend(recording.then_some("recorder"));
+    kinds.extend(viewer.is_some().then_some("viewer"));
+    dds.enclave = Some(furuta_dds::security::default_enclave("/", &kinds));
     let mut exec = DdsExecutor::new(dds.clone())?;
     exec.add(training.optimizer_node())?;
     if let Some(recorder) = training.recorder_node(&topics)? {
@@ -353,6 +358,12 @@ fn train_distributed(
     }
 
     let plan = simulation_processes(&training, args, dds.domain_id);
+    // Secured, every process's enclave must be in the keystore (Enforce): one error naming the
+    // first missing, before any process starts.
+    let enclaves = plan.nodes.iter().map(|p| format!("/{}", p.name.trim_start_matches('/').replace('+', "_")));
+    for enclave in dds.enclave.clone().into_iter().chain(enclaves) {
+        dds.security.enclave_dir(&enclave).map_err(|e| input_error(e.to_string()))?;
+    }
     let exe = std::env::current_exe()?;
     let mut supervisor = Supervisor::start(&plan, |_| exe.clone())?;
     // With one rig, a node process that ends, cleanly or not, stops the run (its evaluation cannot

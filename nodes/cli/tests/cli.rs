@@ -217,26 +217,60 @@ fn bag_commands_work_from_a_bag_and_name_bad_input() {
     }
 }
 
-/// A lab whose ROS 2 graph is secured (SROS2's `ROS_SECURITY_*`) must not get an unsecured furuta
-/// participant where it enforces security: the node and the distributed training refuse before
-/// anything starts (no node process is spawned, no run directory written), in one line, exit 2.
+/// Enforced DDS security without its files is refused before anything starts, in one line with
+/// exit 2: no keystore (nothing at all is written), or a keystore without a process's enclave (no
+/// node process is started; the error names the enclave and the command that makes it).
 #[test]
-fn enforced_ros_security_is_refused_in_one_line_before_anything_starts() {
+fn enforced_ros_security_without_a_keystore_or_an_enclave_is_one_line_before_anything_starts() {
     let out = temp("secured-run");
-    let runs: [Vec<&str>; 2] =
-        [vec!["node", "plant"], vec!["train", "--distributed", "--iterations", "1", "--domain-id", "137", "--out", out.to_str().unwrap()]];
-    for args in runs {
-        let o = Command::new(env!("CARGO_BIN_EXE_furuta"))
-            .args(&args)
-            .env("ROS_SECURITY_ENABLE", "true")
-            .env("ROS_SECURITY_STRATEGY", "Enforce")
-            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-            .output()
-            .unwrap();
+    let keystore = temp("ks");
+    let run = |args: &[&str], keystore: Option<&std::path::Path>| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_furuta"));
+        c.args(args).env("ROS_SECURITY_ENABLE", "true").env("ROS_SECURITY_STRATEGY", "Enforce").env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
+        match keystore {
+            Some(k) => c.env("ROS_SECURITY_KEYSTORE", k),
+            None => c.env_remove("ROS_SECURITY_KEYSTORE"),
+        };
+        c.output().unwrap()
+    };
+    let train = ["train", "--distributed", "--iterations", "1", "--domain-id", "137", "--out", out.to_str().unwrap()];
+    for args in [&["node", "plant"][..], &train] {
+        let o = run(args, None);
         let err = stderr(&o);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
         assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
-        assert!(err.contains("ROS_SECURITY_STRATEGY=Enforce") && err.contains("does not start"), "{args:?}: {err}");
+        assert!(err.contains("Enforce") && err.contains("ROS_SECURITY_KEYSTORE is not set"), "{args:?}: {err}");
     }
     assert!(!out.exists(), "the refused training wrote {}", out.display());
+
+    let made = furuta(&["security", "create-keystore", keystore.to_str().unwrap(), "--domain-id", "137"]);
+    assert!(made.status.success(), "{}", stderr(&made));
+    let made = furuta(&["security", "create-enclave", keystore.to_str().unwrap(), "/optimizer_recorder", "--domain-id", "137"]);
+    assert!(made.status.success(), "{}", stderr(&made));
+    let o = run(&train, Some(&keystore));
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("no enclave /plant") && err.contains("furuta security create-enclave"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    let o = run(&["node", "controller", "--ros-args", "--enclave", "/nowhere"], Some(&keystore));
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("no enclave /nowhere"), "{}", stderr(&o));
+}
+
+/// `furuta security create-enclave` grants a process the topics of the node kinds its name says,
+/// and refuses a name that says none, naming the kinds and `--allow-all`.
+#[test]
+fn an_enclave_is_granted_by_its_node_kinds_or_refused_by_name() {
+    let keystore = temp("ks");
+    assert!(furuta(&["security", "create-keystore", keystore.to_str().unwrap()]).status.success());
+    let o = furuta(&["security", "create-enclave", keystore.to_str().unwrap(), "/rig1/plant_evaluator", "/lab/qube_bridge"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("`qube_bridge` names no node kind") && stderr(&o).contains("--allow-all"), "{}", stderr(&o));
+    let xml = std::fs::read_to_string(keystore.join("enclaves/rig1/plant_evaluator/permissions.xml")).unwrap();
+    let (publishes, subscribes) = xml.split_once("<subscribe>").unwrap();
+    for t in ["rt/rig1/qube/state", "rt/rig1/evaluator/evaluation", "rt/rig1/episode/request"] {
+        assert!(publishes.contains(&format!("<topic>{t}</topic>")), "{t}: {xml}");
+    }
+    assert!(subscribes.contains("<topic>rt/rig1/optimizer/candidate</topic>") && !publishes.contains("optimizer/candidate"), "{xml}");
+    assert!(!xml.contains("rt/rig2/") && !xml.contains("<topic>rt/*</topic>"), "{xml}");
 }

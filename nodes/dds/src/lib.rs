@@ -80,11 +80,12 @@
 //! # Network
 //! [`DiscoveryRange::Localhost`] (the default, and what every test uses) restricts the participant
 //! to 127.0.0.1 (`with_only_networks`); [`DdsOptions::from_env`] reads `ROS_DOMAIN_ID`,
-//! `ROS_AUTOMATIC_DISCOVERY_RANGE` and `ROS_LOCALHOST_ONLY`, and `ROS_SECURITY_ENABLE` /
-//! `ROS_SECURITY_STRATEGY`, which this build honours by refusing or warning ([`security`]).
+//! `ROS_AUTOMATIC_DISCOVERY_RANGE` and `ROS_LOCALHOST_ONLY`, and the `ROS_SECURITY_*` variables
+//! that secure the participant with a keystore's enclave ([`security`], [`keystore`]).
 
 pub mod bench;
 mod executor;
+pub mod keystore;
 pub mod launch;
 mod options;
 pub mod params;

@@ -99,8 +99,11 @@ pub struct DdsOptions {
     /// The request/reply mapping of the parameter services: what the ROS 2 installation that calls
     /// them speaks (`RMW_IMPLEMENTATION`, see [`Self::from_env`]).
     pub service_mapping: ros2_client::ServiceMapping,
-    /// `ROS_SECURITY_ENABLE` / `ROS_SECURITY_STRATEGY` ([`crate::security`]).
+    /// The `ROS_SECURITY_*` variables ([`crate::security`]).
     pub security: SecurityEnv,
+    /// The process's enclave (`--ros-args --enclave`); `None`: the default of whoever creates the
+    /// participant ([`crate::security::default_enclave`] for `furuta node`, `/` otherwise).
+    pub enclave: Option<String>,
 }
 
 impl Default for DdsOptions {
@@ -128,6 +131,7 @@ impl DdsOptions {
             max_duration: None,
             service_mapping: ros2_client::ServiceMapping::Enhanced,
             security: SecurityEnv::default(),
+            enclave: None,
         }
     }
 
@@ -168,22 +172,21 @@ impl DdsOptions {
             _ => ros2_client::ServiceMapping::Enhanced,
         };
         let security = SecurityEnv::from_vars(&var);
-        // Refused before anything starts (a training spawns its node processes first).
         if let Some(refusal) = security.refusal() {
             return Err(refusal);
         }
         Ok(Self { domain_id, discovery, service_mapping, security, ..Self::localhost(domain_id) })
     }
 
-    /// This process's participant: on the domain and in the discovery range, once the security
-    /// environment allows it to start ([`SecurityEnv::check`]).
+    /// This process's participant: on the domain, in the discovery range, secured with its
+    /// enclave's files when `ROS_SECURITY_ENABLE=true` ([`crate::security`]).
     pub fn participant(&self) -> Result<rustdds::DomainParticipant, DdsError> {
-        self.security.check()?;
-        let mut builder = rustdds::DomainParticipantBuilder::new(self.domain_id);
-        if self.discovery == DiscoveryRange::Localhost {
-            builder = builder.with_only_networks([std::net::Ipv4Addr::LOCALHOST]);
+        let enclave = self.enclave.as_deref().unwrap_or("/");
+        let dir = self.security.enclave_dir(enclave)?;
+        if let Some(dir) = &dir {
+            tracing::info!(enclave = %dir.display(), "DDS security on");
         }
-        builder.build().map_err(|e| DdsError::Setup(format!("DDS participant on domain {}: {e:?}", self.domain_id)))
+        crate::security::participant(self.domain_id, self.discovery, dir.as_deref())
     }
 
     /// The graph's name for a node's topic.
@@ -213,9 +216,6 @@ mod tests {
         assert_eq!(o.service_mapping, ros2_client::ServiceMapping::Enhanced);
         let o = DdsOptions::from_vars(vars(&[("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp")])).unwrap();
         assert_eq!(o.service_mapping, ros2_client::ServiceMapping::Cyclone);
-        let err = DdsOptions::from_vars(vars(&[("ROS_SECURITY_ENABLE", "true"), ("ROS_SECURITY_STRATEGY", "Enforce")])).unwrap_err();
-        assert!(err.to_string().contains("does not start"), "{err}");
-        assert!(DdsOptions::from_vars(vars(&[("ROS_SECURITY_ENABLE", "true")])).unwrap().security.enabled);
     }
 }
 
@@ -253,19 +253,10 @@ mod interface_table {
                 let flags: Vec<&str> = l["flags"].as_array().unwrap().iter().map(|f| f.as_str().unwrap()).collect();
                 let nets = l["addr_info"]
                     .as_array()
-                    .map(|a| {
-                        a.iter().map(|n| (n["local"].as_str().unwrap().parse().unwrap(), n["prefixlen"].as_u64().unwrap() as u8)).collect()
-                    })
+                    .map(|a| a.iter().map(|n| (n["local"].as_str().unwrap().parse().unwrap(), n["prefixlen"].as_u64().unwrap() as u8)).collect())
                     .unwrap_or_default();
                 let mtu = l["mtu"].as_u64().map(|m| m as u32);
-                (
-                    l["ifindex"].as_u64().unwrap() as u32,
-                    l["ifname"].as_str().unwrap().to_string(),
-                    mtu,
-                    flags.contains(&"LOOPBACK"),
-                    flags.contains(&"MULTICAST"),
-                    nets,
-                )
+                (l["ifindex"].as_u64().unwrap() as u32, l["ifname"].as_str().unwrap().to_string(), mtu, flags.contains(&"LOOPBACK"), flags.contains(&"MULTICAST"), nets)
             })
             .collect();
         Some(rows)

@@ -102,7 +102,11 @@ pub fn play(bag: &Path, opts: &PlayOptions) -> Result<PlayReport, DdsError> {
     let reader = BagReader::open(bag).map_err(|e| DdsError::Usage(e.to_string()))?;
     let info = furuta_recorder::info(bag).map_err(|e| DdsError::Usage(e.to_string()))?;
 
-    let participant = opts.dds.participant()?;
+    // A secured player is the enclave /player unless told another (`furuta security create-enclave
+    // KEYSTORE /player --allow-all`: it publishes whatever the bag holds).
+    let mut dds = opts.dds.clone();
+    dds.enclave.get_or_insert_with(|| "/player".into());
+    let participant = dds.participant()?;
     let context = RosContext::from_domain_participant(participant).map_err(|e| DdsError::Setup(format!("ROS context: {e:?}")))?;
     let node_name = NodeName::new(&opts.dds.namespace, "furuta_player").map_err(|e| DdsError::Usage(format!("node name: {e:?}")))?;
     let mut node = context
