@@ -7,6 +7,7 @@ mod cli;
 mod distributed;
 mod experiment;
 mod launch;
+mod security;
 mod train_kill;
 
 /// Every test file of this directory is a module here or its own `[[test]]` in Cargo.toml
