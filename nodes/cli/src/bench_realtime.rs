@@ -187,7 +187,8 @@ pub fn run(args: &BenchRealtimeArgs) -> anyhow::Result<()> {
         all.extend(extra.iter().flat_map(|p| ["-p".to_string(), p.clone()]));
         all
     };
-    let base = DdsOptions::localhost(args.domain);
+    // Secured where the environment says so (ROS_SECURITY_*), as the nodes it starts are.
+    let base = DdsOptions { security: furuta_dds::security::SecurityEnv::from_env(), ..DdsOptions::localhost(args.domain) };
     let soak = Rc::new(RefCell::new(Soak { period_ns: 1e9 / configs.plant.sample_rate_hz, ..Soak::default() }));
     let source = Rc::new(RefCell::new(CandidateSource::new(&[gains], "bench")));
     let (spec, supervisor) = match args.inner_loop {

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use clap::{Args, Subcommand};
-use furuta_dds::keystore::{self, Grant};
+use furuta_dds::keystore::{self, Domains, Grant};
 
 use crate::common::input_error;
 
@@ -24,9 +24,10 @@ pub enum SecurityCommand {
 pub struct KeystoreArgs {
     /// The keystore directory (ROS_SECURITY_KEYSTORE).
     pub dir: PathBuf,
-    /// The DDS domain the governance covers (default: ROS_DOMAIN_ID, else 0), as sros2.
-    #[arg(long)]
-    pub domain_id: Option<u16>,
+    /// The DDS domain the governance covers, D or a range D1-D2 (default: ROS_DOMAIN_ID, else 0,
+    /// as sros2).
+    #[arg(long, value_name = "D[-D2]")]
+    pub domain_id: Option<String>,
 }
 
 #[derive(Debug, Args)]
@@ -40,15 +41,16 @@ pub struct EnclaveArgs {
     /// `ros2` CLI enclaves or benchmarks, not for a node that drives a motor.
     #[arg(long)]
     pub allow_all: bool,
-    /// The DDS domain the permissions cover (default: ROS_DOMAIN_ID, else 0), as sros2.
-    #[arg(long)]
-    pub domain_id: Option<u16>,
+    /// The DDS domain the permissions cover, D or a range D1-D2 (default: ROS_DOMAIN_ID, else 0,
+    /// as sros2).
+    #[arg(long, value_name = "D[-D2]")]
+    pub domain_id: Option<String>,
 }
 
-fn domain(given: Option<u16>) -> anyhow::Result<u16> {
+fn domain(given: Option<&str>) -> anyhow::Result<Domains> {
     match given {
-        Some(d) => Ok(d),
-        None => Ok(furuta_dds::DdsOptions::from_env().map_err(|e| input_error(e.to_string()))?.domain_id),
+        Some(d) => Domains::parse(d).map_err(dds_error),
+        None => Ok(Domains::one(furuta_dds::DdsOptions::from_env().map_err(|e| input_error(e.to_string()))?.domain_id)),
     }
 }
 
@@ -62,12 +64,12 @@ fn dds_error(e: furuta_dds::DdsError) -> anyhow::Error {
 pub fn run(command: &SecurityCommand) -> anyhow::Result<()> {
     match command {
         SecurityCommand::CreateKeystore(args) => {
-            let domain = domain(args.domain_id)?;
+            let domain = domain(args.domain_id.as_deref())?;
             keystore::create_keystore(&args.dir, domain).map_err(dds_error)?;
             println!("keystore {} (domain {domain}): CA in public/ and private/, governance in enclaves/", args.dir.display());
         }
         SecurityCommand::CreateEnclave(args) => {
-            let domain = domain(args.domain_id)?;
+            let domain = domain(args.domain_id.as_deref())?;
             for enclave in &args.enclaves {
                 let grant = if args.allow_all {
                     Grant::AllowAll

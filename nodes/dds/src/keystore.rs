@@ -203,14 +203,55 @@ fn symlink(target: &str, link: &Path) -> Result<(), DdsError> {
     std::os::unix::fs::symlink(target, link).map_err(io(link))
 }
 
-fn governance(domain: u16) -> String {
+/// The DDS domains a keystore's documents cover: one (sros2 writes `ROS_DOMAIN_ID`'s) or a range.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Domains {
+    pub first: u16,
+    pub last: u16,
+}
+
+impl Domains {
+    pub fn one(domain: u16) -> Self {
+        Self { first: domain, last: domain }
+    }
+
+    /// `D` or `D1-D2` (within ROS 2's 0–232).
+    pub fn parse(text: &str) -> Result<Self, DdsError> {
+        let bad = || DdsError::Usage(format!("domain `{text}`: expected D or D1-D2, within 0-232"));
+        let number = |t: &str| t.trim().parse::<u16>().ok().filter(|d| *d <= 232).ok_or_else(bad);
+        let domains = match text.split_once('-') {
+            None => Self::one(number(text)?),
+            Some((a, b)) => Self { first: number(a)?, last: number(b)? },
+        };
+        if domains.first > domains.last {
+            return Err(bad());
+        }
+        Ok(domains)
+    }
+
+    fn xml(&self, indent: &str) -> String {
+        if self.first == self.last {
+            format!("{indent}<id>{}</id>", self.first)
+        } else {
+            format!("{indent}<id_range>\n{indent}  <min>{}</min>\n{indent}  <max>{}</max>\n{indent}</id_range>", self.first, self.last)
+        }
+    }
+}
+
+impl std::fmt::Display for Domains {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.first == self.last { write!(f, "{}", self.first) } else { write!(f, "{}-{}", self.first, self.last) }
+    }
+}
+
+fn governance(domains: Domains) -> String {
     format!(
         r#"<?xml version="1.0" encoding="UTF-8"?>
 <dds xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://www.omg.org/spec/DDS-SECURITY/20170901/omg_shared_ca_governance.xsd">
   <domain_access_rules>
     <domain_rule>
       <domains>
-        <id>{domain}</id>
+{}
       </domains>
       <allow_unauthenticated_participants>false</allow_unauthenticated_participants>
       <enable_join_access_control>true</enable_join_access_control>
@@ -231,11 +272,12 @@ fn governance(domain: u16) -> String {
     </domain_rule>
   </domain_access_rules>
 </dds>
-"#
+"#,
+        domains.xml("        ")
     )
 }
 
-fn permissions(enclave: &str, domain: u16, publishes: &[String], subscribes: &[String], now: u64) -> String {
+fn permissions(enclave: &str, domains: Domains, publishes: &[String], subscribes: &[String], now: u64) -> String {
     let list = |topics: &[String]| topics.iter().map(|t| format!("            <topic>{t}</topic>\n")).collect::<String>();
     format!(
         r#"<?xml version="1.0" encoding="UTF-8"?>
@@ -249,7 +291,7 @@ fn permissions(enclave: &str, domain: u16, publishes: &[String], subscribes: &[S
       </validity>
       <allow_rule>
         <domains>
-          <id>{domain}</id>
+{}
         </domains>
         <publish>
           <topics>
@@ -267,6 +309,7 @@ fn permissions(enclave: &str, domain: u16, publishes: &[String], subscribes: &[S
 "#,
         iso_utc(now - 86_400),
         iso_utc(not_after(now)),
+        domains.xml("          "),
         list(publishes),
         list(subscribes),
     )
@@ -291,9 +334,9 @@ fn read_ca(keystore: &Path, role: &str) -> Result<(X509, PKey<Private>), DdsErro
     Ok((cert, key))
 }
 
-/// `ros2 security create_keystore DIR`: a new CA and the signed governance for `domain`. Refuses a
+/// `ros2 security create_keystore DIR`: a new CA and the signed governance for `domains`. Refuses a
 /// directory that is a keystore already (its enclaves would no longer verify).
-pub fn create_keystore(dir: &Path, domain: u16) -> Result<(), DdsError> {
+pub fn create_keystore(dir: &Path, domains: Domains) -> Result<(), DdsError> {
     if dir.join("public/ca.cert.pem").exists() || dir.join("enclaves/governance.p7s").exists() {
         return Err(DdsError::Usage(format!("{} is a keystore already (a new CA would orphan its enclaves)", dir.display())));
     }
@@ -311,15 +354,15 @@ pub fn create_keystore(dir: &Path, domain: u16) -> Result<(), DdsError> {
         symlink("ca.cert.pem", &dir.join(format!("public/{role}_ca.cert.pem")))?;
         symlink("ca.key.pem", &dir.join(format!("private/{role}_ca.key.pem")))?;
     }
-    let document = governance(domain);
+    let document = governance(domains);
     write(&dir.join("enclaves/governance.xml"), document.as_bytes())?;
     write(&dir.join("enclaves/governance.p7s"), &sign(document.as_bytes(), &cert, &key)?)
 }
 
 /// `ros2 security create_enclave KEYSTORE NAME`: an identity for `enclave` signed by the keystore's
-/// identity CA, and its permissions on `domain` signed by the permissions CA. As sros2, an existing
+/// identity CA, and its permissions on `domains` signed by the permissions CA. As sros2, an existing
 /// identity is kept and the permissions are rewritten. Returns the enclave's directory.
-pub fn create_enclave(keystore: &Path, enclave: &str, grant: &Grant, domain: u16) -> Result<PathBuf, DdsError> {
+pub fn create_enclave(keystore: &Path, enclave: &str, grant: &Grant, domains: Domains) -> Result<PathBuf, DdsError> {
     check_enclave_name(enclave)?;
     let (identity_ca, identity_key) = read_ca(keystore, "identity")?;
     let (permissions_ca, permissions_key) = read_ca(keystore, "permissions")?;
@@ -343,7 +386,7 @@ pub fn create_enclave(keystore: &Path, enclave: &str, grant: &Grant, domain: u16
     }
     let namespace = enclave.rsplit_once('/').map_or("", |(ns, _)| ns);
     let (publishes, subscribes) = grant.topics(namespace);
-    let document = permissions(enclave, domain, &publishes, &subscribes, now);
+    let document = permissions(enclave, domains, &publishes, &subscribes, now);
     write(&dir.join("permissions.xml"), document.as_bytes())?;
     write(&dir.join("permissions.p7s"), &sign(document.as_bytes(), &permissions_ca, &permissions_key)?)?;
     Ok(dir)
@@ -375,9 +418,9 @@ mod tests {
     fn an_enclave_verifies_with_the_openssl_command_as_sros2_lays_it_out() {
         let tmp = tempfile::tempdir().unwrap();
         let ks = tmp.path().join("ks");
-        create_keystore(&ks, 42).unwrap();
-        assert!(create_keystore(&ks, 42).unwrap_err().to_string().contains("a keystore already"));
-        let dir = create_enclave(&ks, "/rig1/controller", &Grant::Nodes(vec![("controller", CONTROLLER)]), 42).unwrap();
+        create_keystore(&ks, Domains::one(42)).unwrap();
+        assert!(create_keystore(&ks, Domains::one(42)).unwrap_err().to_string().contains("a keystore already"));
+        let dir = create_enclave(&ks, "/rig1/controller", &Grant::Nodes(vec![("controller", CONTROLLER)]), Domains::one(42)).unwrap();
         assert_eq!(dir, ks.join("enclaves/rig1/controller"));
         for f in crate::security::ENCLAVE_FILES {
             assert!(dir.join(f).is_file(), "{f}");
@@ -412,9 +455,15 @@ mod tests {
 
         // A second call keeps the identity and rewrites the permissions.
         let cert = std::fs::read(dir.join("cert.pem")).unwrap();
-        create_enclave(&ks, "/rig1/controller", &Grant::AllowAll, 42).unwrap();
+        create_enclave(&ks, "/rig1/controller", &Grant::AllowAll, Domains::parse("40-42").unwrap()).unwrap();
         assert_eq!(std::fs::read(dir.join("cert.pem")).unwrap(), cert);
-        assert!(std::fs::read_to_string(dir.join("permissions.xml")).unwrap().contains("<topic>rt/*</topic>"));
+        let xml = std::fs::read_to_string(dir.join("permissions.xml")).unwrap();
+        assert!(xml.contains("<topic>rt/*</topic>") && xml.contains("<min>40</min>") && xml.contains("<max>42</max>"), "{xml}");
+        let (ok, out) = openssl(&dir, &["smime", "-verify", "-in", "permissions.p7s", "-CAfile", "permissions_ca.cert.pem", "-text", "-out", "/dev/null"]);
+        assert!(ok, "{out}");
+        for bad in ["233", "5-3", "a", "1-"] {
+            assert!(Domains::parse(bad).is_err(), "{bad}");
+        }
     }
 
     #[test]
@@ -430,10 +479,10 @@ mod tests {
     #[test]
     fn an_enclave_outside_a_keystore_or_with_a_bad_name_is_refused_by_name() {
         let tmp = tempfile::tempdir().unwrap();
-        let err = create_enclave(tmp.path(), "/plant", &Grant::AllowAll, 0).unwrap_err().to_string();
+        let err = create_enclave(tmp.path(), "/plant", &Grant::AllowAll, Domains::one(0)).unwrap_err().to_string();
         assert!(err.contains("is not a keystore") && err.contains("create-keystore"), "{err}");
-        create_keystore(tmp.path(), 0).unwrap();
-        let err = create_enclave(tmp.path(), "plant", &Grant::AllowAll, 0).unwrap_err().to_string();
+        create_keystore(tmp.path(), Domains::one(0)).unwrap();
+        let err = create_enclave(tmp.path(), "plant", &Grant::AllowAll, Domains::one(0)).unwrap_err().to_string();
         assert!(err.contains("enclave `plant`"), "{err}");
     }
 }
