@@ -226,7 +226,10 @@ fn enforced_ros_security_without_a_keystore_or_an_enclave_is_one_line_before_any
     let keystore = temp("ks");
     let run = |args: &[&str], keystore: Option<&std::path::Path>| {
         let mut c = Command::new(env!("CARGO_BIN_EXE_furuta"));
-        c.args(args).env("ROS_SECURITY_ENABLE", "true").env("ROS_SECURITY_STRATEGY", "Enforce").env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
+        c.args(args)
+            .env("ROS_SECURITY_ENABLE", "true")
+            .env("ROS_SECURITY_STRATEGY", "Enforce")
+            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
         match keystore {
             Some(k) => c.env("ROS_SECURITY_KEYSTORE", k),
             None => c.env_remove("ROS_SECURITY_KEYSTORE"),

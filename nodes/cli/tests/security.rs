@@ -60,9 +60,22 @@ fn observations(run: &Path) -> Vec<serde_json::Value> {
 }
 
 fn train(out: &Path, config: &Path) -> Vec<String> {
-    ["train", "--method", "mobo-gm", "--seed", "3", "--quiet", "--iterations", "3", "--config", config.to_str().unwrap(), "--out", out.to_str().unwrap()]
-        .map(String::from)
-        .to_vec()
+    [
+        "train",
+        "--method",
+        "mobo-gm",
+        "--seed",
+        "3",
+        "--quiet",
+        "--iterations",
+        "3",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]
+    .map(String::from)
+    .to_vec()
 }
 
 #[test]

@@ -309,7 +309,10 @@ pub fn run(opts: &DdsBenchOptions) -> Result<DdsBenchReport, DdsError> {
     // Raw ping-pong.
     let raw_domain = opts.domain_id;
     let mut peers = Peers(vec![Peers::spawn(&opts.program, &opts.program_args, RAW_PONG, &[], raw_domain)?]);
-    let (raw_rate, lat) = raw_ping(&DdsOptions { security: crate::security::SecurityEnv::from_env(), ..DdsOptions::localhost(raw_domain) }, opts.round_trips)?;
+    let (raw_rate, lat) = raw_ping(
+        &DdsOptions { security: crate::security::SecurityEnv::from_env(), ..DdsOptions::localhost(raw_domain) },
+        opts.round_trips,
+    )?;
     peers.stop(Duration::from_secs(3));
 
     // Lockstep: the controller in a child process; the plant here, with the driver that requests

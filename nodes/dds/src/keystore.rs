@@ -118,12 +118,7 @@ fn new_key() -> Result<PKey<Private>, DdsError> {
 
 /// A certificate for `key` with the subject CN=`common_name`, signed by `issuer` (self-signed when
 /// `None`, a CA).
-fn certificate(
-    common_name: &str,
-    key: &PKey<Private>,
-    issuer: Option<(&X509, &PKey<Private>)>,
-    now: u64,
-) -> Result<X509, DdsError> {
+fn certificate(common_name: &str, key: &PKey<Private>, issuer: Option<(&X509, &PKey<Private>)>, now: u64) -> Result<X509, DdsError> {
     let f = failed("certificate");
     let mut name = X509NameBuilder::new().map_err(&f)?;
     name.append_entry_by_nid(Nid::COMMONNAME, common_name).map_err(&f)?;
@@ -437,7 +432,8 @@ mod tests {
         assert!(subject.contains("CN = /rig1/controller") && subject.contains("issuer=CN = sros2CA"), "{subject}");
         // Both documents carry the CA's valid signature over exactly the XML beside them.
         for (signed, xml) in [("governance.p7s", "../../governance.xml"), ("permissions.p7s", "permissions.xml")] {
-            let (ok, out) = openssl(&dir, &["smime", "-verify", "-in", signed, "-CAfile", "permissions_ca.cert.pem", "-text", "-out", "/dev/stdout"]);
+            let (ok, out) =
+                openssl(&dir, &["smime", "-verify", "-in", signed, "-CAfile", "permissions_ca.cert.pem", "-text", "-out", "/dev/stdout"]);
             assert!(ok, "{signed}: {out}");
             let original = std::fs::read_to_string(dir.join(xml)).unwrap();
             assert_eq!(out.replace("\r\n", "\n").trim_end_matches("Verification successful\n").trim(), original.trim(), "{signed}");
@@ -459,7 +455,10 @@ mod tests {
         assert_eq!(std::fs::read(dir.join("cert.pem")).unwrap(), cert);
         let xml = std::fs::read_to_string(dir.join("permissions.xml")).unwrap();
         assert!(xml.contains("<topic>rt/*</topic>") && xml.contains("<min>40</min>") && xml.contains("<max>42</max>"), "{xml}");
-        let (ok, out) = openssl(&dir, &["smime", "-verify", "-in", "permissions.p7s", "-CAfile", "permissions_ca.cert.pem", "-text", "-out", "/dev/null"]);
+        let (ok, out) = openssl(
+            &dir,
+            &["smime", "-verify", "-in", "permissions.p7s", "-CAfile", "permissions_ca.cert.pem", "-text", "-out", "/dev/null"],
+        );
         assert!(ok, "{out}");
         for bad in ["233", "5-3", "a", "1-"] {
             assert!(Domains::parse(bad).is_err(), "{bad}");
@@ -471,7 +470,8 @@ mod tests {
         let (p, s) = Grant::Nodes(vec![("optimizer", OPTIMIZER)]).topics("");
         assert!(p.contains(&"rt/optimizer/candidate".into()) && p.contains(&"rt/*/optimizer/candidate".into()), "{p:?}");
         assert!(s.contains(&"rt/*".into()));
-        let (p, _) = Grant::Nodes(vec![("plant", Access { publishes: &[topics::DIAGNOSTICS, topics::STATE], subscribes: &[] })]).topics("/rig3");
+        let (p, _) =
+            Grant::Nodes(vec![("plant", Access { publishes: &[topics::DIAGNOSTICS, topics::STATE], subscribes: &[] })]).topics("/rig3");
         assert!(p.contains(&"rt/diagnostics".into()) && p.contains(&"rt/rig3/qube/state".into()), "{p:?}");
         assert!(!p.iter().any(|t| t == "rt/rig3/diagnostics"), "{p:?}");
     }

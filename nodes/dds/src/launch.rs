@@ -66,8 +66,8 @@ use furuta_runtime::params::ParamSet;
 use furuta_runtime::topics;
 use furuta_viewer::{ViewerConfig, ViewerNode};
 
-use crate::params::{Check, NodeParameters};
 use crate::keystore::{Access, Grant};
+use crate::params::{Check, NodeParameters};
 use crate::rosargs::RosArgs;
 use crate::{DdsError, DdsExecutor, DdsOptions, DdsStats, Ready};
 
@@ -359,17 +359,13 @@ const KINDS: &[NodeKind] = &[
 /// `_` (`/rig1/plant_evaluator`, as [`crate::security::default_enclave`] names a process).
 pub fn grant_of_enclave(enclave: &str) -> Result<Grant, LaunchError> {
     let last = enclave.rsplit('/').next().unwrap_or_default();
-    let kinds = last
-        .split('_')
-        .map(|k| kind_of(k).map(|kind| (kind.name, kind.access)))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|_| {
-            LaunchError::Usage(format!(
-                "enclave {enclave}: `{last}` names no node kind ({}) nor several joined by _ (e.g. plant_evaluator); \
+    let kinds = last.split('_').map(|k| kind_of(k).map(|kind| (kind.name, kind.access))).collect::<Result<Vec<_>, _>>().map_err(|_| {
+        LaunchError::Usage(format!(
+            "enclave {enclave}: `{last}` names no node kind ({}) nor several joined by _ (e.g. plant_evaluator); \
                  --allow-all grants every topic instead, as sros2's default policy",
-                node_kinds().join(", ")
-            ))
-        })?;
+            node_kinds().join(", ")
+        ))
+    })?;
     Ok(Grant::Nodes(kinds))
 }
 
@@ -966,7 +962,9 @@ mod tests {
             let (publishes, subscribes) = grant_of_enclave(&enclave).unwrap().topics(namespace);
             for node in &p.nodes {
                 let interface = node.interface();
-                for (specs, granted, what) in [(&interface.publishes, &publishes, "publish"), (&interface.subscribes, &subscribes, "subscribe")] {
+                for (specs, granted, what) in
+                    [(&interface.publishes, &publishes, "publish"), (&interface.subscribes, &subscribes, "subscribe")]
+                {
                     for t in specs.iter().filter(|t| t.name != furuta_runtime::ALL_TOPICS) {
                         let dds = format!("rt{}", p.options.resolve(&t.name));
                         assert!(granted.iter().any(|g| matches(g, &dds)), "{spec} {args:?} ({enclave}) may not {what} {dds}: {granted:?}");
@@ -974,8 +972,14 @@ mod tests {
                 }
             }
         }
-        assert!(matches("rt/*/optimizer/candidate", "rt/rig1/optimizer/candidate") && !matches("rt/*/optimizer/candidate", "rt/optimizer/candidate"));
-        assert_eq!(prep("plant+evaluator", &["--ros-args", "-r", "__ns:=/rig2"]).unwrap().options.enclave.as_deref(), Some("/rig2/plant_evaluator"));
+        assert!(
+            matches("rt/*/optimizer/candidate", "rt/rig1/optimizer/candidate")
+                && !matches("rt/*/optimizer/candidate", "rt/optimizer/candidate")
+        );
+        assert_eq!(
+            prep("plant+evaluator", &["--ros-args", "-r", "__ns:=/rig2"]).unwrap().options.enclave.as_deref(),
+            Some("/rig2/plant_evaluator")
+        );
         assert_eq!(prep("plant", &["--ros-args", "--enclave", "/lab/qube"]).unwrap().options.enclave.as_deref(), Some("/lab/qube"));
         let err = grant_of_enclave("/rig1/qube_bridge").unwrap_err().to_string();
         assert!(err.contains("`qube_bridge` names no node kind") && err.contains("--allow-all"), "{err}");

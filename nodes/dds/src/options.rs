@@ -253,10 +253,19 @@ mod interface_table {
                 let flags: Vec<&str> = l["flags"].as_array().unwrap().iter().map(|f| f.as_str().unwrap()).collect();
                 let nets = l["addr_info"]
                     .as_array()
-                    .map(|a| a.iter().map(|n| (n["local"].as_str().unwrap().parse().unwrap(), n["prefixlen"].as_u64().unwrap() as u8)).collect())
+                    .map(|a| {
+                        a.iter().map(|n| (n["local"].as_str().unwrap().parse().unwrap(), n["prefixlen"].as_u64().unwrap() as u8)).collect()
+                    })
                     .unwrap_or_default();
                 let mtu = l["mtu"].as_u64().map(|m| m as u32);
-                (l["ifindex"].as_u64().unwrap() as u32, l["ifname"].as_str().unwrap().to_string(), mtu, flags.contains(&"LOOPBACK"), flags.contains(&"MULTICAST"), nets)
+                (
+                    l["ifindex"].as_u64().unwrap() as u32,
+                    l["ifname"].as_str().unwrap().to_string(),
+                    mtu,
+                    flags.contains(&"LOOPBACK"),
+                    flags.contains(&"MULTICAST"),
+                    nets,
+                )
             })
             .collect();
         Some(rows)

@@ -65,7 +65,9 @@ impl RosArgs {
                     value(arg)?;
                 }
                 flag if flag.starts_with("--enable-") || flag.starts_with("--disable-") => {}
-                other => return usage(format!("unsupported ROS argument `{other}` (supported: -r, -p, --params-file, --enclave, --log-level)")),
+                other => {
+                    return usage(format!("unsupported ROS argument `{other}` (supported: -r, -p, --params-file, --enclave, --log-level)"));
+                }
             }
         }
         // Remap targets and sources are resolved against the namespace only once it is known.

@@ -53,7 +53,9 @@ impl SecurityEnv {
     /// one: read with the environment, so that nothing starts.
     pub fn refusal(&self) -> Option<DdsError> {
         (self.enabled && self.enforce && self.keystore.is_none()).then(|| {
-            DdsError::Usage("DDS security (ROS_SECURITY_ENABLE=true, ROS_SECURITY_STRATEGY=Enforce): ROS_SECURITY_KEYSTORE is not set".into())
+            DdsError::Usage(
+                "DDS security (ROS_SECURITY_ENABLE=true, ROS_SECURITY_STRATEGY=Enforce): ROS_SECURITY_KEYSTORE is not set".into(),
+            )
         })
     }
 
@@ -106,9 +108,8 @@ pub fn enclave_path(keystore: &Path, enclave: &str) -> PathBuf {
 /// An enclave name as rcl validates it: absolute, `/`-separated names of letters, digits and `_`,
 /// not starting with a digit.
 pub fn check_enclave_name(enclave: &str) -> Result<(), DdsError> {
-    let valid_part = |p: &str| {
-        !p.is_empty() && p.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') && !p.starts_with(|c: char| c.is_ascii_digit())
-    };
+    let valid_part =
+        |p: &str| !p.is_empty() && p.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') && !p.starts_with(|c: char| c.is_ascii_digit());
     let ok = enclave == "/" || (enclave.starts_with('/') && enclave[1..].split('/').all(valid_part));
     if ok {
         Ok(())
@@ -128,11 +129,7 @@ pub fn default_enclave(namespace: &str, kinds: &[&str]) -> String {
 
 /// The participant of a process: on `domain`, loopback only or not, secured with the files of
 /// `enclave_dir` when given.
-pub fn participant(
-    domain: u16,
-    discovery: DiscoveryRange,
-    enclave_dir: Option<&Path>,
-) -> Result<rustdds::DomainParticipant, DdsError> {
+pub fn participant(domain: u16, discovery: DiscoveryRange, enclave_dir: Option<&Path>) -> Result<rustdds::DomainParticipant, DdsError> {
     let mut builder = rustdds::DomainParticipantBuilder::new(domain);
     if discovery == DiscoveryRange::Localhost {
         builder = builder.with_only_networks([std::net::Ipv4Addr::LOCALHOST]);
