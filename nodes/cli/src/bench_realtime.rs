@@ -24,7 +24,7 @@ use furuta_msgs::{DiagnosticArray, EpisodeResult, Message, QubeCommand, QubeStat
 use furuta_runtime::ticker::percentile;
 use furuta_runtime::{Context, Interface, Node, NodeError, TopicSpec, topics};
 
-use crate::common::{SimArgs, default_lqr};
+use crate::common::{SimArgs, default_lqr, input_error};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Rig {
@@ -189,6 +189,11 @@ pub fn run(args: &BenchRealtimeArgs) -> anyhow::Result<()> {
     };
     // Secured where the environment says so (ROS_SECURITY_*), as the nodes it starts are.
     let base = DdsOptions { security: furuta_dds::security::SecurityEnv::from_env(), ..DdsOptions::localhost(args.domain) };
+    if args.inner_loop == LoopKind::Dds {
+        base.security
+            .refuse_two_loop_readers("--loop dds (the evaluator and the benchmark's tap)")
+            .map_err(|e| input_error(e.to_string()))?;
+    }
     let soak = Rc::new(RefCell::new(Soak { period_ns: 1e9 / configs.plant.sample_rate_hz, ..Soak::default() }));
     let source = Rc::new(RefCell::new(CandidateSource::new(&[gains], "bench")));
     let (spec, supervisor) = match args.inner_loop {

@@ -313,6 +313,9 @@ fn train_distributed(
         dds.domain_id = domain;
     }
     dds.handle_signals = true;
+    if viewer.is_some() {
+        dds.security.refuse_two_loop_readers("--viewer beside the recorder").map_err(|e| input_error(e.to_string()))?;
+    }
     let mut training = Training::prepare(configs, options)?;
     // The optimiser speaks first, and the recorder must hear each rig's loop from its first sample
     // (with no recorder here, nothing here reads the loop: waiting for its writers would never end).

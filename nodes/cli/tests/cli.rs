@@ -277,3 +277,30 @@ fn an_enclave_is_granted_by_its_node_kinds_or_refused_by_name() {
     assert!(subscribes.contains("<topic>rt/rig1/optimizer/candidate</topic>") && !publishes.contains("optimizer/candidate"), "{xml}");
     assert!(!xml.contains("rt/rig2/") && !xml.contains("<topic>rt/*</topic>"), "{xml}");
 }
+
+/// Where a secured stream would stall (two subscribers of the 500 Hz loop in one process), the
+/// command refuses in one line instead (exit 2), before anything starts.
+#[test]
+fn a_secured_process_with_two_loop_subscribers_is_refused_before_it_starts() {
+    let out = temp("viewed");
+    let runs: [Vec<&str>; 2] = [
+        vec!["train", "--distributed", "--iterations", "1", "--domain-id", "147", "--viewer", "18765", "--out", out.to_str().unwrap()],
+        vec!["node", "recorder+viewer", "--ros-args", "-p", "bag:=/nonexistent/bag"],
+    ];
+    for args in runs {
+        let o = Command::new(env!("CARGO_BIN_EXE_furuta"))
+            .args(&args)
+            .env("ROS_SECURITY_ENABLE", "true")
+            .env("ROS_SECURITY_KEYSTORE", temp("no_keystore"))
+            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+            .output()
+            .unwrap();
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains("two subscribers of the 500 Hz loop") && err.lines().filter(|l| l.starts_with("error")).count() == 1,
+            "{args:?}: {err}"
+        );
+    }
+    assert!(!out.exists());
+}

@@ -567,6 +567,16 @@ pub fn prepare<S: AsRef<str>>(spec: &str, args: &[S], base: DdsOptions) -> Resul
         nodes.push(Box::new(watch.watching(&node_options.rigs, node_options.rig_stall_timeout)));
         parameters.push(None);
     }
+    // Secured, each pair of participants authenticates on its own, so the evaluator's readiness
+    // (its own view of plant and controller) no longer implies that the plant and the controller
+    // know each other. A plant that takes its commands from DDS answers no request until it has
+    // discovered its controller's command writer: its state 0 is then matched to the controller
+    // (a volatile sample written before that was lost to it, and the lockstep loop stalled).
+    let commands_over_dds = !node_options.realtime || node_options.inner_loop == InnerLoopOption::Dds;
+    if options.security.enabled && commands_over_dds && kinds.iter().any(|k| k == "plant") {
+        // The node's own name: the executor applies the namespace's remapping.
+        ready.push(Ready::Publishers { topic: topics::COMMAND.into(), count: 1 });
+    }
     options.ready = ready;
     if !node_options.rigs.is_empty() {
         // A recorder or a viewer of several rigs reads every rig's topics.
@@ -700,6 +710,9 @@ fn parse<S: AsRef<str>>(spec: &str, args: &[S], base: DdsOptions) -> Result<Pars
     let configs = Configs::from_params(params)?;
 
     let mut options = base;
+    if ["recorder", "viewer"].iter().all(|k| kinds.iter().any(|n| n == k)) {
+        options.security.refuse_two_loop_readers("recorder+viewer")?;
+    }
     options.remap = ros.remap.iter().cloned().collect();
     if let Some(ns) = ros.namespace.as_deref().filter(|ns| *ns != "/") {
         options.namespace = ns.to_string();

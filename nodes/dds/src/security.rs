@@ -59,6 +59,19 @@ impl SecurityEnv {
         })
     }
 
+    /// Refuses, when secured, a process with two subscribers of the 500 Hz loop (`what` names
+    /// them): RustDDS's security plugins stall such a stream once its writer's reliable window
+    /// fills (third_party/rustdds/PATCHED.md, "Still open").
+    pub fn refuse_two_loop_readers(&self, what: &str) -> Result<(), DdsError> {
+        if self.enabled {
+            return Err(DdsError::Usage(format!(
+                "{what} with DDS security (ROS_SECURITY_ENABLE=true): two subscribers of the 500 Hz loop in one process stall \
+                 a secured stream; run them in two processes"
+            )));
+        }
+        Ok(())
+    }
+
     /// The enclave directory of a participant whose enclave is `enclave` (unless overridden), or
     /// `None` for an unsecured one: security off, or permissive with something missing (logged).
     pub fn enclave_dir(&self, enclave: &str) -> Result<Option<PathBuf>, DdsError> {
