@@ -20,6 +20,23 @@ impl Time {
         self.sec as i64 * 1_000_000_000 + self.nanosec as i64
     }
 
+    /// The UTC calendar date and time of `secs` seconds since the Unix epoch: (year, month 1–12,
+    /// day 1–31, hour, minute, second), by Howard Hinnant's civil_from_days.
+    pub fn utc_civil(secs: u64) -> (i64, u32, u32, u32, u32, u32) {
+        let days = (secs / 86_400) as i64;
+        let rem = (secs % 86_400) as u32;
+        let z = days + 719_468;
+        let era = z.div_euclid(146_097);
+        let doe = z.rem_euclid(146_097);
+        let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+        let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+        let mp = (5 * doy + 2) / 153;
+        let day = (doy - (153 * mp + 2) / 5 + 1) as u32;
+        let month = (if mp < 10 { mp + 3 } else { mp - 9 }) as u32;
+        let year = yoe + era * 400 + i64::from(month <= 2);
+        (year, month, day, rem / 3600, rem % 3600 / 60, rem % 60)
+    }
+
     pub fn as_secs_f64(&self) -> f64 {
         self.sec as f64 + self.nanosec as f64 * 1e-9
     }

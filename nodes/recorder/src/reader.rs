@@ -538,21 +538,9 @@ fn human_size(b: u64) -> String {
 
 /// `Mon dd yyyy hh:mm:ss.nnnnnnnnn` in UTC, as `ros2 bag info` prints (it uses local time).
 fn utc_date(ns: u64) -> String {
-    let secs = ns / 1_000_000_000;
-    let days = (secs / 86_400) as i64;
-    let rem = secs % 86_400;
-    // Howard Hinnant's civil_from_days.
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
+    let (y, m, d, hour, minute, second) = furuta_msgs::Time::utc_civil(ns / 1_000_000_000);
     const MON: [&str; 12] = ["Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec"];
-    format!("{} {d:>2} {y} {:02}:{:02}:{:02}.{:09}", MON[(m - 1) as usize], rem / 3600, rem % 3600 / 60, rem % 60, ns % 1_000_000_000)
+    format!("{} {d:>2} {y} {hour:02}:{minute:02}:{second:02}.{:09}", MON[(m - 1) as usize], ns % 1_000_000_000)
 }
 
 #[cfg(test)]
