@@ -23,13 +23,14 @@ if ! cmp -s tests/js/package-lock.json tests/js/node_modules/.furuta-installed-l
     cp tests/js/package-lock.json tests/js/node_modules/.furuta-installed-lock
 fi
 
-# RustDDS's DDS Security plugins link the system's OpenSSL (openssl-sys finds it with pkg-config):
-# Debian's libssl-dev and pkg-config, installed once where they are missing.
-if ! pkg-config --exists openssl 2>/dev/null; then
+# RustDDS's DDS Security plugins link the system's OpenSSL (openssl-sys finds it with pkg-config),
+# and the keystore tests check what `furuta security` writes with the openssl command: Debian's
+# libssl-dev, pkg-config and openssl, installed once where they are missing.
+if ! pkg-config --exists openssl 2>/dev/null || ! command -v openssl >/dev/null; then
     sudo_if_needed=""
     [ "$(id -u)" -eq 0 ] || sudo_if_needed="sudo"
     $sudo_if_needed apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive $sudo_if_needed apt-get install -y -qq libssl-dev pkg-config >/dev/null
+    DEBIAN_FRONTEND=noninteractive $sudo_if_needed apt-get install -y -qq libssl-dev pkg-config openssl >/dev/null
 fi
 
 # cargo-nextest comes with this machine's toolchain; where it does not, it is installed once.
