@@ -1,5 +1,6 @@
-"""A Cyclone DDS participant without security keys on a graph's domain: for SECONDS it lists the
-publications it discovers and publishes a command (6 V) on `/qube/command` every 10 ms, then prints
+"""A Cyclone DDS participant without security keys on a graph's domain: for SECONDS, and for at
+least 200 commands however slow the machine, it lists the publications it discovers and publishes a
+command (6 V) on `/qube/command` every 10 ms, then prints
 one JSON line: the participants it saw, the topics of the publications it discovered (its own left
 out), whether any subscription matched its command writer, and how many commands it wrote.
 
@@ -27,7 +28,7 @@ def main():
     writer = DataWriter(dp, Topic(dp, "rt/qube/command", QubeCommand), qos=qos(100))
     seen_participants, topics, matched, sent = set(), set(), False, 0
     end = time.monotonic() + seconds
-    while time.monotonic() < end:
+    while time.monotonic() < end or sent < 200:
         writer.write(QubeCommand(stamp=Time(sec=0, nanosec=0), episode_id=0, step=sent, voltage=6.0))
         sent += 1
         for p in participants.take(N=64):

@@ -34,12 +34,13 @@ fn furuta() -> Command {
     c
 }
 
-fn observations(run: &Path) -> Vec<serde_json::Value> {
+/// The observations in a run's checkpoint (none while it has none).
+pub(super) fn observations(run: &Path) -> Vec<serde_json::Value> {
     let text = std::fs::read_to_string(run.join("checkpoint.json")).unwrap_or_default();
     serde_json::from_str::<serde_json::Value>(&text).ok().and_then(|v| v["observations"].as_array().cloned()).unwrap_or_default()
 }
 
-fn train_args(config: &Path, out: &Path, iterations: u32) -> Vec<String> {
+pub(super) fn train_args(config: &Path, out: &Path, iterations: u32) -> Vec<String> {
     [
         "train",
         "--method",

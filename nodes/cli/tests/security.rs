@@ -11,6 +11,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use super::distributed::{observations, train_args};
+
 const SMALL: &str = include_str!("../../../tests/fixtures/small.yaml");
 
 thread_local! {
@@ -54,40 +56,16 @@ fn keystore(name: &str, domain: u16, enclaves: &[&str]) -> PathBuf {
     ks
 }
 
-fn observations(run: &Path) -> Vec<serde_json::Value> {
-    let text = std::fs::read_to_string(run.join("checkpoint.json")).unwrap_or_default();
-    serde_json::from_str::<serde_json::Value>(&text).ok().and_then(|v| v["observations"].as_array().cloned()).unwrap_or_default()
-}
-
-fn train(out: &Path, config: &Path) -> Vec<String> {
-    [
-        "train",
-        "--method",
-        "mobo-gm",
-        "--seed",
-        "3",
-        "--quiet",
-        "--iterations",
-        "3",
-        "--config",
-        config.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]
-    .map(String::from)
-    .to_vec()
-}
-
 #[test]
 fn a_secured_distributed_training_equals_the_composed_one() {
     let config = dir("cfg.yaml");
     std::fs::write(&config, SMALL).unwrap();
     let composed = dir("composed");
-    assert!(unsecured(furuta()).args(train(&composed, &config)).stdout(Stdio::null()).status().unwrap().success());
+    assert!(unsecured(furuta()).args(train_args(&config, &composed, 3)).stdout(Stdio::null()).status().unwrap().success());
     // The enclaves a one-rig lockstep training's processes use by default.
     let ks = keystore("ks", 143, &["/optimizer_recorder", "/plant", "/controller", "/evaluator"]);
     let run = dir("secured");
-    let out = secured(furuta(), &ks).args(train(&run, &config)).args(["--distributed", "--domain-id", "143"]).output().unwrap();
+    let out = secured(furuta(), &ks).args(train_args(&config, &run, 3)).args(["--distributed", "--domain-id", "143"]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let expected = observations(&composed);
     assert_eq!(expected.len(), 6);
@@ -149,7 +127,7 @@ fn plant_beside_an_intruder(command: Command, bag: &Path, domain: u16) -> (serde
     sigint(&plant.0);
     let started = Instant::now();
     while plant.0.try_wait().unwrap().is_none() {
-        assert!(started.elapsed() < Duration::from_secs(30), "the plant's process did not stop on SIGINT");
+        assert!(started.elapsed() < Duration::from_secs(120), "no progress: the plant's process did not stop on SIGINT");
         std::thread::sleep(Duration::from_millis(20));
     }
     let mut stderr = String::new();
