@@ -40,6 +40,14 @@ pub struct BenchMoboArgs {
     /// `fit.refit_every_point_below`).
     #[arg(long)]
     pub refit_every_point_below: Option<usize>,
+    /// With several rigs, how a suggestion takes the points still out into account: believer |
+    /// fantasies (default: the shipped `acquisition.pending`).
+    #[arg(long, value_parser = ["believer", "fantasies"])]
+    pub pending: Option<String>,
+    /// Posterior draws at the pending points for `--pending fantasies` (default: the shipped
+    /// `acquisition.fantasies`).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub fantasies: Option<u32>,
     /// One JSON object per evaluation instead of text.
     #[arg(long)]
     pub json: bool,
@@ -61,18 +69,28 @@ pub fn run(args: &BenchMoboArgs) -> anyhow::Result<()> {
                 args.refit_every_point_below.unwrap_or(shipped.refit_every_point_below),
             )
         }),
+        pending: (args.pending.is_some() || args.fantasies.is_some()).then(|| {
+            let shipped = furuta_optimizer::AcquisitionConfig::default();
+            let strategy = match args.pending.as_deref() {
+                Some("fantasies") => furuta_optimizer::PendingStrategy::Fantasies,
+                Some(_) => furuta_optimizer::PendingStrategy::Believer,
+                None => shipped.pending,
+            };
+            (strategy, args.fantasies.map_or(shipped.fantasies, |n| n as usize))
+        }),
     };
     let json = args.json;
     if !json {
         println!(
-            "# {} method={} model={} seed={} init={} iters={} rigs={}",
+            "# {} method={} model={} seed={} init={} iters={} rigs={} pending={:?}",
             opts.problem.name(),
             args.method,
             args.model,
             args.seed,
             args.init,
             args.iters,
-            args.rigs
+            args.rigs,
+            opts.pending
         );
         println!("# eval  hypervolume   fit_s    acq_s");
     }

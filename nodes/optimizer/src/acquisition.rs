@@ -230,7 +230,7 @@ fn chain_marginal(p: &PredictionGrad, dmu: &[f64], ds: &[f64], s: &[f64], d: usi
 }
 
 /// Cholesky of a small posterior covariance, with a jitter if it is not quite PD.
-fn cov_cholesky(cov: &[f64], m: usize) -> DMatrix<f64> {
+pub(crate) fn cov_cholesky(cov: &[f64], m: usize) -> DMatrix<f64> {
     let c = DMatrix::from_row_slice(m, m, cov);
     let scale = (0..m).map(|j| c[(j, j)].abs()).fold(0.0, f64::max).max(1e-300);
     for rel in [0.0, 1e-12, 1e-9, 1e-6] {
@@ -264,13 +264,25 @@ impl Default for AcqOptOptions {
 
 /// Maximise the acquisition over [0, 1]^d: Sobol screening, then L-BFGS-B on ln α from
 /// the best few (log space evens out EHVI's range of magnitudes). Returns (x, α(x)).
-pub fn optimize_acquisition(model: &Surrogate, acq: &Acquisition, dim: usize, opts: &AcqOptOptions, seed: u64) -> (Vec<f64>, f64) {
+///
+/// α is the mean over `parts`, each a model with its acquisition: one part for the ordinary
+/// suggestion, one per fantasy when points are pending (the fantasies share the posterior
+/// variance and differ in their means and fronts).
+pub fn optimize_acquisition(parts: &[(&Surrogate, &Acquisition)], dim: usize, opts: &AcqOptOptions, seed: u64) -> (Vec<f64>, f64) {
+    assert!(!parts.is_empty(), "an acquisition needs a model");
+    let weight = 1.0 / parts.len() as f64;
+    let value = |x: &[f64]| parts.iter().map(|(m, a)| a.value(&m.predict(x))).sum::<f64>() * weight;
     let sob = Sobol::scrambled(dim, seed).expect("input dimension within Sobol dimensions");
     let cands = sob.points(0, opts.raw_samples.max(1));
     let mut vals: Vec<(f64, usize)> = Vec::with_capacity(cands.len());
     for (chunk_i, chunk) in cands.chunks(256).enumerate() {
-        for (k, p) in model.predict_batch(chunk).iter().enumerate() {
-            let v = acq.value(p);
+        let mut sums = vec![0.0; chunk.len()];
+        for (model, acq) in parts {
+            for (s, p) in sums.iter_mut().zip(model.predict_batch(chunk)) {
+                *s += acq.value(&p) * weight;
+            }
+        }
+        for (k, v) in sums.into_iter().enumerate() {
             vals.push((if v.is_finite() { v } else { f64::NEG_INFINITY }, chunk_i * 256 + k));
         }
     }
@@ -285,7 +297,12 @@ pub fn optimize_acquisition(model: &Surrogate, acq: &Acquisition, dim: usize, op
         }
         let r = minimize_box(
             |x| {
-                let (v, g) = acq.value_grad(&model.predict_grad(x));
+                let (mut v, mut g) = (0.0, vec![0.0; dim]);
+                for (model, acq) in parts {
+                    let (vp, gp) = acq.value_grad(&model.predict_grad(x));
+                    v += vp * weight;
+                    g.iter_mut().zip(gp).for_each(|(gi, gpi)| *gi += gpi * weight);
+                }
                 if v > 1e-300 && v.is_finite() { Some((-v.ln(), g.iter().map(|gi| -gi / v).collect())) } else { None }
             },
             &cands[i],
@@ -294,7 +311,7 @@ pub fn optimize_acquisition(model: &Surrogate, acq: &Acquisition, dim: usize, op
             &lopts,
         );
         if let Some(r) = r {
-            let v = acq.value(&model.predict(&r.x));
+            let v = value(&r.x);
             if v > best.1 {
                 best = (r.x, v);
             }

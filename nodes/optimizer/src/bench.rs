@@ -4,7 +4,7 @@
 //! BoTorch's problems are minimised; here every objective is negated (maximised) with
 //! the reference point negated too, and each output is standardised before the GP fit.
 
-use crate::config::{Method, OptimizerConfig, Scalarization};
+use crate::config::{Method, OptimizerConfig, PendingStrategy, Scalarization};
 use crate::error::{OptError, Result};
 use crate::model::ModelKind;
 use crate::optimizer::Optimizer;
@@ -65,6 +65,9 @@ pub struct BenchOptions {
     /// The hyperparameter refit schedule (`fit.refit_every`, `fit.refit_every_point_below`);
     /// `None`: the shipped default.
     pub refit: Option<(usize, usize)>,
+    /// How suggestions take the pending points into account, and with how many fantasies;
+    /// `None`: the shipped default.
+    pub pending: Option<(PendingStrategy, usize)>,
 }
 
 /// One line of output per evaluation.
@@ -123,6 +126,10 @@ pub fn bench_config(o: &BenchOptions) -> OptimizerConfig {
         ..OptimizerConfig::default()
     };
     c.acquisition.correlated = o.method == BenchMethod::EhiCorrelated;
+    if let Some((strategy, fantasies)) = o.pending {
+        c.acquisition.pending = strategy;
+        c.acquisition.fantasies = fantasies;
+    }
     if let Some((every, below)) = o.refit {
         c.fit.refit_every = every;
         c.fit.refit_every_point_below = below;
@@ -199,6 +206,7 @@ mod tests {
             model: ModelKind::Icm,
             rigs: 1,
             refit: None,
+            pending: None,
         };
         let mut lines = vec![];
         let s = run(&o, |r| lines.push(serde_json::to_value(r).unwrap())).unwrap();

@@ -62,6 +62,18 @@ impl Default for FitConfig {
     }
 }
 
+/// How a suggestion takes the candidates still out on other rigs into account.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PendingStrategy {
+    /// The Kriging believer (Ginsbourger et al. 2010): each pending point scores the posterior
+    /// mean; one conditioned model.
+    Believer,
+    /// Fantasised outcomes (the X_pending of BoTorch's qEHVI): the acquisition is averaged over
+    /// `fantasies` joint posterior draws at the pending points, each conditioned on.
+    Fantasies,
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AcquisitionConfig {
@@ -72,12 +84,24 @@ pub struct AcquisitionConfig {
     pub raw_samples: usize,
     pub num_restarts: usize,
     pub max_iters: usize,
+    /// Candidates pending on other rigs (several rigs at once).
+    pub pending: PendingStrategy,
+    /// Posterior draws at the pending points, for `pending: fantasies`.
+    pub fantasies: usize,
 }
 
 impl Default for AcquisitionConfig {
     fn default() -> Self {
         let a = AcqOptOptions::default();
-        Self { correlated: false, qmc_samples: 128, raw_samples: a.raw_samples, num_restarts: a.num_restarts, max_iters: a.max_iters }
+        Self {
+            correlated: false,
+            qmc_samples: 128,
+            raw_samples: a.raw_samples,
+            num_restarts: a.num_restarts,
+            max_iters: a.max_iters,
+            pending: PendingStrategy::Believer,
+            fantasies: 16,
+        }
     }
 }
 
@@ -195,8 +219,8 @@ impl OptimizerConfig {
         if self.method == Method::Mobo && self.objectives < 2 {
             return bad("method mobo needs at least two objectives".into());
         }
-        if self.fit.refine == 0 || self.fit.refit_every == 0 || self.acquisition.raw_samples == 0 {
-            return bad("fit.refine, fit.refit_every and acquisition.raw_samples must be at least 1".into());
+        if self.fit.refine == 0 || self.fit.refit_every == 0 || self.acquisition.raw_samples == 0 || self.acquisition.fantasies == 0 {
+            return bad("fit.refine, fit.refit_every, acquisition.raw_samples and acquisition.fantasies must be at least 1".into());
         }
         Ok(())
     }

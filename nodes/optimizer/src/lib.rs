@@ -22,7 +22,7 @@ pub mod problems;
 pub mod sobol;
 pub mod special;
 
-pub use config::{AbandonedConfig, AcquisitionConfig, FitConfig, Method, OptimizerConfig, Scalarization};
+pub use config::{AbandonedConfig, AcquisitionConfig, FitConfig, Method, OptimizerConfig, PendingStrategy, Scalarization};
 pub use error::{OptError, Result};
 pub use model::ModelKind;
 pub use optimizer::{IterTiming, Optimizer, OptimizerState};

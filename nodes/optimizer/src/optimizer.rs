@@ -2,14 +2,15 @@
 //! (serde), so a run can be checkpointed and resumed bit for bit: the random numbers of
 //! each step are derived from (seed, number of observations), never carried as a stream.
 
-use crate::acquisition::{AcqOptOptions, Acquisition, optimize_acquisition};
-use crate::config::{Method, OptimizerConfig, Scalarization};
+use crate::acquisition::{AcqOptOptions, Acquisition, cov_cholesky, optimize_acquisition};
+use crate::config::{Method, OptimizerConfig, PendingStrategy, Scalarization};
 use crate::error::{OptError, Result};
 use crate::gp::{FitOptions, Gp, GpParams, GpSpec};
 use crate::model::{ModelKind, Surrogate, SurrogateSpec};
 use crate::pareto::ParetoFront;
 use crate::sobol::Sobol;
 use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -194,35 +195,40 @@ impl Optimizer {
                 m
             }
         };
-        // The Kriging believer: the pending points with the posterior mean as their outcome.
-        let believed = if pending.is_empty() {
-            None
-        } else {
-            let xp: Vec<Vec<f64>> = pending.iter().map(|t| self.to_unit(t)).collect();
+        // The candidates out on other rigs: models conditioned on outcomes there, each with the
+        // objective values its acquisition's front is made of (data and those outcomes).
+        let xp: Vec<Vec<f64>> = pending.iter().map(|t| self.to_unit(t)).collect();
+        let conditioned: Vec<(Surrogate, Vec<Vec<f64>>)> = if xp.is_empty() {
+            vec![]
+        } else if c.acquisition.pending == PendingStrategy::Believer {
+            // The Kriging believer: the posterior mean as their outcome.
             let beliefs: Vec<Vec<f64>> = model.predict_batch(&xp).into_iter().map(|p| p.mean).collect();
-            let conditioned = model.with_data(&xp, &beliefs)?;
-            let y: Vec<Vec<f64>> = targets.iter().chain(&beliefs).cloned().collect();
-            Some((conditioned, y))
+            vec![(model.with_data(&xp, &beliefs)?, targets.iter().chain(&beliefs).cloned().collect())]
+        } else {
+            let mut rng = Pcg64::seed_from_u64(mix(c.seed, step, 4));
+            (0..c.acquisition.fantasies).map(|_| fantasy(&model, &xp, &targets, &mut rng)).collect::<Result<_>>()?
         };
         let fit_s = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
-        let (acq_model, acq_targets) = match &believed {
-            Some((m, y)) => (m, y),
-            None => (&model, &targets),
-        };
-        let acq = match c.method {
+        let acquisition = |y: &[Vec<f64>]| match c.method {
             Method::Mobo if c.acquisition.correlated => {
-                Acquisition::ehvi_correlated(acq_targets, &c.reference_point, c.acquisition.qmc_samples, mix(c.seed, step, 2))
+                Acquisition::ehvi_correlated(y, &c.reference_point, c.acquisition.qmc_samples, mix(c.seed, step, 2))
             }
-            Method::Mobo => Acquisition::ehvi(acq_targets, &c.reference_point),
-            _ => Acquisition::ei(acq_targets.iter().map(|r| r[0]).fold(f64::NEG_INFINITY, f64::max)),
+            Method::Mobo => Acquisition::ehvi(y, &c.reference_point),
+            _ => Acquisition::ei(y.iter().map(|r| r[0]).fold(f64::NEG_INFINITY, f64::max)),
         };
+        let acqs: Vec<(&Surrogate, Acquisition)> = if conditioned.is_empty() {
+            vec![(&model, acquisition(&targets))]
+        } else {
+            conditioned.iter().map(|(m, y)| (m, acquisition(y))).collect()
+        };
+        let parts: Vec<(&Surrogate, &Acquisition)> = acqs.iter().map(|(m, a)| (*m, a)).collect();
         let aopts = AcqOptOptions {
             raw_samples: c.acquisition.raw_samples,
             num_restarts: c.acquisition.num_restarts,
             max_iters: c.acquisition.max_iters,
         };
-        let (u, _) = optimize_acquisition(acq_model, &acq, dim, &aopts, mix(c.seed, step, 3));
+        let (u, _) = optimize_acquisition(&parts, dim, &aopts, mix(c.seed, step, 3));
         self.timing = IterTiming { fit_s, acq_s: t1.elapsed().as_secs_f64() };
         self.model = Some((n, model));
         Ok(self.to_box(&u))
@@ -239,6 +245,23 @@ impl Optimizer {
         let f = self.front();
         f.knee.map(|k| (f.inputs[k].clone(), f.values[k].clone()))
     }
+}
+
+/// One fantasy of the pending points' outcomes: a joint posterior draw, taken point by point
+/// (each drawn from the model conditioned on the draws before it, which is the joint), and the
+/// model conditioned on all of them. Latent draws: the noise is the model's floor.
+fn fantasy<R: Rng>(model: &Surrogate, xp: &[Vec<f64>], targets: &[Vec<f64>], rng: &mut R) -> Result<(Surrogate, Vec<Vec<f64>>)> {
+    let mut m = model.clone();
+    let mut y = targets.to_vec();
+    for x in xp {
+        let p = m.predict(x);
+        let l = cov_cholesky(&p.cov, p.mean.len());
+        let z: Vec<f64> = (0..p.mean.len()).map(|_| rng.sample(StandardNormal)).collect();
+        let draw: Vec<f64> = (0..p.mean.len()).map(|j| p.mean[j] + (0..=j).map(|k| l[(j, k)] * z[k]).sum::<f64>()).collect();
+        m = m.with_data(std::slice::from_ref(x), std::slice::from_ref(&draw))?;
+        y.push(draw);
+    }
+    Ok((m, y))
 }
 
 fn condition(spec: &SurrogateSpec, x: &[Vec<f64>], y: &[Vec<f64>], params: &[GpParams]) -> Result<Surrogate> {
@@ -423,6 +446,76 @@ mod tests {
         assert_eq!(o.suggest_with_pending(&batch[..2]).unwrap(), batch[2], "deterministic");
         assert!(matches!(o.suggest_with_pending(&[vec![0.0]]), Err(OptError::Dimension { .. })));
         assert!(matches!(o.suggest_with_pending(&[vec![f64::NAN, 0.0]]), Err(OptError::NonFinite { .. })));
+    }
+
+    /// The fantasies are joint posterior draws at the pending points. Over 4,000 of them, the draws
+    /// at one point have the model's posterior mean and variance there (Monte Carlo against the
+    /// closed form: means within 4 standard errors, variances within 10 %, 4.5 of theirs), and a
+    /// second pending point at the same place, drawn given the first, follows it (correlation
+    /// above 0.99: the two differ by no more than the model's noise).
+    #[test]
+    fn fantasies_are_draws_of_the_joint_posterior_at_the_pending_points() {
+        let mut o = Optimizer::new(small_config(Method::Mobo)).unwrap();
+        for _ in 0..8 {
+            let t = o.suggest().unwrap();
+            o.observe(&t, &objective(&t)).unwrap();
+        }
+        let spec = SurrogateSpec { kind: ModelKind::Icm, dim: 2, outputs: 2, rank: 1, min_noise_var: 1e-6 };
+        let mut rng = Pcg64::seed_from_u64(7);
+        let (model, _, _) = Surrogate::fit(&spec, &o.state.x, &o.state.y, None, &mut rng, &FitOptions::default()).unwrap();
+        let at = vec![0.35, 0.8];
+        let p = model.predict(&at);
+        let n = 4000;
+        let draws: Vec<(Vec<f64>, Vec<f64>)> = (0..n)
+            .map(|_| {
+                let (_, y) = fantasy(&model, &[at.clone(), at.clone()], &o.state.y, &mut rng).unwrap();
+                assert_eq!(y.len(), 10, "the data and the two fantasised outcomes");
+                (y[8].clone(), y[9].clone())
+            })
+            .collect();
+        for j in 0..2 {
+            let first: Vec<f64> = draws.iter().map(|d| d.0[j]).collect();
+            let second: Vec<f64> = draws.iter().map(|d| d.1[j]).collect();
+            let mean = first.iter().sum::<f64>() / n as f64;
+            let var = first.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+            let (mu, v) = (p.mean[j], p.cov[j * 2 + j]);
+            assert!(v > 0.0);
+            assert!((mean - mu).abs() < 4.0 * (v / n as f64).sqrt(), "output {j}: mean {mean} against the posterior's {mu}");
+            assert!((var / v - 1.0).abs() < 0.1, "output {j}: variance {var} against the posterior's {v}");
+            let m2 = second.iter().sum::<f64>() / n as f64;
+            let cov = first.iter().zip(&second).map(|(a, b)| (a - mean) * (b - m2)).sum::<f64>() / (n - 1) as f64;
+            let var2 = second.iter().map(|b| (b - m2).powi(2)).sum::<f64>() / (n - 1) as f64;
+            let corr = cov / (var * var2).sqrt();
+            assert!(corr > 0.99, "output {j}: the second draw at the same point has correlation {corr} with the first");
+        }
+    }
+
+    /// With `pending: fantasies` a batch of four is four distinct points (without the pending points
+    /// each would be the sequential suggestion again; a fantasy where the pending point scored
+    /// badly can still send the next one close by, so the bound is a tenth of the believer's), and
+    /// the same state and pending points give the same suggestion (the draws are seeded by the step).
+    #[test]
+    fn fantasies_spread_a_batch_and_are_deterministic() {
+        let mut c = small_config(Method::Mobo);
+        c.acquisition.pending = PendingStrategy::Fantasies;
+        c.acquisition.fantasies = 8;
+        let mut o = Optimizer::new(c).unwrap();
+        for _ in 0..6 {
+            let t = o.suggest().unwrap();
+            o.observe(&t, &objective(&t)).unwrap();
+        }
+        let mut batch = vec![o.suggest().unwrap()];
+        for _ in 0..3 {
+            let next = o.suggest_with_pending(&batch).unwrap();
+            batch.push(next);
+        }
+        for i in 0..4 {
+            for j in 0..i {
+                let d = ((batch[i][0] - batch[j][0]) / 2.0).hypot((batch[i][1] - batch[j][1]) / 2.0);
+                assert!(d > 0.001, "points {j} and {i} of the batch coincide: {batch:?}");
+            }
+        }
+        assert_eq!(o.suggest_with_pending(&batch[..3]).unwrap(), batch[3], "deterministic");
     }
 
     #[test]
