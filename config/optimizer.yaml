@@ -23,7 +23,7 @@ optimizer:
       max_iters: 60           # L-BFGS iterations per hyperparameter fit
       min_noise_var: 1.0e-6   # noise floor, standardised units
       refit_every: 5          # MAP refit every 5th model-based iteration, conditioned in between (choice: 3x faster)
-      refit_every_point_below: 0  # refit at every suggestion while fewer points than this are observed (0: off; measured, not taken: README "The optimiser against BoTorch")
+      refit_every_point_below: 50 # refit at every suggestion while fewer points than this are observed (cheap there; 0: every 5th from the start, config/ablations/refit_every_5th.yaml; measured: README "The optimiser against BoTorch")
     acquisition:
       correlated: false       # true: QMC EHVI on the joint ICM posterior
       qmc_samples: 128        # quasi-Monte Carlo samples of the correlated EHVI

@@ -44,7 +44,9 @@ pub struct FitConfig {
     /// MAP little, and the fit is most of a training's time).
     pub refit_every: usize,
     /// Below this many observations every suggestion refits (the fit is cheap while n is small;
-    /// 0: `refit_every` from the first model-based iteration, the shipped default).
+    /// 0: `refit_every` from the first model-based iteration). 50 is the shipped default: on
+    /// 10 seeds of DTLZ2 refitting only every 5th point left 2 runs stuck (README "The optimiser
+    /// against BoTorch").
     pub refit_every_point_below: usize,
 }
 
@@ -57,7 +59,7 @@ impl Default for FitConfig {
             max_iters: f.max_iters,
             min_noise_var: 1e-6,
             refit_every: 5,
-            refit_every_point_below: 0,
+            refit_every_point_below: 50,
         }
     }
 }

@@ -359,6 +359,7 @@ mod tests {
         let mut c = small_config(Method::Mobo);
         c.iterations = 7;
         c.fit.refit_every = 3;
+        c.fit.refit_every_point_below = 0;
         let mut o = Optimizer::new(c).unwrap();
         let mut fits = vec![];
         for k in 0..12 {
