@@ -136,7 +136,9 @@ impl Optimizer {
     /// beliefs with the hyperparameters and the output scaling of the real data, and the
     /// acquisition (its Pareto front or incumbent included) is optimised over data and beliefs.
     /// The beliefs shrink the posterior variance and the expected improvement at and around the
-    /// pending points, so the next rig is sent elsewhere. Sobol points are taken in dispatch order
+    /// pending points, so the next rig is sent elsewhere. With `acquisition.pending: fantasies` the
+    /// acquisition is instead averaged over joint posterior draws of the pending outcomes, each
+    /// conditioned on ([`fantasy`]). Sobol points are taken in dispatch order
     /// (the observed plus the pending); past the design, the model takes over once half of the
     /// design is back. Deterministic given the state and `pending`; with none it is
     /// [`Self::suggest`]. The choices were measured on the benchmarks (README "Several rigs").
