@@ -30,8 +30,8 @@ optimizer:
       raw_samples: 1024       # scrambled Sobol candidates
       num_restarts: 6         # L-BFGS-B refinements from the best candidates
       max_iters: 40           # L-BFGS-B iterations per refinement
-      pending: believer       # several rigs: believer (Kriging believer) | fantasies (averaged over posterior draws; measured: README "Several rigs at once")
-      fantasies: 16           # posterior draws at the pending points, for pending: fantasies
+      pending: believer       # candidates out on other rigs, believer (Kriging believer) | fantasies (averaged over posterior draws), measured in README "Several rigs at once"
+      fantasies: 16           # posterior draws at the pending points, with pending = fantasies
     abandoned:                # an evaluation abandoned after its fault retries is never data: its candidate is tried again
       max_in_a_row: 3         # abandoned evaluations in a row that stop the training with the cause (exit 1)
       max_fraction: 0.1       # share of abandoned evaluation attempts that stops the training, range [0, 1]

@@ -1,4 +1,4 @@
-//! DDS security end to end (loopback, domains 143–146): keystores made by `furuta security`, the
+//! DDS security end to end (loopback, domains 143, 145, 146 and 148): keystores made by `furuta security`, the
 //! nodes secured by the `ROS_SECURITY_*` environment as SROS2 sets it.
 //! - A secured distributed training gives the composed run's result, bit for bit.
 //! - A Cyclone DDS participant without keys sees none of a secured graph's publications, and the
@@ -121,6 +121,14 @@ fn plant_beside_an_intruder(command: Command, bag: &Path, domain: u16) -> (serde
         .stdout(Stdio::null())
         .stderr(Stdio::piped());
     let mut plant = Stopped(command.spawn().unwrap());
+    // Drained as it comes: a plant that logs more than a pipe holds (64 KiB, one line per command
+    // it is sent) would otherwise block in its write and never reach its SIGINT handler's exit.
+    let mut pipe = plant.0.stderr.take().unwrap();
+    let drain = std::thread::spawn(move || {
+        let mut text = String::new();
+        let _ = pipe.read_to_string(&mut text);
+        text
+    });
     std::thread::sleep(Duration::from_secs(1));
     assert!(plant.0.try_wait().unwrap().is_none(), "the plant's process ended early");
     let report = intruder(domain, 4.0);
@@ -130,8 +138,7 @@ fn plant_beside_an_intruder(command: Command, bag: &Path, domain: u16) -> (serde
         assert!(started.elapsed() < Duration::from_secs(120), "no progress: the plant's process did not stop on SIGINT");
         std::thread::sleep(Duration::from_millis(20));
     }
-    let mut stderr = String::new();
-    plant.0.stderr.take().unwrap().read_to_string(&mut stderr).unwrap();
+    let stderr = drain.join().unwrap();
     assert!(plant.0.wait().unwrap().success(), "{stderr}");
     let info = unsecured(furuta()).args(["bag", "info", bag.to_str().unwrap()]).output().unwrap();
     let text = String::from_utf8_lossy(&info.stdout).into_owned();
@@ -146,7 +153,7 @@ fn plant_beside_an_intruder(command: Command, bag: &Path, domain: u16) -> (serde
 #[test]
 fn a_participant_without_keys_sees_nothing_of_a_secured_graph_and_is_not_heard() {
     // The control: unsecured, the intruder sees the plant's publications and its commands arrive.
-    let (open, heard) = plant_beside_an_intruder(unsecured(furuta()), &dir("bag_open"), 144);
+    let (open, heard) = plant_beside_an_intruder(unsecured(furuta()), &dir("bag_open"), 148);
     let topics: Vec<&str> = open["topics"].as_array().unwrap().iter().map(|t| t.as_str().unwrap()).collect();
     assert!(topics.contains(&"rt/qube/state"), "{open}");
     assert!(open["matched"].as_bool().unwrap() && heard > 0, "{open}, {heard} commands recorded");

@@ -329,6 +329,23 @@ mod tests {
         Problem::BraninCurrin.evaluate(&u).iter().map(|v| -v).collect()
     }
 
+    /// Four suggestions, each with the ones before it pending, checked to be at least `min_distance`
+    /// apart in the unit box (the test box is [-1, 1] × [0, 2]).
+    fn batch_of_four(o: &mut Optimizer, min_distance: f64) -> Vec<Vec<f64>> {
+        let mut batch = vec![o.suggest().unwrap()];
+        for _ in 0..3 {
+            let next = o.suggest_with_pending(&batch).unwrap();
+            batch.push(next);
+        }
+        for i in 0..4 {
+            for j in 0..i {
+                let d = ((batch[i][0] - batch[j][0]) / 2.0).hypot((batch[i][1] - batch[j][1]) / 2.0);
+                assert!(d > min_distance, "points {j} and {i} of the batch coincide: {batch:?}");
+            }
+        }
+        batch
+    }
+
     #[test]
     fn checkpoint_resume_reproduces_the_run() {
         for method in [Method::Mobo, Method::ScalarBo] {
@@ -435,17 +452,8 @@ mod tests {
         // the acquisition's optimiser away from a duplicate).
         let sequential = o.suggest().unwrap();
         assert_eq!(o.suggest().unwrap(), sequential);
-        let mut batch = vec![sequential];
-        for _ in 0..3 {
-            let next = o.suggest_with_pending(&batch).unwrap();
-            batch.push(next);
-        }
-        for i in 0..4 {
-            for j in 0..i {
-                let d = ((batch[i][0] - batch[j][0]) / 2.0).hypot((batch[i][1] - batch[j][1]) / 2.0);
-                assert!(d > 0.01, "points {j} and {i} of the batch coincide: {batch:?}");
-            }
-        }
+        let batch = batch_of_four(&mut o, 0.01);
+        assert_eq!(batch[0], sequential);
         assert_eq!(o.suggest_with_pending(&batch[..2]).unwrap(), batch[2], "deterministic");
         assert!(matches!(o.suggest_with_pending(&[vec![0.0]]), Err(OptError::Dimension { .. })));
         assert!(matches!(o.suggest_with_pending(&[vec![f64::NAN, 0.0]]), Err(OptError::NonFinite { .. })));
@@ -507,17 +515,7 @@ mod tests {
             let t = o.suggest().unwrap();
             o.observe(&t, &objective(&t)).unwrap();
         }
-        let mut batch = vec![o.suggest().unwrap()];
-        for _ in 0..3 {
-            let next = o.suggest_with_pending(&batch).unwrap();
-            batch.push(next);
-        }
-        for i in 0..4 {
-            for j in 0..i {
-                let d = ((batch[i][0] - batch[j][0]) / 2.0).hypot((batch[i][1] - batch[j][1]) / 2.0);
-                assert!(d > 0.001, "points {j} and {i} of the batch coincide: {batch:?}");
-            }
-        }
+        let batch = batch_of_four(&mut o, 0.001);
         assert_eq!(o.suggest_with_pending(&batch[..3]).unwrap(), batch[3], "deterministic");
     }
 
