@@ -80,9 +80,10 @@ pub fn run(args: &BenchMoboArgs) -> anyhow::Result<()> {
         }),
     };
     let json = args.json;
+    let acquisition = bench::bench_config(&opts).acquisition;
     if !json {
         println!(
-            "# {} method={} model={} seed={} init={} iters={} rigs={} pending={:?}",
+            "# {} method={} model={} seed={} init={} iters={} rigs={} pending={:?} fantasies={}",
             opts.problem.name(),
             args.method,
             args.model,
@@ -90,7 +91,8 @@ pub fn run(args: &BenchMoboArgs) -> anyhow::Result<()> {
             args.init,
             args.iters,
             args.rigs,
-            opts.pending
+            acquisition.pending,
+            acquisition.fantasies
         );
         println!("# eval  hypervolume   fit_s    acq_s");
     }

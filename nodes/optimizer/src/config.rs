@@ -263,5 +263,11 @@ mod tests {
         let wild = "/**:\n  ros__parameters:\n    method: scalar-bo\n    scalarization: objective\n    scalar_objective: 0\n    objectives: 1\n    reference_point: [0.0]\n";
         let c = OptimizerConfig::from_ros_params_yaml(wild).unwrap();
         assert_eq!(c.method, Method::ScalarBo);
+        let none = OptimizerConfig::from_ros_params_yaml(&FILE.replace("fantasies: 16", "fantasies: 0"));
+        assert!(none.unwrap_err().to_string().contains("acquisition.fantasies"));
+        let unknown = OptimizerConfig::from_ros_params_yaml(&FILE.replace("pending: believer", "pending: liar"));
+        assert!(unknown.unwrap_err().to_string().contains("liar"));
+        let fantasies = OptimizerConfig::from_ros_params_yaml(&FILE.replace("pending: believer", "pending: fantasies")).unwrap();
+        assert_eq!(fantasies.acquisition.pending, PendingStrategy::Fantasies);
     }
 }
