@@ -19,6 +19,11 @@ use crate::params::NodeParameters;
 use crate::transport::{Reader, Writer};
 use crate::{DdsError, qos};
 
+/// The settle after readiness in a secured graph: the key exchange of the endpoint pairs, which
+/// follows their discovery, has this long to finish before the first sample (a mitigation of a
+/// rare first-evaluation stall, README "Who can reach the graph").
+const SECURED_SETTLE: Duration = Duration::from_secs(1);
+
 const WAKER: Token = Token(0);
 const SIGNALS: Token = Token(2);
 const FIRST_READER: usize = 16;
@@ -482,7 +487,10 @@ impl DdsExecutor {
                 self.refresh_remote(&discovery, own_guid);
                 let now = Instant::now();
                 if ready_at.is_none() && self.ready_missing().is_empty() {
-                    ready_at = Some(now + self.opts.settle);
+                    // Secured, each pair of endpoints also swaps its data keys after discovery; a
+                    // sample sent before that is lost to the peer. Readiness cannot see it.
+                    let settle = if self.opts.security.enabled { self.opts.settle.max(SECURED_SETTLE) } else { self.opts.settle };
+                    ready_at = Some(now + settle);
                     debug!("readiness conditions met; settling");
                 }
                 if ready_at.is_some_and(|t| now >= t) {
